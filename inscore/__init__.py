@@ -1,0 +1,81 @@
+"""inscore: the INS + Kalman filter engine of the TTK5 lab 2 (Tasks 1-5).
+
+The conventions, stated once (details in :mod:`inscore.scenario`):
+
+* truth ``x' = v``, ``v' = a``, ``theta' = omega``;
+* IMU ``a_m = a + b1 + w1``, ``omega_m = omega + b2 + w3`` -- the bias adds to the
+  reading; biases are first-order Gauss-Markov ``b' = -b/T + w``;
+* noise given as continuous densities ``q1..q4`` (w1..w4) and ``r1, r2`` (aiding);
+  an IMU sample's white noise has variance ``q/h`` so its effect ``q h`` is the
+  filter's ``Qd = h Q``: changing ``h`` never changes the physics;
+* filter state ``[x, v, b1, theta, b2]``; direct, indirect-feedforward and
+  indirect-feedback filters give identical results for this linear model.
+
+Typical use::
+
+    import inscore
+    sim = inscore.simulate(inscore.Scenario(), seed=1)
+    est = inscore.run_filter(sim, mode="direct")
+    print(inscore.summarize(est, sim))
+"""
+
+from .discretize import Model, build_model, continuous_model, euler, exact, gauss_markov
+from .errors import InscoreValueError, InscoreWarning
+from .filters import MODES, Estimate, free_ins, run_filter
+from .io import load_npz, save_csv, save_npz
+from .kalman import CovarianceSequence, covariance_sequence, predict, reference_filter, update
+from .metrics import Summary, chi2_bounds, fraction_inside, nees, nis, rmse, summarize
+from .montecarlo import MonteCarloResult, run_monte_carlo
+from .profiles import PROFILES
+from .scenario import (
+    MAX_STEPS,
+    STATE_NAMES,
+    STATE_UNITS,
+    Scenario,
+    Tuning,
+    euler_variance_inflation,
+)
+from .simulate import Simulation, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "MAX_STEPS",
+    "MODES",
+    "PROFILES",
+    "STATE_NAMES",
+    "STATE_UNITS",
+    "CovarianceSequence",
+    "Estimate",
+    "InscoreValueError",
+    "InscoreWarning",
+    "Model",
+    "MonteCarloResult",
+    "Scenario",
+    "Simulation",
+    "Summary",
+    "Tuning",
+    "build_model",
+    "chi2_bounds",
+    "continuous_model",
+    "covariance_sequence",
+    "euler",
+    "euler_variance_inflation",
+    "exact",
+    "fraction_inside",
+    "free_ins",
+    "gauss_markov",
+    "load_npz",
+    "nees",
+    "nis",
+    "predict",
+    "reference_filter",
+    "rmse",
+    "run_filter",
+    "run_monte_carlo",
+    "save_csv",
+    "save_npz",
+    "simulate",
+    "summarize",
+    "update",
+]

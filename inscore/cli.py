@@ -1,0 +1,217 @@
+"""The ``inscore`` command line: ``inscore run`` (batch runs and export), and the
+``dashboard`` and ``sweep`` commands of the other parts of the project.
+
+Every flag of ``inscore run`` is named after the :class:`~inscore.Scenario` or
+:class:`~inscore.Tuning` field it sets. A bad value prints the engine's
+validation message and exits with code 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InscoreValueError, InscoreWarning
+from .filters import MODES, run_filter
+from .io import save_csv, save_npz
+from .metrics import summarize
+from .montecarlo import run_monte_carlo
+from .profiles import PROFILES
+from .scenario import STATE_NAMES, STATE_UNITS, Scenario, Tuning
+from .simulate import simulate
+
+__all__ = ["build_parser", "main", "scenario_from_args"]
+
+_D = Scenario()
+
+#: flag -> (Scenario field, unit / help)
+_SCENARIO_FLAGS = {
+    "h": ("h", f"IMU sample interval and filter step, s (default {_D.h})"),
+    "duration": ("duration", f"length of the run, s (default {_D.duration:g})"),
+    "aid-interval": ("aid_interval", f"time between aiding measurements, s; a whole multiple of "
+                                     f"--h (default {_D.aid_interval})"),
+    "T1": ("T1", f"accelerometer-bias correlation time, s (default {_D.T1})"),
+    "T2": ("T2", f"gyro-bias correlation time, s (default {_D.T2})"),
+    "q1": ("q1", f"accelerometer white-noise PSD, (m/s^2)^2/Hz (default {_D.q1:g})"),
+    "q2": ("q2", f"b1 driving-noise PSD, (m/s^2)^2/s (default {_D.q2:g})"),
+    "q3": ("q3", f"gyro white-noise PSD, (rad/s)^2/Hz (default {_D.q3:g})"),
+    "q4": ("q4", f"b2 driving-noise PSD, (rad/s)^2/s (default {_D.q4:g})"),
+    "r1": ("r1", f"position-aiding noise PSD, m^2 s (default {_D.r1:g})"),
+    "r2": ("r2", f"angle-aiding noise PSD, rad^2 s (default {_D.r2:g})"),
+    "amplitude": ("amplitude", f"sine/step acceleration amplitude, m/s^2 (default {_D.amplitude})"),
+    "rate-amplitude": ("rate_amplitude", f"sine/step angular-rate amplitude, rad/s "
+                                         f"(default {_D.rate_amplitude})"),
+    "frequency": ("frequency", f"sine frequency, Hz (default {_D.frequency:.4g} = 1 rad/s)"),
+    "step-time": ("step_time", f"time of the step profile's step, s (default {_D.step_time})"),
+}
+
+
+def _outage(text: str) -> tuple[float, float]:
+    try:
+        a, b = text.split(":")
+        return float(a), float(b)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--outage {text!r}: give START:END in seconds, e.g. 40:60") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse parser of the ``inscore`` command."""
+    p = argparse.ArgumentParser(
+        prog="inscore", description="INS + Kalman filter engine of the TTK5 lab 2.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    r = sub.add_parser("run", help="simulate and filter one scenario; print a summary; export",
+                       description="Simulate the lab's INS and run a Kalman filter on it. "
+                                   "Prints RMSE and mean sigma per state and the NEES/NIS "
+                                   "consistency; --out writes the run.")
+    g = r.add_argument_group("scenario (the lab's values by default)")
+    for flag, (_name, help_) in _SCENARIO_FLAGS.items():
+        g.add_argument(f"--{flag}", type=float, default=None, metavar="X", help=help_)
+    g.add_argument("--profile", choices=sorted(PROFILES), default=None,
+                   help=f"motion profile (default {_D.profile})")
+    g.add_argument("--discretization", choices=["euler", "exact"], default=None,
+                   help="euler (the lab's Phi = I + hA, Qd = hQ) or exact (expm, Van Loan); "
+                        "default euler")
+    g.add_argument("--outage", type=_outage, action="append", default=[], metavar="START:END",
+                   help="an aiding outage from START to END, s; repeatable")
+    f = r.add_argument_group("filter")
+    f.add_argument("--mode", choices=MODES, default="direct", help="filter (default direct)")
+    f.add_argument("--q-scale", type=float, default=1.0, metavar="X",
+                   help="filter's Q = X times the true Q (mistuning; default 1)")
+    f.add_argument("--r-scale", type=float, default=1.0, metavar="X",
+                   help="filter's R = X times the true R (default 1)")
+    f.add_argument("--p0-scale", type=float, default=1.0, metavar="X",
+                   help="filter's P0 = X times the true P0 (default 1)")
+    o = r.add_argument_group("run")
+    o.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    o.add_argument("--runs", type=int, default=1, metavar="N",
+                   help="N > 1: Monte Carlo over N runs, averaged NEES/NIS (default 1)")
+    o.add_argument("--settle", type=float, default=1.0, metavar="S",
+                   help="skip the first S seconds in the consistency figures (default 1)")
+    o.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="write the run to FILE.npz (everything to recompute it) or FILE.csv")
+    r.set_defaults(func=_cmd_run)
+
+    d = sub.add_parser("dashboard", help="serve the live dashboard (see the README)",
+                       add_help=False)
+    d.set_defaults(func=_cmd_dashboard)
+    s = sub.add_parser("sweep", help="Monte Carlo sweeps over a parameter grid", add_help=False)
+    s.set_defaults(func=_cmd_sweep)
+    return p
+
+
+def scenario_from_args(ns: argparse.Namespace) -> tuple[Scenario, Tuning]:
+    """The :class:`Scenario` and :class:`Tuning` the parsed flags describe."""
+    kw = {name: getattr(ns, flag.replace("-", "_")) for flag, (name, _) in _SCENARIO_FLAGS.items()}
+    kw = {k: v for k, v in kw.items() if v is not None}
+    if ns.profile is not None:
+        kw["profile"] = ns.profile
+    if ns.discretization is not None:
+        kw["discretization"] = ns.discretization
+    kw["outages"] = tuple(ns.outage)
+    sc = Scenario(**kw)
+    tu = Tuning(q_scale=ns.q_scale, r_scale=ns.r_scale, p0_scale=ns.p0_scale)
+    return sc, tu
+
+
+def _table(rmse, sigma) -> str:
+    lines = [f"{'state':<7}{'unit':<8}{'RMSE':>12}{'mean sigma':>13}"]
+    for n, u, a, b in zip(STATE_NAMES, STATE_UNITS, rmse, sigma, strict=True):
+        lines.append(f"{n:<7}{u:<8}{a:>12.4g}{b:>13.4g}")
+    return "\n".join(lines)
+
+
+def _cmd_run(ns: argparse.Namespace) -> int:
+    sc, tu = scenario_from_args(ns)
+    if ns.runs < 1:
+        raise InscoreValueError(f"--runs = {ns.runs} is not allowed: it must be >= 1.", "runs")
+    if ns.out is not None and ns.out.suffix.lower() not in (".npz", ".csv"):
+        raise InscoreValueError(f"--out = {str(ns.out)!r} is not allowed: the file name must end "
+                                f"in .npz or .csv.", "out")
+    head = (f"inscore run: {sc.profile} profile, {sc.duration:g} s at h = {sc.h:g} s "
+            f"({sc.n_steps:,} steps), aiding every {sc.aid_interval:g} s, {sc.discretization}, "
+            f"{ns.mode}, {'matched' if tu.is_matched else 'mistuned'} filter")
+    if ns.runs > 1:
+        mc = run_monte_carlo(sc, runs=ns.runs, seed=ns.seed, mode=ns.mode, tuning=tu)
+        print(head + f", {ns.runs} Monte Carlo runs")
+        print(_table(mc.rmse, mc.sigma))
+        print(f"averaged NEES inside its 95% band {mc.nees_bounds[0]:.3g}..{mc.nees_bounds[1]:.3g}: "
+              f"{100 * mc.nees_inside(ns.settle):.1f}% of samples after {ns.settle:g} s")
+        print(f"averaged NIS  inside its 95% band {mc.nis_bounds[0]:.3g}..{mc.nis_bounds[1]:.3g}: "
+              f"{100 * mc.nis_inside(ns.settle):.1f}% of epochs after {ns.settle:g} s")
+        if ns.out is not None:
+            cols = {"t": mc.t, "nees": mc.nees}
+            cols.update({f"rmse_{n}": mc.rmse_t[:, i] for i, n in enumerate(STATE_NAMES)})
+            cols.update({f"sigma_{n}": mc.sigma_t[:, i] for i, n in enumerate(STATE_NAMES)})
+            if ns.out.suffix.lower() == ".npz":
+                np.savez_compressed(ns.out, **cols, nis=mc.nis, t_aid=mc.t_aid)
+            else:
+                np.savetxt(ns.out, np.column_stack(list(cols.values())), delimiter=",",
+                           header=",".join(cols), comments="", fmt="%.17g")
+            print(f"wrote {ns.out}")
+        return 0
+    sim = simulate(sc, seed=ns.seed)
+    est = run_filter(sim, mode=ns.mode, tuning=tu)
+    s = summarize(est, sim, settle=ns.settle)
+    print(head + f", seed {ns.seed}")
+    print(_table(s.rmse, s.sigma))
+    print(f"NEES inside its 95% chi-square(5) band: {100 * s.nees_inside:.1f}% of samples after "
+          f"{ns.settle:g} s (mean {s.nees_mean:.3g}; 5 when consistent)")
+    print(f"NIS  inside its 95% chi-square(2) band: {100 * s.nis_inside:.1f}% of epochs after "
+          f"{ns.settle:g} s (mean {s.nis_mean:.3g}; 2 when consistent)")
+    if ns.out is not None:
+        (save_npz if ns.out.suffix.lower() == ".npz" else save_csv)(ns.out, sim, est)
+        print(f"wrote {ns.out}")
+    return 0
+
+
+def _cmd_dashboard(ns: argparse.Namespace, rest: list[str]) -> int:
+    from app.serve import main as serve_main  # the UI lives outside the engine
+
+    return serve_main(rest)
+
+
+def _cmd_sweep(ns: argparse.Namespace, rest: list[str]) -> int:
+    from .sweep import main as sweep_main
+
+    return sweep_main(rest)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``inscore`` console script; returns the exit code."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser()
+    if argv and argv[0] in ("dashboard", "sweep"):
+        ns = argparse.Namespace(command=argv[0])
+        func = _cmd_dashboard if argv[0] == "dashboard" else _cmd_sweep
+        try:
+            return func(ns, argv[1:])
+        except InscoreValueError as exc:
+            print(f"inscore {argv[0]}: error: {exc}", file=sys.stderr)
+            return 2
+    ns = parser.parse_args(argv)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", InscoreWarning)
+        try:
+            code = ns.func(ns)
+        except InscoreValueError as exc:
+            print(f"inscore {ns.command}: error: {exc}", file=sys.stderr)
+            code = 2
+        except OSError as exc:
+            print(f"inscore {ns.command}: error: {exc}", file=sys.stderr)
+            code = 2
+    for w in caught:
+        if issubclass(w.category, InscoreWarning):
+            print(f"inscore {ns.command}: warning: {w.message}", file=sys.stderr)
+    return code
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
+

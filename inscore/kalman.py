@@ -1,0 +1,340 @@
+r"""The linear Kalman filter: a readable numpy reference and the compiled loops.
+
+Timing (lab eq. 14-18): the prior at step 0 is ``x0, P0``; at step ``k`` the
+filter updates with ``y(k)`` if ``k`` is an aiding epoch, ``x_hat[k], P[k]`` are
+that posterior (the prior where there is no update), then it propagates with
+``u(k)`` to step ``k + 1``:
+
+.. math::
+
+    K &= \bar P H^T (H \bar P H^T + R_d)^{-1}                      && (15) \\
+    \hat x &= \bar x + K (y - H \bar x)                             && (16) \\
+    \hat P &= (I - K H) \bar P (I - K H)^T + K R_d K^T              && (17) \\
+    \bar x^+ &= \Phi \hat x + \Delta u                              && (18a) \\
+    \bar P^+ &= \Phi \hat P \Phi^T + \Gamma Q_d \Gamma^T            && (18b)
+
+(the report's eq. 18a reads ``Phi + x``: a typo for ``Phi x``).
+
+The covariance and gain sequence does not depend on the data, so it is computed
+on its own (:func:`covariance_sequence`), cached per model, and reused by every
+state recursion: the three filter modes, a new seed, every Monte Carlo run.
+
+The compiled covariance loop exploits the lab model's structure: two
+independent blocks ``[x, v, b1]`` and ``[theta, b2]``, each observed through its
+first state with a scalar measurement (diagonal ``Rd``), so the update is a
+scalar Joseph update per block. Any other model falls back to the reference.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "CovarianceSequence",
+    "covariance_sequence",
+    "predict",
+    "reference_filter",
+    "update",
+]
+
+#: The lab model's blocks and the state each block's measurement observes (its first).
+BLOCKS = (np.array([0, 1, 2]), np.array([3, 4]))
+
+
+# --------------------------------------------------------------------------- reference
+def predict(x, P, Phi, Delta, u, GQG):
+    """Propagate one step (eq. 18): ``(Phi x + Delta u, Phi P Phi' + Gamma Qd Gamma')``."""
+    x = Phi @ x + Delta @ u  # (18a)
+    P = Phi @ P @ Phi.T + GQG  # (18b)
+    return x, P
+
+
+def update(x, P, y, H, Rd):
+    """Measurement update (eq. 15-17), Joseph form. Returns ``(x, P, innovation, S)``."""
+    S = H @ P @ H.T + Rd
+    K = P @ H.T @ np.linalg.inv(S)  # (15) K = P H' (H P H' + R)^-1
+    nu = y - H @ x
+    x = x + K @ nu  # (16) x = x + K (y - H x)
+    IKH = np.eye(P.shape[0]) - K @ H
+    P = IKH @ P @ IKH.T + K @ Rd @ K.T  # (17) Joseph form
+    return x, P, nu, S
+
+
+def reference_filter(Phi, Delta, Gamma, H, Qd, Rd, x0, P0, u, aid_index, y):
+    """The lab's filter (eq. 14-18) in plain numpy, one line per equation.
+
+    Slow but obviously right; the compiled loops are tested against it, and it
+    re-runs a filter from an exported NPZ alone. Returns a dict with ``x_hat (N, n)``,
+    ``P (N, n, n)``, ``innovation (M, m)`` and ``S (M, m, m)``.
+    """
+    u = np.asarray(u, dtype=float)
+    N, n = u.shape[0], Phi.shape[0]
+    aid_index = np.asarray(aid_index)
+    j_of_k = np.full(N, -1)
+    j_of_k[aid_index] = np.arange(aid_index.shape[0])
+    GQG = Gamma @ Qd @ Gamma.T
+    x_hat, P_out = np.empty((N, n)), np.empty((N, n, n))
+    innov = np.empty((aid_index.shape[0], H.shape[0]))
+    S_out = np.empty((aid_index.shape[0], H.shape[0], H.shape[0]))
+    x, P = np.asarray(x0, dtype=float), np.asarray(P0, dtype=float)  # (14)
+    for k in range(N):
+        j = j_of_k[k]
+        if j >= 0:
+            x, P, innov[j], S_out[j] = update(x, P, y[j], H, Rd)
+        x_hat[k], P_out[k] = x, P
+        x, P = predict(x, P, Phi, Delta, u[k], GQG)
+    return {"x_hat": x_hat, "P": P_out, "innovation": innov, "S": S_out}
+
+
+# --------------------------------------------------------------------------- compiled
+@njit(cache=True, nogil=True)
+def _cov_block(Phi, Q, r, P0, aid_mask, idx, mcol, P_out, K_out, S_out):  # pragma: no cover
+    """Covariance/gain recursion of one block observed through its first state."""
+    n = idx.shape[0]
+    N = aid_mask.shape[0]
+    P = P0.copy()
+    T = np.empty((n, n))
+    K = np.empty(n)
+    j = 0
+    for k in range(N):
+        if aid_mask[k]:
+            s = P[0, 0] + r  # S = H P H' + R
+            for a in range(n):
+                K[a] = P[a, 0] / s  # (15)
+            for a in range(n):  # (17) Joseph: P - K P0' - P0 K' + s K K'
+                for b in range(n):
+                    T[a, b] = P[a, b] - K[a] * P[b, 0] - P[a, 0] * K[b] + s * K[a] * K[b]
+            for a in range(n):
+                for b in range(n):
+                    P[a, b] = T[a, b]
+                K_out[j, idx[a], mcol] = K[a]
+            S_out[j, mcol, mcol] = s
+            j += 1
+        for a in range(n):
+            for b in range(n):
+                P_out[k, idx[a], idx[b]] = P[a, b]
+        for a in range(n):  # (18b) P = Phi P Phi' + Q
+            for b in range(n):
+                acc = 0.0
+                for c in range(n):
+                    acc += Phi[a, c] * P[c, b]
+                T[a, b] = acc
+        for a in range(n):
+            for b in range(a, n):
+                acc = Q[a, b]
+                for c in range(n):
+                    acc += T[a, c] * Phi[b, c]
+                P[a, b] = acc
+                P[b, a] = acc
+
+
+@njit(cache=True, nogil=True)
+def _state_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # pragma: no cover
+    """State recursion (eq. 16, 18a) with a precomputed gain sequence ``K (M, n, m)``."""
+    N = aid_mask.shape[0]
+    n, m = Delta.shape
+    x = x0.copy()
+    xn = np.empty(n)
+    nu = np.empty(m)
+    j = 0
+    for k in range(N):
+        if aid_mask[k]:
+            for i in range(m):
+                acc = y[j, i]
+                for c in range(n):
+                    acc -= H[i, c] * x[c]
+                nu[i] = acc
+                innov_out[j, i] = acc
+            for a in range(n):  # (16) x = x + K (y - H x)
+                acc = x[a]
+                for i in range(m):
+                    acc += K[j, a, i] * nu[i]
+                x[a] = acc
+            j += 1
+        for a in range(n):
+            x_out[k, a] = x[a]
+        for a in range(n):  # (18a) x = Phi x + Delta u
+            acc = 0.0
+            for c in range(n):
+                acc += Phi[a, c] * x[c]
+            for i in range(m):
+                acc += Delta[a, i] * u[k, i]
+            xn[a] = acc
+        for a in range(n):
+            x[a] = xn[a]
+
+
+@njit(cache=True, nogil=True)
+def _feedback_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # pragma: no cover
+    """Indirect filter, closed loop: an INS ``z`` compensated by its bias estimates and an
+    error state ``e`` that is injected into the INS after each update and reset to 0."""
+    N = aid_mask.shape[0]
+    n, m = Delta.shape
+    z = x0.copy()  # INS: [x, v, b1_hat, theta, b2_hat]; starts at the prior mean
+    e = np.zeros(n)  # error state dx = x - z, prior mean 0
+    zn = np.empty(n)
+    en = np.empty(n)
+    nu = np.empty(m)
+    j = 0
+    for k in range(N):
+        if aid_mask[k]:
+            for i in range(m):  # dy = y - H z, innovation dy - H e
+                acc = y[j, i]
+                for c in range(n):
+                    acc -= H[i, c] * (z[c] + e[c])
+                nu[i] = acc
+                innov_out[j, i] = acc
+            for a in range(n):  # (16) on the error state
+                acc = e[a]
+                for i in range(m):
+                    acc += K[j, a, i] * nu[i]
+                e[a] = acc
+            for a in range(n):  # inject into the INS, reset the error state
+                z[a] += e[a]
+                e[a] = 0.0
+            j += 1
+        for a in range(n):
+            x_out[k, a] = z[a] + e[a]
+        for a in range(n):  # INS mechanisation with compensated IMU; error propagation
+            acc = 0.0
+            acc_e = 0.0
+            for c in range(n):
+                acc += Phi[a, c] * z[c]
+                acc_e += Phi[a, c] * e[c]
+            for i in range(m):
+                acc += Delta[a, i] * u[k, i]
+            zn[a] = acc
+            en[a] = acc_e
+        for a in range(n):
+            z[a] = zn[a]
+            e[a] = en[a]
+
+
+@njit(cache=True, nogil=True)
+def _state_loop_batch(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # pragma: no cover
+    """:func:`_state_loop` over runs: ``u (R, N, m)``, ``y (R, M, m)``, ``x_out (R, N, n)``."""
+    for r in range(u.shape[0]):
+        _state_loop(Phi, Delta, H, K, x0, u[r], y[r], aid_mask, x_out[r], innov_out[r])
+
+
+# --------------------------------------------------------------------------- sequence
+@dataclass(frozen=True, eq=False)
+class CovarianceSequence:
+    """The data-independent part of a filter run (read-only arrays)."""
+
+    P: np.ndarray
+    """(N, n, n) covariance: posterior at aiding epochs, prior elsewhere."""
+    K: np.ndarray
+    """(M, n, m) gains at the aiding epochs."""
+    S: np.ndarray
+    """(M, m, m) innovation covariances at the aiding epochs."""
+
+
+def _is_block_model(model) -> bool:
+    n = model.Phi.shape[0]
+    if n != 5 or model.H.shape != (2, 5):
+        return False
+    mask = np.zeros((5, 5), dtype=bool)
+    for b in BLOCKS:
+        mask[np.ix_(b, b)] = True
+    GQG = model.process_cov
+    off = ~mask
+    H_ok = np.array_equal(model.H, np.array([[1, 0, 0, 0, 0], [0, 0, 0, 1, 0]], dtype=float))
+    return (H_ok and not np.any(model.Phi[off]) and not np.any(GQG[off])
+            and not np.any(model.P0[off]) and model.Rd[0, 1] == 0 and model.Rd[1, 0] == 0)
+
+
+_CACHE: OrderedDict[bytes, CovarianceSequence] = OrderedDict()
+_CACHE_LOCK = threading.Lock()
+_CACHE_MAX_BYTES = 512 * 2**20
+_CACHE_MAX_ENTRIES = 16
+
+
+def _key(model, N, aid_index) -> bytes:
+    hsh = hashlib.blake2b(digest_size=20)
+    for arr in (model.Phi, model.process_cov, model.H, model.Rd, model.P0,
+                np.asarray(aid_index, dtype=np.int64)):
+        hsh.update(np.ascontiguousarray(arr).tobytes())
+        hsh.update(str(arr.shape).encode())
+    hsh.update(str(N).encode())
+    return hsh.digest()
+
+
+def _reference_sequence(model, N, aid_index) -> CovarianceSequence:
+    """Covariance/gain recursion (eq. 15, 17, 18b) in numpy, for any model."""
+    M = aid_index.shape[0]
+    j_of_k = np.full(N, -1)
+    j_of_k[aid_index] = np.arange(M)
+    n, m = model.Phi.shape[0], model.H.shape[0]
+    H, Rd, Phi, GQG = model.H, model.Rd, model.Phi, model.process_cov
+    P_out, K_out, S_out = np.empty((N, n, n)), np.empty((M, n, m)), np.empty((M, m, m))
+    P = model.P0
+    for k in range(N):
+        j = j_of_k[k]
+        if j >= 0:
+            S_out[j] = H @ P @ H.T + Rd
+            K_out[j] = P @ H.T @ np.linalg.inv(S_out[j])  # (15)
+            IKH = np.eye(n) - K_out[j] @ H
+            P = IKH @ P @ IKH.T + K_out[j] @ Rd @ K_out[j].T  # (17)
+        P_out[k] = P
+        P = Phi @ P @ Phi.T + GQG  # (18b)
+    return CovarianceSequence(P=P_out, K=K_out, S=S_out)
+
+
+def _compute(model, N, aid_index) -> CovarianceSequence:
+    aid_index = np.asarray(aid_index, dtype=np.int64)
+    M = aid_index.shape[0]
+    if not _is_block_model(model):
+        return _reference_sequence(model, N, aid_index)
+    mask = np.zeros(N, dtype=np.bool_)
+    mask[aid_index] = True
+    P_out = np.zeros((N, 5, 5))
+    K_out = np.zeros((M, 5, 2))
+    S_out = np.zeros((M, 2, 2))
+    GQG = model.process_cov
+    for mcol, idx in enumerate(BLOCKS):
+        ix = np.ix_(idx, idx)
+        _cov_block(np.ascontiguousarray(model.Phi[ix]), np.ascontiguousarray(GQG[ix]),
+                   float(model.Rd[mcol, mcol]), np.ascontiguousarray(model.P0[ix]), mask,
+                   idx, mcol, P_out, K_out, S_out)
+    return CovarianceSequence(P=P_out, K=K_out, S=S_out)
+
+
+def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
+    """Covariances ``P (N, 5, 5)``, gains ``K (M, 5, 2)`` and ``S (M, 2, 2)`` of ``model``
+    for ``N`` steps with updates at ``aid_index``.
+
+    Cached by the model's matrices and the epochs (up to 512 MiB in all): a new
+    seed, another filter mode or another Monte Carlo run reuses it. The arrays
+    are read-only; copy them to modify.
+    """
+    key = _key(model, N, aid_index)
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None:
+            _CACHE.move_to_end(key)
+            return hit
+    seq = _compute(model, N, aid_index)
+    for arr in (seq.P, seq.K, seq.S):
+        arr.flags.writeable = False
+    size = seq.P.nbytes + seq.K.nbytes + seq.S.nbytes
+    if size <= _CACHE_MAX_BYTES // 4:
+        with _CACHE_LOCK:
+            _CACHE[key] = seq
+            while len(_CACHE) > _CACHE_MAX_ENTRIES or sum(
+                    s.P.nbytes + s.K.nbytes + s.S.nbytes for s in _CACHE.values()
+            ) > _CACHE_MAX_BYTES:
+                _CACHE.popitem(last=False)
+    return seq
+
+
+def clear_cache() -> None:
+    """Forget every cached covariance sequence."""
+    with _CACHE_LOCK:
+        _CACHE.clear()

@@ -1,0 +1,96 @@
+r"""Accuracy and consistency metrics: RMSE, NEES, NIS and their chi-square bounds.
+
+* NEES (normalised estimation error squared) ``e' P^-1 e`` with ``e = x - x_hat``
+  needs the truth; for a consistent filter it is chi-square with ``n = 5``
+  degrees of freedom, its average over ``R`` runs is chi-square(``R n``) / ``R``.
+* NIS (normalised innovation squared) ``nu' S^-1 nu`` needs no truth; chi-square
+  with ``m = 2`` degrees of freedom (``m`` = the number of measurements).
+
+References: Y. Bar-Shalom, X. R. Li, T. Kirubarajan, *Estimation with
+Applications to Tracking and Navigation*, Wiley 2001, sec. 5.4.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+__all__ = ["Summary", "chi2_bounds", "fraction_inside", "nees", "nis", "rmse", "summarize"]
+
+
+def rmse(x_true: np.ndarray, x_hat: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Root-mean-square error along ``axis`` (default: over time, one value per state)."""
+    e = np.asarray(x_true) - np.asarray(x_hat)
+    return np.sqrt(np.mean(e * e, axis=axis))
+
+
+def _quad(v: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """``v' C^-1 v`` for stacks ``v (..., n)``, ``C (..., n, n)``."""
+    try:
+        sol = np.linalg.solve(C, v[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        sol = np.einsum("...ij,...j->...i", np.linalg.pinv(C), v)
+    return np.einsum("...i,...i->...", v, sol)
+
+
+def nees(x_true: np.ndarray, x_hat: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """NEES ``e' P^-1 e`` per sample, ``e = x_true - x_hat``; ``(N,)`` or ``(R, N)``."""
+    return _quad(np.asarray(x_true) - np.asarray(x_hat), np.asarray(P))
+
+
+def nis(innovation: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """NIS ``nu' S^-1 nu`` per aiding epoch; ``(M,)``."""
+    if innovation.shape[0] == 0:
+        return np.zeros(0)
+    return _quad(np.asarray(innovation), np.asarray(S))
+
+
+def chi2_bounds(dof: int, runs: int = 1, confidence: float = 0.95) -> tuple[float, float]:
+    """Two-sided ``confidence`` band of the ``runs``-run average of a chi-square(``dof``)
+    statistic: ``chi2.ppf([a/2, 1 - a/2], runs * dof) / runs``."""
+    alpha = 1.0 - confidence
+    lo, hi = stats.chi2.ppf([alpha / 2, 1 - alpha / 2], runs * dof) / runs
+    return float(lo), float(hi)
+
+
+def fraction_inside(values: np.ndarray, bounds: tuple[float, float]) -> float:
+    """Fraction of ``values`` inside ``[lo, hi]`` (NaN for no values)."""
+    values = np.asarray(values)
+    if values.size == 0:
+        return float("nan")
+    return float(np.mean((values >= bounds[0]) & (values <= bounds[1])))
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Per-state RMSE and predicted sigma, and the NEES/NIS consistency of one run."""
+
+    rmse: np.ndarray
+    """(5,) RMSE per state."""
+    sigma: np.ndarray
+    """(5,) RMS of the predicted sigma per state, ``sqrt(mean(P_ii))``."""
+    nees_inside: float
+    """Fraction of samples with NEES inside its 95% chi-square(5) band."""
+    nis_inside: float
+    """Fraction of aiding epochs with NIS inside its 95% chi-square(2) band."""
+    nees_mean: float
+    """Time-average NEES (5 for a consistent filter)."""
+    nis_mean: float
+    """Time-average NIS (2 for a consistent filter)."""
+
+
+def summarize(estimate, simulation, settle: float = 0.0) -> Summary:
+    """:class:`Summary` of ``estimate`` against the truth of ``simulation``, skipping the
+    first ``settle`` seconds."""
+    keep = estimate.t >= settle
+    x_true = simulation.x_true[keep]
+    xh, P = estimate.x_hat[keep], estimate.P[keep]
+    ne = nees(x_true, xh, P)
+    ni = estimate.nis[estimate.t[estimate.aid_index] >= settle]
+    return Summary(rmse=rmse(x_true, xh), sigma=np.sqrt(np.mean(np.einsum("kii->ki", P), axis=0)),
+                   nees_inside=fraction_inside(ne, chi2_bounds(5)),
+                   nis_inside=fraction_inside(ni, chi2_bounds(2)),
+                   nees_mean=float(np.mean(ne)) if ne.size else float("nan"),
+                   nis_mean=float(np.mean(ni)) if ni.size else float("nan"))

@@ -1,0 +1,146 @@
+"""Monte Carlo runs: averaged NEES/NIS over time and RMSE against the predicted sigma.
+
+The covariance and gain sequence depends on the model only, not on the data,
+so it is computed once (:func:`inscore.kalman.covariance_sequence`) and every
+run only runs the state recursion, all runs in one compiled call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .discretize import build_model
+from .errors import InscoreValueError
+from .filters import MODES, run_filter
+from .kalman import _state_loop_batch, covariance_sequence
+from .metrics import chi2_bounds, fraction_inside
+from .scenario import Scenario, Tuning
+from .simulate import aiding_epochs, simulate
+
+__all__ = ["MonteCarloResult", "run_monte_carlo"]
+
+_CHUNK_BYTES = 256 * 2**20
+
+
+@dataclass(frozen=True, eq=False)
+class MonteCarloResult:
+    """Averages over ``runs`` independent runs of one scenario and filter."""
+
+    scenario: Scenario
+    tuning: Tuning
+    mode: str
+    runs: int
+    seed: object
+    t: np.ndarray
+    """(N,) times (s)."""
+    t_aid: np.ndarray
+    """(M,) aiding times (s)."""
+    nees: np.ndarray
+    """(N,) NEES averaged over the runs."""
+    nis: np.ndarray
+    """(M,) NIS averaged over the runs."""
+    nees_bounds: tuple[float, float]
+    """95% band of the ``runs``-average NEES (chi-square(5 runs) / runs)."""
+    nis_bounds: tuple[float, float]
+    """95% band of the ``runs``-average NIS (chi-square(2 runs) / runs)."""
+    rmse_t: np.ndarray
+    """(N, 5) RMSE over the runs at each time."""
+    sigma_t: np.ndarray
+    """(N, 5) predicted sigma at each time (the same for every run)."""
+
+    @property
+    def rmse(self) -> np.ndarray:
+        """(5,) RMSE over runs and time."""
+        return np.sqrt(np.mean(self.rmse_t**2, axis=0))
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """(5,) RMS predicted sigma over time (compare with :attr:`rmse`)."""
+        return np.sqrt(np.mean(self.sigma_t**2, axis=0))
+
+    def nees_inside(self, settle: float = 1.0) -> float:
+        """Fraction of times ``t >= settle`` with the averaged NEES inside its band."""
+        return fraction_inside(self.nees[self.t >= settle], self.nees_bounds)
+
+    def nis_inside(self, settle: float = 1.0) -> float:
+        """Fraction of aiding epochs ``t >= settle`` with the averaged NIS inside its band."""
+        return fraction_inside(self.nis[self.t_aid >= settle], self.nis_bounds)
+
+
+def _inv_stack(C: np.ndarray) -> np.ndarray:
+    try:
+        return np.linalg.inv(C)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(C)
+
+
+def run_monte_carlo(scenario: Scenario | None = None, runs: int = 50, seed=0,
+                    mode: str = "direct", tuning: Tuning | None = None,
+                    progress=None) -> MonteCarloResult:
+    """Run ``runs`` independent simulations and filters and average their statistics.
+
+    Run ``i`` uses ``numpy.random.SeedSequence(seed).spawn(runs)[i]``: same seed,
+    same numbers. ``progress``, if given, is called as ``progress(done, runs)``.
+    """
+    sc = Scenario() if scenario is None else scenario
+    try:
+        runs = int(runs)
+    except (TypeError, ValueError):
+        runs = -1
+    if runs < 1:
+        raise InscoreValueError(f"runs = {runs!r} is not allowed: it must be a whole number >= 1.",
+                                "runs")
+    if mode not in MODES:
+        raise InscoreValueError(
+            f"mode = {mode!r} is not allowed: choose one of {', '.join(map(repr, MODES))}.", "mode")
+    tuning = Tuning() if tuning is None else tuning
+    model = build_model(sc, tuning)
+    N = sc.n_steps
+    idx, keep = aiding_epochs(sc)
+    aid = idx[keep]
+    M = aid.shape[0]
+    seq = covariance_sequence(model, N, aid)
+    Pinv = _inv_stack(np.asarray(seq.P))
+    Sinv = _inv_stack(np.asarray(seq.S)) if M else np.zeros((0, 2, 2))
+    mask = np.zeros(N, dtype=np.bool_)
+    mask[aid] = True
+    children = (seed if isinstance(seed, np.random.SeedSequence)
+                else np.random.SeedSequence(seed)).spawn(runs)
+
+    nees_sum = np.zeros(N)
+    nis_sum = np.zeros(M)
+    se_sum = np.zeros((N, 5))
+    chunk = max(1, min(runs, _CHUNK_BYTES // max(1, N * 8 * 14)))
+    done = 0
+    x0 = np.asarray(model.x0, dtype=float)
+    while done < runs:
+        r = min(chunk, runs - done)
+        sims = [simulate(sc, seed=children[done + i]) for i in range(r)]
+        x_true = np.stack([s.x_true for s in sims])
+        if mode == "direct":
+            u = np.stack([s.u for s in sims])
+            y = np.stack([s.y for s in sims])
+            x_hat = np.empty((r, N, 5))
+            innov = np.empty((r, M, 2))
+            _state_loop_batch(model.Phi, model.Delta, model.H, seq.K, x0, u, y, mask,
+                              x_hat, innov)
+        else:
+            ests = [run_filter(s, mode=mode, tuning=tuning, model=model) for s in sims]
+            x_hat = np.stack([e.x_hat for e in ests])
+            innov = np.stack([e.innovation for e in ests])
+        e = x_true - x_hat
+        nees_sum += np.einsum("rni,nij,rnj->n", e, Pinv, e)
+        se_sum += np.einsum("rni,rni->ni", e, e)
+        if M:
+            nis_sum += np.einsum("rmi,mij,rmj->m", innov, Sinv, innov)
+        done += r
+        if progress is not None:
+            progress(done, runs)
+    t = np.arange(N) * sc.h
+    return MonteCarloResult(
+        scenario=sc, tuning=tuning, mode=mode, runs=runs, seed=seed, t=t, t_aid=t[aid],
+        nees=nees_sum / runs, nis=nis_sum / runs,
+        nees_bounds=chi2_bounds(5, runs), nis_bounds=chi2_bounds(2, runs),
+        rmse_t=np.sqrt(se_sum / runs), sigma_t=np.sqrt(np.einsum("kii->ki", seq.P)))

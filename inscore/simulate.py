@@ -1,0 +1,175 @@
+r"""Simulation of the truth, the IMU and the aiding (lab Tasks 1-3), vectorised.
+
+The truth is integrated with the scenario's discretization, the same one the
+filter uses, so a matched filter sees exactly the statistics it assumes:
+
+* euler: ``x[k+1] = x[k] + h v[k]``, ``v[k+1] = v[k] + h a[k]``,
+  ``theta[k+1] = theta[k] + h omega[k]`` (cumulative sums);
+* exact: the same, plus the zero-order-hold term ``h^2/2 a[k]`` in ``x``.
+
+The biases follow ``b[k+1] = phi b[k] + n[k]`` (:func:`inscore.gauss_markov`),
+run by :func:`scipy.signal.lfilter`, starting from a draw of the prior. There is
+no Python loop per sample.
+
+Randomness: ``seed`` feeds a :class:`numpy.random.SeedSequence` that is split
+into one independent sub-stream per noise source (initial state, w1, w2, w3,
+w4, v1, v2). Each stream draws standard normals that are then scaled, so
+changing one variance (or an outage) never reshuffles the other sources.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import lfilter
+
+from .discretize import gauss_markov
+from .profiles import profile_values
+from .scenario import Scenario
+
+__all__ = ["Simulation", "aiding_epochs", "simulate", "seed_streams"]
+
+_SOURCES = ("init", "w1", "w2", "w3", "w4", "v1", "v2")
+
+
+def seed_streams(seed) -> dict[str, np.random.Generator]:
+    """One independent :class:`numpy.random.Generator` per noise source, from ``seed``.
+
+    ``seed`` is an int, a sequence of ints or a :class:`numpy.random.SeedSequence`.
+    """
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return {name: np.random.Generator(np.random.PCG64(child))
+            for name, child in zip(_SOURCES, ss.spawn(len(_SOURCES)), strict=True)}
+
+
+def aiding_epochs(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """``(all_epochs, kept)``: every aiding sample index ``0, m, 2m, ...`` and the
+    boolean mask of those outside the outage windows ``[start, end)``."""
+    idx = np.arange(0, scenario.n_steps, scenario.aid_every)
+    t = idx * scenario.h
+    keep = np.ones(idx.shape, dtype=bool)
+    eps = 1e-9 * scenario.h
+    for s0, s1 in scenario.outages:
+        keep &= ~((t >= s0 - eps) & (t < s1 - eps))
+    return idx, keep
+
+
+def _gm(b0: float, phi: float, var: float, n: np.ndarray) -> np.ndarray:
+    """``b[0] = b0``, ``b[k] = phi b[k-1] + sqrt(var) n[k-1]`` by lfilter."""
+    e = np.empty(n.shape[0] + 1)
+    e[0] = b0
+    e[1:] = np.sqrt(var) * n
+    return lfilter([1.0], [1.0, -phi], e)
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """A simulated run: named, time-first arrays (``N`` samples, ``M`` aiding epochs)."""
+
+    scenario: Scenario
+    t: np.ndarray
+    """(N,) sample times (s)."""
+    x: np.ndarray
+    """(N,) true position (m)."""
+    v: np.ndarray
+    """(N,) true velocity (m/s)."""
+    theta: np.ndarray
+    """(N,) true angle (rad)."""
+    a: np.ndarray
+    """(N,) true acceleration (m/s^2)."""
+    omega: np.ndarray
+    """(N,) true angular rate (rad/s)."""
+    b1: np.ndarray
+    """(N,) accelerometer bias (m/s^2)."""
+    b2: np.ndarray
+    """(N,) gyro bias (rad/s)."""
+    a_m: np.ndarray
+    """(N,) accelerometer reading ``a + b1 + w1`` (m/s^2)."""
+    omega_m: np.ndarray
+    """(N,) gyro reading ``omega + b2 + w3`` (rad/s)."""
+    aid_index: np.ndarray
+    """(M,) indices into ``t`` of the aiding epochs (outages removed)."""
+    y: np.ndarray
+    """(M, 2) aiding measurements ``[x + v1, theta + v2]`` (m, rad)."""
+    seed: object = None
+    """The seed the run was drawn from."""
+
+    @property
+    def x_true(self) -> np.ndarray:
+        """(N, 5) true filter state ``[x, v, b1, theta, b2]``."""
+        return np.column_stack([self.x, self.v, self.b1, self.theta, self.b2])
+
+    @property
+    def a_true(self) -> np.ndarray:
+        """(N, 2) true ``[a, omega]``."""
+        return np.column_stack([self.a, self.omega])
+
+    @property
+    def u(self) -> np.ndarray:
+        """(N, 2) IMU readings ``[a_m, omega_m]`` (the filter's input)."""
+        return np.column_stack([self.a_m, self.omega_m])
+
+    @property
+    def t_aid(self) -> np.ndarray:
+        """(M,) times of the aiding epochs (s)."""
+        return self.t[self.aid_index]
+
+
+def simulate(scenario: Scenario | None = None, seed=0) -> Simulation:
+    """Simulate truth, IMU and aiding for ``scenario`` (default: the lab's).
+
+    Parameters
+    ----------
+    scenario : Scenario, optional
+    seed : int or numpy.random.SeedSequence
+        Same seed, same numbers.
+
+    Returns
+    -------
+    Simulation
+    """
+    s = Scenario() if scenario is None else scenario
+    N, h = s.n_steps, s.h
+    rng = seed_streams(seed)
+    t = np.arange(N) * h
+    a, omega = profile_values(t, s)
+
+    p0 = np.asarray(s.P0_diag())
+    x0 = np.asarray(s.x0) + np.sqrt(p0) * rng["init"].standard_normal(5)
+
+    # Gauss-Markov biases (lab eq. 6-7)
+    phi1, var1 = gauss_markov(s.T1, s.q2, h, s.discretization)
+    phi2, var2 = gauss_markov(s.T2, s.q4, h, s.discretization)
+    b1 = _gm(x0[2], phi1, var1, rng["w2"].standard_normal(N - 1))
+    b2 = _gm(x0[4], phi2, var2, rng["w4"].standard_normal(N - 1))
+
+    # Truth (lab eq. 4): cumulative sums of the forward-Euler recursion
+    v = np.empty(N)
+    v[0] = x0[1]
+    np.cumsum(h * a[:-1], out=v[1:])
+    v[1:] += x0[1]
+    incr = h * v[:-1]
+    if s.discretization == "exact":
+        incr = incr + 0.5 * h * h * a[:-1]
+    x = np.empty(N)
+    x[0] = x0[0]
+    np.cumsum(incr, out=x[1:])
+    x[1:] += x0[0]
+    theta = np.empty(N)
+    theta[0] = x0[3]
+    np.cumsum(h * omega[:-1], out=theta[1:])
+    theta[1:] += x0[3]
+
+    # IMU (Task 3): white noise of sample variance q / h
+    a_m = a + b1 + np.sqrt(s.q1 / h) * rng["w1"].standard_normal(N)
+    omega_m = omega + b2 + np.sqrt(s.q3 / h) * rng["w3"].standard_normal(N)
+
+    # Aiding: drawn for every epoch, then the outages removed (no reshuffling)
+    idx, keep = aiding_epochs(s)
+    n1 = rng["v1"].standard_normal(idx.shape[0])
+    n2 = rng["v2"].standard_normal(idx.shape[0])
+    y_all = np.column_stack([x[idx] + np.sqrt(s.r1 / s.aid_interval) * n1,
+                             theta[idx] + np.sqrt(s.r2 / s.aid_interval) * n2])
+    return Simulation(scenario=s, t=t, x=x, v=v, theta=theta, a=a, omega=omega, b1=b1, b2=b2,
+                      a_m=a_m, omega_m=omega_m, aid_index=idx[keep], y=y_all[keep], seed=seed)
