@@ -1,0 +1,308 @@
+"""Serve the dashboard for a class: ``inscore dashboard [FLAGS]``.
+
+One server process, one Bokeh document per browser tab, built by
+:func:`app.dashboard.create_app`. Every setting has a safe default, can be set by an
+environment variable (what the Docker image uses) and is overridden by its flag:
+
+==============================  ==================================  ============================
+flag                            environment variable                default
+==============================  ==================================  ============================
+``--port``                      ``INSCORE_PORT``                    5006
+``--address``                   ``INSCORE_ADDRESS``                 127.0.0.1 (the image: 0.0.0.0)
+``--allow-websocket-origin``    ``INSCORE_ALLOW_WEBSOCKET_ORIGIN``  localhost:PORT,127.0.0.1:PORT
+``--num-threads``               ``INSCORE_NUM_THREADS``             4
+``--check-unused-sessions``     ``INSCORE_CHECK_UNUSED_SESSIONS``   10000 ms
+``--unused-session-lifetime``   ``INSCORE_UNUSED_SESSION_LIFETIME`` 60000 ms
+``--websocket-max-message-size````INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE`` 262144 bytes
+``--prefix``                    ``INSCORE_PREFIX``                  (none)
+``--metrics``                   ``INSCORE_METRICS=1``               off
+(secret, no flag)               ``BOKEH_SECRET_KEY``                unset: unsigned session ids
+(secret, no flag)               ``INSCORE_PASSWORD``                unset: no login page
+(secret, no flag)               ``INSCORE_COOKIE_SECRET``           derived from the secret key
+==============================  ==================================  ============================
+
+``BOKEH_SECRET_KEY`` (at least 32 characters) turns on signed session ids: a session id
+or token not signed with it is refused. ``INSCORE_PASSWORD`` turns on Panel's basic-auth
+login page (any user name, this password); its cookie is signed with
+``INSCORE_COOKIE_SECRET``, else one derived from ``BOKEH_SECRET_KEY``, else a random one
+per process (a restart then logs everyone out). Secrets are read from the environment
+only, so they never show in ``ps``.
+
+``/liveness`` answers ``{"/liveness": true}`` without a login (for the Docker
+HEALTHCHECK). ``--metrics`` adds ``/inscore-metrics``: JSON with the number of open
+sessions, of live Bokeh documents in memory and the resident memory, for the
+deployment tests; it is off by default (it needs no login).
+
+The server never runs in development (autoreload) mode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import hashlib
+import hmac
+import json
+import os
+import secrets
+import sys
+from collections.abc import Callable, Sequence
+
+__all__ = ["Settings", "build_parser", "main", "metrics_snapshot", "resolve_settings", "server_kwargs"]
+
+DEFAULT_PORT = 5006
+DEFAULT_ADDRESS = "127.0.0.1"
+DEFAULT_NUM_THREADS = 4
+DEFAULT_CHECK_UNUSED_MS = 10_000
+DEFAULT_UNUSED_LIFETIME_MS = 60_000
+DEFAULT_MAX_MESSAGE_BYTES = 256 * 1024
+METRICS_PATH = "/inscore-metrics"
+DISCONNECT_MESSAGE = ("Lost the connection to the server: your changes are no longer computed. "
+                      "Reload the page when the server is back.")
+
+#: flag -> (environment variable, type, default, help)
+_OPTIONS: dict[str, tuple[str, type, object, str]] = {
+    "port": ("INSCORE_PORT", int, DEFAULT_PORT, "TCP port to listen on"),
+    "address": ("INSCORE_ADDRESS", str, DEFAULT_ADDRESS,
+                "address to listen on; 0.0.0.0 for every interface (the Docker image)"),
+    "allow-websocket-origin": ("INSCORE_ALLOW_WEBSOCKET_ORIGIN", str, None,
+                               "comma-separated HOST[:PORT] the browser's page may come from, e.g. "
+                               "class.example.org (default localhost:PORT,127.0.0.1:PORT; never *)"),
+    "num-threads": ("INSCORE_NUM_THREADS", int, DEFAULT_NUM_THREADS,
+                    "threads that run the sessions' callbacks (0: run them on the event loop)"),
+    "check-unused-sessions": ("INSCORE_CHECK_UNUSED_SESSIONS", int, DEFAULT_CHECK_UNUSED_MS,
+                              "how often to look for closed sessions to clean up, ms"),
+    "unused-session-lifetime": ("INSCORE_UNUSED_SESSION_LIFETIME", int, DEFAULT_UNUSED_LIFETIME_MS,
+                                "how long a session with no connection is kept, ms"),
+    "websocket-max-message-size": ("INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE", int, DEFAULT_MAX_MESSAGE_BYTES,
+                                   "largest websocket message a browser may send, bytes"),
+    "prefix": ("INSCORE_PREFIX", str, "", "URL prefix when served under a sub-path, e.g. /ins"),
+}
+
+
+class Settings(argparse.Namespace):
+    """The resolved server settings (see the module docstring for each one)."""
+
+    port: int
+    address: str
+    allow_websocket_origin: list[str]
+    num_threads: int
+    check_unused_sessions: int
+    unused_session_lifetime: int
+    websocket_max_message_size: int
+    prefix: str
+    metrics: bool
+    secret_key: str | None
+    password: str | None
+    cookie_secret: str | None
+
+
+class SettingsError(ValueError):
+    """A setting out of its allowed range; the message names it and the range."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``inscore dashboard``; every flag defaults to its environment variable."""
+    p = argparse.ArgumentParser(
+        prog="inscore dashboard",
+        description="Serve the live INS + Kalman filter dashboard (one session per browser tab). "
+                    "Each flag overrides its environment variable; secrets (BOKEH_SECRET_KEY, "
+                    "INSCORE_PASSWORD, INSCORE_COOKIE_SECRET) come from the environment only.")
+    for flag, (env, typ, default, help_) in _OPTIONS.items():
+        p.add_argument(f"--{flag}", type=typ if typ is not int else _int_flag(flag), default=None,
+                       metavar="X", help=f"{help_} [env {env}; default {default}]")
+    p.add_argument("--metrics", action="store_true", default=None,
+                   help=f"serve {METRICS_PATH} (session/document counts, memory) [env INSCORE_METRICS=1]")
+    return p
+
+
+def _int_flag(flag: str) -> Callable[[str], int]:
+    def conv(text: str) -> int:
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--{flag} = {text!r}: give a whole number") from None
+    return conv
+
+
+def _env_value(flag: str, env: dict[str, str]):
+    name, typ, default, _ = _OPTIONS[flag]
+    raw = env.get(name)
+    if raw is None or raw.strip() == "":
+        return default
+    if typ is int:
+        try:
+            return int(raw)
+        except ValueError:
+            raise SettingsError(f"{name} = {raw!r} is not allowed: give a whole number.") from None
+    return raw.strip()
+
+
+def _check_range(name: str, value: int, lo: int, hi: int) -> None:
+    if not lo <= value <= hi:
+        raise SettingsError(f"{name} = {value} is not allowed: it must be between {lo} and {hi}.")
+
+
+def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> Settings:
+    """Settings from ``argv`` (flags) over ``env`` (environment variables) over defaults.
+
+    Raises :class:`SettingsError` (a ``ValueError``) naming the setting and its allowed range.
+    """
+    env = dict(os.environ if env is None else env)
+    ns = build_parser().parse_args(list(argv), namespace=Settings())
+    for flag in _OPTIONS:
+        attr = flag.replace("-", "_")
+        if getattr(ns, attr) is None:
+            setattr(ns, attr, _env_value(flag, env))
+    if ns.metrics is None:
+        ns.metrics = env.get("INSCORE_METRICS", "").strip().lower() in ("1", "true", "yes", "on")
+    _check_range("port", ns.port, 1, 65535)
+    _check_range("num-threads", ns.num_threads, 0, 64)
+    _check_range("check-unused-sessions", ns.check_unused_sessions, 100, 3_600_000)
+    _check_range("unused-session-lifetime", ns.unused_session_lifetime, 100, 86_400_000)
+    _check_range("websocket-max-message-size", ns.websocket_max_message_size, 4096, 100 * 2**20)
+    origins = ns.allow_websocket_origin
+    if origins is None:
+        origins = f"localhost:{ns.port},127.0.0.1:{ns.port}"
+    ns.allow_websocket_origin = [o.strip() for o in origins.split(",") if o.strip()]
+    if not ns.allow_websocket_origin:
+        raise SettingsError("allow-websocket-origin is empty: give at least one HOST[:PORT].")
+    if "*" in ns.allow_websocket_origin:
+        print("inscore dashboard: warning: allow-websocket-origin '*' lets any web site open "
+              "sessions on this server; give the public HOST[:PORT] instead.", file=sys.stderr)
+    if ns.prefix and not ns.prefix.startswith("/"):
+        ns.prefix = "/" + ns.prefix
+    ns.prefix = ns.prefix.rstrip("/")
+    ns.secret_key = env.get("BOKEH_SECRET_KEY") or None
+    if ns.secret_key is not None and len(ns.secret_key) < 32:
+        raise SettingsError(f"BOKEH_SECRET_KEY has {len(ns.secret_key)} characters: it must have at "
+                            "least 32 (make one with: python -c \"import secrets; "
+                            "print(secrets.token_urlsafe(32))\").")
+    ns.password = env.get("INSCORE_PASSWORD") or None
+    ns.cookie_secret = env.get("INSCORE_COOKIE_SECRET") or None
+    if ns.password and ns.cookie_secret is None:
+        if ns.secret_key:
+            ns.cookie_secret = hmac.new(ns.secret_key.encode(), b"inscore-cookie",
+                                        hashlib.sha256).hexdigest()
+        else:
+            ns.cookie_secret = secrets.token_urlsafe(32)
+    return ns
+
+
+def metrics_snapshot(server=None) -> dict:
+    """Counts for the memory tests: open sessions, live Bokeh documents, resident memory.
+
+    ``documents`` counts every :class:`bokeh.document.Document` still alive in the process
+    after a garbage collection, so it catches documents that a closed session left behind.
+    """
+    from bokeh.document import Document
+
+    gc.collect()
+    documents = sum(1 for o in gc.get_objects() if isinstance(o, Document))
+    sessions = 0
+    if server is not None:
+        for ctx in server._tornado._applications.values():
+            sessions += len(ctx.sessions)
+    try:
+        import psutil
+
+        rss = psutil.Process().memory_info().rss
+    except ImportError:  # psutil is a test extra; fall back on /proc
+        with open("/proc/self/statm") as f:
+            rss = int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    return {"sessions": sessions, "documents": documents, "rss_bytes": rss}
+
+
+def _metrics_handler(server_ref: list):
+    from tornado.web import RequestHandler
+
+    class MetricsHandler(RequestHandler):
+        def get(self):
+            self.set_header("Content-Type", "application/json")
+            self.set_header("Cache-Control", "no-store")
+            self.write(json.dumps(metrics_snapshot(server_ref[0] if server_ref else None)))
+
+    return MetricsHandler
+
+
+def _load_app() -> Callable[[], object]:
+    """``app.dashboard.create_app``; a one-line placeholder page only while it does not exist."""
+    try:
+        from app.dashboard import create_app
+    except ModuleNotFoundError as exc:  # TODO(issue 4): remove once app/dashboard.py is committed
+        if exc.name not in ("app.dashboard",):
+            raise
+        import panel as pn
+
+        def create_app():
+            return pn.pane.Markdown("# inscore\nThe dashboard is being written (app/dashboard.py).")
+    return create_app
+
+
+def server_kwargs(s: Settings) -> dict:
+    """Keyword arguments of :func:`panel.serve` for the settings ``s`` (everything but the app)."""
+    kw = dict(
+        port=s.port,
+        address=s.address,
+        websocket_origin=list(s.allow_websocket_origin),
+        show=False,
+        start=True,
+        title="inscore: INS + Kalman filter",
+        verbose=False,
+        liveness=True,
+        check_unused_sessions_milliseconds=s.check_unused_sessions,
+        unused_session_lifetime_milliseconds=s.unused_session_lifetime,
+        websocket_max_message_size=s.websocket_max_message_size,
+        sign_sessions=bool(s.secret_key),
+        secret_key=s.secret_key.encode() if s.secret_key else None,
+        generate_session_ids=True,
+    )
+    if s.prefix:
+        kw["prefix"] = s.prefix
+    if s.password:
+        kw["basic_auth"] = s.password
+        kw["cookie_secret"] = s.cookie_secret
+    return kw
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the server until interrupted; returns the exit code (2 for a bad setting)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        s = resolve_settings(argv)
+    except SettingsError as exc:
+        print(f"inscore dashboard: error: {exc}", file=sys.stderr)
+        return 2
+
+    import panel as pn
+
+    pn.config.autoreload = False
+    pn.config.nthreads = s.num_threads
+    pn.config.notifications = True
+    pn.config.disconnect_notification = DISCONNECT_MESSAGE
+    create_app = _load_app()
+
+    kw = server_kwargs(s)
+    server_ref: list = []
+    if s.metrics:
+        kw["extra_patterns"] = [(METRICS_PATH, _metrics_handler(server_ref))]
+    kw["start"] = False
+    server = pn.serve({"/": create_app}, **kw)
+    server_ref.append(server)
+    host = "localhost" if s.address in ("0.0.0.0", "127.0.0.1", "::", "") else s.address
+    print(f"inscore dashboard: open http://{host}:{server.port}{s.prefix}/ "
+          f"(websocket origins allowed: {', '.join(s.allow_websocket_origin)}; "
+          f"{s.num_threads} callback threads{'; signed sessions' if s.secret_key else ''}"
+          f"{'; password required' if s.password else ''})", flush=True)
+    server.start()
+    try:
+        server.io_loop.start()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
