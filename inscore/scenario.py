@@ -215,18 +215,22 @@ class Scenario:
             _fail("discretization", self.discretization, 'choose "euler" or "exact"')
 
         # --- the run's size --------------------------------------------------
-        steps = self.n_steps
-        if steps > MAX_STEPS:
+        ratio = duration / h
+        if not ratio < MAX_STEPS:  # also catches an overflow to inf
+            steps = self.n_steps if ratio < 1e15 else ratio
             gb = steps * bytes_per_step() / 1e9
+            count = f"{steps:,}" if isinstance(steps, int) else f"{steps:.3g}"
             raise InscoreValueError(
-                f"duration / h = {duration:g} s / {h:g} s = {steps:,} steps is over the limit of "
-                f"{MAX_STEPS:,} steps: it would need about {gb:.1f} GB of memory. Shorten "
+                f"duration / h = {duration:g} s / {h:g} s = {count} steps is over the limit of "
+                f"{MAX_STEPS:,} steps: it would need about {gb:.3g} GB of memory. Shorten "
                 f"duration or increase h.", "duration")
 
         # --- aiding --------------------------------------------------------
         ai = _finite("aid_interval", self.aid_interval)
         if ai < h * (1 - 1e-9):
             _fail("aid_interval", self.aid_interval, f"it must be >= h = {h:g} s")
+        if ai > duration * (1 + 1e-9):
+            _fail("aid_interval", self.aid_interval, f"it must be <= duration = {duration:g} s")
         ratio = ai / h
         if abs(ratio - round(ratio)) > 1e-6 * ratio:
             lo, hi = math.floor(ratio) * h, math.ceil(ratio) * h
@@ -289,12 +293,10 @@ class Scenario:
 
     def stationary_variances(self) -> tuple[float, float]:
         """Stationary variances of ``(b1, b2)`` under this scenario's discretization."""
-        from .discretize import gauss_markov
-
         out = []
         for T, q in ((self.T1, self.q2), (self.T2, self.q4)):
-            phi, var = gauss_markov(T, q, self.h, self.discretization)
-            out.append(var / (1.0 - phi * phi))
+            infl = euler_variance_inflation(self.h, T) if self.discretization == "euler" else 1.0
+            out.append(0.5 * q * T * infl)
         return out[0], out[1]
 
     def P0_diag(self) -> tuple[float, float, float, float, float]:

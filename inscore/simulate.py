@@ -45,13 +45,15 @@ def seed_streams(seed) -> dict[str, np.random.Generator]:
 
 def aiding_epochs(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """``(all_epochs, kept)``: every aiding sample index ``0, m, 2m, ...`` and the
-    boolean mask of those outside the outage windows ``[start, end)``."""
+    boolean mask of those outside the outage windows ``[start, end)`` (a window that ends at
+    ``duration`` includes the last sample)."""
     idx = np.arange(0, scenario.n_steps, scenario.aid_every)
     t = idx * scenario.h
     keep = np.ones(idx.shape, dtype=bool)
     eps = 1e-9 * scenario.h
     for s0, s1 in scenario.outages:
-        keep &= ~((t >= s0 - eps) & (t < s1 - eps))
+        to_end = s1 >= scenario.duration - eps  # a window ending at the end covers the last sample
+        keep &= ~((t >= s0 - eps) & ((t < s1 - eps) | to_end))
     return idx, keep
 
 

@@ -1,0 +1,96 @@
+"""The ``inscore run`` command: summary, export, reload, recompute; bad flags exit 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import inscore
+from inscore.cli import main
+
+
+def test_run_prints_the_summary_table(capsys):
+    assert main(["run", "--duration", "20", "--seed", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "RMSE" in out and "mean sigma" in out
+    for name in inscore.STATE_NAMES:
+        assert f"\n{name} " in out
+    assert "NEES inside" in out and "NIS  inside" in out
+
+
+def test_monte_carlo_flag(capsys):
+    assert main(["run", "--duration", "10", "--runs", "5", "--q-scale", "0.01"]) == 0
+    out = capsys.readouterr().out
+    assert "5 Monte Carlo runs" in out and "mistuned" in out and "averaged NEES" in out
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["run", "--h", "-1"], ["h = -1.0", "greater than 0"]),
+    (["run", "--h", "0.5", "--aid-interval", "0.5"], ["unstable", 'discretization="exact"']),
+    (["run", "--outage", "60:40"], ["outages[0]", "start < end"]),
+    (["run", "--outage", "abc"], ["--outage", "START:END"]),
+    (["run", "--profile", "zigzag"], ["invalid choice", "zigzag"]),
+    (["run", "--q-scale", "0"], ["q_scale = 0.0"]),
+    (["run", "--out", "run.txt"], ["--out", ".npz or .csv"]),
+    (["run", "--duration", "1e9"], ["steps is over the limit"]),
+])
+def test_bad_flags_exit_2_with_the_message_and_no_traceback(argv, words):
+    p = subprocess.run([sys.executable, "-m", "inscore.cli", *argv], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2
+    for w in words:
+        assert w in p.stderr, (w, p.stderr)
+    assert "Traceback" not in p.stderr
+
+
+def test_help_documents_every_flag_with_its_unit():
+    p = subprocess.run([sys.executable, "-m", "inscore.cli", "run", "--help"], capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 0
+    text = " ".join(p.stdout.split())
+    for flag in ("--h", "--duration", "--aid-interval", "--T1", "--T2", "--q1", "--q2", "--q3", "--q4",
+                 "--r1", "--r2", "--profile", "--mode", "--discretization", "--seed", "--outage",
+                 "--q-scale", "--r-scale", "--p0-scale", "--runs", "--out"):
+        assert flag in text, flag
+    for unit in ("s (default 0.01)", "(m/s^2)^2/Hz", "m^2 s", "rad^2 s", "START:END"):
+        assert unit in text, unit
+
+
+def test_warning_is_printed_not_raised(capsys):
+    assert main(["run", "--h", "0.05", "--aid-interval", "0.1", "--duration", "5"]) == 0
+    assert "inflates the b2 variance" in capsys.readouterr().err
+
+
+def test_export_reload_and_recompute_from_the_npz_alone(tmp_path, capsys):
+    path = tmp_path / "run.npz"
+    argv = ["run", "--duration", "30", "--outage", "10:15", "--discretization", "exact",
+            "--q-scale", "3", "--seed", "9", "--out", str(path)]
+    assert main(argv) == 0
+    d = inscore.load_npz(path)
+    for k in ("t", "x_true", "a_true", "u", "aid_index", "y", "x_hat", "P", "Phi", "Delta", "Gamma",
+              "H", "Qd", "Rd", "x0", "P0", "scenario"):
+        assert k in d, k
+    assert d["x_true"].shape == (3001, 5) and d["P"].shape == (3001, 5, 5)
+    assert d["scenario"]["outages"] == [[10.0, 15.0]] and d["scenario"]["discretization"] == "exact"
+    ref = inscore.reference_filter(d["Phi"], d["Delta"], d["Gamma"], d["H"], d["Qd"], d["Rd"],
+                                   d["x0"], d["P0"], d["u"], d["aid_index"], d["y"])
+    assert np.allclose(ref["x_hat"], d["x_hat"], rtol=1e-10, atol=1e-12)
+    assert np.allclose(ref["P"], d["P"], rtol=1e-10, atol=1e-15)
+    # and the scenario JSON rebuilds the same simulation
+    sc = inscore.Scenario.from_dict(d["scenario"])
+    assert np.array_equal(inscore.simulate(sc, seed=9).u, d["u"])
+    json.dumps(d["scenario"])
+
+
+def test_csv_export(tmp_path):
+    path = tmp_path / "run.csv"
+    assert main(["run", "--duration", "2", "--out", str(path)]) == 0
+    lines = path.read_text().splitlines()
+    assert lines[0].startswith("t,x,v,b1,theta,b2,a,omega,a_m,omega_m,y_x,y_theta,x_hat")
+    assert len(lines) == 202
+    data = np.genfromtxt(path, delimiter=",", skip_header=1)
+    assert np.isnan(data[1, 10]) and not np.isnan(data[0, 10])  # aiding only every 10th row

@@ -1,0 +1,165 @@
+"""The filters against an independent implementation, each other, and theory."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from filterpy.kalman import predict as fp_predict
+from filterpy.kalman import update as fp_update
+from scipy.linalg import solve_discrete_are
+
+import inscore
+
+SCENARIOS = {
+    "lab-euler": inscore.Scenario(duration=20),
+    "lab-exact": inscore.Scenario(duration=20, discretization="exact"),
+    "outage-euler": inscore.Scenario(duration=20, outages=((5.0, 9.0), (15.0, 20.0))),
+    "outage-exact-sine": inscore.Scenario(duration=20, discretization="exact", profile="sine",
+                                          outages=((3.0, 8.0),), T1=2.0, h=0.005, aid_interval=0.05),
+    "step-slow-aiding": inscore.Scenario(duration=20, profile="step", aid_interval=1.0,
+                                         x0=(1.0, -0.5, 0.1, 0.2, 0.0)),
+}
+TUNINGS = {
+    "matched": inscore.Tuning(),
+    "mistuned": inscore.Tuning(q_scale=0.1, r_scale=10.0, p0_scale=4.0,
+                               x0=(0.5, 0.0, 0.0, 0.1, 0.0)),
+}
+
+
+def _filterpy_run(sim, model):
+    """The same filter with FilterPy's predict/update (the oracle)."""
+    N = sim.t.shape[0]
+    j_of_k = dict(zip(sim.aid_index.tolist(), range(sim.aid_index.shape[0]), strict=True))
+    x, P = model.x0.copy(), model.P0.copy()
+    GQG = model.process_cov
+    xs, Ps = np.empty((N, 5)), np.empty((N, 5, 5))
+    for k in range(N):
+        j = j_of_k.get(k)
+        if j is not None:
+            x, P = fp_update(x, P, sim.y[j], model.Rd, model.H)
+        xs[k], Ps[k] = x, P
+        x, P = fp_predict(x, P, model.Phi, GQG, sim.u[k], model.Delta)
+    return xs, Ps
+
+
+def _rel_err(a, b):
+    return np.max(np.abs(a - b)) / np.max(np.abs(b))
+
+
+@pytest.mark.parametrize("tname", sorted(TUNINGS))
+@pytest.mark.parametrize("sname", sorted(SCENARIOS))
+def test_agrees_with_filterpy(sname, tname):
+    sim = inscore.simulate(SCENARIOS[sname], seed=42)
+    est = inscore.run_filter(sim, tuning=TUNINGS[tname])
+    xs, Ps = _filterpy_run(sim, est.model)
+    assert _rel_err(est.x_hat, xs) < 1e-9
+    assert _rel_err(est.P, Ps) < 1e-9
+    # per state too, so that a small state is not hidden behind a large one
+    for i in range(5):
+        assert np.max(np.abs(est.x_hat[:, i] - xs[:, i])) <= 1e-9 * np.max(np.abs(xs[:, i])) + 1e-15
+
+
+@pytest.mark.parametrize("tname", sorted(TUNINGS))
+@pytest.mark.parametrize("sname", sorted(SCENARIOS))
+def test_direct_equals_both_indirect(sname, tname):
+    """For this linear model the three filters are the same estimator: the error-state filter
+    runs the same covariance recursion on y - H z, and z + dx_hat = x_hat because the INS z is
+    propagated by the same Phi, Delta. The lab report's "indirect was worse" cannot happen."""
+    sim = inscore.simulate(SCENARIOS[sname], seed=7)
+    d = inscore.run_filter(sim, "direct", TUNINGS[tname])
+    for mode in ("indirect-feedforward", "indirect-feedback"):
+        e = inscore.run_filter(sim, mode, TUNINGS[tname])
+        scale = np.max(np.abs(d.x_hat), axis=0)
+        assert np.all(np.max(np.abs(e.x_hat - d.x_hat), axis=0) <= 1e-9 * scale + 1e-12), mode
+        assert _rel_err(e.P, d.P) < 1e-9
+        assert np.allclose(e.innovation, d.innovation, rtol=1e-9, atol=1e-9)
+
+
+def test_compiled_loop_equals_numpy_reference():
+    for sname, sc in SCENARIOS.items():
+        sim = inscore.simulate(sc, seed=1)
+        est = inscore.run_filter(sim, tuning=TUNINGS["mistuned"])
+        m = est.model
+        ref = inscore.reference_filter(m.Phi, m.Delta, m.Gamma, m.H, m.Qd, m.Rd, m.x0, m.P0,
+                                       sim.u, sim.aid_index, sim.y)
+        assert _rel_err(est.x_hat, ref["x_hat"]) < 1e-12, sname
+        assert _rel_err(est.P, ref["P"]) < 1e-12, sname
+        assert np.allclose(est.innovation, ref["innovation"], rtol=1e-12, atol=1e-13)
+        assert np.allclose(est.S, ref["S"], rtol=1e-12, atol=0)
+
+
+def test_timing_prior_then_update_then_propagate():
+    sc = inscore.Scenario(duration=1, aid_interval=0.5)
+    sim = inscore.simulate(sc, seed=0)
+    est = inscore.run_filter(sim)
+    m = est.model
+    # step 0 is an aiding epoch: posterior of the prior x0, P0 with y(0)
+    x, P, nu, S = inscore.update(m.x0, m.P0, sim.y[0], m.H, m.Rd)
+    assert np.allclose(est.x_hat[0], x) and np.allclose(est.P[0], P)
+    # step 1 is not: the prior, propagated with u(0)
+    x1, P1 = inscore.predict(x, P, m.Phi, m.Delta, sim.u[0], m.process_cov)
+    assert np.allclose(est.x_hat[1], x1) and np.allclose(est.P[1], P1)
+    assert list(sim.aid_index) == [0, 50, 100]
+
+
+def test_outage_grows_the_covariance_and_the_free_ins_drifts():
+    sc = inscore.Scenario(duration=60, outages=((20.0, 40.0),))
+    sim = inscore.simulate(sc, seed=3)
+    est = inscore.run_filter(sim)
+    k20, k40 = 2000, 3999
+    assert np.all(np.diff(est.P[k20 + 1:k40, 0, 0]) > 0)  # position variance grows in the outage
+    assert est.sigma[k40, 0] > 10 * est.sigma[k20 - 5, 0]
+    assert est.sigma[-1, 0] < 2 * est.sigma[k20 - 5, 0]  # and recovers after it
+    drift = np.abs(est.x_ins[:, 0] - sim.x)
+    assert drift[-1] > 10 * np.abs(est.x_hat[-1, 0] - sim.x[-1])
+
+
+@pytest.mark.parametrize("disc", ["euler", "exact"])
+def test_single_rate_steady_state_is_the_dare_solution(disc):
+    sc = inscore.Scenario(duration=60, aid_interval=0.01, discretization=disc)
+    sim = inscore.simulate(sc, seed=0)
+    est = inscore.run_filter(sim)
+    m = est.model
+    X = solve_discrete_are(m.Phi.T, m.H.T, m.process_cov, m.Rd)  # steady-state prior
+    K = X @ m.H.T @ np.linalg.inv(m.H @ X @ m.H.T + m.Rd)
+    post = (np.eye(5) - K @ m.H) @ X
+    assert np.allclose(est.P[-1], post, rtol=1e-8, atol=1e-14)
+
+
+def test_matched_filter_is_consistent_and_underestimated_q_is_not():
+    sc = inscore.Scenario()
+    mc = inscore.run_monte_carlo(sc, runs=50, seed=2024)
+    assert mc.nees_inside(settle=1.0) >= 0.90
+    assert mc.nis_inside(settle=1.0) >= 0.90
+    assert np.all(np.abs(mc.rmse / mc.sigma - 1) < 0.1)
+    bad = inscore.run_monte_carlo(sc, runs=50, seed=2024, tuning=inscore.Tuning(q_scale=0.01))
+    assert bad.nees_inside(settle=1.0) < 0.5
+    assert np.mean(bad.nees[bad.t >= 1]) > bad.nees_bounds[1]
+
+
+def test_monte_carlo_modes_agree_and_reuse_the_gain_sequence(monkeypatch):
+    sc = inscore.Scenario(duration=10)
+    calls = []
+    import inscore.kalman as kal
+
+    real = kal._compute
+    monkeypatch.setattr(kal, "_compute", lambda *a: calls.append(1) or real(*a))
+    kal.clear_cache()
+    a = inscore.run_monte_carlo(sc, runs=8, seed=1, mode="direct")
+    b = inscore.run_monte_carlo(sc, runs=8, seed=1, mode="indirect-feedback")
+    c = inscore.run_monte_carlo(sc, runs=8, seed=1, mode="indirect-feedforward")
+    assert len(calls) == 1  # 24 filter runs, one covariance/gain computation
+    assert np.allclose(a.nees, b.nees, rtol=1e-9) and np.allclose(a.nees, c.nees, rtol=1e-6)
+    # same seed, same numbers; the run i is simulate(seed=SeedSequence(seed).spawn(runs)[i])
+    again = inscore.run_monte_carlo(sc, runs=8, seed=1)
+    assert np.array_equal(a.nees, again.nees)
+    child = np.random.SeedSequence(1).spawn(8)[3]
+    sim = inscore.simulate(sc, seed=child)
+    e = inscore.run_filter(sim)
+    assert np.all(a.rmse_t[-1] ** 2 * 8 >= (sim.x_true[-1] - e.x_hat[-1]) ** 2 - 1e-12)
+
+
+def test_bad_mode_is_refused():
+    sim = inscore.simulate(inscore.Scenario(duration=1))
+    with pytest.raises(inscore.InscoreValueError, match="mode = 'kalman'.*direct"):
+        inscore.run_filter(sim, mode="kalman")

@@ -1,0 +1,40 @@
+"""Metrics against hand-computed values."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import inscore
+
+
+def test_chi2_bounds_single_and_averaged():
+    lo, hi = inscore.chi2_bounds(5)
+    assert lo == pytest.approx(0.8312116, rel=1e-6) and hi == pytest.approx(12.832502, rel=1e-6)
+    lo50, hi50 = inscore.chi2_bounds(5, runs=50)
+    assert lo50 == pytest.approx(stats.chi2.ppf(0.025, 250) / 50)
+    assert hi50 == pytest.approx(stats.chi2.ppf(0.975, 250) / 50)
+    assert lo < lo50 < 5 < hi50 < hi
+
+
+def test_nees_nis_rmse_fraction():
+    P = np.array([np.diag([1.0, 4.0]), np.diag([2.0, 2.0])])
+    e = np.array([[1.0, 2.0], [2.0, 0.0]])
+    assert np.allclose(inscore.nees(e, np.zeros_like(e), P), [2.0, 2.0])
+    assert np.allclose(inscore.nis(e, P), [2.0, 2.0])
+    assert np.allclose(inscore.rmse(e, 0 * e), [np.sqrt(2.5), np.sqrt(2.0)])
+    assert inscore.fraction_inside(np.array([0.5, 1.5, 3.0]), (1.0, 2.0)) == pytest.approx(1 / 3)
+    assert np.isnan(inscore.fraction_inside(np.array([]), (1.0, 2.0)))
+
+
+def test_summarize_matches_its_parts():
+    sim = inscore.simulate(inscore.Scenario(duration=30), seed=4)
+    est = inscore.run_filter(sim)
+    s = inscore.summarize(est, sim, settle=1.0)
+    keep = est.t >= 1.0
+    assert np.allclose(s.rmse, inscore.rmse(sim.x_true[keep], est.x_hat[keep]))
+    ne = inscore.nees(sim.x_true[keep], est.x_hat[keep], est.P[keep])
+    assert s.nees_mean == pytest.approx(ne.mean())
+    assert 0.85 < s.nees_inside <= 1.0 and 0.85 < s.nis_inside <= 1.0
+    assert np.allclose(est.nis, inscore.nis(est.innovation, est.S))
