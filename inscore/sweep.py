@@ -123,6 +123,7 @@ METRIC_COLUMNS: tuple[str, ...] = (
 
 _RUN_COLUMNS = ("runs", "seed", "settle", "status", "error")
 _MAX_POINTS = 1_000_000
+_DASK_TIMEOUT = "20s"
 
 
 # --------------------------------------------------------------------------- parsing
@@ -725,7 +726,7 @@ def _iter_dask(points, scheduler, cancel):
         raise InscoreValueError("--scheduler needs Dask: pip install 'inscore[sweep]' (dask[distributed]).",
                                 "scheduler") from None
     try:
-        client = Client(scheduler, timeout="20s")
+        client = Client(scheduler, timeout=_DASK_TIMEOUT)
     except (OSError, TimeoutError) as exc:
         raise InscoreValueError(f"--scheduler {scheduler!r}: cannot reach the Dask scheduler ({exc}).",
                                 "scheduler") from None
