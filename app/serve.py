@@ -45,6 +45,7 @@ import hmac
 import json
 import os
 import secrets
+import signal
 import sys
 from collections.abc import Callable, Sequence
 
@@ -92,6 +93,7 @@ class Settings(argparse.Namespace):
     websocket_max_message_size: int
     prefix: str
     metrics: bool
+    healthcheck: bool
     secret_key: str | None
     password: str | None
     cookie_secret: str | None
@@ -113,6 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
                        metavar="X", help=f"{help_} [env {env}; default {default}]")
     p.add_argument("--metrics", action="store_true", default=None,
                    help=f"serve {METRICS_PATH} (session/document counts, memory) [env INSCORE_METRICS=1]")
+    p.add_argument("--healthcheck", action="store_true",
+                   help="do not serve: exit 0 if the server with these settings answers /liveness "
+                        "on 127.0.0.1 within 5 s, else 1 (the Docker HEALTHCHECK)")
     return p
 
 
@@ -250,6 +255,7 @@ def server_kwargs(s: Settings) -> dict:
         title="inscore: INS + Kalman filter",
         verbose=False,
         liveness=True,
+        warm=True,
         check_unused_sessions_milliseconds=s.check_unused_sessions,
         unused_session_lifetime_milliseconds=s.unused_session_lifetime,
         websocket_max_message_size=s.websocket_max_message_size,
@@ -265,6 +271,40 @@ def server_kwargs(s: Settings) -> dict:
     return kw
 
 
+def healthcheck(s: Settings, timeout: float = 5.0) -> int:
+    """0 if ``/liveness`` of the server with settings ``s`` answers 200 on loopback, else 1."""
+    import urllib.request
+
+    url = f"http://127.0.0.1:{s.port}{s.prefix}/liveness"
+    try:
+        with urllib.request.urlopen(url, timeout=timeout) as r:
+            ok = r.status == 200
+    except OSError as exc:
+        print(f"inscore dashboard: {url} does not answer: {exc}", file=sys.stderr)
+        return 1
+    return 0 if ok else 1
+
+
+def _no_tracebacks_to_clients() -> None:
+    """Bokeh answers a websocket message it cannot apply (e.g. a slider value of the wrong type)
+    with an ERROR message that carries the server's Python traceback. Keep the traceback in the
+    server log (Bokeh logs it) and send the client one short sentence instead."""
+    from bokeh.server.connection import ServerConnection
+
+    if getattr(ServerConnection.error, "_inscore_safe", False):
+        return
+    original = ServerConnection.error
+
+    def error(self, message, text):
+        msg = original(self, message, text)
+        msg.content = {"text": "The server refused this change: the value is not valid for this control.",
+                       "traceback": None}
+        return msg
+
+    error._inscore_safe = True
+    ServerConnection.error = error
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the server until interrupted; returns the exit code (2 for a bad setting)."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -273,8 +313,12 @@ def main(argv: list[str] | None = None) -> int:
     except SettingsError as exc:
         print(f"inscore dashboard: error: {exc}", file=sys.stderr)
         return 2
+    if s.healthcheck:
+        return healthcheck(s)
 
     import panel as pn
+
+    _no_tracebacks_to_clients()
 
     pn.config.autoreload = False
     pn.config.nthreads = s.num_threads
@@ -294,6 +338,11 @@ def main(argv: list[str] | None = None) -> int:
           f"(websocket origins allowed: {', '.join(s.allow_websocket_origin)}; "
           f"{s.num_threads} callback threads{'; signed sessions' if s.secret_key else ''}"
           f"{'; password required' if s.password else ''})", flush=True)
+    def stop(*_):  # SIGTERM (docker stop) and SIGINT (Ctrl-C): stop the loop, exit 0
+        server.io_loop.add_callback_from_signal(server.io_loop.stop)
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
     server.start()
     try:
         server.io_loop.start()

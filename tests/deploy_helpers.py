@@ -1,0 +1,454 @@
+"""Helpers of the deployment tests: start the real serve command, and a browser-equivalent
+client that speaks the Bokeh websocket protocol.
+
+:class:`ServerProcess` starts ``.venv/bin/inscore dashboard`` (the command the Docker image's
+CMD runs) on a free loopback port, waits for ``/liveness`` and stops it by its PID.
+
+:class:`BokehClient` does what a browser tab does, without a browser: it fetches the page
+(``GET /``), reads the session token out of it, opens the websocket at ``/ws`` with the
+``bokeh`` sub-protocol and that token, pulls the document (``PULL-DOC-REQ``), and then
+sends widget changes as ``PATCH-DOC`` messages and waits for the server's patches of plot
+data (``ColumnDataSource.data``). Every wait has a time limit.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import http.cookiejar
+import json
+import math
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.parse
+import urllib.request
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import websockets
+
+ROOT = Path(__file__).resolve().parents[1]
+INSCORE = Path(sys.executable).with_name("inscore")
+TOKEN_RE = re.compile(r'"token"\s*:\s*"([^"]+)"')
+DATA_KINDS = {"ColumnDataChanged", "ColumnsStreamed", "ColumnsPatched"}
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def http_get(url: str, headers: dict | None = None, timeout: float = 10.0,
+             opener: urllib.request.OpenerDirector | None = None) -> tuple[int, bytes]:
+    """``GET url``: (status, body), also for error statuses; bounded by ``timeout``."""
+    req = urllib.request.Request(url, headers=headers or {})
+    try:
+        with (opener.open if opener else urllib.request.urlopen)(req, timeout=timeout) as r:
+            return r.status, r.read()
+    except urllib.error.HTTPError as e:
+        return e.code, e.read()
+
+
+def json_number(x: float):
+    """``x`` as BokehJS puts a number on the wire (NaN and infinities are tagged objects)."""
+    if math.isnan(x):
+        return {"type": "number", "value": "nan"}
+    if math.isinf(x):
+        return {"type": "number", "value": "+inf" if x > 0 else "-inf"}
+    return x
+
+
+class ServerProcess:
+    """``inscore dashboard`` in a child process on 127.0.0.1; a context manager.
+
+    ``env`` adds to (or, with value ``None``, removes from) the environment; ``args`` are
+    extra flags. The server is started with ``--metrics`` so tests can read
+    ``/inscore-metrics``. It is stopped by PID (SIGTERM, then SIGKILL after 10 s).
+    """
+
+    def __init__(self, *args: str, env: dict | None = None, port: int | None = None,
+                 metrics: bool = True, startup_timeout: float = 90.0):
+        self.port = port or free_port()
+        self.args = list(args)
+        self.metrics = metrics
+        self.env = dict(os.environ)
+        for k in ("BOKEH_SECRET_KEY", "INSCORE_PASSWORD", "INSCORE_COOKIE_SECRET",
+                  "INSCORE_ALLOW_WEBSOCKET_ORIGIN", "BOKEH_SIGN_SESSIONS"):
+            self.env.pop(k, None)
+        for k, v in (env or {}).items():
+            if v is None:
+                self.env.pop(k, None)
+            else:
+                self.env[k] = str(v)
+        self.env["PYTHONUNBUFFERED"] = "1"
+        self.startup_timeout = startup_timeout
+        self.proc: subprocess.Popen | None = None
+        self.log_path = Path(os.environ.get("TMPDIR", "/tmp")) / f"inscore-serve-{uuid.uuid4().hex[:8]}.log"
+
+    @property
+    def url(self) -> str:
+        """The page's URL."""
+        return f"http://127.0.0.1:{self.port}/"
+
+    def start(self) -> ServerProcess:
+        """Start the server and wait (bounded) until ``/liveness`` answers."""
+        cmd = [str(INSCORE), "dashboard", "--port", str(self.port), "--address", "127.0.0.1", *self.args]
+        if self.metrics:
+            cmd.append("--metrics")
+        self._log = open(self.log_path, "wb")  # closed in stop()
+        self.proc = subprocess.Popen(cmd, cwd=ROOT, env=self.env, stdout=self._log,
+                                     stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + self.startup_timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"server exited with {self.proc.returncode}:\n{self.log()}")
+            try:
+                if http_get(self.url + "liveness", timeout=2)[0] == 200:
+                    return self
+            except OSError:
+                pass
+            time.sleep(0.2)
+        self.stop()
+        raise RuntimeError(f"server did not answer /liveness in {self.startup_timeout} s:\n{self.log()}")
+
+    def stop(self) -> None:
+        """Stop the server by its PID (SIGTERM, then SIGKILL after 10 s)."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10)
+        if getattr(self, "_log", None) is not None:
+            self._log.close()
+            self._log = None
+
+    def log(self) -> str:
+        """What the server printed so far."""
+        try:
+            return self.log_path.read_text(errors="replace")
+        except OSError:
+            return ""
+
+    def alive(self) -> bool:
+        """Whether the process still runs."""
+        return self.proc is not None and self.proc.poll() is None
+
+    def read_metrics(self) -> dict:
+        """``/inscore-metrics``: sessions, documents, rss_bytes."""
+        status, body = http_get(self.url + "inscore-metrics")
+        assert status == 200, (status, body[:200])
+        return json.loads(body)
+
+    def __enter__(self) -> ServerProcess:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+@dataclass
+class Model:
+    """One Bokeh model of the pulled document."""
+
+    id: str
+    type: str
+    attributes: dict = field(default_factory=dict)
+
+
+@dataclass
+class Message:
+    """A received Bokeh protocol message and when it arrived (``time.perf_counter``)."""
+
+    header: dict
+    metadata: dict
+    content: dict
+    t: float
+
+    @property
+    def msgtype(self) -> str:
+        """ACK, OK, ERROR, PATCH-DOC, PULL-DOC-REPLY, ..."""
+        return self.header["msgtype"]
+
+
+def _walk_models(obj, out: dict[str, Model]) -> None:
+    """Every model definition (``{"type": "object", "name", "id", "attributes"}``) in ``obj``."""
+    if isinstance(obj, dict):
+        if obj.get("type") == "object" and "id" in obj and "name" in obj:
+            m = out.setdefault(obj["id"], Model(obj["id"], obj["name"]))
+            m.attributes.update(obj.get("attributes", {}))
+        for v in obj.values():
+            _walk_models(v, out)
+    elif isinstance(obj, list):
+        for v in obj:
+            _walk_models(v, out)
+
+
+class ProtocolError(AssertionError):
+    """The server broke the protocol, refused the connection or sent a traceback."""
+
+
+class BokehClient:
+    """A browser tab without a browser (see the module docstring); use ``async with``."""
+
+    def __init__(self, base_url: str, origin: str | None = None, cookies: dict | None = None,
+                 token: str | None = None, timeout: float = 30.0):
+        self.base_url = base_url.rstrip("/") + "/"
+        u = urllib.parse.urlsplit(self.base_url)
+        self.origin = origin if origin is not None else f"{u.scheme}://{u.netloc}"
+        self.cookies = cookies or {}
+        self.token = token
+        self.timeout = timeout
+        self.ws = None
+        self.models: dict[str, Model] = {}
+        self.messages: list[Message] = []
+        self.errors: list[Message] = []
+        self._new = asyncio.Event()
+        self._reader: asyncio.Task | None = None
+        self.closed_reason: str | None = None
+
+    # -- connection ---------------------------------------------------------------------
+    async def fetch_token(self) -> str:
+        """GET the page (as the browser does: it creates the session) and read its token."""
+        headers = {"Cookie": "; ".join(f"{k}={v}" for k, v in self.cookies.items())} if self.cookies else {}
+        status, body = await asyncio.to_thread(http_get, self.base_url, headers, self.timeout)
+        if status != 200:
+            raise ProtocolError(f"GET {self.base_url} -> {status}")
+        m = TOKEN_RE.search(body.decode("utf-8", "replace"))
+        if not m:
+            raise ProtocolError("no session token in the page")
+        return m.group(1)
+
+    async def connect(self) -> BokehClient:
+        """Fetch the token (unless given), open the websocket and wait for the ACK."""
+        if self.token is None:
+            self.token = await self.fetch_token()
+        ws_url = self.base_url.replace("http", "ws", 1) + "ws"
+        headers = {"Cookie": "; ".join(f"{k}={v}" for k, v in self.cookies.items())} if self.cookies else None
+        self.ws = await asyncio.wait_for(websockets.connect(
+            ws_url, subprotocols=["bokeh", self.token], origin=self.origin, additional_headers=headers,
+            max_size=64 * 2**20, open_timeout=self.timeout, ping_interval=None), self.timeout)
+        self._reader = asyncio.create_task(self._read_loop())
+        await self.wait_for(lambda m: m.msgtype == "ACK", since=0)
+        return self
+
+    async def close(self) -> None:
+        """Close the websocket (the server then ends the session after its lifetime)."""
+        if self.ws is not None:
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(self.ws.close(), 5)
+        if self._reader is not None:
+            self._reader.cancel()
+            with contextlib.suppress(BaseException):
+                await self._reader
+
+    async def __aenter__(self) -> BokehClient:
+        await self.connect()
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        await self.close()
+
+    async def _recv_text(self) -> str:
+        frame = await self.ws.recv()
+        if not isinstance(frame, str):
+            raise ProtocolError("expected a text frame")
+        return frame
+
+    async def _read_loop(self) -> None:
+        try:
+            while True:
+                header = json.loads(await self._recv_text())
+                metadata = json.loads(await self._recv_text())
+                content = json.loads(await self._recv_text())
+                for _ in range(header.get("num_buffers", 0)):
+                    await self.ws.recv()  # buffer header (text)
+                    await self.ws.recv()  # buffer payload (binary)
+                msg = Message(header, metadata, content, time.perf_counter())
+                if msg.msgtype == "ERROR":
+                    self.errors.append(msg)
+                if msg.msgtype in ("PULL-DOC-REPLY", "PATCH-DOC"):
+                    _walk_models(content, self.models)
+                self.messages.append(msg)
+                self._new.set()
+        except websockets.ConnectionClosed as e:
+            self.closed_reason = f"closed: {e}"
+        except Exception as e:  # recorded: the waiters fail on it
+            self.closed_reason = f"reader failed: {e!r}"
+        finally:
+            self._new.set()
+
+    async def wait_for(self, pred, since: int, timeout: float | None = None) -> Message:
+        """The first message from index ``since`` on for which ``pred(msg)``; bounded wait."""
+        deadline = time.monotonic() + (timeout or self.timeout)
+        i = since
+        while True:
+            while i < len(self.messages):
+                if pred(self.messages[i]):
+                    return self.messages[i]
+                i += 1
+            if self.closed_reason is not None:
+                raise ProtocolError(f"connection {self.closed_reason} while waiting")
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise TimeoutError("no matching message in time")
+            self._new.clear()
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._new.wait(), left)
+
+    async def send(self, msgtype: str, content: dict, metadata: dict | None = None) -> str:
+        """Send one protocol message; returns its msgid."""
+        msgid = uuid.uuid4().hex
+        await self.ws.send(json.dumps({"msgid": msgid, "msgtype": msgtype}))
+        await self.ws.send(json.dumps(metadata or {}))
+        await self.ws.send(json.dumps(content, allow_nan=False))
+        return msgid
+
+    async def pull(self) -> dict:
+        """Pull the document (``PULL-DOC-REQ``); fills :attr:`models`; returns the doc JSON."""
+        n = len(self.messages)
+        msgid = await self.send("PULL-DOC-REQ", {})
+        reply = await self.wait_for(lambda m: m.header.get("reqid") == msgid, since=n)
+        if reply.msgtype != "PULL-DOC-REPLY":
+            raise ProtocolError(f"pull answered {reply.msgtype}: {reply.content}")
+        return reply.content["doc"]
+
+    # -- the document -------------------------------------------------------------------
+    def find(self, type_: str | None = None, **attrs) -> list[Model]:
+        """Models of the pulled document of type ``type_`` whose attributes equal ``attrs``."""
+        return [m for m in self.models.values()
+                if (type_ is None or m.type == type_)
+                and all(m.attributes.get(k) == v for k, v in attrs.items())]
+
+    def widget(self, title: str) -> Model:
+        """The one widget model whose ``title`` (Panel's widget name) is ``title``."""
+        found = [m for m in self.models.values() if m.attributes.get("title") == title]
+        if len(found) != 1:
+            titles = sorted({str(m.attributes["title"]) for m in self.models.values()
+                             if isinstance(m.attributes.get("title"), str)})
+            raise LookupError(f"{len(found)} widgets titled {title!r}; titles: {titles}")
+        return found[0]
+
+    @property
+    def data_source_ids(self) -> set[str]:
+        """Ids of the ColumnDataSources of the document."""
+        return {m.id for m in self.models.values() if m.type == "ColumnDataSource"}
+
+    def is_data_patch(self, msg: Message) -> bool:
+        """Whether ``msg`` is a server patch of plot data."""
+        if msg.msgtype != "PATCH-DOC":
+            return False
+        ids = self.data_source_ids
+        for ev in msg.content.get("events", []):
+            model = (ev.get("model") or {}).get("id") if isinstance(ev.get("model"), dict) else None
+            if ev.get("kind") in DATA_KINDS or (ev.get("kind") == "ModelChanged" and ev.get("attr") == "data"
+                                                 and model in ids):
+                return True
+        return False
+
+    def texts_since(self, since: int) -> list[str]:
+        """Every string the server patched into the page from message ``since`` on."""
+        out: list[str] = []
+
+        def strings(o):
+            if isinstance(o, str):
+                out.append(o)
+            elif isinstance(o, dict):
+                for v in o.values():
+                    strings(v)
+            elif isinstance(o, list):
+                for v in o:
+                    strings(v)
+
+        for m in self.messages[since:]:
+            if m.msgtype == "PATCH-DOC":
+                for ev in m.content.get("events", []):
+                    strings(ev.get("new"))
+                    strings(ev.get("msg_data"))
+        return out
+
+    async def patch(self, model_id: str, changes: dict) -> tuple[str, int]:
+        """Send ``PATCH-DOC`` setting ``attr = value`` on the model; (msgid, message index)."""
+        n = len(self.messages)
+        events = [{"kind": "ModelChanged", "model": {"id": model_id}, "attr": k, "new": v}
+                  for k, v in changes.items()]
+        msgid = await self.send("PATCH-DOC", {"events": events})
+        return msgid, n
+
+    async def set_widget(self, title: str, value, throttled: bool = True) -> tuple[str, int]:
+        """Set a widget's value as a slider release does (``value`` and ``value_throttled``)."""
+        w = self.widget(title)
+        changes = {"value": value}
+        if throttled and "value_throttled" in w.attributes:
+            changes["value_throttled"] = value
+        return await self.patch(w.id, changes)
+
+    async def change_and_wait_data(self, title: str, value, timeout: float = 20.0,
+                                   quiet: float = 0.15) -> float:
+        """Set a widget and wait for the data patches it causes; seconds from send to the last
+        data patch of that burst (the burst ends after ``quiet`` s with no data patch)."""
+        t0 = time.perf_counter()
+        msgid, n = await self.set_widget(title, value)
+        first = await self.wait_for(self.is_data_patch, since=n, timeout=timeout)
+        last = first
+        idx = self.messages.index(first) + 1
+        while True:
+            try:
+                nxt = await self.wait_for(self.is_data_patch, since=idx, timeout=quiet)
+            except TimeoutError:
+                break
+            last = nxt
+            idx = self.messages.index(nxt) + 1
+            if last.t - t0 > timeout:
+                break
+        self.check_no_traceback()
+        return last.t - t0
+
+    async def reply_to(self, msgid: str, since: int, timeout: float = 10.0) -> Message:
+        """The server's OK or ERROR for the message ``msgid``."""
+        return await self.wait_for(lambda m: m.header.get("reqid") == msgid, since=since, timeout=timeout)
+
+    def check_no_traceback(self) -> None:
+        """Fail if any message the server sent carries a Python traceback."""
+        for m in self.messages:
+            blob = json.dumps(m.content)
+            tb = m.msgtype == "ERROR" and m.content.get("traceback")
+            if tb or "Traceback (most recent call last)" in blob:
+                raise ProtocolError(f"a traceback reached the client: {blob[:500]}")
+
+
+def percentile(xs, q: float) -> float:
+    """The ``q``-th percentile (0..100) of ``xs`` (linear interpolation)."""
+    s = sorted(xs)
+    if not s:
+        return float("nan")
+    k = (len(s) - 1) * q / 100
+    lo, hi = math.floor(k), math.ceil(k)
+    return s[lo] + (s[hi] - s[lo]) * (k - lo)
+
+
+def login_cookies(base_url: str, password: str, user: str = "student") -> dict:
+    """Log in on Panel's basic-auth page; the cookies a browser would then send."""
+    jar = http.cookiejar.CookieJar()
+    opener = urllib.request.build_opener(urllib.request.HTTPCookieProcessor(jar))
+    data = urllib.parse.urlencode({"username": user, "password": password}).encode()
+    with opener.open(urllib.request.Request(base_url.rstrip("/") + "/login", data=data), timeout=10):
+        pass
+    return {c.name: c.value for c in jar}
+
+
+def run(coro, timeout: float = 300.0):
+    """Run ``coro`` on a new event loop with an overall time limit."""
+    async def bounded():
+        return await asyncio.wait_for(coro, timeout)
+    return asyncio.run(bounded())
