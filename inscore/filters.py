@@ -26,7 +26,7 @@ import numpy as np
 
 from .discretize import Model, build_model
 from .errors import InscoreValueError
-from .kalman import _feedback_loop, _state_loop, covariance_sequence
+from .kalman import _direct_block, _feedback_loop, _state_loop, covariance_sequence, is_block_model
 from .metrics import nis as _nis
 from .scenario import Scenario, Tuning
 from .simulate import Simulation
@@ -109,7 +109,7 @@ def run_filter(simulation: Simulation, mode: str = "direct", tuning: Tuning | No
     sc = simulation.scenario
     model = build_model(sc, tuning) if model is None else model
     N = simulation.t.shape[0]
-    aid = simulation.aid_index
+    aid = np.ascontiguousarray(simulation.aid_index, dtype=np.int64)
     seq = covariance_sequence(model, N, aid)
     u = np.ascontiguousarray(simulation.u)
     y = np.ascontiguousarray(simulation.y)
@@ -118,18 +118,24 @@ def run_filter(simulation: Simulation, mode: str = "direct", tuning: Tuning | No
     M = aid.shape[0]
     innov = np.empty((M, 2))
     x_hat = np.empty((N, 5))
-    ins = free_ins(model, u)
     x0 = np.asarray(model.x0, dtype=float)
-    if mode == "direct":
-        _state_loop(model.Phi, model.Delta, model.H, seq.K, x0, u, y, mask, x_hat, innov)
-    elif mode == "indirect-feedback":
-        _feedback_loop(model.Phi, model.Delta, model.H, seq.K, x0, u, y, mask, x_hat, innov)
-    else:  # feedforward: error-state filter on y - H z, no input
-        e0 = x0 - ins[0]
-        dy = np.ascontiguousarray(y - ins[aid] @ model.H.T)
-        _state_loop(model.Phi, np.zeros_like(model.Delta), model.H, seq.K, e0, u, dy, mask,
-                    x_hat, innov)
-        x_hat += ins
+    if mode == "direct" and is_block_model(model):  # one pass: the filter and the free INS
+        ins = np.empty((N, 5))
+        z0 = x0.copy()
+        z0[[2, 4]] = 0.0
+        _direct_block(model.Phi, model.Delta, seq.K, x0, z0, u, y, aid, x_hat, ins, innov, True)
+    else:
+        ins = free_ins(model, u)
+        if mode == "direct":
+            _state_loop(model.Phi, model.Delta, model.H, seq.K, x0, u, y, mask, x_hat, innov)
+        elif mode == "indirect-feedback":
+            _feedback_loop(model.Phi, model.Delta, model.H, seq.K, x0, u, y, mask, x_hat, innov)
+        else:  # indirect-feedforward: error-state filter on y - H z, no input
+            e0 = x0 - ins[0]
+            dy = np.ascontiguousarray(y - ins[aid] @ model.H.T)
+            _state_loop(model.Phi, np.zeros_like(model.Delta), model.H, seq.K, e0, u, dy, mask,
+                        x_hat, innov)
+            x_hat += ins
     return Estimate(mode=mode, scenario=sc, tuning=tuning, model=model, t=simulation.t,
                     x_hat=x_hat, P=seq.P, aid_index=aid, innovation=innov, S=seq.S,
                     nis=_nis(innov, seq.S), x_ins=ins)

@@ -94,44 +94,79 @@ def reference_filter(Phi, Delta, Gamma, H, Qd, Rd, x0, P0, u, aid_index, y):
 
 # --------------------------------------------------------------------------- compiled
 @njit(cache=True, nogil=True)
-def _cov_block(Phi, Q, r, P0, aid_mask, idx, mcol, P_out, K_out, S_out):  # pragma: no cover
-    """Covariance/gain recursion of one block observed through its first state."""
-    n = idx.shape[0]
-    N = aid_mask.shape[0]
+def _cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut):  # pragma: no cover
+    """Covariance/gain recursion of the lab's block model (eq. 15, 17, 18b).
+
+    Two independent blocks, ``[x, v, b1]`` (offset 0, size 3) and ``[theta, b2]``
+    (offset 3, size 2), each observed through its first state by a scalar measurement
+    (diagonal ``Rd``): the update is a scalar Joseph update per block.
+
+    ``epochs`` are the sorted aiding indices. With ``shortcut``, a segment between two
+    epochs whose prior equals the previous epoch's prior *bitwise* and whose length is
+    the same is copied from the previous segment instead of recomputed. The recursion is
+    deterministic, so the copy is exactly what the computation would give; the lab's
+    Riccati recursion reaches such a fixed point after about 120 epochs.
+    """
+    M = epochs.shape[0]
     P = P0.copy()
-    T = np.empty((n, n))
-    K = np.empty(n)
+    T = np.zeros((5, 5))
+    prior_prev = np.empty((5, 5))
+    K = np.empty(3)
+    prev_gap = -1
     j = 0
-    for k in range(N):
-        if aid_mask[k]:
-            s = P[0, 0] + r  # S = H P H' + R
-            for a in range(n):
-                K[a] = P[a, 0] / s  # (15)
-            for a in range(n):  # (17) Joseph: P - K P0' - P0 K' + s K K'
-                for b in range(n):
-                    T[a, b] = P[a, b] - K[a] * P[b, 0] - P[a, 0] * K[b] + s * K[a] * K[b]
-            for a in range(n):
-                for b in range(n):
-                    P[a, b] = T[a, b]
-                K_out[j, idx[a], mcol] = K[a]
-            S_out[j, mcol, mcol] = s
+    k = 0
+    while k < N:
+        if j < M and k == epochs[j]:
+            gap = (epochs[j + 1] if j + 1 < M else N) - k
+            if shortcut and gap == prev_gap:
+                same = True
+                for a in range(5):
+                    for b in range(5):
+                        if P[a, b] != prior_prev[a, b]:
+                            same = False
+                if same:  # this segment repeats the previous one exactly
+                    P_out[k:k + gap] = P_out[k - gap:k]
+                    K_out[j] = K_out[j - 1]
+                    S_out[j] = S_out[j - 1]
+                    k += gap
+                    j += 1
+                    continue
+            prior_prev[:, :] = P
+            prev_gap = gap
+            for blk in range(2):
+                o = 3 * blk
+                n = 3 - blk
+                s_ = P[o, o] + Rd[blk, blk]  # S = H P H' + R
+                for a in range(n):
+                    K[a] = P[o + a, o] / s_  # (15) K = P H' S^-1
+                for a in range(n):  # (17) Joseph: P - K P0' - P0 K' + s K K'
+                    for b in range(n):
+                        T[a, b] = (P[o + a, o + b] - K[a] * P[o + b, o] - P[o + a, o] * K[b]
+                                   + s_ * K[a] * K[b])
+                for a in range(n):
+                    for b in range(n):
+                        P[o + a, o + b] = T[a, b]
+                    K_out[j, o + a, blk] = K[a]
+                S_out[j, blk, blk] = s_
             j += 1
-        for a in range(n):
-            for b in range(n):
-                P_out[k, idx[a], idx[b]] = P[a, b]
-        for a in range(n):  # (18b) P = Phi P Phi' + Q
-            for b in range(n):
-                acc = 0.0
-                for c in range(n):
-                    acc += Phi[a, c] * P[c, b]
-                T[a, b] = acc
-        for a in range(n):
-            for b in range(a, n):
-                acc = Q[a, b]
-                for c in range(n):
-                    acc += T[a, c] * Phi[b, c]
-                P[a, b] = acc
-                P[b, a] = acc
+        P_out[k] = P
+        for blk in range(2):  # (18b) P = Phi P Phi' + Gamma Qd Gamma'
+            o = 3 * blk
+            n = 3 - blk
+            for a in range(n):
+                for b in range(n):
+                    acc = 0.0
+                    for c in range(n):
+                        acc += Phi[o + a, o + c] * P[o + c, o + b]
+                    T[a, b] = acc
+            for a in range(n):
+                for b in range(a, n):
+                    acc = Q[o + a, o + b]
+                    for c in range(n):
+                        acc += T[a, c] * Phi[o + b, o + c]
+                    P[o + a, o + b] = acc
+                    P[o + b, o + a] = acc
+        k += 1
 
 
 @njit(cache=True, nogil=True)
@@ -168,6 +203,60 @@ def _state_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # prag
             xn[a] = acc
         for a in range(n):
             x[a] = xn[a]
+
+
+@njit(cache=True, nogil=True)
+def _direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, ins):  # pragma: no cover
+    """:func:`_state_loop` for the lab's block model (``H`` picks x and theta, ``Phi`` has the
+    blocks ``[x, v, b1]``, ``[theta, b2]``), unrolled; with ``ins`` it also runs the free
+    INS ``z`` (raw IMU, no aiding) in the same pass. Same arithmetic, in the same order,
+    as the generic loop without its multiplications by structural zeros."""
+    N = u.shape[0]
+    M = epochs.shape[0]
+    p00, p01, p02 = Phi[0, 0], Phi[0, 1], Phi[0, 2]
+    p10, p11, p12 = Phi[1, 0], Phi[1, 1], Phi[1, 2]
+    p20, p21, p22 = Phi[2, 0], Phi[2, 1], Phi[2, 2]
+    p33, p34, p43, p44 = Phi[3, 3], Phi[3, 4], Phi[4, 3], Phi[4, 4]
+    d0, d1, d2, d3, d4 = Delta[0, 0], Delta[1, 0], Delta[2, 0], Delta[3, 1], Delta[4, 1]
+    x, v, b1, th, b2 = x0[0], x0[1], x0[2], x0[3], x0[4]
+    zx, zv, zb1, zth, zb2 = z0[0], z0[1], z0[2], z0[3], z0[4]
+    j = 0
+    nxt = epochs[0] if M > 0 else -1
+    for k in range(N):
+        if k == nxt:
+            n1 = y[j, 0] - x
+            n2 = y[j, 1] - th
+            innov_out[j, 0] = n1
+            innov_out[j, 1] = n2
+            x = x + K[j, 0, 0] * n1  # (16) x = x + K (y - H x)
+            v = v + K[j, 1, 0] * n1
+            b1 = b1 + K[j, 2, 0] * n1
+            th = th + K[j, 3, 1] * n2
+            b2 = b2 + K[j, 4, 1] * n2
+            j += 1
+            nxt = epochs[j] if j < M else -1
+        x_out[k, 0] = x
+        x_out[k, 1] = v
+        x_out[k, 2] = b1
+        x_out[k, 3] = th
+        x_out[k, 4] = b2
+        a = u[k, 0]
+        w = u[k, 1]
+        # (18a) x = Phi x + Delta u
+        x, v, b1 = (p00 * x + p01 * v + p02 * b1 + d0 * a,
+                    p10 * x + p11 * v + p12 * b1 + d1 * a,
+                    p20 * x + p21 * v + p22 * b1 + d2 * a)
+        th, b2 = p33 * th + p34 * b2 + d3 * w, p43 * th + p44 * b2 + d4 * w
+        if ins:
+            z_out[k, 0] = zx
+            z_out[k, 1] = zv
+            z_out[k, 2] = zb1
+            z_out[k, 3] = zth
+            z_out[k, 4] = zb2
+            zx, zv, zb1 = (p00 * zx + p01 * zv + p02 * zb1 + d0 * a,
+                           p10 * zx + p11 * zv + p12 * zb1 + d1 * a,
+                           p20 * zx + p21 * zv + p22 * zb1 + d2 * a)
+            zth, zb2 = p33 * zth + p34 * zb2 + d3 * w, p43 * zth + p44 * zb2 + d4 * w
 
 
 @njit(cache=True, nogil=True)
@@ -217,10 +306,13 @@ def _feedback_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # p
 
 
 @njit(cache=True, nogil=True)
-def _state_loop_batch(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # pragma: no cover
-    """:func:`_state_loop` over runs: ``u (R, N, m)``, ``y (R, M, m)``, ``x_out (R, N, n)``."""
+def _state_loop_batch(Phi, Delta, K, x0, u, y, epochs, x_out, innov_out):  # pragma: no cover
+    """:func:`_direct_block` over runs (block model): ``u (R, N, 2)``, ``y (R, M, 2)``,
+    ``x_out (R, N, 5)``, ``innov_out (R, M, 2)``."""
+    dummy = np.empty((0, 5))
     for r in range(u.shape[0]):
-        _state_loop(Phi, Delta, H, K, x0, u[r], y[r], aid_mask, x_out[r], innov_out[r])
+        _direct_block(Phi, Delta, K, x0, x0, u[r], y[r], epochs, x_out[r], dummy,
+                      innov_out[r], False)
 
 
 # --------------------------------------------------------------------------- sequence
@@ -234,6 +326,13 @@ class CovarianceSequence:
     """(M, n, m) gains at the aiding epochs."""
     S: np.ndarray
     """(M, m, m) innovation covariances at the aiding epochs."""
+
+
+def is_block_model(model) -> bool:
+    """True when ``model`` has the lab's structure that the fast loops exploit: blocks
+    ``[x, v, b1]`` and ``[theta, b2]`` in ``Phi``, ``Gamma Qd Gamma'`` and ``P0``, ``H``
+    picking ``x`` and ``theta``, diagonal ``Rd``."""
+    return _is_block_model(model)
 
 
 def _is_block_model(model) -> bool:
@@ -287,22 +386,17 @@ def _reference_sequence(model, N, aid_index) -> CovarianceSequence:
     return CovarianceSequence(P=P_out, K=K_out, S=S_out)
 
 
-def _compute(model, N, aid_index) -> CovarianceSequence:
+def _compute(model, N, aid_index, shortcut: bool = True) -> CovarianceSequence:
     aid_index = np.asarray(aid_index, dtype=np.int64)
     M = aid_index.shape[0]
     if not _is_block_model(model):
         return _reference_sequence(model, N, aid_index)
-    mask = np.zeros(N, dtype=np.bool_)
-    mask[aid_index] = True
-    P_out = np.zeros((N, 5, 5))
+    P_out = np.empty((N, 5, 5))  # every entry is written by the kernel
     K_out = np.zeros((M, 5, 2))
     S_out = np.zeros((M, 2, 2))
-    GQG = model.process_cov
-    for mcol, idx in enumerate(BLOCKS):
-        ix = np.ix_(idx, idx)
-        _cov_block(np.ascontiguousarray(model.Phi[ix]), np.ascontiguousarray(GQG[ix]),
-                   float(model.Rd[mcol, mcol]), np.ascontiguousarray(model.P0[ix]), mask,
-                   idx, mcol, P_out, K_out, S_out)
+    _cov_blocks(np.ascontiguousarray(model.Phi), np.ascontiguousarray(model.process_cov),
+                np.ascontiguousarray(model.Rd), np.ascontiguousarray(model.P0, dtype=float),
+                aid_index, N, P_out, K_out, S_out, shortcut)
     return CovarianceSequence(P=P_out, K=K_out, S=S_out)
 
 
@@ -314,6 +408,9 @@ def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
     seed, another filter mode or another Monte Carlo run reuses it. The arrays
     are read-only; copy them to modify.
     """
+    aid_index = np.ascontiguousarray(aid_index, dtype=np.int64)
+    if aid_index.size and (aid_index[0] < 0 or aid_index[-1] >= N or np.any(np.diff(aid_index) <= 0)):
+        raise ValueError("aid_index must be strictly increasing indices in [0, N)")
     key = _key(model, N, aid_index)
     with _CACHE_LOCK:
         hit = _CACHE.get(key)

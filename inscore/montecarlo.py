@@ -14,7 +14,7 @@ import numpy as np
 from .discretize import build_model
 from .errors import InscoreValueError
 from .filters import MODES, run_filter
-from .kalman import _state_loop_batch, covariance_sequence
+from .kalman import _state_loop_batch, covariance_sequence, is_block_model
 from .metrics import chi2_bounds, fraction_inside
 from .scenario import Scenario, Tuning
 from .simulate import aiding_epochs, simulate
@@ -104,8 +104,7 @@ def run_monte_carlo(scenario: Scenario | None = None, runs: int = 50, seed=0,
     seq = covariance_sequence(model, N, aid)
     Pinv = _inv_stack(np.asarray(seq.P))
     Sinv = _inv_stack(np.asarray(seq.S)) if M else np.zeros((0, 2, 2))
-    mask = np.zeros(N, dtype=np.bool_)
-    mask[aid] = True
+    block = is_block_model(model)
     children = (seed if isinstance(seed, np.random.SeedSequence)
                 else np.random.SeedSequence(seed)).spawn(runs)
 
@@ -119,13 +118,12 @@ def run_monte_carlo(scenario: Scenario | None = None, runs: int = 50, seed=0,
         r = min(chunk, runs - done)
         sims = [simulate(sc, seed=children[done + i]) for i in range(r)]
         x_true = np.stack([s.x_true for s in sims])
-        if mode == "direct":
+        if mode == "direct" and block:
             u = np.stack([s.u for s in sims])
             y = np.stack([s.y for s in sims])
             x_hat = np.empty((r, N, 5))
             innov = np.empty((r, M, 2))
-            _state_loop_batch(model.Phi, model.Delta, model.H, seq.K, x0, u, y, mask,
-                              x_hat, innov)
+            _state_loop_batch(model.Phi, model.Delta, seq.K, x0, u, y, aid, x_hat, innov)
         else:
             ests = [run_filter(s, mode=mode, tuning=tuning, model=model) for s in sims]
             x_hat = np.stack([e.x_hat for e in ests])

@@ -163,3 +163,35 @@ def test_bad_mode_is_refused():
     sim = inscore.simulate(inscore.Scenario(duration=1))
     with pytest.raises(inscore.InscoreValueError, match="mode = 'kalman'.*direct"):
         inscore.run_filter(sim, mode="kalman")
+
+
+@pytest.mark.parametrize("sname", sorted(SCENARIOS))
+def test_periodic_shortcut_is_bitwise_the_full_recursion(sname):
+    """The covariance loop copies a segment once the Riccati recursion is at a bitwise fixed
+    point; that must give exactly the numbers the full computation gives."""
+    import inscore.kalman as kal
+
+    sc = SCENARIOS[sname].replace(duration=60)
+    sim = inscore.simulate(sc, seed=0)
+    m = inscore.build_model(sc)
+    a = kal._compute(m, sim.t.shape[0], sim.aid_index, True)
+    b = kal._compute(m, sim.t.shape[0], sim.aid_index, False)
+    for x, y in ((a.P, b.P), (a.K, b.K), (a.S, b.S)):
+        assert np.array_equal(x, y)
+
+
+def test_non_block_models_use_the_reference_and_agree():
+    import inscore.kalman as kal
+
+    sim = inscore.simulate(inscore.Scenario(duration=5), seed=0)
+    m = inscore.build_model(sim.scenario)
+    P0 = m.P0.copy()
+    P0[0, 3] = P0[3, 0] = 0.001  # couples the blocks: no fast path
+    m2 = inscore.Model(Phi=m.Phi, Delta=m.Delta, Gamma=m.Gamma, H=m.H, Qd=m.Qd, Rd=m.Rd,
+                       x0=m.x0, P0=P0, h=m.h)
+    assert kal.is_block_model(m) and not kal.is_block_model(m2)
+    est = inscore.run_filter(sim, model=m2)
+    ref = inscore.reference_filter(m2.Phi, m2.Delta, m2.Gamma, m2.H, m2.Qd, m2.Rd, m2.x0, m2.P0,
+                                   sim.u, sim.aid_index, sim.y)
+    assert _rel_err(est.x_hat, ref["x_hat"]) < 1e-12 and _rel_err(est.P, ref["P"]) < 1e-12
+    assert abs(est.P[0, 0, 3]) > 0
