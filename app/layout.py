@@ -1,0 +1,115 @@
+"""The dashboard's layout: a sidebar of controls and tabs of figures (no logic here)."""
+
+from __future__ import annotations
+
+import panel as pn
+
+from .texts import INTRO, VIEW_TEXT
+
+__all__ = ["make_layout"]
+
+CSS = """
+table.inscore-summary { border-collapse: collapse; font-size: 13px; margin: 4px 0; }
+table.inscore-summary th, table.inscore-summary td { border-bottom: 1px solid #ddd; padding: 3px 10px;
+  text-align: right; }
+table.inscore-summary th:first-child, table.inscore-summary td:first-child { text-align: left; }
+"""
+
+
+def _text(key: str) -> pn.pane.Markdown:
+    return pn.pane.Markdown(VIEW_TEXT[key], sizing_mode="stretch_width",
+                            styles={"font-size": "13px", "background": "#f6f8fa", "border-radius": "4px"},
+                            margin=(4, 10))
+
+
+def _fig(dash, key: str) -> pn.pane.Bokeh:
+    return pn.pane.Bokeh(dash.figs.figures[key], sizing_mode="stretch_width", margin=(2, 4))
+
+
+def _row(dash, *keys: str) -> pn.Row:
+    return pn.Row(*(_fig(dash, k) for k in keys), sizing_mode="stretch_width")
+
+
+def _section(title: str) -> pn.pane.HTML:
+    return pn.pane.HTML(f"<div style='font-weight:600;font-size:13px;color:#333;border-bottom:1px solid #ccc;"
+                        f"margin-top:6px'>{title}</div>", sizing_mode="stretch_width", margin=(4, 8, 0, 8))
+
+
+def _controls(dash, names) -> list:
+    out = []
+    for n in names:
+        out.append(dash.widgets[n])
+        if n in dash.labels:
+            out.append(dash.labels[n])
+    return out
+
+
+def make_layout(dash) -> pn.viewable.Viewable:
+    """The page of one :class:`~app.dashboard.Dashboard`."""
+    dash.table.stylesheets = [CSS]
+    sidebar = pn.Column(
+        dash.reset_button,
+        _section("Filter"),
+        *_controls(dash, ["mode", "tuning", "q_scale", "r_scale", "p0_scale"]),
+        _section("Run"),
+        *_controls(dash, ["profile", "duration", "h", "discretization", "seed"]),
+        _section("Aiding"),
+        *_controls(dash, ["aid_interval", "outage", "outage_window", "r1", "r2"]),
+        _section("IMU noise and biases"),
+        *_controls(dash, ["q1", "q3", "T1", "q2", "T2", "q4"]),
+        _section("Download this run"),
+        dash.csv_button, dash.npz_button, dash.download_note,
+        width=330, scroll=True, sizing_mode="stretch_height",
+        styles={"background": "#fafafa", "border-right": "1px solid #e0e0e0"},
+    )
+    estimates = pn.Column(
+        _text("estimates"),
+        _row(dash, "est_x", "est_v", "est_theta"),
+        _row(dash, "est_b1", "est_b2"),
+        sizing_mode="stretch_width", name="Estimates (Fig. 6-9)")
+    truth = pn.Column(
+        _text("truth"),
+        _row(dash, "fig1_a", "fig1_omega"),
+        _row(dash, "fig2_x", "fig2_v", "fig2_theta"),
+        _row(dash, "fig3_b1", "fig3_b2"),
+        _row(dash, "fig4_a", "fig4_x"),
+        _row(dash, "fig5_omega", "fig5_theta"),
+        sizing_mode="stretch_width", name="Truth and sensors (Fig. 1-5)")
+    errors = pn.Column(
+        _text("errors"),
+        _row(dash, "err_x", "err_v", "err_theta"),
+        _row(dash, "err_b1", "err_b2"),
+        _row(dash, "nees", "nis"),
+        pn.pane.HTML("<b>RMSE and the filter's own sigma, per state</b>", margin=(4, 10)),
+        pn.Row(dash.table, margin=(0, 10)),
+        sizing_mode="stretch_width", name="Errors and consistency")
+    ins = pn.Column(
+        _text("ins"),
+        _row(dash, "ins_x"),
+        _row(dash, "ins_theta"),
+        sizing_mode="stretch_width", name="INS drift and outages")
+    compare = pn.Column(
+        _text("compare"),
+        _row(dash, "cmp_direct", "cmp_indirect"),
+        _row(dash, "cmp_diff"),
+        pn.Row(dash.compare_info, margin=(0, 10)),
+        sizing_mode="stretch_width", name="Compare filters")
+    tabs = [estimates, truth, errors, ins, compare]
+    try:
+        from .explore import ExploreView
+
+        explore = ExploreView(on_load=dash.load)
+        tabs.append(pn.Column(explore, name="Explore", sizing_mode="stretch_width"))
+    except Exception as exc:  # the Explore tab must never take the dashboard down
+        tabs.append(pn.pane.Markdown(f"The Explore view could not be loaded ({type(exc).__name__}).",
+                                     name="Explore"))
+    dash.tabs = pn.Tabs(*tabs, dynamic=True, sizing_mode="stretch_width")
+    header = pn.Column(
+        pn.pane.HTML("<h2 style='margin:4px 0'>inscore: INS + Kalman filter, live</h2>", margin=(4, 10)),
+        pn.pane.Markdown(INTRO, sizing_mode="stretch_width", styles={"font-size": "13px"}, margin=(0, 10)),
+        dash.alert,
+        dash.note,
+        dash.status,
+        sizing_mode="stretch_width")
+    main = pn.Column(header, dash.tabs, sizing_mode="stretch_width")
+    return pn.Row(sidebar, main, sizing_mode="stretch_both")
