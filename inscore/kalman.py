@@ -94,7 +94,7 @@ def reference_filter(Phi, Delta, Gamma, H, Qd, Rd, x0, P0, u, aid_index, y):
 
 # --------------------------------------------------------------------------- compiled
 @njit(cache=True, nogil=True)
-def _cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut):  # pragma: no cover
+def _cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut, runs):  # pragma: no cover
     """Covariance/gain recursion of the lab's block model (eq. 15, 17, 18b).
 
     Two independent blocks, ``[x, v, b1]`` (offset 0, size 3) and ``[theta, b2]``
@@ -103,9 +103,12 @@ def _cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut):  # pr
 
     ``epochs`` are the sorted aiding indices. With ``shortcut``, a segment between two
     epochs whose prior equals the previous epoch's prior *bitwise* and whose length is
-    the same is copied from the previous segment instead of recomputed. The recursion is
-    deterministic, so the copy is exactly what the computation would give; the lab's
-    Riccati recursion reaches such a fixed point after about 120 epochs.
+    the same repeats the previous segment exactly (the recursion is deterministic), and
+    so does every following segment of that length. Such a run of repeats is not
+    computed: it is recorded in ``runs`` as ``(k0, k1, j0, j1)`` -- steps ``k0..k1-1``
+    repeat ``P_out[k0 - gap:k0]`` and epochs ``j0..j1-1`` repeat epoch ``j0 - 1`` -- and
+    filled by the caller. The lab's Riccati recursion reaches such a fixed point after
+    about 120 epochs. Returns the number of runs.
     """
     M = epochs.shape[0]
     P = P0.copy()
@@ -113,6 +116,7 @@ def _cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut):  # pr
     prior_prev = np.empty((5, 5))
     K = np.empty(3)
     prev_gap = -1
+    nruns = 0
     j = 0
     k = 0
     while k < N:
@@ -124,13 +128,19 @@ def _cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut):  # pr
                     for b in range(5):
                         if P[a, b] != prior_prev[a, b]:
                             same = False
-                if same:  # this segment repeats the previous one exactly
-                    P_out[k:k + gap] = P_out[k - gap:k]
-                    K_out[j] = K_out[j - 1]
-                    S_out[j] = S_out[j - 1]
-                    k += gap
-                    j += 1
-                    continue
+                if same:  # this and every following segment of this length repeat exactly
+                    j1 = j + 1
+                    while j1 < M and (epochs[j1 + 1] if j1 + 1 < M else N) - epochs[j1] == gap:
+                        j1 += 1
+                    k1 = epochs[j1] if j1 < M else N
+                    runs[nruns, 0] = k
+                    runs[nruns, 1] = k1
+                    runs[nruns, 2] = j
+                    runs[nruns, 3] = j1
+                    nruns += 1
+                    k = k1
+                    j = j1
+                    continue  # P is still the prior of the epoch at k1
             prior_prev[:, :] = P
             prev_gap = gap
             for blk in range(2):
@@ -167,6 +177,7 @@ def _cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut):  # pr
                     P[o + a, o + b] = acc
                     P[o + b, o + a] = acc
         k += 1
+    return nruns
 
 
 @njit(cache=True, nogil=True)
@@ -394,9 +405,17 @@ def _compute(model, N, aid_index, shortcut: bool = True) -> CovarianceSequence:
     P_out = np.empty((N, 5, 5))  # every entry is written by the kernel
     K_out = np.zeros((M, 5, 2))
     S_out = np.zeros((M, 2, 2))
-    _cov_blocks(np.ascontiguousarray(model.Phi), np.ascontiguousarray(model.process_cov),
-                np.ascontiguousarray(model.Rd), np.ascontiguousarray(model.P0, dtype=float),
-                aid_index, N, P_out, K_out, S_out, shortcut)
+    runs = np.empty((max(M, 1), 4), dtype=np.int64)
+    nruns = _cov_blocks(np.ascontiguousarray(model.Phi), np.ascontiguousarray(model.process_cov),
+                        np.ascontiguousarray(model.Rd), np.ascontiguousarray(model.P0, dtype=float),
+                        aid_index, N, P_out, K_out, S_out, shortcut, runs)
+    for k0, k1, j0, j1 in runs[:nruns]:  # fill the repeats (a broadcast copy, memory speed)
+        gap = int(aid_index[j0 + 1] - aid_index[j0]) if j0 + 1 < M else int(k1 - k0)
+        whole = (k1 - k0) // gap
+        P_out[k0:k0 + whole * gap].reshape(whole, gap, 5, 5)[:] = P_out[k0 - gap:k0]
+        P_out[k0 + whole * gap:k1] = P_out[k0 - gap:k0 - gap + (k1 - k0 - whole * gap)]
+        K_out[j0:j1] = K_out[j0 - 1]
+        S_out[j0:j1] = S_out[j0 - 1]
     return CovarianceSequence(P=P_out, K=K_out, S=S_out)
 
 

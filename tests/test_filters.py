@@ -32,13 +32,14 @@ def _filterpy_run(sim, model):
     j_of_k = dict(zip(sim.aid_index.tolist(), range(sim.aid_index.shape[0]), strict=True))
     x, P = model.x0.copy(), model.P0.copy()
     GQG = model.process_cov
+    u = sim.u
     xs, Ps = np.empty((N, 5)), np.empty((N, 5, 5))
     for k in range(N):
         j = j_of_k.get(k)
         if j is not None:
             x, P = fp_update(x, P, sim.y[j], model.Rd, model.H)
         xs[k], Ps[k] = x, P
-        x, P = fp_predict(x, P, model.Phi, GQG, sim.u[k], model.Delta)
+        x, P = fp_predict(x, P, model.Phi, GQG, u[k], model.Delta)
     return xs, Ps
 
 

@@ -1,0 +1,193 @@
+"""Engine speed: inscore against FilterPy on the same filter, one process, one core.
+
+    python benchmarks/engine.py            # full run (about a minute)
+    python benchmarks/engine.py --quick    # smaller sizes, for a smoke test
+
+Prints steps/s of inscore's run_filter (the lab model, 1e5 steps, covariance
+included, the covariance cache cleared before every repetition) and of FilterPy's
+predict/update loop on identical inputs, their ratio; the lab default scenario
+simulated and filtered in all three modes; a 1e7-step run with its peak memory; and
+what the first call costs in a fresh process, with and without numba's cache.
+Exits 1 if the ratio is below half the 500x target (a generous margin).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_v] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import inscore  # noqa: E402
+import inscore.kalman as kal  # noqa: E402
+
+TARGET_RATIO = 500.0
+
+
+def _median_time(fn, reps):
+    fn()
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def bench_inscore(sim, reps):
+    def run():
+        kal.clear_cache()  # covariance and gains recomputed every time
+        inscore.run_filter(sim)
+
+    return sim.t.shape[0] / _median_time(run, reps)
+
+
+def bench_filterpy(sim, model):
+    from filterpy.kalman import KalmanFilter
+    from filterpy.kalman import predict as fp_predict
+    from filterpy.kalman import update as fp_update
+
+    N = sim.t.shape[0]
+    aid = dict(zip(sim.aid_index.tolist(), range(sim.aid_index.shape[0]), strict=True))
+    GQG = model.process_cov
+    u, y = sim.u, sim.y  # (sim.u is a property that stacks a new array: take it once)
+
+    kf = KalmanFilter(dim_x=5, dim_z=2, dim_u=2)
+    kf.F, kf.B, kf.Q, kf.R, kf.H = model.Phi, model.Delta, GQG, model.Rd, model.H
+    kf.x, kf.P = model.x0.copy(), model.P0.copy()
+    xs = np.empty((N, 5))
+    t0 = time.perf_counter()
+    for k in range(N):
+        j = aid.get(k)
+        if j is not None:
+            kf.update(y[j])
+        xs[k] = kf.x
+        kf.predict(u=u[k])
+    obj = N / (time.perf_counter() - t0)
+
+    x, P = model.x0.copy(), model.P0.copy()
+    t0 = time.perf_counter()
+    for k in range(N):
+        j = aid.get(k)
+        if j is not None:
+            x, P = fp_update(x, P, y[j], model.Rd, model.H)
+        x, P = fp_predict(x, P, model.Phi, GQG, u[k], model.Delta)
+    funcs = N / (time.perf_counter() - t0)
+    return obj, funcs, xs
+
+
+def bench_lab_three_modes(reps):
+    sc = inscore.Scenario()
+
+    def run():
+        kal.clear_cache()
+        sim = inscore.simulate(sc, seed=1)
+        for mode in inscore.MODES:
+            inscore.run_filter(sim, mode=mode)
+
+    return _median_time(run, reps)
+
+
+_BIG = """
+import json, resource, time
+import inscore
+sc = inscore.Scenario(duration={duration}, h={h})
+t0 = time.perf_counter()
+sim = inscore.simulate(sc, seed=0)
+t1 = time.perf_counter()
+est = inscore.run_filter(sim)
+t2 = time.perf_counter()
+print(json.dumps({{"steps": sc.n_steps, "simulate": t1 - t0, "filter": t2 - t1,
+                  "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6}}))
+"""
+
+_FIRST = """
+import json, time
+t0 = time.perf_counter()
+import inscore
+t1 = time.perf_counter()
+est = inscore.run_filter(inscore.simulate(inscore.Scenario(), seed=0))
+t2 = time.perf_counter()
+est = inscore.run_filter(inscore.simulate(inscore.Scenario(), seed=1))
+t3 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "first": t2 - t1, "second": t3 - t2}))
+"""
+
+
+def _child(code, env=None):
+    e = dict(os.environ)
+    e.update(env or {})
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=e,
+                         check=True, timeout=900)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None) -> int:
+    """Run the benchmark and print its figures; exit code 1 if far below target."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="smaller sizes (a smoke test)")
+    ns = ap.parse_args(argv)
+    try:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
+    except (AttributeError, OSError):
+        pass
+    steps = 10_000 if ns.quick else 100_000
+    sc = inscore.Scenario(duration=(steps - 1) * 0.01)
+    sim = inscore.simulate(sc, seed=0)
+    model = inscore.build_model(sc)
+
+    ins = bench_inscore(sim, reps=5 if ns.quick else 30)
+    # FilterPy: the best of three passes (the machine may be busy; be generous to it)
+    passes = [bench_filterpy(sim, model) for _ in range(1 if ns.quick else 3)]
+    fp_obj = max(p[0] for p in passes)
+    fp_funcs = max(p[1] for p in passes)
+    fp_x = passes[0][2]
+    est = inscore.run_filter(sim)
+    agree = float(np.max(np.abs(est.x_hat - fp_x)) / np.max(np.abs(fp_x)))
+    fp = max(fp_obj, fp_funcs)
+    ratio = ins / fp
+    print(f"filter, lab model, {steps:,} steps, covariance included, one core:")
+    print(f"  inscore run_filter          {ins / 1e6:10.2f} M steps/s")
+    print(f"  FilterPy KalmanFilter loop  {fp_obj / 1e3:10.1f} k steps/s")
+    print(f"  FilterPy predict/update fns {fp_funcs / 1e3:10.1f} k steps/s")
+    print(f"  ratio to the faster FilterPy loop: {ratio:8.0f}x   (target >= {TARGET_RATIO:.0f}x; "
+          f"max relative difference of the estimates {agree:.1e})")
+    print(f"  ratio to the 15 k steps/s quoted in the issue: {ins / 15e3:8.0f}x "
+          f"(target 7 M steps/s)")
+
+    lab = bench_lab_three_modes(reps=20 if ns.quick else 100)
+    print(f"lab default (1e4 steps) simulated + filtered in all three modes: {lab * 1e3:.2f} ms "
+          f"(target < 5 ms)")
+
+    big_h = 1e-3 if ns.quick else 1e-4
+    big = _child(_BIG.format(duration=1000.0, h=big_h))
+    print(f"{big['steps']:,} steps: simulate {big['simulate']:.2f} s, filter {big['filter']:.2f} s, "
+          f"peak resident memory {big['peak_rss_gb']:.2f} GB (limit {inscore.MAX_STEPS:,} steps)")
+
+    with tempfile.TemporaryDirectory() as cold:
+        c = _child(_FIRST, {"NUMBA_CACHE_DIR": cold})
+        w = _child(_FIRST, {"NUMBA_CACHE_DIR": cold})
+    print(f"fresh process, empty numba cache: import {c['import']:.2f} s, first run "
+          f"{c['first']:.2f} s (compiles), second {c['second'] * 1e3:.1f} ms")
+    print(f"fresh process, warm numba cache:  import {w['import']:.2f} s, first run "
+          f"{w['first'] * 1e3:.0f} ms, second {w['second'] * 1e3:.1f} ms")
+    if agree > 1e-9:
+        print("FAIL: inscore and FilterPy disagree")
+        return 1
+    if ratio < TARGET_RATIO / 2:
+        print(f"FAIL: ratio {ratio:.0f}x is below half the target")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
