@@ -1,34 +1,468 @@
 """The dashboard's "Explore" tab: a two-parameter Monte Carlo sweep with heatmaps.
 
-Stub with the final constructor; the real view follows.
+The user picks two fields (any numeric :class:`~inscore.Scenario` or
+:class:`~inscore.Tuning` field) and their ranges, and runs a sweep
+(:mod:`inscore.sweep`) on a background thread: progress is shown, the sweep can be
+cancelled, and a session runs one sweep at a time (the server at most one per core).
+Two heatmaps fill in as the points finish: the RMSE of a chosen state and the NEES
+(or NIS) consistency, i.e. the fraction of the time the run-averaged NEES lies inside
+its 95% chi-square band. Clicking a cell calls ``on_load(scenario, tuning)`` with that
+point, which the dashboard loads into its main view.
+
+Thread safety: the sweep thread never touches a Bokeh model or a widget itself; it
+hands each batch of finished rows to the session's event loop with
+``Document.add_next_tick_callback`` (the document lock is held there), and the
+results of a superseded or cancelled sweep are dropped by a run token.
 """
 
 from __future__ import annotations
 
+import math
+import os
+import threading
+import time
 from collections.abc import Callable
+from functools import partial
 
 import panel as pn
 import param
+from bokeh.models import (
+    BasicTicker,
+    ColorBar,
+    ColumnDataSource,
+    FixedTicker,
+    HoverTool,
+    LinearColorMapper,
+    LogColorMapper,
+    TapTool,
+)
+from bokeh.palettes import Viridis256
+from bokeh.plotting import figure
+from panel.io.state import set_curdoc
 
 import inscore
+from inscore.sweep import FIELDS, _row_key, parse_grid, plan_sweep, run_sweep
 
-__all__ = ["ExploreView"]
+__all__ = ["MAX_POINTS_PER_AXIS", "MAX_RUN_STEPS", "ExploreView", "default_range"]
+
+#: Largest number of values per axis of the Explore grid.
+MAX_POINTS_PER_AXIS = 15
+#: Largest sweep the Explore tab runs (runs x samples, summed over the points); about
+#: half a minute on one core. Bigger sweeps belong to ``inscore sweep``.
+MAX_RUN_STEPS = 100_000_000
+#: Sweeps running at once on this server (each uses one core).
+MAX_CONCURRENT = max(1, os.cpu_count() or 1)
+_SLOTS = threading.BoundedSemaphore(MAX_CONCURRENT)
+
+NUMERIC_FIELDS = [n for n, f in FIELDS.items() if f.kind is float]
+_LABELS = {"q_scale": "Q scale (filter Q / true Q)", "r_scale": "R scale (filter R / true R)",
+           "p0_scale": "P0 scale (filter P0 / true P0)"}
+CONSISTENCY = {"NEES inside its 95% band": "nees_inside", "NIS inside its 95% band": "nis_inside"}
+_UPDATE_EVERY = 0.25  # s between two heatmap updates while a sweep runs
+
+
+def _label(name: str) -> str:
+    unit = FIELDS[name].unit
+    return _LABELS.get(name, f"{name} ({unit})" if unit else name)
+
+
+def default_range(name: str, scenario: inscore.Scenario | None = None,
+                  tuning: inscore.Tuning | None = None) -> tuple[float, float, bool]:
+    """A sensible ``(start, stop, log)`` for sweeping ``name`` around its current value."""
+    if FIELDS[name].target == "tuning":
+        return 0.01, 100.0, True
+    v = getattr(scenario or inscore.Scenario(), name)
+    if v > 0:
+        return float(f"{v / 10:.6g}"), float(f"{v * 10:.6g}"), True
+    return 0.0, 1.0, False
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.3g}"
 
 
 class ExploreView(pn.viewable.Viewer):
     """Sweep two Scenario/Tuning parameters and show RMSE and NEES-consistency heatmaps.
 
     ``on_load(scenario, tuning)`` is called when the user clicks a heatmap cell; the
-    dashboard loads that point into its main view.
+    dashboard loads that point into its main view. ``base``, if given, returns the
+    ``(scenario, tuning)`` the sweep starts from (the main view's current one);
+    otherwise the lab's defaults.
     """
 
-    status = param.String(default="Not built yet.")
+    x_field = param.Selector(default="q_scale", objects=NUMERIC_FIELDS, label="x parameter")
+    x_start = param.Number(default=0.01, label="x from")
+    x_stop = param.Number(default=100.0, label="x to")
+    x_count = param.Integer(default=7, bounds=(2, MAX_POINTS_PER_AXIS), label="x values")
+    x_log = param.Boolean(default=True, label="x log-spaced")
+    y_field = param.Selector(default="r_scale", objects=NUMERIC_FIELDS, label="y parameter")
+    y_start = param.Number(default=0.01, label="y from")
+    y_stop = param.Number(default=100.0, label="y to")
+    y_count = param.Integer(default=7, bounds=(2, MAX_POINTS_PER_AXIS), label="y values")
+    y_log = param.Boolean(default=True, label="y log-spaced")
+    runs = param.Integer(default=20, bounds=(1, 500), label="Monte Carlo runs per point")
+    seed = param.Integer(default=0, bounds=(0, None), label="seed")
+    mode = param.Selector(default="direct", objects=list(inscore.MODES), label="filter")
+    rmse_state = param.Selector(default="x", objects=list(inscore.STATE_NAMES), label="RMSE of")
+    consistency = param.Selector(default="NEES inside its 95% band", objects=list(CONSISTENCY),
+                                 label="consistency")
+    status = param.String(default="Choose two parameters and their ranges, then Run.")
+    running = param.Boolean(default=False, constant=True)
+    done = param.Integer(default=0, constant=True)
+    total = param.Integer(default=0, constant=True)
 
     def __init__(self, on_load: Callable[[inscore.Scenario, inscore.Tuning], None] | None = None,
-                 **params):
+                 base: Callable[[], tuple[inscore.Scenario, inscore.Tuning]] | None = None, **params):
         super().__init__(**params)
         self._on_load = on_load
+        self._base = base
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._cancel = threading.Event()
+        self._token = 0
+        self._plan = None
+        self._rows: dict[int, dict] = {}
+        self._doc = None
+        self._source = ColumnDataSource(self._empty_data())
+        self._rmse_mapper = LogColorMapper(palette=Viridis256, low=1e-3, high=1.0, nan_color="#eeeeee")
+        self._cons_mapper = LinearColorMapper(palette=Viridis256, low=0.0, high=1.0, nan_color="#eeeeee")
+        self.rmse_figure = self._heatmap("rmse", self._rmse_mapper, "RMSE")
+        self.consistency_figure = self._heatmap("cons", self._cons_mapper, "fraction inside")
+        self._source.selected.on_change("indices", self._on_select)
+        self._layout = None
+        self._set_titles()
+        for ax in ("x", "y"):  # a field given without its range: its default range
+            if f"{ax}_field" in params and not {f"{ax}_start", f"{ax}_stop", f"{ax}_log"} & set(params):
+                (self._x_defaults if ax == "x" else self._y_defaults)()
+
+    # ------------------------------------------------------------------ plots
+    @staticmethod
+    def _empty_data() -> dict[str, list]:
+        keys = ("i", "j", "xv", "yv", "rmse", "cons", "rmse_txt", "cons_txt", "rmse_tc", "cons_tc",
+                "state", "nees_mean", "nis_mean", "nees_inside", "nis_inside", "error")
+        return {k: [] for k in keys}
+
+    def _heatmap(self, col: str, mapper, bar_title: str):
+        fig = figure(height=380, width=430, tools="tap,reset,save", toolbar_location="right",
+                     x_range=(-0.5, 0.5), y_range=(-0.5, 0.5))
+        fig.rect(x="i", y="j", width=1, height=1, source=self._source,
+                 fill_color={"field": col, "transform": mapper}, line_color="white",
+                 selection_line_color="#d62728", selection_line_width=3,
+                 nonselection_fill_alpha=1.0, nonselection_line_color="white")
+        fig.text(x="i", y="j", text=f"{col}_txt", source=self._source, text_align="center",
+                 text_baseline="middle", text_font_size="8pt", text_color=f"{col}_tc")
+        fig.add_layout(ColorBar(color_mapper=mapper, title=bar_title, ticker=BasicTicker()), "right")
+        fig.add_tools(HoverTool(tooltips=[
+            ("x", "@xv"), ("y", "@yv"), ("status", "@state"), ("RMSE", "@rmse{0.000g}"),
+            ("NEES mean", "@nees_mean{0.00} (5 when consistent)"),
+            ("NEES inside", "@nees_inside{0%}"), ("NIS mean", "@nis_mean{0.00} (2)"),
+            ("NIS inside", "@nis_inside{0%}"), ("", "@error")]))
+        fig.select_one(TapTool).mode = "replace"
+        fig.grid.visible = False
+        fig.xaxis.major_label_orientation = 0.8
+        return fig
+
+    def _axis(self, fig, values_x, values_y) -> None:
+        nx, ny = len(values_x), len(values_y)
+        fig.x_range.update(start=-0.5, end=nx - 0.5)
+        fig.y_range.update(start=-0.5, end=ny - 0.5)
+        fig.xaxis.ticker = FixedTicker(ticks=list(range(nx)))
+        fig.yaxis.ticker = FixedTicker(ticks=list(range(ny)))
+        fig.xaxis.major_label_overrides = {i: _fmt(v) for i, v in enumerate(values_x)}
+        fig.yaxis.major_label_overrides = {i: _fmt(v) for i, v in enumerate(values_y)}
+        fig.xaxis.axis_label = _label(self.x_field)
+        fig.yaxis.axis_label = _label(self.y_field)
+
+    def _set_titles(self) -> None:
+        unit = inscore.STATE_UNITS[inscore.STATE_NAMES.index(self.rmse_state)]
+        self.rmse_figure.title.text = f"RMSE of {self.rmse_state} ({unit}) over runs and time"
+        self.consistency_figure.title.text = f"Consistency: {self.consistency} (1 = always)"
+
+    def _data(self) -> dict[str, list]:
+        """The heatmaps' columns for the current plan and the rows finished so far."""
+        d = self._empty_data()
+        plan = self._plan
+        if plan is None:
+            return d
+        xs, ys = plan.grids[0][1], plan.grids[1][1]
+        ny = len(ys)
+        rcol = f"rmse_{self.rmse_state}"
+        ccol = CONSISTENCY[self.consistency]
+        ok = [r[rcol] for r in self._rows.values() if r["status"] == "ok" and r[rcol] > 0]
+        lo, hi = (min(ok), max(ok)) if ok else (1e-3, 1.0)
+        if hi <= lo:
+            lo, hi = lo / 1.5, hi * 1.5
+        nan = float("nan")
+        for p in plan.points:
+            i, j = divmod(p.index, ny)
+            row = self._rows.get(p.index)
+            good = row is not None and row["status"] == "ok"
+            rv = row[rcol] if good else nan
+            cv = row[ccol] if good else nan
+            d["i"].append(i)
+            d["j"].append(j)
+            d["xv"].append(_fmt(xs[i]))
+            d["yv"].append(_fmt(ys[j]))
+            d["rmse"].append(rv)
+            d["cons"].append(cv)
+            d["rmse_txt"].append(_fmt(rv) if good else ("failed" if row else ""))
+            d["cons_txt"].append(f"{100 * cv:.0f}%" if good and math.isfinite(cv) else "")
+            rfrac = (math.log(rv / lo) / math.log(hi / lo)) if good and rv > 0 else 0.0
+            d["rmse_tc"].append("black" if rfrac > 0.6 else "white")
+            d["cons_tc"].append("black" if good and cv > 0.6 else "white")
+            d["state"].append("pending" if row is None else row["status"])
+            for k in ("nees_mean", "nis_mean", "nees_inside", "nis_inside"):
+                d[k].append(row[k] if good else nan)
+            d["error"].append(row["error"] if row else "")
+        self._rmse_mapper.update(low=lo, high=hi)
+        return d
+
+    def _redraw(self) -> None:
+        self._source.data = self._data()
+
+    @param.depends("rmse_state", "consistency", watch=True)
+    def _restyle(self) -> None:
+        self._set_titles()
+        self._redraw()
+
+    @param.depends("x_field", watch=True)
+    def _x_defaults(self) -> None:
+        sc, tu = self._base_point()
+        self.x_start, self.x_stop, self.x_log = default_range(self.x_field, sc, tu)
+
+    @param.depends("y_field", watch=True)
+    def _y_defaults(self) -> None:
+        sc, tu = self._base_point()
+        self.y_start, self.y_stop, self.y_log = default_range(self.y_field, sc, tu)
+
+    # ------------------------------------------------------------------ sweep
+    def _base_point(self) -> tuple[inscore.Scenario, inscore.Tuning]:
+        if self._base is None:
+            return inscore.Scenario(), inscore.Tuning()
+        return self._base()
+
+    def make_plan(self):
+        """The validated sweep of the current settings; raises InscoreValueError if refused."""
+        if self.x_field == self.y_field:
+            raise inscore.InscoreValueError(
+                f"x parameter = y parameter = {self.x_field!r} is not allowed: choose two different "
+                f"parameters.", "y_field")
+        grids = []
+        for ax in ("x", "y"):
+            name = getattr(self, f"{ax}_field")
+            spec = (f"{name}={getattr(self, f'{ax}_start')!r}:{getattr(self, f'{ax}_stop')!r}:"
+                    f"{getattr(self, f'{ax}_count')}:{'log' if getattr(self, f'{ax}_log') else 'lin'}")
+            try:
+                grids.append(parse_grid(spec))
+            except inscore.InscoreValueError as exc:
+                raise inscore.InscoreValueError(f"{ax} axis: {exc}".replace(f"--grid {spec!r}: ", ""),
+                                                exc.param) from None
+        sc, tu = self._base_point()
+        plan = plan_sweep(grids, runs=self.runs, seed=self.seed, mode=self.mode, scenario=sc, tuning=tu)
+        if plan.run_steps > MAX_RUN_STEPS:
+            raise inscore.InscoreValueError(
+                f"this sweep is {plan.run_steps / 1e6:.0f} M run-steps ({len(plan.points)} points x "
+                f"{self.runs} runs x {plan.points[0].scenario.n_steps:,} steps), over the Explore tab's "
+                f"limit of {MAX_RUN_STEPS / 1e6:.0f} M: use fewer values or runs, a shorter duration, "
+                f"or the command line (inscore sweep).", "runs")
+        return plan
+
+    def start(self) -> bool:
+        """Start a sweep of the current settings on a background thread.
+
+        Returns False (and says why in :attr:`status`) if one is already running in this
+        session, the server is busy, or the settings are refused.
+        """
+        with self._lock:
+            if self._thread is not None and self._thread.is_alive():
+                self.status = "A sweep is already running in this session: cancel it first."
+                return False
+            try:
+                plan = self.make_plan()
+            except inscore.InscoreValueError as exc:
+                self.status = f"Not run: {exc}"
+                return False
+            if not _SLOTS.acquire(blocking=False):
+                self.status = (f"The server is running {MAX_CONCURRENT} sweeps already; try again in a "
+                               f"moment.")
+                return False
+            self._token += 1
+            token = self._token
+            self._cancel = threading.Event()
+            self._plan, self._rows = plan, {}
+            self._doc = pn.state.curdoc
+            with param.edit_constant(self):
+                self.running, self.done, self.total = True, 0, len(plan.points)
+            warn = f" Note: {plan.warnings[0]}" if plan.warnings else ""
+            self.status = f"Running {len(plan.points)} points x {self.runs} runs...{warn}"
+            for fig in (self.rmse_figure, self.consistency_figure):
+                self._axis(fig, plan.grids[0][1], plan.grids[1][1])
+            self._source.selected.indices = []
+            self._redraw()
+            self._thread = threading.Thread(target=self._work, args=(plan, token, self._cancel),
+                                            name=f"inscore-explore-{token}", daemon=True)
+            self._thread.start()
+            return True
+
+    def cancel(self) -> None:
+        """Stop the running sweep after the point in progress (its finished points stay shown)."""
+        self._cancel.set()
+
+    def join(self, timeout: float | None = None) -> bool:
+        """Wait for the sweep thread; True when no sweep is running any more."""
+        t = self._thread
+        if t is not None:
+            t.join(timeout)
+            return not t.is_alive()
+        return True
+
+    def _work(self, plan, token: int, cancel: threading.Event) -> None:
+        """The sweep thread: runs the points, hands finished rows to the event loop in batches."""
+        batch: list[dict] = []
+        last = time.monotonic()
+        t0 = last
+        idx = {p.key: p.index for p in plan.points}
+        def progress(done, total, row):
+            nonlocal last
+            batch.append((idx[_row_key(row, plan.param_names)], row))
+            if time.monotonic() - last >= _UPDATE_EVERY:
+                self._schedule(partial(self._apply, token, list(batch), None))
+                batch.clear()
+                last = time.monotonic()
+
+        error = None
+        res = None
+        try:
+            res = run_sweep(plan, workers=1, progress=progress, cancel=cancel)
+        except Exception as exc:  # shown to the user, never a traceback in the browser
+            error = f"{type(exc).__name__}: {exc}"
+        finally:
+            _SLOTS.release()
+        elapsed = time.monotonic() - t0
+        if error is not None:
+            final = f"The sweep stopped: {error}"
+        elif res.cancelled:
+            final = f"Cancelled after {len(res.rows)} of {len(plan.points)} points ({elapsed:.1f} s)."
+        else:
+            nfail = len(res.failed)
+            rate = res.run_steps / elapsed / 1e6 if elapsed > 0 else float("nan")
+            final = (f"Done: {len(res.rows)} points x {plan.points[0].runs} runs in {elapsed:.1f} s "
+                     f"({rate:.3g} M run-steps/s)"
+                     + (f"; {nfail} failed (hover a cell for the reason)" if nfail else "")
+                     + ". Click a cell to load that point into the main view.")
+        self._schedule(partial(self._apply, token, list(batch), final))
+
+    def _schedule(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` on the session's event loop (with the document lock), or now without a server."""
+        doc = self._doc
+        if doc is None or doc.session_context is None:
+            fn()
+            return
+
+        def in_doc():
+            with set_curdoc(doc):
+                fn()
+
+        try:
+            doc.add_next_tick_callback(in_doc)
+        except Exception:  # the session is gone: nothing to draw
+            self._cancel.set()
+
+    def _apply(self, token: int, batch: list, final: str | None) -> None:
+        if token != self._token:
+            return  # a superseded sweep
+        for index, row in batch:
+            self._rows[index] = row
+        with param.edit_constant(self):
+            self.done = len(self._rows)
+            if final is not None:
+                self.running = False
+        if final is not None:
+            self.status = final
+        elif not self._cancel.is_set():
+            self.status = f"Running: {self.done} of {self.total} points..."
+        self._redraw()
+
+    # ------------------------------------------------------------------ click
+    def point_at(self, index: int) -> tuple[inscore.Scenario, inscore.Tuning]:
+        """The Scenario and Tuning of heatmap cell ``index`` of the current sweep."""
+        p = self._plan.points[index]
+        return p.scenario, p.tuning
+
+    def _on_select(self, attr, old, new) -> None:
+        if not new or self._plan is None:
+            return
+        index = int(new[0])
+        if index >= len(self._plan.points):
+            return
+        p = self._plan.points[index]
+        what = ", ".join(f"{k} = {_fmt(p.params[k])}" for k, _ in self._plan.grids)
+        if self._on_load is None:
+            self.status = f"Selected {what}."
+            return
+        try:
+            self._on_load(p.scenario, p.tuning)
+        except Exception as exc:  # the dashboard refused it: say so, keep going
+            self.status = f"Could not load {what}: {exc}"
+            return
+        self.status = f"Loaded {what} ({p.mode}) into the main view."
+
+    # ------------------------------------------------------------------ layout
+    def _session_destroyed(self, session_context) -> None:
+        self._token += 1
+        self._cancel.set()
 
     def __panel__(self):
-        """The view's layout."""
-        return pn.Column(pn.pane.Markdown("### Explore\n" + self.status))
+        """The view's layout: controls on the left, the two heatmaps and the progress on the right."""
+        if self._layout is not None:
+            return self._layout
+        W = pn.widgets
+        run = W.Button(label="Run sweep", color="primary")
+        stop = W.Button(label="Cancel", color="warning", disabled=True)
+        run.on_click(lambda e: self.start())
+        stop.on_click(lambda e: self.cancel())
+        bar = pn.indicators.Progress(value=0, max=1, sizing_mode="stretch_width", visible=False)
+
+        def sync(*_):
+            run.disabled = self.running
+            stop.disabled = not self.running
+            bar.max = max(1, self.total)
+            bar.value = min(self.done, bar.max)
+            bar.visible = self.running or self.done > 0
+
+        self.param.watch(sync, ["running", "done", "total"])
+        sync()
+
+        def axis(ax):
+            return pn.Column(
+                pn.widgets.Select.from_param(getattr(self.param, f"{ax}_field"), width=240),
+                pn.Row(pn.widgets.FloatInput.from_param(getattr(self.param, f"{ax}_start"), width=110),
+                       pn.widgets.FloatInput.from_param(getattr(self.param, f"{ax}_stop"), width=110)),
+                pn.Row(pn.widgets.IntInput.from_param(getattr(self.param, f"{ax}_count"), width=110),
+                       pn.widgets.Checkbox.from_param(getattr(self.param, f"{ax}_log"))))
+
+        controls = pn.Column(
+            "### Sweep", axis("x"), axis("y"),
+            pn.widgets.IntInput.from_param(self.param.runs, width=240),
+            pn.widgets.Select.from_param(self.param.mode, width=240),
+            pn.widgets.IntInput.from_param(self.param.seed, width=240),
+            pn.Row(run, stop), width=260)
+        views = pn.Column(
+            pn.Row(pn.widgets.Select.from_param(self.param.rmse_state, width=120),
+                   pn.widgets.Select.from_param(self.param.consistency, width=220)),
+            pn.Row(pn.pane.Bokeh(self.rmse_figure), pn.pane.Bokeh(self.consistency_figure)),
+            bar, pn.pane.Markdown(self.param.status, sizing_mode="stretch_width"))
+        self._layout = pn.Row(controls, views, sizing_mode="stretch_width")
+        if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
+            pn.state.on_session_destroyed(self._session_destroyed)
+        self._run_button, self._cancel_button, self._bar = run, stop, bar
+        return self._layout
+
+
+def _demo():  # pragma: no cover  (panel serve app/explore.py)
+    view = ExploreView(on_load=lambda sc, tu: print("load", sc, tu))
+    return view
+
+
+if __name__.startswith("bokeh"):  # pragma: no cover
+    _demo().servable()
