@@ -294,15 +294,15 @@ class Dashboard(pn.viewable.Viewer):
                         "q_scale", "r_scale", "p0_scale", "duration"):
                 self.labels[name] = pn.pane.HTML("", styles={"font-size": "11px", "color": "#555"},
                                                  margin=(-8, 12, 2, 12), sizing_mode="stretch_width")
-        self.reset_button = pn.widgets.Button(name="Lab values", button_type="primary",
+        self.reset_button = pn.widgets.Button(label="Lab values", button_type="primary",
                                               sizing_mode="stretch_width", margin=(6, 8))
         self.reset_button.on_click(lambda event: self.reset())
         self.csv_button = pn.widgets.FileDownload(callback=self._csv_bytes, filename="inscore-run.csv",
-                                                  label="Download CSV", name="Download CSV",
+                                                  label="Download CSV",
                                                   button_type="default", sizing_mode="stretch_width",
                                                   margin=(2, 8))
         self.npz_button = pn.widgets.FileDownload(callback=self._npz_bytes, filename="inscore-run.npz",
-                                                  label="Download NPZ", name="Download NPZ",
+                                                  label="Download NPZ",
                                                   button_type="default", sizing_mode="stretch_width",
                                                   margin=(2, 8))
 
