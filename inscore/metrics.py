@@ -48,7 +48,8 @@ def nis(innovation: np.ndarray, S: np.ndarray) -> np.ndarray:
     if S.shape[-2:] == (2, 2):  # closed-form 2x2 inverse: 20x faster than a batched solve
         a, b, c, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 0], S[:, 1, 1]
         n1, n2 = nu[:, 0], nu[:, 1]
-        return (d * n1 * n1 - (b + c) * n1 * n2 + a * n2 * n2) / (a * d - b * c)
+        with np.errstate(invalid="ignore", over="ignore"):  # a diverged run gives inf/nan
+            return (d * n1 * n1 - (b + c) * n1 * n2 + a * n2 * n2) / (a * d - b * c)
     return _quad(nu, S)
 
 
