@@ -51,6 +51,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -694,8 +695,11 @@ def _iter_pool(points, workers, cancel):
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["inscore.sweep"])
+    if threading.active_count() == 1 and "fork" in mp.get_all_start_methods():
+        ctx = mp.get_context("fork")  # no threads to break: the fastest start, numba code inherited
+    else:  # a threaded host (a server, a Dask client): fork is unsafe there
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["inscore.sweep"])
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
     try:
         pending = set()

@@ -1,0 +1,271 @@
+"""Sweep and Monte Carlo speed, in run-steps per second (one filter step of one run).
+
+    python benchmarks/sweep.py [--quick]
+
+Prints:
+
+1. the state recursion alone (``inscore.kalman._state_loop_batch``, the gain sequence
+   reused) on pre-simulated inputs, 100 runs x 1e4 steps, one thread (target >= 50 M
+   run-steps/s per core);
+2. a 100-run x 1e4-step Monte Carlo (``inscore.run_monte_carlo``), split into its parts
+   (simulation, recursion, NEES/NIS/RMSE accumulation), to show where the time goes;
+3. a small sweep (4 x 4 points x 25 runs x 1e4 steps) locally on 1 and 2 workers and
+   through a Dask ``LocalCluster`` on 127.0.0.1 with 2 workers, and the scaling ratio.
+
+Every figure is the best of a few repeats after a warm-up (numba compiled, covariance
+cached, pool started where the pool is not what is measured).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+from numba import njit
+
+import inscore
+from inscore.kalman import _state_loop_batch, covariance_sequence
+from inscore.simulate import aiding_epochs
+from inscore.sweep import parse_grid, plan_sweep, run_sweep
+
+
+def best(fn, repeat=3):
+    """Best wall time of ``repeat`` calls of ``fn`` (s), after one warm-up call."""
+    fn()
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return min(ts)
+
+
+def inputs(runs=100, sc=None):
+    """Pre-simulated inputs of the state recursion for ``runs`` runs of ``sc``."""
+    sc = sc or inscore.Scenario()
+    model = inscore.build_model(sc)
+    idx, keep = aiding_epochs(sc)
+    aid = idx[keep]
+    seq = covariance_sequence(model, sc.n_steps, aid)
+    sims = [inscore.simulate(sc, seed=i) for i in range(runs)]
+    u = np.stack([s.u for s in sims])
+    y = np.stack([s.y for s in sims])
+    x_true = np.stack([s.x_true for s in sims])
+    return sc, model, seq, aid, u, y, x_true
+
+
+def bench_kernel(runs=100):
+    """Run-steps/s of the engine's compiled state recursion alone."""
+    sc, model, seq, aid, u, y, _ = inputs(runs)
+    N, M = sc.n_steps, aid.shape[0]
+    x_out = np.empty((runs, N, 5))
+    innov = np.empty((runs, M, 2))
+    x0 = np.asarray(model.x0, dtype=float)
+    t = best(lambda: _state_loop_batch(model.Phi, model.Delta, seq.K, x0, u, y, aid, x_out, innov), 5)
+    return runs * N / t
+
+
+def bench_mc(runs=100):
+    """Run-steps/s of run_monte_carlo and of its parts."""
+    sc = inscore.Scenario()
+    N = sc.n_steps
+    t_mc = best(lambda: inscore.run_monte_carlo(sc, runs=runs, seed=1))
+    t_sim = best(lambda: [inscore.simulate(sc, seed=i) for i in range(runs)])
+    _, model, seq, aid, u, y, x_true = inputs(runs, sc)
+    x_out = np.empty((runs, N, 5))
+    innov = np.empty((runs, aid.shape[0], 2))
+    x0 = np.asarray(model.x0, dtype=float)
+    t_rec = best(lambda: _state_loop_batch(model.Phi, model.Delta, seq.K, x0, u, y, aid, x_out, innov))
+    Pinv = np.linalg.inv(np.asarray(seq.P))
+    Sinv = np.linalg.inv(np.asarray(seq.S))
+
+    def acc():
+        e = x_true - x_out
+        np.einsum("rni,nij,rnj->n", e, Pinv, e)
+        np.einsum("rni,rni->ni", e, e)
+        np.einsum("rmi,mij,rmj->m", innov, Sinv, innov)
+
+    t_acc = best(acc)
+    t_stack = best(lambda: (np.stack([x_true[i] for i in range(runs)]),
+                            np.stack([u[i] for i in range(runs)])))
+    return {"mc": t_mc, "simulate": t_sim, "recursion": t_rec, "nees/nis/rmse": t_acc,
+            "stack copies": t_stack, "run_steps": runs * N}
+
+
+@njit(cache=True, nogil=True)
+def fused_direct(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv, nees_sum, se_sum, nis_sum):
+    """Prototype: the block-model state recursion with the NEES/NIS/squared-error sums
+    accumulated in the same pass (no x_hat, innovation or error arrays)."""
+    R, N = u.shape[0], u.shape[1]
+    M = epochs.shape[0]
+    p00, p01, p02 = Phi[0, 0], Phi[0, 1], Phi[0, 2]
+    p10, p11, p12 = Phi[1, 0], Phi[1, 1], Phi[1, 2]
+    p20, p21, p22 = Phi[2, 0], Phi[2, 1], Phi[2, 2]
+    p33, p34, p43, p44 = Phi[3, 3], Phi[3, 4], Phi[4, 3], Phi[4, 4]
+    d0, d1, d2, d3, d4 = Delta[0, 0], Delta[1, 0], Delta[2, 0], Delta[3, 1], Delta[4, 1]
+    e = np.empty(5)
+    for r in range(R):
+        x, v, b1, th, b2 = x0[0], x0[1], x0[2], x0[3], x0[4]
+        j = 0
+        nxt = epochs[0] if M > 0 else -1
+        for k in range(N):
+            if k == nxt:
+                n1 = y[r, j, 0] - x
+                n2 = y[r, j, 1] - th
+                nis_sum[j] += (n1 * (Sinv[j, 0, 0] * n1 + Sinv[j, 0, 1] * n2)
+                               + n2 * (Sinv[j, 1, 0] * n1 + Sinv[j, 1, 1] * n2))
+                x = x + K[j, 0, 0] * n1
+                v = v + K[j, 1, 0] * n1
+                b1 = b1 + K[j, 2, 0] * n1
+                th = th + K[j, 3, 1] * n2
+                b2 = b2 + K[j, 4, 1] * n2
+                j += 1
+                nxt = epochs[j] if j < M else -1
+            e[0] = x_true[r, k, 0] - x
+            e[1] = x_true[r, k, 1] - v
+            e[2] = x_true[r, k, 2] - b1
+            e[3] = x_true[r, k, 3] - th
+            e[4] = x_true[r, k, 4] - b2
+            q = 0.0
+            for a in range(3):  # NEES of the [x, v, b1] block
+                acc = 0.0
+                for c in range(3):
+                    acc += Pinv[k, a, c] * e[c]
+                q += e[a] * acc
+            for a in range(3, 5):  # and of the [theta, b2] block
+                acc = 0.0
+                for c in range(3, 5):
+                    acc += Pinv[k, a, c] * e[c]
+                q += e[a] * acc
+            nees_sum[k] += q
+            for a in range(5):
+                se_sum[k, a] += e[a] * e[a]
+            a_ = u[r, k, 0]
+            w = u[r, k, 1]
+            x, v, b1 = (p00 * x + p01 * v + p02 * b1 + d0 * a_,
+                        p10 * x + p11 * v + p12 * b1 + d1 * a_,
+                        p20 * x + p21 * v + p22 * b1 + d2 * a_)
+            th, b2 = p33 * th + p34 * b2 + d3 * w, p43 * th + p44 * b2 + d4 * w
+
+
+def bench_fused(runs=100):
+    """Recursion + accumulation: the engine's (recursion, then numpy einsum) vs the fused prototype."""
+    sc, model, seq, aid, u, y, x_true = inputs(runs)
+    N, M = sc.n_steps, aid.shape[0]
+    Pinv = np.linalg.inv(np.asarray(seq.P))
+    Sinv = np.linalg.inv(np.asarray(seq.S))
+    x0 = np.asarray(model.x0, dtype=float)
+    x_out = np.empty((runs, N, 5))
+    innov = np.empty((runs, M, 2))
+
+    def engine():
+        _state_loop_batch(model.Phi, model.Delta, seq.K, x0, u, y, aid, x_out, innov)
+        e = x_true - x_out
+        return (np.einsum("rni,nij,rnj->n", e, Pinv, e), np.einsum("rni,rni->ni", e, e),
+                np.einsum("rmi,mij,rmj->m", innov, Sinv, innov))
+
+    def fused():
+        out = (np.zeros(N), np.zeros((N, 5)), np.zeros(M))
+        fused_direct(model.Phi, model.Delta, seq.K, x0, u, y, aid, x_true, Pinv, Sinv, *out)
+        return out
+
+    a, b = engine(), fused()
+    ok = all(np.allclose(p, q, rtol=1e-9, atol=0) for p, q in zip(a, b, strict=True))
+    return runs * N / best(engine), runs * N / best(fused), ok
+
+
+def bench_hardware():
+    """Throughput of 2 processes relative to 1, for numpy-heavy work (simulate) and the kernel."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(2) as ex:
+        list(ex.map(_hw_task, ["warm", "warm"]))
+        out = {}
+        for kind in ("simulate", "kernel"):
+            t1 = ex.submit(_hw_task, kind).result()
+            t2 = max(ex.map(_hw_task, [kind, kind]))
+            out[kind] = 2 * t1 / t2
+    return out
+
+
+def _hw_task(kind):
+    sc = inscore.Scenario()
+    if kind == "warm":
+        bench_kernel(2)
+        return 0.0
+    t0 = time.perf_counter()
+    if kind == "simulate":
+        for i in range(200):
+            inscore.simulate(sc, seed=i)
+    else:
+        bench_kernel(50)
+    return time.perf_counter() - t0
+
+
+def bench_sweep(workers=None, scheduler=None, runs=25, count=4):
+    """Run-steps/s of a ``count`` x ``count`` q_scale x r_scale sweep (1e4 steps per run)."""
+    plan = plan_sweep([parse_grid(f"q_scale=0.1:10:{count}:log"), parse_grid(f"r_scale=0.1:10:{count}:log")],
+                      runs=runs, seed=0)
+    t0 = time.perf_counter()
+    res = run_sweep(plan, workers=workers, scheduler=scheduler)
+    t = time.perf_counter() - t0
+    assert len(res.rows) == count * count and not res.failed
+    return plan.run_steps / t, t, res.rows
+
+
+def main(argv=None):
+    """Print the figures."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="smaller sweep (for a smoke test)")
+    a = ap.parse_args(argv)
+    print(f"inscore {inscore.__version__}, {os.cpu_count()} cores, numpy {np.__version__}")
+
+    k = bench_kernel()
+    print("\n1. state recursion alone (_state_loop_batch, gains reused, 100 runs x 1e4 steps, 1 thread)")
+    print(f"   {k / 1e6:8.1f} M run-steps/s   (target >= 50 M/s per core: "
+          f"{'met' if k >= 50e6 else 'NOT met'})")
+
+    m = bench_mc()
+    rs = m.pop("run_steps")
+    print("\n2. run_monte_carlo, 100 runs x 1e4 steps, 1 process")
+    print(f"   {rs / m['mc'] / 1e6:8.2f} M run-steps/s   ({1e3 * m['mc']:.0f} ms per call)")
+    for part in ("simulate", "recursion", "nees/nis/rmse", "stack copies"):
+        print(f"     {part:<15} {1e3 * m[part]:7.1f} ms  ({100 * m[part] / m['mc']:4.0f}% of the call)")
+
+    eng, fus, ok = bench_fused()
+    print("\n   recursion + NEES/NIS/RMSE sums, 100 runs x 1e4 steps:")
+    print(f"     engine (loop, then numpy einsum): {eng / 1e6:7.1f} M run-steps/s")
+    print(f"     fused prototype (one numba pass): {fus / 1e6:7.1f} M run-steps/s  ({fus / eng:.0f}x; "
+          f"same sums to 1e-9: {ok})")
+
+    hw = bench_hardware()
+    print("\n   this machine, throughput of 2 processes / 1 process (2.0 = linear):")
+    print(f"     numpy-heavy simulate(): {hw['simulate']:.2f}x    "
+          f"compiled state recursion: {hw['kernel']:.2f}x")
+
+    runs, count = (10, 3) if a.quick else (50, 6)
+    r1, t1, rows1 = bench_sweep(workers=1, runs=runs, count=count)
+    r2, t2, rows2 = bench_sweep(workers=2, runs=runs, count=count)
+    print(f"\n3. sweep {count}x{count} points x {runs} runs x 1e4 steps")
+    print(f"   local, 1 worker : {r1 / 1e6:6.2f} M run-steps/s  ({t1:.2f} s)")
+    print(f"   local, 2 workers: {r2 / 1e6:6.2f} M run-steps/s  ({t2:.2f} s, incl. starting the pool)"
+          f"  speed-up {t1 / t2:.2f}x")
+    try:
+        from dask.distributed import LocalCluster
+    except ImportError:
+        print("   Dask: not installed (pip install 'inscore[sweep]')")
+    else:
+        with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+                          processes=True) as cluster:
+            bench_sweep(scheduler=cluster.scheduler_address, runs=2, count=2)  # warm the workers
+            rd, td, rowsd = bench_sweep(scheduler=cluster.scheduler_address, runs=runs, count=count)
+        key = lambda r: (r["q_scale"], r["r_scale"])  # noqa: E731
+        same = sorted(rowsd, key=key) == sorted(rows1, key=key) == sorted(rows2, key=key)
+        print(f"   Dask LocalCluster, 2 workers: {rd / 1e6:6.2f} M run-steps/s  ({td:.2f} s)"
+              f"  speed-up {t1 / td:.2f}x; results identical to local: {same}")
+
+
+if __name__ == "__main__":
+    main()
