@@ -285,3 +285,32 @@ def test_cli_end_to_end(tmp_path, capsys):
     assert t.column_names[:3] == ["q_scale", "r_scale", "duration"] and t.num_rows == 9
     assert str(t.schema.field("rmse_x").type) == "double" and str(t.schema.field("runs").type) == "int64"
     assert main(["--help"]) == 0 and "--grid" in capsys.readouterr().out
+
+
+def test_ctrl_c_keeps_the_finished_points_and_the_same_command_resumes(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "s.csv"
+    cmd = [sys.executable, "-m", "inscore.cli", "sweep", "--grid", "q_scale=0.01:100:12:log",
+           "--grid", "r_scale=0.1,1,10", "--set", "duration=20", "--runs", "40", "--workers", "2",
+           "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and (not out.exists() or out.read_text().count("\n") < 4):
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    n = len(read_sweep(out))
+    assert proc.returncode == 130 and "run the same command again to resume" in err, err
+    assert 3 <= n < 36, n
+    done = subprocess.run([*cmd, "--quiet"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert f"{36 - n} points run" in done.stdout and f"{n} already done" in done.stdout
+    rows = read_sweep(out)
+    assert len(rows) == 36 and out.read_text().count("\n") == 37
