@@ -172,7 +172,8 @@ class Dashboard(pn.viewable.Viewer):
         url_errors = self._read_url()
         self.param.watch(self._on_params, list(URL_PARAMS))
         self._refresh_labels()
-        self._write_url()
+        if self._location is not None:
+            pn.state.onload(self._write_url)  # the browser applies location changes after load
         self._request(sync=True)
         if url_errors:
             self._show_error("The link's parameters were not all usable: " + " ".join(url_errors))
@@ -228,8 +229,9 @@ class Dashboard(pn.viewable.Viewer):
                 raise InscoreValueError(f"{c.title} = {value!r} is not allowed: it must be a finite number "
                                         f"from {lo:g} to {hi:g}{unit}.", name)
         if not lo <= v <= hi:
-            raise InscoreValueError(f"{c.title} = {v:g}{unit} is not allowed: the dashboard accepts "
-                                    f"{lo:g} to {hi:g}{unit}.", name)
+            g = (lambda x: f"{x:,}") if isinstance(p, param.Integer) else (lambda x: f"{x:g}")
+            raise InscoreValueError(f"{c.title} = {g(v)}{unit} is not allowed: the dashboard accepts "
+                                    f"{g(lo)} to {g(hi)}{unit}.", name)
         return v
 
     def _from_widget(self, name: str, raw: Any) -> Any:
@@ -423,11 +425,11 @@ class Dashboard(pn.viewable.Viewer):
             try:
                 if name == "outage_window":
                     raw = parse_pair(raw)
-                elif isinstance(raw, str) and name not in ("profile", "mode", "tuning", "discretization"):
-                    raw = float(raw) if name != "seed" else raw
                 good[name] = self.coerce(name, raw)
             except InscoreValueError as exc:
                 errors.append(str(exc))
+            except Exception:  # whatever a link holds, the page opens
+                errors.append(f"{CONTROLS[name].title} = {str(raw)[:40]!r} could not be read.")
         if good:
             self.param.update(**good)
             self._sync_widgets(list(good))
@@ -703,6 +705,13 @@ def summary_table(rmse: np.ndarray, sigma: np.ndarray, nees_mean: float, nees_in
         f"{100 * nis_in:.1f}% inside [{b2[0]:.3f}, {b2[1]:.2f}].</p>")
 
 
+def _every(k: int) -> str:
+    if k == 1:
+        return "every"
+    suffix = "th" if 10 <= k % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(k % 10, "th")
+    return f"every {k}{suffix}"
+
+
 def side_labels(v: dict[str, Any]) -> dict[str, str]:
     """The small text beside each numeric control: its value and, for noise, the discrete sigma."""
     h = float(v["h"])
@@ -712,7 +721,7 @@ def side_labels(v: dict[str, Any]) -> dict[str, str]:
         "h": f"h = {h:.3g} s: {1 / h:.4g} IMU samples per second",
         "duration": f"{int(math.floor(v['duration'] / h + 1e-9)) + 1:,} steps "
                     f"(limit {DASHBOARD_MAX_STEPS:,})",
-        "aid_interval": f"{aid:.3g} s: aiding every {round(aid / h)}th IMU sample",
+        "aid_interval": f"{aid:.3g} s: aiding at {_every(round(aid / h))} IMU sample",
         "T1": f"T1 = {v['T1']:.3g} s; Euler needs h &lt; 2 T1",
         "T2": f"T2 = {v['T2']:.3g} s; Euler needs h &lt; 2 T2",
         "q1": f"q1 = {v['q1']:.3g}: accelerometer noise sigma sqrt(q1/h) = {sq(v['q1'] / h):.3g} m/s^2",
@@ -833,4 +842,9 @@ def url_query(values: dict[str, Any]) -> dict[str, str]:
 
 def create_app() -> pn.viewable.Viewable:
     """A new dashboard for one session (the URL query sets its parameters)."""
-    return Dashboard()
+    try:
+        return Dashboard()
+    except Exception:  # never a traceback in the browser: one sentence, the details in the log
+        log.exception("dashboard: the session could not be created")
+        return pn.pane.Alert("The dashboard could not start for this link; try it without the part "
+                             "after '?' or press reload.", alert_type="danger")

@@ -1,0 +1,185 @@
+"""Fixtures of the browser tests: one dashboard server (``inscore dashboard``) and one chromium."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+ARTIFACTS = ROOT / "artifacts"
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+#: JavaScript: {source name: [n points, signature]} of every dashboard ColumnDataSource in the page.
+SOURCES_JS = """() => {
+  const out = {};
+  for (const doc of Bokeh.documents) {
+    for (const m of doc._all_models.values()) {
+      if (m.name && m.name.startsWith('src_')) {
+        const y = m.data.y || m.data.hi; let s = 0;
+        for (let i = 0; i < y.length; i += 7) s += y[i] * (1 + i % 13);
+        out[m.name.slice(4)] = [m.data.t.length, s + (m.data.t.length ? m.data.t[m.data.t.length - 1] : 0)];
+      }
+    }
+  }
+  return out;
+}"""
+
+
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(port: int) -> subprocess.Popen:
+    """``inscore dashboard --port PORT`` as a subprocess, once it answers HTTP."""
+    exe = Path(sys.executable).parent / "inscore"
+    proc = subprocess.Popen([str(exe), "dashboard", "--port", str(port)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"inscore dashboard exited: {proc.stdout.read().decode()[-2000:]}")
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/liveness", timeout=2):
+                return proc
+        except OSError:
+            time.sleep(0.3)
+    stop_server(proc)
+    raise RuntimeError("inscore dashboard did not answer within 60 s")
+
+
+def stop_server(proc: subprocess.Popen) -> None:
+    """Stop the server we started, by its PID (its process group)."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(5)
+
+
+@pytest.fixture(scope="session")
+def server_url():
+    """Base URL of a dashboard served for this test session."""
+    port = free_port()
+    proc = start_server(port)
+    try:
+        yield f"http://localhost:{port}/"
+    finally:
+        stop_server(proc)
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """Headless Debian chromium driven by Playwright."""
+    from playwright.sync_api import sync_playwright
+
+    assert Path(CHROMIUM).exists(), "the browser tests need /usr/bin/chromium (scripts/install.sh --test)"
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+class Page:
+    """A dashboard page with the helpers the tests use; console errors are collected."""
+
+    def __init__(self, browser, url: str):
+        self.pg = browser.new_page(viewport={"width": 1500, "height": 1000})
+        self.pg.set_default_timeout(15000)
+        self.errors: list[str] = []
+        self.pg.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
+        self.pg.on("pageerror", lambda e: self.errors.append(str(e)))
+        self.pg.goto(url)
+        self.pg.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0", timeout=30000)
+        self.wait_sources(lambda s: s.get("est_x", [0])[0] > 0)
+
+    def sources(self) -> dict:
+        """{name: [points, signature]} of the sources now in the page."""
+        return self.pg.evaluate(SOURCES_JS)
+
+    def wait_sources(self, pred, timeout: float = 15.0) -> dict:
+        """Poll :meth:`sources` until ``pred(sources)``; the last value (fails on timeout)."""
+        deadline = time.time() + timeout
+        while True:
+            s = self.sources()
+            if pred(s):
+                return s
+            assert time.time() < deadline, f"timed out; sources now {s}"
+            time.sleep(0.05)
+
+    def wait_change(self, key: str, before: dict, timeout: float = 15.0) -> dict:
+        """Wait until source ``key`` differs from ``before[key]``."""
+        return self.wait_sources(lambda s: key in s and s[key] != before.get(key), timeout)
+
+    def slider_handle(self, title: str):
+        """The noUiSlider handle of the slider whose title starts with ``title``."""
+        titles = self.pg.locator(".bk-slider-title").all_inner_texts()
+        idx = [i for i, t in enumerate(titles) if t.startswith(title + ":")]
+        assert idx, f"no slider {title!r} in {titles}"
+        return self.pg.locator(".noUi-target").nth(idx[0]).locator(".noUi-handle").first
+
+    def slider_title(self, title: str) -> str:
+        """The slider's title with its value, as shown."""
+        titles = self.pg.locator(".bk-slider-title").all_inner_texts()
+        return next(t for t in titles if t.startswith(title + ":"))
+
+    def press(self, title: str, key: str) -> None:
+        """Move a slider with the keyboard, as a student can (commits like a release)."""
+        h = self.slider_handle(title)
+        h.focus()
+        self.pg.keyboard.press(key)
+
+    def tab(self, name: str) -> None:
+        """Open a tab of the dashboard."""
+        self.pg.get_by_text(name, exact=True).click()
+
+    def shows(self, text: str, timeout: float = 15000) -> bool:
+        """Wait until ``text`` is visible in the page (shadow DOM included)."""
+        self.pg.get_by_text(text).first.wait_for(state="visible", timeout=timeout)
+        return True
+
+    def close(self) -> None:
+        self.pg.close()
+
+
+@pytest.fixture
+def page(browser, server_url):
+    """A fresh dashboard session."""
+    p = Page(browser, server_url)
+    yield p
+    p.close()
+
+
+@pytest.fixture
+def open_page(browser, server_url):
+    """``open_page(query="")``: a new session's page (closed after the test)."""
+    pages = []
+
+    def _open(query: str = "") -> Page:
+        pages.append(Page(browser, server_url + query))
+        return pages[-1]
+
+    yield _open
+    for p in pages:
+        p.close()
+
+
+@pytest.fixture(scope="session")
+def artifacts() -> Path:
+    """Where screenshots go (gitignored)."""
+    ARTIFACTS.mkdir(exist_ok=True)
+    return ARTIFACTS
