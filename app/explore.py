@@ -143,7 +143,7 @@ class ExploreView(pn.viewable.Viewer):
         return {k: [] for k in keys}
 
     def _heatmap(self, col: str, mapper, bar_title: str):
-        fig = figure(height=380, width=430, tools="tap,reset,save", toolbar_location="right",
+        fig = figure(height=360, width=400, tools="tap,reset,save", toolbar_location="right",
                      x_range=(-0.5, 0.5), y_range=(-0.5, 0.5))
         fig.rect(x="i", y="j", width=1, height=1, source=self._source,
                  fill_color={"field": col, "transform": mapper}, line_color="white",
@@ -218,12 +218,18 @@ class ExploreView(pn.viewable.Viewer):
         return d
 
     def _redraw(self) -> None:
-        self._source.data = self._data()
+        def draw():
+            self._source.data = self._data()
+
+        self._schedule(draw)
 
     @param.depends("rmse_state", "consistency", watch=True)
     def _restyle(self) -> None:
-        self._set_titles()
-        self._redraw()
+        def restyle():
+            self._set_titles()
+            self._source.data = self._data()
+
+        self._schedule(restyle)
 
     @param.depends("x_field", watch=True)
     def _x_defaults(self) -> None:
@@ -295,10 +301,14 @@ class ExploreView(pn.viewable.Viewer):
                 self.running, self.done, self.total = True, 0, len(plan.points)
             warn = f" Note: {plan.warnings[0]}" if plan.warnings else ""
             self.status = f"Running {len(plan.points)} points x {self.runs} runs...{warn}"
-            for fig in (self.rmse_figure, self.consistency_figure):
-                self._axis(fig, plan.grids[0][1], plan.grids[1][1])
-            self._source.selected.indices = []
-            self._redraw()
+
+            def reset():
+                for fig in (self.rmse_figure, self.consistency_figure):
+                    self._axis(fig, plan.grids[0][1], plan.grids[1][1])
+                self._source.selected.indices = []
+                self._source.data = self._data()
+
+            self._schedule(reset)
             self._thread = threading.Thread(target=self._work, args=(plan, token, self._cancel),
                                             name=f"inscore-explore-{token}", daemon=True)
             self._thread.start()
@@ -326,7 +336,7 @@ class ExploreView(pn.viewable.Viewer):
             nonlocal last
             batch.append((idx[_row_key(row, plan.param_names)], row))
             if time.monotonic() - last >= _UPDATE_EVERY:
-                self._schedule(partial(self._apply, token, list(batch), None))
+                self._schedule(partial(self._apply, token, list(batch), None), from_worker=True)
                 batch.clear()
                 last = time.monotonic()
 
@@ -350,13 +360,23 @@ class ExploreView(pn.viewable.Viewer):
                      f"({rate:.3g} M run-steps/s)"
                      + (f"; {nfail} failed (hover a cell for the reason)" if nfail else "")
                      + ". Click a cell to load that point into the main view.")
-        self._schedule(partial(self._apply, token, list(batch), final))
+        self._schedule(partial(self._apply, token, list(batch), final), from_worker=True)
 
-    def _schedule(self, fn: Callable[[], None]) -> None:
-        """Run ``fn`` on the session's event loop (with the document lock), or now without a server."""
-        doc = self._doc
+    def _schedule(self, fn: Callable[[], None], from_worker: bool = False) -> None:
+        """Run ``fn`` where it may change Bokeh models: under the session's document lock.
+
+        From the sweep thread (``from_worker``) it is always handed to the event loop with
+        ``Document.add_next_tick_callback``; from a Panel callback (which may run on one of
+        the server's callback threads) :meth:`pn.state.execute` runs it at once if this thread
+        holds the lock, else schedules it. Without a server session it runs at once.
+        """
+        doc = self._doc if from_worker else (pn.state.curdoc or self._doc)
         if doc is None or doc.session_context is None:
             fn()
+            return
+        if not from_worker:
+            with set_curdoc(doc):
+                pn.state.execute(fn)
             return
 
         def in_doc():

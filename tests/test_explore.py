@@ -132,18 +132,19 @@ def test_thread_hands_updates_to_the_event_loop():
         session_context = object()
 
         def add_next_tick_callback(self, cb):
-            assert threading.current_thread() is not threading.main_thread()
-            scheduled.append(cb)
+            scheduled.append((threading.current_thread(), cb))
 
     v, _ = _view()
-    pn.state._curdoc.set(FakeDoc())
+    token = pn.state._curdoc.set(FakeDoc())
     try:
         assert v.start()
     finally:
-        pn.state._curdoc.set(None)
+        pn.state._curdoc.reset(token)
     assert v.join(60)
-    assert scheduled and set(v._source.data["state"]) == {"pending"} and v.running
-    for cb in scheduled:  # what the event loop would do
+    from_worker = [t for t, _ in scheduled if t is not threading.main_thread()]
+    assert from_worker and all(t.name.startswith("inscore-explore-") for t in from_worker)
+    assert "ok" not in v._source.data["state"] and v.running  # nothing drawn by the thread itself
+    for _, cb in scheduled:  # what the event loop would do, in order
         cb()
     assert set(v._source.data["state"]) == {"ok"} and not v.running and v.status.startswith("Done")
 
