@@ -186,8 +186,11 @@ def _free_port() -> int:
 
 
 @pytest.mark.browser
-def test_browser_run_and_click_a_cell():
+def test_browser_run_and_click_a_cell(monkeypatch):
+    """Served as `inscore dashboard` serves it: callbacks on a thread pool (no lock held)."""
     from playwright.sync_api import sync_playwright
+
+    monkeypatch.setattr(pn.config, "nthreads", 2)
 
     loaded = []
     port = _free_port()
