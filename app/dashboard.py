@@ -57,7 +57,7 @@ DOWNLOAD_MAX_STEPS = 200_000
 #: A slider's ``value`` without a ``value_throttled`` commits after this many seconds.
 DEBOUNCE_S = 0.35
 #: NEES is computed on at most this many samples (evenly strided) per run.
-NEES_SAMPLES = 200_000
+NEES_SAMPLES = 50_000
 
 MODE_OPTIONS = ("direct", "indirect-feedforward", "indirect-feedback", "compare")
 
@@ -370,13 +370,13 @@ class Dashboard(pn.viewable.Viewer):
 
     def _on_params(self, *events) -> None:
         names = [e.name for e in events]
+        self._request()  # first: the run starts while the widgets, labels and URL follow
         try:
             self._sync_widgets(names)
             self._refresh_labels()
             self._write_url()
         except Exception:
             log.exception("dashboard: widget sync failed")
-        self._request()
 
     def _sync_widgets(self, names) -> None:
         with self._lock:

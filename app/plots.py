@@ -30,9 +30,9 @@ from tsdownsample import MinMaxLTTBDownsampler
 __all__ = ["BAND_BINS", "LINE_POINTS", "Figures", "band", "line", "line_indices"]
 
 #: Largest number of points of one line sent to the browser.
-LINE_POINTS = 2000
+LINE_POINTS = 1200
 #: Number of bins of an uncertainty band's envelope (two points per bin).
-BAND_BINS = 600
+BAND_BINS = 400
 
 _DOWNSAMPLER = MinMaxLTTBDownsampler()
 

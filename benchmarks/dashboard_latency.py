@@ -1,0 +1,149 @@
+"""Dashboard latency in a real browser: ``python benchmarks/dashboard_latency.py``.
+
+Starts ``inscore dashboard`` on a free port, opens headless chromium, and for the lab
+scenario and a 1e6-step scenario (duration 1000 s, h = 1 ms):
+
+* page load to idle: from navigation until the first plot has data and has painted;
+* 20 slider moves (T1, released: ``value`` + ``value_throttled`` set on the slider's model,
+  what the browser does on release): change-to-new-data (the ``ColumnDataSource`` of the
+  position estimate receives new data in the browser) and change-to-painted (two animation
+  frames later), p50 and p95.
+
+The times include Panel's fixed 50 ms debounce of widget events. Targets (2 cores, server and
+browser sharing them): lab p50 <= 150 ms, p95 <= 300 ms; 1e6 steps p95 <= 500 ms; first
+render <= 3 s. Options: ``--moves N`` (default 20).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+MOVE_JS = """async ([title, value]) => {
+  const doc = Bokeh.documents[0];
+  const models = [...doc._all_models.values()];
+  const slider = models.find(m => m.title === title && m.properties.value_throttled !== undefined);
+  const src = models.find(m => m.name === 'src_est_x');
+  return await new Promise((resolve) => {
+    let t0 = 0;
+    const onData = () => {
+      const t1 = performance.now();
+      src.properties.data.change.disconnect(onData);
+      requestAnimationFrame(() => requestAnimationFrame(() => resolve([t1 - t0, performance.now() - t0])));
+    };
+    src.properties.data.change.connect(onData);
+    t0 = performance.now();
+    slider.value = value;
+    slider.value_throttled = value;
+  });
+}"""
+
+READY_JS = """() => new Promise((resolve) => {
+  const check = () => {
+    const docs = (window.Bokeh && Bokeh.documents) || [];
+    if (docs.length) {
+      const src = [...docs[0]._all_models.values()].find(m => m.name === 'src_est_x');
+      if (src && src.data.t && src.data.t.length > 0 && document.querySelectorAll) {
+        requestAnimationFrame(() => requestAnimationFrame(() => resolve(performance.now())));
+        return;
+      }
+    }
+    setTimeout(check, 10);
+  };
+  check();
+})"""
+
+
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(port: int) -> subprocess.Popen:
+    """``inscore dashboard --port PORT``, once it answers."""
+    exe = Path(sys.executable).parent / "inscore"
+    proc = subprocess.Popen([str(exe), "dashboard", "--port", str(port)], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/liveness", timeout=2):
+                return proc
+        except OSError:
+            time.sleep(0.3)
+    os.killpg(proc.pid, signal.SIGTERM)
+    raise SystemExit("inscore dashboard did not start")
+
+
+def measure(browser, url: str, moves: int, label: str) -> dict:
+    """Load time and the latencies of ``moves`` slider releases for one scenario."""
+    page = browser.new_page(viewport={"width": 1500, "height": 1000})
+    t0 = time.perf_counter()
+    page.goto(url)
+    page.evaluate(READY_JS)
+    load = time.perf_counter() - t0
+    page.wait_for_timeout(500)
+    values = np.log10(np.linspace(0.3, 3.0, moves))
+    data, paint = [], []
+    for v in values:
+        d, p = page.evaluate(MOVE_JS, ["T1 (s)", round(float(v), 4)])
+        data.append(d)
+        paint.append(p)
+        page.wait_for_timeout(100)
+    page.close()
+    data, paint = np.array(data), np.array(paint)
+    out = {"label": label, "load_s": load,
+           "data_p50": np.percentile(data, 50), "data_p95": np.percentile(data, 95),
+           "paint_p50": np.percentile(paint, 50), "paint_p95": np.percentile(paint, 95)}
+    print(f"{label:<34} page load to idle {load:6.2f} s | change-to-new-data p50 {out['data_p50']:6.0f} ms "
+          f"p95 {out['data_p95']:6.0f} ms | change-to-painted p50 {out['paint_p50']:6.0f} ms "
+          f"p95 {out['paint_p95']:6.0f} ms", flush=True)
+    return out
+
+
+def main(argv=None) -> int:
+    """Run the benchmark and print the figures against the targets."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--moves", type=int, default=20)
+    ns = ap.parse_args(argv)
+    from playwright.sync_api import sync_playwright
+
+    port = free_port()
+    proc = start_server(port)
+    base = f"http://localhost:{port}/"
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
+            measure(browser, base, 2, "(warm-up)")
+            lab = measure(browser, base, ns.moves, "lab (10,001 steps)")
+            big = measure(browser, base + "?duration=1000&h=0.001", ns.moves, "1e6 steps (1,000,001)")
+            browser.close()
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(10)
+    ok = lambda c: "ok" if c else "MISSED"  # noqa: E731
+    print(f"targets: lab p50 <= 150 ms: {lab['paint_p50']:.0f} ms {ok(lab['paint_p50'] <= 150)}; "
+          f"lab p95 <= 300 ms: {lab['paint_p95']:.0f} ms {ok(lab['paint_p95'] <= 300)}; "
+          f"1e6 p95 <= 500 ms: {big['paint_p95']:.0f} ms {ok(big['paint_p95'] <= 500)}; "
+          f"first render <= 3 s: {lab['load_s']:.2f} s {ok(lab['load_s'] <= 3)} "
+          f"(1e6: {big['load_s']:.2f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
