@@ -93,7 +93,7 @@ def reference_filter(Phi, Delta, Gamma, H, Qd, Rd, x0, P0, u, aid_index, y):
 
 
 # --------------------------------------------------------------------------- compiled
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut, runs):  # pragma: no cover
     """Covariance/gain recursion of the lab's block model (eq. 15, 17, 18b).
 
@@ -180,7 +180,7 @@ def _cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut, runs):
     return nruns
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _state_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # pragma: no cover
     """State recursion (eq. 16, 18a) with a precomputed gain sequence ``K (M, n, m)``."""
     N = aid_mask.shape[0]
@@ -216,7 +216,7 @@ def _state_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # prag
             x[a] = xn[a]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, ins):  # pragma: no cover
     """:func:`_state_loop` for the lab's block model (``H`` picks x and theta, ``Phi`` has the
     blocks ``[x, v, b1]``, ``[theta, b2]``), unrolled; with ``ins`` it also runs the free
@@ -270,7 +270,7 @@ def _direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, 
             zth, zb2 = p33 * zth + p34 * zb2 + d3 * w, p43 * zth + p44 * zb2 + d4 * w
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _feedback_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # pragma: no cover
     """Indirect filter, closed loop: an INS ``z`` compensated by its bias estimates and an
     error state ``e`` that is injected into the INS after each update and reset to 0."""
@@ -316,7 +316,7 @@ def _feedback_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # p
             e[a] = en[a]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _state_loop_batch(Phi, Delta, K, x0, u, y, epochs, x_out, innov_out):  # pragma: no cover
     """:func:`_direct_block` over runs (block model): ``u (R, N, 2)``, ``y (R, M, 2)``,
     ``x_out (R, N, 5)``, ``innov_out (R, M, 2)``."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import stats
 
 __all__ = ["Summary", "chi2_bounds", "fraction_inside", "nees", "nis", "rmse", "summarize"]
@@ -35,9 +36,49 @@ def _quad(v: np.ndarray, C: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...i->...", v, sol)
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _nees_blocks(e, P, out):  # pragma: no cover
+    """``e' P^-1 e`` for the lab's block-diagonal ``P`` (blocks [0:3], [3:5]) by Cholesky.
+    Returns False (and stops) at the first ``P`` with a non-zero entry outside the blocks."""
+    for k in range(e.shape[0]):
+        for a in range(3):
+            for b in range(3, 5):
+                if P[k, a, b] != 0.0 or P[k, b, a] != 0.0:
+                    return False
+        # 3x3 block: P = L L', then |L^-1 e|^2
+        l00 = np.sqrt(P[k, 0, 0])
+        l10 = P[k, 1, 0] / l00
+        l20 = P[k, 2, 0] / l00
+        l11 = np.sqrt(P[k, 1, 1] - l10 * l10)
+        l21 = (P[k, 2, 1] - l20 * l10) / l11
+        l22 = np.sqrt(P[k, 2, 2] - l20 * l20 - l21 * l21)
+        z0 = e[k, 0] / l00
+        z1 = (e[k, 1] - l10 * z0) / l11
+        z2 = (e[k, 2] - l20 * z0 - l21 * z1) / l22
+        # 2x2 block
+        m00 = np.sqrt(P[k, 3, 3])
+        m10 = P[k, 4, 3] / m00
+        m11 = np.sqrt(P[k, 4, 4] - m10 * m10)
+        w0 = e[k, 3] / m00
+        w1 = (e[k, 4] - m10 * w0) / m11
+        out[k] = z0 * z0 + z1 * z1 + z2 * z2 + w0 * w0 + w1 * w1
+    return True
+
+
 def nees(x_true: np.ndarray, x_hat: np.ndarray, P: np.ndarray) -> np.ndarray:
-    """NEES ``e' P^-1 e`` per sample, ``e = x_true - x_hat``; ``(N,)`` or ``(R, N)``."""
-    return _quad(np.asarray(x_true) - np.asarray(x_hat), np.asarray(P))
+    """NEES ``e' P^-1 e`` per sample, ``e = x_true - x_hat``; ``(N,)`` or ``(R, N)``.
+
+    For the lab's block-diagonal ``P (N, 5, 5)`` a compiled Cholesky loop (about 100x a
+    batched solve); any other shape or structure goes through :func:`numpy.linalg.solve`.
+    """
+    e = np.asarray(x_true, dtype=float) - np.asarray(x_hat, dtype=float)
+    P = np.asarray(P, dtype=float)
+    if e.ndim == 2 and e.shape[1] == 5 and P.shape == (e.shape[0], 5, 5):
+        out = np.empty(e.shape[0])
+        if _nees_blocks(np.ascontiguousarray(e), np.ascontiguousarray(P), out) and np.all(
+                np.isfinite(out)):
+            return out
+    return _quad(e, P)
 
 
 def nis(innovation: np.ndarray, S: np.ndarray) -> np.ndarray:

@@ -20,6 +20,7 @@ changing one variance (or an outage) never reshuffles the other sources.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.signal import lfilter
@@ -97,17 +98,17 @@ class Simulation:
     seed: object = None
     """The seed the run was drawn from."""
 
-    @property
+    @cached_property
     def x_true(self) -> np.ndarray:
         """(N, 5) true filter state ``[x, v, b1, theta, b2]``."""
         return np.column_stack([self.x, self.v, self.b1, self.theta, self.b2])
 
-    @property
+    @cached_property
     def a_true(self) -> np.ndarray:
         """(N, 2) true ``[a, omega]``."""
         return np.column_stack([self.a, self.omega])
 
-    @property
+    @cached_property
     def u(self) -> np.ndarray:
         """(N, 2) IMU readings ``[a_m, omega_m]`` (the filter's input)."""
         return np.column_stack([self.a_m, self.omega_m])
