@@ -20,7 +20,7 @@ changing one variance (or an outage) never reshuffles the other sources.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.signal import lfilter
@@ -56,6 +56,33 @@ def aiding_epochs(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
         to_end = s1 >= scenario.duration - eps  # a window ending at the end covers the last sample
         keep &= ~((t >= s0 - eps) & ((t < s1 - eps) | to_end))
     return idx, keep
+
+
+@lru_cache(maxsize=8)
+def _truth_inputs_cached(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
+    t = np.arange(N) * h
+    a, omega = profile_values(t, _ProfileArgs(profile, amplitude, rate_amplitude, frequency,
+                                              step_time))
+    for arr in (t, a, omega):
+        arr.flags.writeable = False
+    return t, a, omega
+
+
+def _truth_inputs(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
+    """``t, a, omega``: the same for every seed, so cached (read-only) up to 2e6 samples."""
+    args = (profile, amplitude, rate_amplitude, frequency, step_time, N, h)
+    if N <= 2_000_000:
+        return _truth_inputs_cached(*args)
+    return _truth_inputs_cached.__wrapped__(*args)
+
+
+@dataclass(frozen=True)
+class _ProfileArgs:
+    profile: str
+    amplitude: float
+    rate_amplitude: float
+    frequency: float
+    step_time: float
 
 
 def _gm(b0: float, phi: float, var: float, n: np.ndarray) -> np.ndarray:
@@ -135,8 +162,8 @@ def simulate(scenario: Scenario | None = None, seed=0) -> Simulation:
     s = Scenario() if scenario is None else scenario
     N, h = s.n_steps, s.h
     rng = seed_streams(seed)
-    t = np.arange(N) * h
-    a, omega = profile_values(t, s)
+    t, a, omega = _truth_inputs(s.profile, s.amplitude, s.rate_amplitude, s.frequency,
+                                s.step_time, N, h)
 
     p0 = np.asarray(s.P0_diag())
     x0 = np.asarray(s.x0) + np.sqrt(p0) * rng["init"].standard_normal(5)
