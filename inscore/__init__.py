@@ -39,6 +39,17 @@ from .simulate import Simulation, simulate
 
 __version__ = "0.1.0"
 
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every compiled kernel: one tiny run of each mode,
+    NEES and a two-run Monte Carlo. ``scripts/install.sh`` calls it once."""
+    sc = Scenario(duration=1)
+    sim = simulate(sc)
+    for mode in MODES:
+        est = run_filter(sim, mode=mode)
+    nees(sim.x_true, est.x_hat, est.P)
+    run_monte_carlo(sc, runs=2)
+
 __all__ = [
     "MAX_STEPS",
     "MODES",
@@ -78,4 +89,5 @@ __all__ = [
     "simulate",
     "summarize",
     "update",
+    "warm_up",
 ]

@@ -29,4 +29,4 @@ if [ -n "$extras" ] && [ ! -x /usr/bin/chromium ]; then
   apt-get update -qq && apt-get install -y -qq chromium >/dev/null
 fi
 # Compile the numba kernels once, so the first request does not pay for it.
-.venv/bin/python -c "import inscore; inscore.run_filter(inscore.simulate(inscore.Scenario(duration=1)))"
+.venv/bin/python -c "import inscore; inscore.warm_up()"
