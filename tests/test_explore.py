@@ -185,6 +185,19 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+CELL_JS = """() => {
+  for (const root of Bokeh.index.roots) {
+    const stack = [root];
+    while (stack.length) {
+      const v = stack.pop();
+      if (v.frame && v.model.title && v.model.title.text.startsWith('RMSE'))
+        return [v.frame.x_scale.compute(2), v.frame.y_scale.compute(0)];
+      stack.push(...(v.child_views || []));
+    }
+  }
+  return null; }"""
+
+
 @pytest.mark.browser
 def test_browser_run_and_click_a_cell(monkeypatch):
     """Served as `inscore dashboard` serves it: callbacks on a thread pool (no lock held)."""
@@ -200,36 +213,40 @@ def test_browser_run_and_click_a_cell(monkeypatch):
                            x_count=3, y_count=3, runs=2).__panel__()
 
     server = pn.serve({"/": app}, port=port, address="127.0.0.1", threaded=True, show=False)
+    failure = []
+
+    def drive():
+        """The browser, on its own thread: a session-wide Playwright elsewhere owns the main one."""
+        try:
+            with sync_playwright() as p:
+                browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=[
+                    "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                    "--disable-background-networking", "--disable-component-update", "--disable-sync"])
+                try:
+                    page = browser.new_page(viewport={"width": 1300, "height": 800})
+                    page.goto(f"http://127.0.0.1:{port}/", timeout=30000)
+                    page.get_by_role("button", name="Run sweep").click(timeout=30000)
+                    page.wait_for_selector("text=Done: 9 points", timeout=60000)
+                    # the screen position of cell (i=2, j=0) of the RMSE heatmap, from Bokeh's scales
+                    pos = page.evaluate(CELL_JS)
+                    assert pos is not None
+                    box = page.locator("canvas").first.bounding_box()
+                    page.mouse.click(box["x"] + pos[0], box["y"] + pos[1])
+                    page.wait_for_selector("text=Loaded q_scale = 100, r_scale = 0.01", timeout=20000)
+                finally:
+                    browser.close()
+        except BaseException as exc:  # re-raised on the test's thread
+            failure.append(exc)
+
     try:
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=[
-                "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                "--disable-background-networking", "--disable-component-update", "--disable-sync"])
-            try:
-                page = browser.new_page(viewport={"width": 1300, "height": 800})
-                page.goto(f"http://127.0.0.1:{port}/", timeout=30000)
-                page.get_by_role("button", name="Run sweep").click(timeout=30000)
-                page.wait_for_selector("text=Done: 9 points", timeout=60000)
-                # the screen position of cell (i=2, j=0) of the RMSE heatmap, from Bokeh's own scales
-                pos = page.evaluate("""() => {
-                  for (const root of Bokeh.index.roots) {
-                    const stack = [root];
-                    while (stack.length) {
-                      const v = stack.pop();
-                      if (v.frame && v.model.title && v.model.title.text.startsWith('RMSE'))
-                        return [v.frame.x_scale.compute(2), v.frame.y_scale.compute(0)];
-                      stack.push(...(v.child_views || []));
-                    }
-                  }
-                  return null; }""")
-                assert pos is not None
-                box = page.locator("canvas").first.bounding_box()
-                page.mouse.click(box["x"] + pos[0], box["y"] + pos[1])
-                page.wait_for_selector("text=Loaded q_scale = 100, r_scale = 0.01", timeout=20000)
-            finally:
-                browser.close()
+        t = threading.Thread(target=drive, name="explore-browser")
+        t.start()
+        t.join(180)
+        assert not t.is_alive(), "the browser test did not finish in 180 s"
     finally:
         server.stop()
+    if failure:
+        raise failure[0]
     deadline = time.monotonic() + 5
     while not loaded and time.monotonic() < deadline:
         time.sleep(0.05)
