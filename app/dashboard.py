@@ -22,6 +22,7 @@ Behaviour (issue 3):
 
 from __future__ import annotations
 
+import contextlib
 import io
 import logging
 import math
@@ -164,20 +165,35 @@ class Dashboard(pn.viewable.Viewer):
         self.error: str = ""                # message of the alert, "" when none
         self.runs_drawn = 0
         self.runs_skipped = 0
+        self._active = 0         # index of the tab on screen
+        self._shows: dict[str, RunResult] = {}  # source/text -> the run it shows
+        self._url_ready = not served  # served: the URL is written once the page has loaded
 
         b5, b2 = inscore.chi2_bounds(5), inscore.chi2_bounds(2)
         self.figs = plots.Figures(nees_bounds=b5, nis_bounds=b2)
+        from .layout import FIGURE_TABS
+
+        self._tab_sources = [self.figs.sources_of(k for row in t.rows for k in row) for t in FIGURE_TABS]
+        self._tab_texts = [t.texts for t in FIGURE_TABS]
         self._make_widgets()
         self._make_panes()
         url_errors = self._read_url()
         self.param.watch(self._on_params, list(URL_PARAMS))
         self._refresh_labels()
-        if self._location is not None:
-            pn.state.onload(self._write_url)  # the browser applies location changes after load
+        if served:
+            pn.state.onload(self._on_load)
         self._request(sync=True)
         if url_errors:
             self._show_error("The link's parameters were not all usable: " + " ".join(url_errors))
         self._layout = self._make_layout()
+        self.tabs.param.watch(self._on_tab, "active")
+
+    def _on_load(self) -> None:
+        """The page has loaded: write the URL (the browser applies location changes only now)
+        and send this session's small messages without Nagle's delay."""
+        self._url_ready = True
+        self._write_url()
+        set_nodelay(self._doc)
 
     # ------------------------------------------------------------------ validation
     def coerce(self, name: str, value: Any) -> Any:
@@ -370,11 +386,9 @@ class Dashboard(pn.viewable.Viewer):
 
     def _on_params(self, *events) -> None:
         names = [e.name for e in events]
-        self._request()  # first: the run starts while the widgets, labels and URL follow
+        self._request()  # first: the run starts; the labels and URL follow with its drawing
         try:
             self._sync_widgets(names)
-            self._refresh_labels()
-            self._write_url()
         except Exception:
             log.exception("dashboard: widget sync failed")
 
@@ -448,6 +462,13 @@ class Dashboard(pn.viewable.Viewer):
         """The current parameter values (a snapshot)."""
         return {k: getattr(self, k) for k in URL_PARAMS}
 
+    def _visible(self) -> tuple[list[str], tuple[str, ...]]:
+        """Source keys and text panes ("table", "compare") of the tab on screen."""
+        i = self._active
+        if i >= len(self._tab_sources):
+            return [], ()
+        return self._tab_sources[i], self._tab_texts[i]
+
     def _request(self, sync: bool = False) -> None:
         """Ask for a run with the current values (at most one in flight per session)."""
         with self._lock:
@@ -465,7 +486,12 @@ class Dashboard(pn.viewable.Viewer):
 
     def _work(self, gen, values, base, tuning_base):
         try:
-            return gen, compute(values, base, tuning_base), None
+            r = compute(values, base, tuning_base, previous=self.last)
+            keys, texts = self._visible()
+            r.series(keys)  # the visible tab's data, still on the worker thread
+            for name in texts:
+                getattr(r, name)
+            return gen, r, None
         except InscoreValueError as exc:
             return gen, None, str(exc)
         except MemoryError:
@@ -494,31 +520,49 @@ class Dashboard(pn.viewable.Viewer):
                 self._running = False
 
     def _finish(self, gen, result, error) -> None:
-        """Document thread: draw a run (if still the newest) or show its error."""
+        """Document thread: draw a run (if still the newest) or show its error, with the side
+        labels and the URL, all in one hold (one message to the browser)."""
         with self._lock:
             if gen != self._gen and self._drawn:
                 self.runs_skipped += 1
                 return
             self._drawn = gen
-        if error is not None:
-            self._show_error(error)
-            return
-        self.last = result
         try:
-            if self._doc is not None:
-                with pn.io.hold(self._doc):
+            with self._held():
+                if error is None:
+                    self.last = result
                     self._draw(result)
-            else:
-                self._draw(result)
-            self.runs_drawn += 1
+                    self.runs_drawn += 1
+                else:
+                    self._show_error(error)
+                self._refresh_labels()
+                if self._url_ready:
+                    self._write_url()
         except Exception:
             log.exception("dashboard: drawing failed")
 
+    def _held(self):
+        """``pn.io.hold`` on the session's document (a no-op context without one)."""
+        return pn.io.hold(self._doc) if self._doc is not None else contextlib.nullcontext()
+
+    def _fill(self, r: RunResult) -> None:
+        """Put run ``r`` into the visible tab's sources and texts that do not show it yet."""
+        keys, texts = self._visible()
+        stale = [k for k in keys if self._shows.get(k) is not r]
+        data = r.series(stale)
+        self.figs.update(data)
+        for k in stale:
+            self._shows[k] = r
+        for name in texts:
+            if self._shows.get(name) is not r:
+                pane = self.table if name == "table" else self.compare_info
+                pane.object = getattr(r, name)
+                self._shows[name] = r
+
     def _draw(self, r: RunResult) -> None:
-        self.figs.update(r.data, r.scenario.outages)
-        self.table.object = r.table
+        self._fill(r)
+        self.figs.update({}, r.scenario.outages)
         self.note.object = r.note
-        self.compare_info.object = r.compare
         self.status.object = r.status
         small = r.scenario.n_steps <= DOWNLOAD_MAX_STEPS
         self.csv_button.disabled = not small
@@ -528,6 +572,33 @@ class Dashboard(pn.viewable.Viewer):
             f"{r.scenario.n_steps:,}. Use <code>inscore run</code> for it.")
         self.error = ""
         self.alert.visible = False
+
+    def _on_tab(self, event) -> None:
+        """Another tab opened: prepare its data from the run on screen (off the event loop)."""
+        self._active = int(event.new)
+        r = self.last
+        if r is None:
+            return
+        if self._doc is None:
+            self._fill(r)
+            return
+
+        def prepare():
+            try:
+                keys, texts = self._visible()
+                r.series(keys)
+                for name in texts:
+                    getattr(r, name)
+                self._doc.add_next_tick_callback(partial(self._fill_if_current, r))
+            except Exception:
+                log.exception("dashboard: preparing a tab failed")
+
+        _EXECUTOR.submit(prepare)
+
+    def _fill_if_current(self, r: RunResult) -> None:
+        if r is self.last:
+            with self._held():
+                self._fill(r)
 
     def _show_error(self, message: str) -> None:
         self.error = message
@@ -609,21 +680,179 @@ class Dashboard(pn.viewable.Viewer):
 
 
 # ====================================================================== engine side
-@dataclass
+#: Source keys of the truth (one simulation array each).
+_TRUTH_KEYS = ("a", "omega", "x", "v", "theta", "b1", "b2", "a_m", "omega_m")
+_STATE = {s: i for i, s in enumerate(inscore.STATE_NAMES)}
+
+
+@dataclass(eq=False)
 class RunResult:
-    """One engine run, ready to draw."""
+    """One engine run; the plot data are prepared on demand, per source, and kept.
+
+    :meth:`series` gives the columns of the sources a view draws (computing only the
+    missing ones), so a change redraws the visible tab without preparing the others;
+    :attr:`table` and :attr:`compare` are the texts of the errors and compare tabs.
+    """
 
     scenario: inscore.Scenario
     tuning: inscore.Tuning
     mode: str
     sim: Any
     est: Any
+    ests: dict = field(default_factory=dict)
     data: dict = field(default_factory=dict)
-    table: str = ""
     note: str = ""
-    compare: str = ""
     status: str = ""
-    max_diff: float = float("nan")
+    values: dict = field(default_factory=dict)
+    _texts: dict = field(default_factory=dict, repr=False)
+    _lock: Any = field(default_factory=threading.Lock, repr=False)
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """(N, 5) the filter's one-sigma (computed once per run)."""
+        sig = self._texts.get("sigma")
+        if sig is None:
+            sig = self._texts["sigma"] = self.est.sigma
+        return sig
+
+    def series(self, keys) -> dict[str, dict]:
+        """``{key: columns}`` of the sources ``keys`` (computed on first use, then kept)."""
+        with self._lock:
+            for k in keys:
+                if k not in self.data:
+                    self.data[k] = self._series(k)
+            return {k: self.data[k] for k in keys}
+
+    def _series(self, key: str) -> dict:
+        sim, est = self.sim, self.est
+        t = sim.t
+        L, B = plots.line, plots.band
+        if key in _TRUTH_KEYS:
+            return L(t, getattr(sim, key), uniform=True)
+        if key in ("y_x", "y_theta"):
+            return L(sim.t_aid, sim.y[:, 0 if key == "y_x" else 1])
+        if key == "nees":
+            return L(*self._nees())
+        if key == "nis":
+            return L(sim.t_aid, est.nis)
+        if key in ("ins_x", "ins_theta"):
+            i = _STATE[key[4:]]
+            return L(t, est.x_ins[:, i] - getattr(sim, key[4:]), uniform=True)
+        if key.startswith(("cmp_", "diff_")):
+            return self._compare_series(key)
+        kind, _, s = key.partition("_")
+        i = _STATE[s]
+        if kind == "est":
+            return L(t, est.x_hat[:, i], uniform=True)
+        if kind == "band":
+            return B(t, est.x_hat[:, i], self.sigma[:, i])
+        if kind == "err":
+            return L(t, est.x_hat[:, i] - getattr(sim, s), uniform=True)
+        if kind == "eband":
+            return B(t, None, self.sigma[:, i])
+        raise KeyError(key)
+
+    def _compare_series(self, key: str) -> dict:
+        if self.mode != "compare":
+            return plots._empty("band" if "band" in key else "line")
+        sim, t = self.sim, self.sim.t
+        ff, fb = self.ests["indirect-feedforward"], self.ests["indirect-feedback"]
+        L, B = plots.line, plots.band
+        if key == "cmp_err_direct":
+            return self._series("err_x")
+        if key == "cmp_band_direct":
+            return self._series("eband_x")
+        if key == "cmp_err_ff":
+            return L(t, ff.x_hat[:, 0] - sim.x, uniform=True)
+        if key == "cmp_err_fb":
+            return L(t, fb.x_hat[:, 0] - sim.x, uniform=True)
+        if key == "cmp_band_indirect":
+            return B(t, None, np.sqrt(ff.P[:, 0, 0]))
+        i = _STATE[key[5:]]
+        return L(t, self.est.x_hat[:, i] - ff.x_hat[:, i], uniform=True)
+
+    def _nees(self) -> tuple[np.ndarray, np.ndarray]:
+        ne = self._texts.get("nees")
+        if ne is None:
+            sim, est = self.sim, self.est
+            stride = max(1, -(-sim.t.shape[0] // NEES_SAMPLES))
+            sub = slice(0, None, stride)
+            xt = np.column_stack([getattr(sim, s)[sub] for s in inscore.STATE_NAMES])
+            ne = self._texts["nees"] = (sim.t[sub], inscore.nees(xt, est.x_hat[sub], est.P[sub]), stride)
+        return ne[0], ne[1]
+
+    @property
+    def table(self) -> str:
+        """The RMSE/sigma table and the NEES/NIS line (computed on first use)."""
+        with self._lock:
+            if "table" not in self._texts:
+                sim, est = self.sim, self.est
+                _, ne = self._nees()
+                stride = self._texts["nees"][2]
+                sig = self.sigma
+                err = [est.x_hat[:, i] - getattr(sim, s) for i, s in enumerate(inscore.STATE_NAMES)]
+                rmse = np.array([math.sqrt(float(np.dot(e, e)) / e.size) for e in err])
+                rms_sigma = np.array([math.sqrt(float(np.dot(c, c)) / c.size)
+                                      for c in (np.ascontiguousarray(sig[:, i]) for i in range(5))])
+                b5, b2 = inscore.chi2_bounds(5), inscore.chi2_bounds(2)
+                table = summary_table(rmse, rms_sigma, float(np.mean(ne)), inscore.fraction_inside(ne, b5),
+                                      float(np.mean(est.nis)) if est.nis.size else math.nan,
+                                      inscore.fraction_inside(est.nis, b2), b5, b2)
+                if stride > 1:
+                    table += f"<p><i>NEES evaluated on every {stride}th sample ({ne.size:,} samples).</i></p>"
+                self._texts["table"] = table
+            return self._texts["table"]
+
+    @property
+    def compare(self) -> str:
+        """The compare tab's text: the largest direct - indirect differences and why."""
+        with self._lock:
+            self._compare_stats()
+            return self._texts["compare"]
+
+    @property
+    def max_diff(self) -> float:
+        """Largest |direct - indirect| over all states, times and both indirect modes (nan unless compare)."""
+        with self._lock:
+            self._compare_stats()
+            return self._texts["max_diff"]
+
+    def _compare_stats(self) -> None:
+        if "compare" in self._texts:
+            return
+        if self.mode != "compare":
+            self._texts["max_diff"] = math.nan
+            self._texts["compare"] = (
+                "Set **mode** to **compare** to run the direct and both indirect filters on the same "
+                "data and see their difference.")
+            return
+        xh = self.est.x_hat
+        max_ff = float(np.max(np.abs(xh - self.ests["indirect-feedforward"].x_hat)))
+        max_fb = float(np.max(np.abs(xh - self.ests["indirect-feedback"].x_hat)))
+        self._texts["max_diff"] = max(max_ff, max_fb)
+        self._texts["compare"] = (
+            f"**Largest difference** over all states and times: direct vs indirect feedforward "
+            f"**{max_ff:.1e}**, direct vs indirect feedback **{max_fb:.1e}** (state units).\n\n"
+            + COMPARE_EXPLANATION)
+
+
+def set_nodelay(doc) -> bool:
+    """Switch off Nagle's algorithm on the websocket(s) of ``doc``'s session.
+
+    Bokeh sends a patch as many small frames (header, metadata, content, one per buffer);
+    with Nagle on, the last frames can wait for the browser's delayed ACK (~40 ms) -- tornado
+    documents the effect and ``set_nodelay(True)`` as its cure. Uses Bokeh's server session
+    internals, so any failure is ignored (the page then only loses those milliseconds).
+    """
+    try:
+        session = doc.session_context._session
+        conns = list(session._subscribed_connections)
+        for conn in conns:
+            conn._socket.set_nodelay(True)
+        return bool(conns)
+    except Exception:
+        log.debug("dashboard: could not set TCP_NODELAY", exc_info=True)
+        return False
 
 
 def _snap_aid(h: float, aid: float) -> float:
@@ -740,67 +969,21 @@ def side_labels(v: dict[str, Any]) -> dict[str, str]:
 
 
 def compute(values: dict[str, Any], base: inscore.Scenario | None = None,
-            tuning_base: inscore.Tuning | None = None) -> RunResult:
-    """Run the engine for dashboard ``values`` and prepare everything the page draws.
+            tuning_base: inscore.Tuning | None = None, previous: RunResult | None = None) -> RunResult:
+    """Run the engine for dashboard ``values``; the plot data follow on demand (:meth:`RunResult.series`).
 
-    Raises :class:`inscore.InscoreValueError` for an invalid combination.
+    ``previous``: the last run; its simulation is reused when only the filter changed (mode,
+    tuning, P0), its filter runs too when nothing of theirs changed. Raises
+    :class:`inscore.InscoreValueError` for an invalid combination.
     """
     sc, tuning = build(values, base, tuning_base)
     mode = values["mode"]
-    sim = inscore.simulate(sc, seed=int(values["seed"]))
+    seed = int(values["seed"])
+    same_sim = previous is not None and previous.scenario == sc and previous.sim.seed == seed
+    sim = previous.sim if same_sim else inscore.simulate(sc, seed=seed)
     modes = list(inscore.MODES) if mode == "compare" else [mode]
-    ests = {m: inscore.run_filter(sim, m, tuning) for m in modes}
-    est = ests[modes[0]]
-    t = sim.t
-    xt = sim.x_true
-    xh = est.x_hat
-    sig = est.sigma
-    L, B = plots.line, plots.band
-    d: dict[str, dict] = {}
-    for key in ("a", "omega", "x", "v", "theta", "b1", "b2", "a_m", "omega_m"):
-        d[key] = L(t, getattr(sim, key))
-    t_aid = sim.t_aid
-    d["y_x"] = L(t_aid, sim.y[:, 0])
-    d["y_theta"] = L(t_aid, sim.y[:, 1])
-    err = xh - xt
-    for i, s in enumerate(inscore.STATE_NAMES):
-        d[f"est_{s}"] = L(t, xh[:, i])
-        d[f"band_{s}"] = B(t, xh[:, i] - 2 * sig[:, i], xh[:, i] + 2 * sig[:, i])
-        d[f"err_{s}"] = L(t, err[:, i])
-        d[f"eband_{s}"] = B(t, -2 * sig[:, i], 2 * sig[:, i])
-    d["ins_x"] = L(t, est.x_ins[:, 0] - sim.x)
-    d["ins_theta"] = L(t, est.x_ins[:, 3] - sim.theta)
-    stride = max(1, -(-t.shape[0] // NEES_SAMPLES))
-    sub = slice(0, None, stride)
-    ne = inscore.nees(xt[sub], xh[sub], est.P[sub])
-    d["nees"] = L(t[sub], ne)
-    d["nis"] = L(t_aid, est.nis)
-    b5, b2 = inscore.chi2_bounds(5), inscore.chi2_bounds(2)
-    table = summary_table(inscore.rmse(xt, xh), np.sqrt(np.mean(sig * sig, axis=0)),
-                          float(np.mean(ne)), inscore.fraction_inside(ne, b5),
-                          float(np.mean(est.nis)) if est.nis.size else math.nan,
-                          inscore.fraction_inside(est.nis, b2), b5, b2)
-    if stride > 1:
-        table += f"<p><i>NEES evaluated on every {stride}th sample ({ne.size:,} samples).</i></p>"
-    compare = ("Set **mode** to **compare** to run the direct and both indirect filters on the same data "
-               "and see their difference.")
-    max_diff = math.nan
-    if mode == "compare":
-        ff, fb = ests["indirect-feedforward"], ests["indirect-feedback"]
-        d["cmp_err_direct"] = d["err_x"]
-        d["cmp_band_direct"] = d["eband_x"]
-        d["cmp_err_ff"] = L(t, ff.x_hat[:, 0] - sim.x)
-        d["cmp_err_fb"] = L(t, fb.x_hat[:, 0] - sim.x)
-        d["cmp_band_indirect"] = B(t, -2 * ff.sigma[:, 0], 2 * ff.sigma[:, 0])
-        diff = xh - ff.x_hat
-        for i, s in enumerate(inscore.STATE_NAMES):
-            d[f"diff_{s}"] = L(t, diff[:, i])
-        max_ff = float(np.max(np.abs(diff)))
-        max_fb = float(np.max(np.abs(xh - fb.x_hat)))
-        max_diff = max(max_ff, max_fb)
-        compare = (f"**Largest difference** over all states and times: direct vs indirect feedforward "
-                   f"**{max_ff:.1e}**, direct vs indirect feedback **{max_fb:.1e}** (state units).\n\n"
-                   + COMPARE_EXPLANATION)
+    old = previous.ests if same_sim and previous.tuning == tuning else {}
+    ests = {m: old[m] if m in old else inscore.run_filter(sim, m, tuning) for m in modes}
     tuned = f", tuning {values['tuning']}" if values["tuning"] != "matched" else ""
     status = (f"{sc.n_steps:,} steps, {sim.aid_index.size:,} aiding epochs, mode {mode}{tuned}, "
               f"seed {values['seed']}.")
@@ -808,8 +991,8 @@ def compute(values: dict[str, Any], base: inscore.Scenario | None = None,
         status += f" Aiding interval snapped to {sc.aid_interval:g} s (a whole multiple of h)."
     if values["outage"] and not sc.outages:
         status += " The outage window lies after the end of the run: no outage."
-    return RunResult(scenario=sc, tuning=tuning, mode=mode, sim=sim, est=est, data=d, table=table,
-                     note=discretization_note(sc), compare=compare, status=status, max_diff=max_diff)
+    return RunResult(scenario=sc, tuning=tuning, mode=mode, sim=sim, est=ests[modes[0]], ests=ests,
+                     note=discretization_note(sc), status=status, values=dict(values))
 
 
 def parse_pair(raw: Any) -> tuple[float, float]:

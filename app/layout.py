@@ -2,11 +2,35 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import panel as pn
 
 from .texts import INTRO, VIEW_TEXT
 
-__all__ = ["make_layout"]
+__all__ = ["FIGURE_TABS", "make_layout"]
+
+
+class FigureTab(NamedTuple):
+    """A tab of figures: its title, its text key, its rows of figure keys, the run texts it shows."""
+
+    title: str
+    text: str
+    rows: tuple[tuple[str, ...], ...]
+    texts: tuple[str, ...] = ()
+
+
+#: The figure tabs, in order (the dashboard prepares and sends only the open one's data).
+FIGURE_TABS = (
+    FigureTab("Estimates (Fig. 6-9)", "estimates", (("est_x", "est_v", "est_theta"), ("est_b1", "est_b2"))),
+    FigureTab("Truth and sensors (Fig. 1-5)", "truth",
+              (("fig1_a", "fig1_omega"), ("fig2_x", "fig2_v", "fig2_theta"), ("fig3_b1", "fig3_b2"),
+               ("fig4_a", "fig4_x"), ("fig5_omega", "fig5_theta"))),
+    FigureTab("Errors and consistency", "errors",
+              (("err_x", "err_v", "err_theta"), ("err_b1", "err_b2"), ("nees", "nis")), ("table",)),
+    FigureTab("INS drift and outages", "ins", (("ins_x",), ("ins_theta",))),
+    FigureTab("Compare filters", "compare", (("cmp_direct", "cmp_indirect"), ("cmp_diff",)), ("compare",)),
+)
 
 CSS = """
 table.inscore-summary { border-collapse: collapse; font-size: 13px; margin: 4px 0; }
@@ -62,39 +86,15 @@ def make_layout(dash) -> pn.viewable.Viewable:
         width=330, scroll=True, sizing_mode="stretch_height",
         styles={"background": "#fafafa", "border-right": "1px solid #e0e0e0"},
     )
-    estimates = pn.Column(
-        _text("estimates"),
-        _row(dash, "est_x", "est_v", "est_theta"),
-        _row(dash, "est_b1", "est_b2"),
-        sizing_mode="stretch_width", name="Estimates (Fig. 6-9)")
-    truth = pn.Column(
-        _text("truth"),
-        _row(dash, "fig1_a", "fig1_omega"),
-        _row(dash, "fig2_x", "fig2_v", "fig2_theta"),
-        _row(dash, "fig3_b1", "fig3_b2"),
-        _row(dash, "fig4_a", "fig4_x"),
-        _row(dash, "fig5_omega", "fig5_theta"),
-        sizing_mode="stretch_width", name="Truth and sensors (Fig. 1-5)")
-    errors = pn.Column(
-        _text("errors"),
-        _row(dash, "err_x", "err_v", "err_theta"),
-        _row(dash, "err_b1", "err_b2"),
-        _row(dash, "nees", "nis"),
-        pn.pane.HTML("<b>RMSE and the filter's own sigma, per state</b>", margin=(4, 10)),
-        pn.Row(dash.table, margin=(0, 10)),
-        sizing_mode="stretch_width", name="Errors and consistency")
-    ins = pn.Column(
-        _text("ins"),
-        _row(dash, "ins_x"),
-        _row(dash, "ins_theta"),
-        sizing_mode="stretch_width", name="INS drift and outages")
-    compare = pn.Column(
-        _text("compare"),
-        _row(dash, "cmp_direct", "cmp_indirect"),
-        _row(dash, "cmp_diff"),
-        pn.Row(dash.compare_info, margin=(0, 10)),
-        sizing_mode="stretch_width", name="Compare filters")
-    tabs = [estimates, truth, errors, ins, compare]
+    tabs = []
+    for tab in FIGURE_TABS:
+        items = [_text(tab.text), *(_row(dash, *row) for row in tab.rows)]
+        if "table" in tab.texts:
+            items += [pn.pane.HTML("<b>RMSE and the filter's own sigma, per state</b>", margin=(4, 10)),
+                      pn.Row(dash.table, margin=(0, 10))]
+        if "compare" in tab.texts:
+            items.append(pn.Row(dash.compare_info, margin=(0, 10)))
+        tabs.append(pn.Column(*items, sizing_mode="stretch_width", name=tab.title))
     try:
         from .explore import ExploreView
 

@@ -5,7 +5,8 @@ legend whose entries hide their lines when clicked, and carries units on both ax
 The data reach the browser downsampled: lines by min-max + LTTB
 (:class:`tsdownsample.MinMaxLTTBDownsampler`, at most :data:`LINE_POINTS` points),
 uncertainty bands by a per-bin envelope (min of the lower edge, max of the upper edge,
-:data:`BAND_BINS` bins), so a 1e6-step run sends as many points as the lab's.
+:data:`BAND_BINS` bins), so a 1e6-step run sends as many points as the lab's. Columns are
+float32 (half the bytes; plenty for a plot and its hover).
 
 The plot code knows nothing of the engine: :func:`series` turns arrays into the
 ``{source key: columns}`` dict that :meth:`Figures.update` swaps into the
@@ -25,6 +26,7 @@ from bokeh.models import (
     Span,
 )
 from bokeh.plotting import figure
+from numba import njit
 from tsdownsample import MinMaxLTTBDownsampler
 
 __all__ = ["BAND_BINS", "LINE_POINTS", "Figures", "band", "line", "line_indices"]
@@ -45,59 +47,101 @@ ALT = "#2ca02c"
 STATE_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd")
 
 
-def line_indices(t: np.ndarray, y: np.ndarray, n: int = LINE_POINTS) -> np.ndarray:
+def line_indices(t: np.ndarray | None, y: np.ndarray, n: int = LINE_POINTS) -> np.ndarray:
     """Indices of at most ``n`` samples of ``(t, y)`` that keep its shape (min-max + LTTB).
 
-    Non-finite samples are kept out of the downsampler; short series come back whole.
+    ``t=None`` means a uniform time grid (the IMU's): the downsampler then works on the
+    sample index, which picks the same points and is faster. Non-finite samples are kept
+    out of the downsampler; short series come back whole.
     """
     N = y.shape[0]
     if N <= n:
         return np.arange(N)
-    if not np.all(np.isfinite(y)):
+    if not np.isfinite(np.sum(y)):  # one cheap pass; the slow path only for nan/inf/overflow
         ok = np.flatnonzero(np.isfinite(y))
         if ok.size <= n:
             return ok
-        return ok[line_indices(t[ok], y[ok], n)]
-    return np.asarray(_DOWNSAMPLER.downsample(t, y, n_out=n), dtype=np.int64)
+        return ok[line_indices(None if t is None else t[ok], np.ascontiguousarray(y[ok]), n)]
+    y = np.ascontiguousarray(y)
+    if t is None:
+        return np.asarray(_DOWNSAMPLER.downsample(y, n_out=n), dtype=np.int64)
+    return np.asarray(_DOWNSAMPLER.downsample(np.ascontiguousarray(t), y, n_out=n), dtype=np.int64)
 
 
-def line(t: np.ndarray, y: np.ndarray, n: int = LINE_POINTS) -> dict[str, np.ndarray]:
-    """Columns ``{t, y}`` of a downsampled line."""
-    t = np.ascontiguousarray(t, dtype=float)
-    y = np.ascontiguousarray(y, dtype=float)
-    idx = line_indices(t, y, n)
-    return {"t": np.ascontiguousarray(t[idx]), "y": np.ascontiguousarray(y[idx])}
+def _uniform(t: np.ndarray) -> bool:
+    """Whether ``t`` is (to rounding) an evenly spaced grid, so index-based downsampling is exact."""
+    n = t.shape[0]
+    if n < 3:
+        return True
+    dt = (t[-1] - t[0]) / (n - 1)
+    mid = n // 2
+    return dt > 0 and abs(t[mid] - (t[0] + mid * dt)) <= 1e-6 * dt and abs(t[1] - t[0] - dt) <= 1e-6 * dt
 
 
-def band(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, bins: int = BAND_BINS) -> dict[str, np.ndarray]:
-    """Columns ``{t, lo, hi}`` of a band reduced to a per-bin envelope.
+def line(t: np.ndarray, y: np.ndarray, n: int = LINE_POINTS, uniform: bool | None = None
+         ) -> dict[str, np.ndarray]:
+    """Columns ``{t, y}`` of a downsampled line, as float32 (plotting only: ~7 digits).
 
-    Each bin becomes two points (its first and last time) carrying the bin's minimum of
-    ``lo`` and maximum of ``hi``: the band drawn always contains the full-resolution one.
+    ``uniform`` says ``t`` is evenly spaced (``None``: checked).
     """
     t = np.asarray(t, dtype=float)
-    lo = np.asarray(lo, dtype=float)
-    hi = np.asarray(hi, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if uniform is None:
+        uniform = _uniform(t)
+    idx = line_indices(None if uniform else t, y, n)
+    return {"t": t[idx].astype(np.float32), "y": y[idx].astype(np.float32)}
+
+
+@njit(cache=True, nogil=True)
+def _envelope_kernel(center, sigma, factor, k, lo, hi):  # pragma: no cover - compiled
+    n = sigma.shape[0]
+    for b in range(lo.shape[0]):
+        i0 = b * k
+        i1 = min(i0 + k, n)
+        mn = np.inf
+        mx = -np.inf
+        for i in range(i0, i1):
+            c = center[i] if center.shape[0] else 0.0
+            d = factor * sigma[i]
+            if c - d < mn:
+                mn = c - d
+            if c + d > mx:
+                mx = c + d
+        lo[b] = mn
+        hi[b] = mx
+
+
+def band(t: np.ndarray, center: np.ndarray | None, sigma: np.ndarray, factor: float = 2.0,
+         bins: int = BAND_BINS) -> dict[str, np.ndarray]:
+    """Columns ``{t, lo, hi}`` of the band ``center -+ factor * sigma`` reduced to a per-bin envelope.
+
+    ``center=None`` is a band around zero (an error band). Each bin becomes two points (its
+    first and last time) carrying the bin's minimum of the lower edge and maximum of the upper
+    edge: the band drawn always contains the full-resolution one. One compiled pass, no
+    temporaries (1e6 samples: about 1 ms); float32 output.
+    """
+    t = np.asarray(t, dtype=float)
+    sigma = np.asarray(sigma, dtype=float)
     N = t.shape[0]
     if N <= 2 * bins:
-        return {"t": np.ascontiguousarray(t), "lo": np.ascontiguousarray(lo),
-                "hi": np.ascontiguousarray(hi)}
+        c = np.zeros(N) if center is None else np.asarray(center, dtype=float)
+        return {"t": t.astype(np.float32), "lo": (c - factor * sigma).astype(np.float32),
+                "hi": (c + factor * sigma).astype(np.float32)}
     k = -(-N // bins)
-    pad = k * bins - N
-    if pad:
-        t = np.concatenate([t, np.repeat(t[-1], pad)])
-        lo = np.concatenate([lo, np.repeat(lo[-1], pad)])
-        hi = np.concatenate([hi, np.repeat(hi[-1], pad)])
-    tb = t.reshape(bins, k)
-    out_t = np.column_stack([tb[:, 0], tb[:, -1]]).ravel()
-    out_lo = np.repeat(lo.reshape(bins, k).min(axis=1), 2)
-    out_hi = np.repeat(hi.reshape(bins, k).max(axis=1), 2)
-    return {"t": out_t, "lo": out_lo, "hi": out_hi}
+    nb = -(-N // k)
+    lo, hi = np.empty(nb), np.empty(nb)
+    c = np.empty(0) if center is None else np.asarray(center, dtype=float)
+    _envelope_kernel(c, sigma, float(factor), k, lo, hi)
+    first = np.arange(nb) * k
+    last = np.minimum(first + k, N) - 1
+    out_t = np.column_stack([t[first], t[last]]).ravel()
+    return {"t": out_t.astype(np.float32), "lo": np.repeat(lo, 2).astype(np.float32),
+            "hi": np.repeat(hi, 2).astype(np.float32)}
 
 
 def _empty(kind: str) -> dict[str, np.ndarray]:
     cols = ("t", "lo", "hi") if kind == "band" else ("t", "y")
-    return {c: np.zeros(0) for c in cols}
+    return {c: np.zeros(0, dtype=np.float32) for c in cols}
 
 
 @dataclass
@@ -283,16 +327,18 @@ class Figures:
         fig.add_layout(legend, "above")  # outside the data area: never hides a curve
         return fig
 
-    def update(self, data: dict[str, dict[str, np.ndarray]], outages=()) -> None:
-        """Swap in new columns (missing keys are emptied) and place the outage shading.
+    def update(self, data: dict[str, dict[str, np.ndarray]], outages=None) -> None:
+        """Swap in new columns for the sources in ``data`` (others keep theirs) and, when
+        ``outages`` is given, place the outage shading.
 
         Call inside ``pn.io.hold`` / a document hold so the browser gets one message.
         """
-        for key, src in self.sources.items():
-            cols = data.get(key)
-            if cols is None:
-                cols = _empty("band" if "lo" in src.data else "line")
-            src.data = cols
+        for key, cols in data.items():
+            src = self.sources.get(key)
+            if src is not None:
+                src.data = cols
+        if outages is None:
+            return
         window = outages[0] if outages else None
         for box in self.outage_boxes:
             if window is None:
@@ -300,3 +346,16 @@ class Figures:
             else:
                 box.left, box.right = float(window[0]), float(window[1])
                 box.visible = True
+
+    def empty(self, key: str) -> dict[str, np.ndarray]:
+        """Empty columns of the right kind for source ``key``."""
+        return _empty("band" if "lo" in self.sources[key].data else "line")
+
+    def sources_of(self, figure_keys) -> list[str]:
+        """The source keys the figures ``figure_keys`` draw, in order, without repeats."""
+        by_key = {sp.key: sp for sp in self.specs}
+        out: dict[str, None] = {}
+        for fk in figure_keys:
+            for g in by_key[fk].glyphs:
+                out[g.source] = None
+        return list(out)

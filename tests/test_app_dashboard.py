@@ -26,7 +26,14 @@ def release(d: Dashboard, name: str, value) -> None:
         w.value_throttled = value
 
 
+def show_tab_of(d: Dashboard, key: str) -> None:
+    """Open the tab that draws source ``key`` (only the open tab's sources are kept current)."""
+    if key not in d._tab_sources[d.tabs.active]:
+        d.tabs.active = next(i for i, keys in enumerate(d._tab_sources) if key in keys)
+
+
 def ydata(d: Dashboard, key: str = "est_x") -> np.ndarray:
+    show_tab_of(d, key)
     return np.array(d.figs.sources[key].data["y"], copy=True)
 
 
@@ -44,15 +51,26 @@ def test_create_app_gives_a_new_viewer_with_the_lab_run():
 
 
 def test_every_plot_has_data_and_at_most_a_few_thousand_points(dash):
-    for key, src in dash.figs.sources.items():
-        n = len(src.data["t"])
-        if key.startswith(("cmp_", "diff_")):
-            assert n == 0, key  # compare plots are only filled in compare mode
-        else:
-            assert 0 < n <= 2 * plots.BAND_BINS + plots.LINE_POINTS, key
-    dash.widgets["mode"].value = "compare"
-    for key, src in dash.figs.sources.items():
-        assert len(src.data["t"]) > 0, key
+    # only the open tab's data are prepared and sent
+    assert set(dash.last.data) == set(dash._tab_sources[0])
+    assert "table" not in dash.last._texts and dash.table.object == ""
+    for i, keys in enumerate(dash._tab_sources):
+        dash.tabs.active = i
+        for key in keys:
+            n = len(dash.figs.sources[key].data["t"])
+            if key.startswith(("cmp_", "diff_")):
+                assert n == 0, key  # compare plots are only filled in compare mode
+            else:
+                assert 0 < n <= 2 * plots.BAND_BINS + plots.LINE_POINTS, key
+            assert dash.figs.sources[key].data["t"].dtype == np.float32
+    assert "<td>x</td>" in dash.table.object
+    assert set(dash.last.data) == set(dash.figs.sources)
+    dash.widgets["mode"].value = "compare"  # on the compare tab
+    for key in dash._tab_sources[-1]:
+        assert len(dash.figs.sources[key].data["t"]) > 0, key
+    dash.tabs.active = 0
+    for key in dash._tab_sources[0]:
+        assert dash._shows[key] is dash.last
 
 
 def test_widget_titles_are_stable():
@@ -87,10 +105,11 @@ def test_each_slider_changes_the_plotted_data(dash, name, raw):
 def test_each_other_control_changes_the_run(dash, name, value):
     if name == "tuning":
         release(dash, "q_scale", 1.0)  # 10x Q, takes effect once mistuned
-    before = ydata(dash, "err_x")
+    key = "est_x" if name == "profile" else "err_x"  # a linear filter's error ignores the motion
+    before = ydata(dash, key)
     dash.widgets[name].value = value
     assert getattr(dash, name) == value and dash.error == ""
-    assert not np.array_equal(before, ydata(dash, "err_x"))
+    assert not np.array_equal(before, ydata(dash, key))
 
 
 def test_invalid_combination_shows_the_engine_message_and_keeps_the_plots(dash):
@@ -139,6 +158,7 @@ def test_run_size_is_limited_for_a_shared_server(dash):
 
 def test_compare_mode_shows_the_difference_and_explains_it(dash):
     dash.widgets["mode"].value = "compare"
+    show_tab_of(dash, "diff_x")
     assert dash.last.max_diff < 1e-9
     assert "Largest difference" in dash.compare_info.object and "rounding" in dash.compare_info.object
     diff = np.concatenate([dash.figs.sources[f"diff_{s}"].data["y"] for s in inscore.STATE_NAMES])
@@ -173,6 +193,7 @@ def test_the_discretization_note_quotes_euler_inflation(dash):
 
 
 def test_summary_table_has_rmse_and_sigma_per_state(dash):
+    show_tab_of(dash, "nees")
     for s in inscore.STATE_NAMES:
         assert f"<td>{s}</td>" in dash.table.object
     assert "NEES" in dash.table.object and "NIS" in dash.table.object
@@ -254,7 +275,20 @@ def test_downsampling_keeps_extremes_and_band_envelope():
     y[123_456] = 50.0
     d = plots.line(t, y)
     assert d["t"].size <= plots.LINE_POINTS and d["y"].max() == 50.0
+    assert np.array_equal(plots.line(t, y, uniform=False)["t"], d["t"])  # index-based == time-based
+    y[5] = np.nan
+    assert np.isfinite(plots.line(t, y)["y"]).all()
+    y[5] = 0.0
     s = 0.1 + 0.05 * np.sin(37 * t) ** 2
-    b = plots.band(t, y - s, y + s)
-    assert b["t"].size == 2 * plots.BAND_BINS
+    b = plots.band(t, y, s, factor=1.0)
+    assert b["t"].size == 2 * plots.BAND_BINS and b["t"].dtype == np.float32
     assert b["hi"].max() == pytest.approx((y + s).max()) and b["lo"].min() == pytest.approx((y - s).min())
+    # the drawn band contains the full-resolution one at every sample
+    lo = np.interp(t, b["t"], b["lo"])
+    hi = np.interp(t, b["t"], b["hi"])
+    inside = (lo <= y - s + 1e-5) & (y + s - 1e-5 <= hi)
+    assert inside[::1000].all()
+    z = plots.band(t, None, s)  # an error band around zero
+    assert np.allclose(z["hi"], -z["lo"]) and z["hi"].max() == pytest.approx(2 * s.max())
+    short = plots.band(t[:50], y[:50], s[:50])
+    np.testing.assert_allclose(short["hi"], (y[:50] + 2 * s[:50]).astype(np.float32))
