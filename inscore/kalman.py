@@ -271,6 +271,65 @@ def _direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, 
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _mc_direct_block(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv,
+                     nees_sum, se_sum, nis_sum):  # pragma: no cover
+    """Monte Carlo over runs (block model): the direct filter's state recursion with the
+    NEES, squared-error and NIS sums accumulated in the same pass, so no per-run
+    estimate or error arrays are made. ``u, x_true (R, N, .)``, ``y (R, M, 2)``;
+    ``Pinv (N, 5, 5)``, ``Sinv (M, 2, 2)`` are the (shared) inverse covariances."""
+    R, N = u.shape[0], u.shape[1]
+    M = epochs.shape[0]
+    p00, p01, p02 = Phi[0, 0], Phi[0, 1], Phi[0, 2]
+    p10, p11, p12 = Phi[1, 0], Phi[1, 1], Phi[1, 2]
+    p20, p21, p22 = Phi[2, 0], Phi[2, 1], Phi[2, 2]
+    p33, p34, p43, p44 = Phi[3, 3], Phi[3, 4], Phi[4, 3], Phi[4, 4]
+    d0, d1, d2, d3, d4 = Delta[0, 0], Delta[1, 0], Delta[2, 0], Delta[3, 1], Delta[4, 1]
+    e = np.empty(5)
+    for r in range(R):
+        x, v, b1, th, b2 = x0[0], x0[1], x0[2], x0[3], x0[4]
+        j = 0
+        nxt = epochs[0] if M > 0 else -1
+        for k in range(N):
+            if k == nxt:
+                n1 = y[r, j, 0] - x
+                n2 = y[r, j, 1] - th
+                nis_sum[j] += (n1 * (Sinv[j, 0, 0] * n1 + Sinv[j, 0, 1] * n2)
+                               + n2 * (Sinv[j, 1, 0] * n1 + Sinv[j, 1, 1] * n2))
+                x = x + K[j, 0, 0] * n1  # (16)
+                v = v + K[j, 1, 0] * n1
+                b1 = b1 + K[j, 2, 0] * n1
+                th = th + K[j, 3, 1] * n2
+                b2 = b2 + K[j, 4, 1] * n2
+                j += 1
+                nxt = epochs[j] if j < M else -1
+            e[0] = x_true[r, k, 0] - x
+            e[1] = x_true[r, k, 1] - v
+            e[2] = x_true[r, k, 2] - b1
+            e[3] = x_true[r, k, 3] - th
+            e[4] = x_true[r, k, 4] - b2
+            q = 0.0
+            for a in range(3):  # NEES, block [x, v, b1]
+                acc = 0.0
+                for c in range(3):
+                    acc += Pinv[k, a, c] * e[c]
+                q += e[a] * acc
+            for a in range(3, 5):  # and block [theta, b2]
+                acc = 0.0
+                for c in range(3, 5):
+                    acc += Pinv[k, a, c] * e[c]
+                q += e[a] * acc
+            nees_sum[k] += q
+            for a in range(5):
+                se_sum[k, a] += e[a] * e[a]
+            a_ = u[r, k, 0]
+            w = u[r, k, 1]
+            x, v, b1 = (p00 * x + p01 * v + p02 * b1 + d0 * a_,  # (18a)
+                        p10 * x + p11 * v + p12 * b1 + d1 * a_,
+                        p20 * x + p21 * v + p22 * b1 + d2 * a_)
+            th, b2 = p33 * th + p34 * b2 + d3 * w, p43 * th + p44 * b2 + d4 * w
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def _feedback_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # pragma: no cover
     """Indirect filter, closed loop: an INS ``z`` compensated by its bias estimates and an
     error state ``e`` that is injected into the INS after each update and reset to 0."""

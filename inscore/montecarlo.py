@@ -14,7 +14,7 @@ import numpy as np
 from .discretize import build_model
 from .errors import InscoreValueError
 from .filters import MODES, run_filter
-from .kalman import _state_loop_batch, covariance_sequence, is_block_model
+from .kalman import _mc_direct_block, covariance_sequence, is_block_model
 from .metrics import chi2_bounds, fraction_inside
 from .scenario import Scenario, Tuning
 from .simulate import aiding_epochs, simulate
@@ -102,7 +102,7 @@ def run_monte_carlo(scenario: Scenario | None = None, runs: int = 50, seed=0,
     aid = idx[keep]
     M = aid.shape[0]
     seq = covariance_sequence(model, N, aid)
-    Pinv = _inv_stack(np.asarray(seq.P))
+    Pinv = np.ascontiguousarray(_inv_stack(np.asarray(seq.P)))
     Sinv = _inv_stack(np.asarray(seq.S)) if M else np.zeros((0, 2, 2))
     block = is_block_model(model)
     children = (seed if isinstance(seed, np.random.SeedSequence)
@@ -118,21 +118,20 @@ def run_monte_carlo(scenario: Scenario | None = None, runs: int = 50, seed=0,
         r = min(chunk, runs - done)
         sims = [simulate(sc, seed=children[done + i]) for i in range(r)]
         x_true = np.stack([s.x_true for s in sims])
-        if mode == "direct" and block:
+        if mode == "direct" and block:  # recursion and sums in one compiled pass
             u = np.stack([s.u for s in sims])
-            y = np.stack([s.y for s in sims])
-            x_hat = np.empty((r, N, 5))
-            innov = np.empty((r, M, 2))
-            _state_loop_batch(model.Phi, model.Delta, seq.K, x0, u, y, aid, x_hat, innov)
+            y = np.stack([s.y for s in sims]) if M else np.zeros((r, 0, 2))
+            _mc_direct_block(model.Phi, model.Delta, seq.K, x0, u, y, aid, x_true, Pinv, Sinv,
+                             nees_sum, se_sum, nis_sum)
         else:
             ests = [run_filter(s, mode=mode, tuning=tuning, model=model) for s in sims]
             x_hat = np.stack([e.x_hat for e in ests])
             innov = np.stack([e.innovation for e in ests])
-        e = x_true - x_hat
-        nees_sum += np.einsum("rni,nij,rnj->n", e, Pinv, e)
-        se_sum += np.einsum("rni,rni->ni", e, e)
-        if M:
-            nis_sum += np.einsum("rmi,mij,rmj->m", innov, Sinv, innov)
+            e = x_true - x_hat
+            nees_sum += np.einsum("rni,nij,rnj->n", e, Pinv, e)
+            se_sum += np.einsum("rni,rni->ni", e, e)
+            if M:
+                nis_sum += np.einsum("rmi,mij,rmj->m", innov, Sinv, innov)
         done += r
         if progress is not None:
             progress(done, runs)
