@@ -855,7 +855,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="inscore sweep",
         description="Monte Carlo sweep over a grid of scenario/tuning fields. Each point runs --runs "
                     "simulations + filters and writes one row: RMSE and predicted sigma per state, "
-                    "averaged NEES/NIS and the fraction inside their 95%% bands. Resumable: points "
+                    "averaged NEES/NIS and the fraction inside their 95% bands. Resumable: points "
                     "already in --out are skipped.",
         epilog=f"Fields: {fl}. Example: inscore sweep --grid q_scale=0.01:100:9:log "
                f"--grid r_scale=0.01:100:9:log --runs 50 --out sweep.csv")
