@@ -19,6 +19,7 @@ flag                            environment variable                default
 (secret, no flag)               ``BOKEH_SECRET_KEY``                unset: unsigned session ids
 (secret, no flag)               ``INSCORE_PASSWORD``                unset: no login page
 (secret, no flag)               ``INSCORE_COOKIE_SECRET``           derived from the secret key
+(tests only)                    ``INSCORE_FAULT_FILE``              unset (see install_fault_hook)
 ==============================  ==================================  ============================
 
 ``BOKEH_SECRET_KEY`` (at least 32 characters) turns on signed session ids: a session id
@@ -49,7 +50,8 @@ import signal
 import sys
 from collections.abc import Callable, Sequence
 
-__all__ = ["Settings", "build_parser", "main", "metrics_snapshot", "resolve_settings", "server_kwargs"]
+__all__ = ["Settings", "SettingsError", "build_parser", "healthcheck", "install_fault_hook", "main",
+           "metrics_snapshot", "resolve_settings", "server_kwargs", "session_app"]
 
 DEFAULT_PORT = 5006
 DEFAULT_ADDRESS = "127.0.0.1"
@@ -230,18 +232,61 @@ def _metrics_handler(server_ref: list):
     return MetricsHandler
 
 
-def _load_app() -> Callable[[], object]:
-    """``app.dashboard.create_app``; a one-line placeholder page only while it does not exist."""
-    try:
-        from app.dashboard import create_app
-    except ModuleNotFoundError as exc:  # TODO(issue 4): remove once app/dashboard.py is committed
-        if exc.name not in ("app.dashboard",):
-            raise
+def install_fault_hook(path: str) -> None:
+    """Test hook (``INSCORE_FAULT_FILE=PATH``): while the file PATH exists, the engine's
+    :func:`inscore.simulate` and :func:`inscore.run_filter` raise ``RuntimeError``, as an
+    engine bug would. Installed before the dashboard is imported, so both ``import inscore``
+    and ``from inscore import simulate`` see it. Never set it in production."""
+    import functools
+
+    import inscore
+
+    for name in ("simulate", "run_filter", "run_monte_carlo"):
+        original = getattr(inscore, name)
+        if getattr(original, "_inscore_fault_hook", False):
+            continue
+
+        @functools.wraps(original)
+        def faulty(*args, _original=original, _name=name, **kwargs):
+            if os.path.exists(path):
+                raise RuntimeError(f"injected engine fault in inscore.{_name} ({path} exists)")
+            return _original(*args, **kwargs)
+
+        faulty._inscore_fault_hook = True
+        setattr(inscore, name, faulty)
+
+
+_BANNER_JS = """
+if (!document.getElementById('inscore-connection-lost')) {
+  const d = document.createElement('div')
+  d.id = 'inscore-connection-lost'
+  d.setAttribute('role', 'alert')
+  d.textContent = message
+  d.style.cssText = 'position:fixed;top:0;left:0;right:0;z-index:100000;padding:14px 18px;' +
+    'background:#b00020;color:#fff;font:600 16px system-ui,sans-serif;text-align:center;' +
+    'box-shadow:0 2px 8px rgba(0,0,0,.35)'
+  document.body.appendChild(d)
+}
+"""
+
+
+def session_app(create_app: Callable[[], object]) -> Callable[[], object]:
+    """``create_app`` for one session, plus a banner that says so when the connection is lost
+    (server stopped or restarted, network gone): the page never just freezes silently."""
+    from bokeh.models import CustomJS
+
+    def app():
+        view = create_app()
         import panel as pn
 
-        def create_app():
-            return pn.pane.Markdown("# inscore\nThe dashboard is being written (app/dashboard.py).")
-    return create_app
+        doc = pn.state.curdoc
+        if doc is not None:
+            banner = CustomJS(args={"message": DISCONNECT_MESSAGE}, code=_BANNER_JS)
+            doc.js_on_event("connection_lost", banner)
+        return view
+
+    app.__doc__ = create_app.__doc__
+    return app
 
 
 def server_kwargs(s: Settings) -> dict:
@@ -322,16 +367,26 @@ def main(argv: list[str] | None = None) -> int:
 
     pn.config.autoreload = False
     pn.config.nthreads = s.num_threads
-    pn.config.notifications = True
-    pn.config.disconnect_notification = DISCONNECT_MESSAGE
-    create_app = _load_app()
+    # No Panel notification area: its per-session view outlives the session and keeps the whole
+    # document alive (about 2 MB a session, found by tests/test_deploy_memory.py). The
+    # connection-lost message is a document-level JS callback instead (see session_app).
+    pn.config.notifications = False
+    pn.config.disconnect_notification = ""
+    fault_file = os.environ.get("INSCORE_FAULT_FILE")
+    if fault_file:
+        print(f"inscore dashboard: warning: test hook INSCORE_FAULT_FILE={fault_file} is set: the engine "
+              "fails while that file exists.", file=sys.stderr)
+        install_fault_hook(fault_file)
+    from app.dashboard import create_app
+
+    app = session_app(create_app)
 
     kw = server_kwargs(s)
     server_ref: list = []
     if s.metrics:
         kw["extra_patterns"] = [(METRICS_PATH, _metrics_handler(server_ref))]
     kw["start"] = False
-    server = pn.serve({"/": create_app}, **kw)
+    server = pn.serve({"/": app}, **kw)
     server_ref.append(server)
     host = "localhost" if s.address in ("0.0.0.0", "127.0.0.1", "::", "") else s.address
     print(f"inscore dashboard: open http://{host}:{server.port}{s.prefix}/ "

@@ -15,15 +15,18 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import html
 import http.cookiejar
 import json
 import math
 import os
+import random
 import re
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import urllib.error
 import urllib.parse
@@ -38,6 +41,10 @@ ROOT = Path(__file__).resolve().parents[1]
 INSCORE = Path(sys.executable).with_name("inscore")
 TOKEN_RE = re.compile(r'"token"\s*:\s*"([^"]+)"')
 DATA_KINDS = {"ColumnDataChanged", "ColumnsStreamed", "ColumnsPatched"}
+#: Bokeh widgets whose release sets ``value_throttled`` too (a browser sends both).
+THROTTLED_TYPES = {"Slider", "RangeSlider", "DateSlider", "DateRangeSlider", "Spinner"}
+#: Words of the dashboard's alert sentences (a refused value, a failed run).
+ALERT_WORDS = ("is not allowed", "could not be used", "The run failed", "not usable", "needs more memory")
 
 
 def free_port() -> int:
@@ -279,6 +286,12 @@ class BokehClient:
                     self.errors.append(msg)
                 if msg.msgtype in ("PULL-DOC-REPLY", "PATCH-DOC"):
                     _walk_models(content, self.models)
+                if msg.msgtype == "PATCH-DOC":
+                    for ev in content.get("events", []):
+                        ref = ev.get("model")
+                        known = isinstance(ref, dict) and ref.get("id") in self.models
+                        if ev.get("kind") == "ModelChanged" and known:
+                            self.models[ref["id"]].attributes[ev["attr"]] = ev.get("new")
                 self.messages.append(msg)
                 self._new.set()
         except websockets.ConnectionClosed as e:
@@ -314,14 +327,27 @@ class BokehClient:
         await self.ws.send(json.dumps(content, allow_nan=False))
         return msgid
 
-    async def pull(self) -> dict:
-        """Pull the document (``PULL-DOC-REQ``); fills :attr:`models`; returns the doc JSON."""
+    async def pull(self, ready: bool = True) -> dict:
+        """Pull the document (``PULL-DOC-REQ``); fills :attr:`models`; returns the doc JSON.
+
+        With ``ready``, then announce ``document_ready`` as BokehJS does once it has rendered
+        the page: Panel holds its in-place updates until a session's page says so.
+        """
         n = len(self.messages)
         msgid = await self.send("PULL-DOC-REQ", {})
         reply = await self.wait_for(lambda m: m.header.get("reqid") == msgid, since=n)
         if reply.msgtype != "PULL-DOC-REPLY":
             raise ProtocolError(f"pull answered {reply.msgtype}: {reply.content}")
+        if ready:
+            await self.send_event("document_ready")
         return reply.content["doc"]
+
+    async def send_event(self, name: str, model_id: str | None = None) -> str:
+        """Send a Bokeh UI event (``MessageSent`` / ``bokeh_event``), e.g. ``document_ready``."""
+        entries = [["model", {"id": model_id}]] if model_id else []
+        event = {"type": "event", "name": name, "values": {"type": "map", "entries": entries}}
+        return await self.send("PATCH-DOC", {"events": [
+            {"kind": "MessageSent", "msg_type": "bokeh_event", "msg_data": event}]})
 
     # -- the document -------------------------------------------------------------------
     def find(self, type_: str | None = None, **attrs) -> list[Model]:
@@ -375,7 +401,11 @@ class BokehClient:
                 for ev in m.content.get("events", []):
                     strings(ev.get("new"))
                     strings(ev.get("msg_data"))
-        return out
+        return [html.unescape(x) for x in out]
+
+    def alerts_since(self, since: int) -> list[str]:
+        """The page's error messages (the dashboard's alert) the server sent from ``since`` on."""
+        return [t for t in self.texts_since(since) if any(w in t for w in ALERT_WORDS)]
 
     async def patch(self, model_id: str, changes: dict) -> tuple[str, int]:
         """Send ``PATCH-DOC`` setting ``attr = value`` on the model; (msgid, message index)."""
@@ -389,9 +419,11 @@ class BokehClient:
         """Set a widget's value as a slider release does (``value`` and ``value_throttled``)."""
         w = self.widget(title)
         changes = {"value": value}
-        if throttled and "value_throttled" in w.attributes:
+        if throttled and (w.type in THROTTLED_TYPES or "value_throttled" in w.attributes):
             changes["value_throttled"] = value
-        return await self.patch(w.id, changes)
+        out = await self.patch(w.id, changes)
+        w.attributes.update(changes)
+        return out
 
     async def change_and_wait_data(self, title: str, value, timeout: float = 20.0,
                                    quiet: float = 0.15) -> float:
@@ -452,3 +484,124 @@ def run(coro, timeout: float = 300.0):
     async def bounded():
         return await asyncio.wait_for(coro, timeout)
     return asyncio.run(bounded())
+
+
+# -- class scenarios (used by the tests and by benchmarks/deploy_load.py) -----------------------
+
+#: Sliders a student moves in the load tests: widget title -> (low, high) of the widget's value
+#: (these are log10 sliders; values kept where every combination is valid).
+SLIDERS = {"r1 (m^2 s)": (-5.0, -1.0), "q1 (m^2/s^3)": (-5.0, -0.5), "T1 (s)": (-1.0, 1.0),
+           "r2 (rad^2 s)": (-7.0, -2.0)}
+
+
+class LivenessProbe:
+    """GET ``/liveness`` every ``interval`` s in a thread (bounded: ``max_count``, ``max_s``)."""
+
+    def __init__(self, url: str, interval: float = 0.1, max_count: int = 3000, max_s: float = 300.0):
+        self.url, self.interval, self.max_count, self.max_s = url + "liveness", interval, max_count, max_s
+        self.latencies: list[float] = []
+        self.failures: list[str] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        t_end = time.monotonic() + self.max_s
+        while not self._stop.is_set() and len(self.latencies) < self.max_count and time.monotonic() < t_end:
+            t0 = time.perf_counter()
+            try:
+                status, _ = http_get(self.url, timeout=10)
+                if status != 200:
+                    self.failures.append(f"status {status}")
+            except OSError as e:
+                self.failures.append(repr(e))
+            self.latencies.append(time.perf_counter() - t0)
+            self._stop.wait(self.interval)
+
+    def __enter__(self) -> LivenessProbe:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join(15)
+
+
+@dataclass
+class StudentLog:
+    """What the simulated students measured."""
+
+    latencies: list[float] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
+    connect: list[float] = field(default_factory=list)
+
+
+async def open_student(url: str, log: StudentLog) -> BokehClient:
+    """A connected client with the document pulled; its connect time is logged."""
+    t0 = time.perf_counter()
+    c = BokehClient(url)
+    await c.connect()
+    await c.pull()
+    log.connect.append(time.perf_counter() - t0)
+    return c
+
+
+async def move_sliders(c: BokehClient, rng: random.Random, changes: int, think: tuple[float, float],
+                       log: StudentLog, sliders: dict = SLIDERS, timeout: float = 20.0) -> None:
+    """``changes`` slider releases with random think time; each waits for its data patch."""
+    for _ in range(changes):
+        await asyncio.sleep(rng.uniform(*think))
+        title = rng.choice(sorted(sliders))
+        lo, hi = sliders[title]
+        current = c.widget(title).attributes.get("value")
+        value = current
+        while value == current:
+            value = round(rng.uniform(lo, hi), 2)
+        n = len(c.messages)
+        try:
+            log.latencies.append(await c.change_and_wait_data(title, value, timeout=timeout))
+        except (TimeoutError, ProtocolError) as e:
+            log.errors.append(f"{title}={value}: {e!r}")
+            continue
+        alerts = c.alerts_since(n)
+        if alerts:
+            log.errors.append(f"{title}={value}: alert {alerts[0][:200]}")
+        errs = [m for m in c.messages[n:] if m.msgtype == "ERROR"]
+        if errs:
+            log.errors.append(f"{title}={value}: ERROR {errs[0].content}")
+
+
+async def class_load(url: str, sessions: int = 30, changes: int = 10, think=(1.0, 4.0), seed: int = 1,
+                     connect_concurrency: int = 6) -> StudentLog:
+    """``sessions`` students: all connect (a few at a time), then all move sliders at once."""
+    log = StudentLog()
+    sem = asyncio.Semaphore(connect_concurrency)
+
+    async def connect_one():
+        async with sem:
+            try:
+                return await open_student(url, log)
+            except Exception as e:  # counted as an error of the run
+                log.errors.append(f"connect: {e!r}")
+                return None
+
+    clients = await asyncio.gather(*(connect_one() for _ in range(sessions)))
+    try:
+        await asyncio.gather(*(move_sliders(c, random.Random(seed * 1000 + i), changes, think, log)
+                               for i, c in enumerate(clients) if c is not None))
+        for c in clients:
+            if c is not None:
+                try:
+                    c.check_no_traceback()
+                except ProtocolError as e:
+                    log.errors.append(str(e))
+    finally:
+        await asyncio.gather(*(c.close() for c in clients if c is not None))
+    return log
+
+
+def figures(name: str, xs: list[float]) -> str:
+    """``name: n, p50, p95, max`` in ms."""
+    if not xs:
+        return f"{name}: no samples"
+    return (f"{name}: n={len(xs)} p50={1e3 * percentile(xs, 50):.0f} ms "
+            f"p95={1e3 * percentile(xs, 95):.0f} ms max={1e3 * max(xs):.0f} ms")

@@ -1,0 +1,191 @@
+"""Bad input straight from the wire (a raw websocket client, not the page): values outside a
+slider's bounds, the wrong type, NaN, infinities, a huge duration, oversized and malformed
+messages. Each is clamped or refused (Bokeh's ERROR reply, or the dashboard's alert naming
+the control and its range); the server stays up; no traceback reaches the client; the
+session then still computes. About 40 s.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import html
+import json
+
+import pytest
+from deploy_helpers import BokehClient, ProtocolError, ServerProcess, json_number, run
+
+LAB_STEPS = "10,001 steps"  # the status line of the lab scenario (duration 100 s, h 0.01 s)
+
+
+@pytest.fixture(scope="module")
+def server():
+    with ServerProcess() as s:
+        yield s
+
+
+async def _valid_change_works(c: BokehClient) -> str:
+    """A good slider release still brings data; the page's status line after it."""
+    current = c.widget("r1 (m^2 s)").attributes.get("value")
+    await c.change_and_wait_data("r1 (m^2 s)", -4.0 if current != -4.0 else -3.0, timeout=30)
+    status = [html.unescape(str(m.attributes.get("text"))) for m in c.models.values()
+              if "aiding epochs" in str(m.attributes.get("text"))]
+    assert len(status) == 1, status
+    return status[0]
+
+
+# (widget title, raw value on the wire, words of the dashboard's alert)
+ALERT_CASES = [
+    ("duration (s)", 5000.0, ["duration (s)", "not allowed", "1 to 1000"]),
+    ("duration (s)", 1e300, ["duration (s)", "not allowed"]),
+    ("duration (s)", json_number(float("inf")), ["duration (s)", "not allowed"]),
+    ("duration (s)", json_number(float("nan")), ["duration (s)", "not allowed"]),
+    ("duration (s)", -1.0, ["duration (s)", "not allowed"]),
+    ("r1 (m^2 s)", 50.0, ["r1", "not allowed"]),           # a log10 slider: 10^50
+    ("h (s)", json_number(float("nan")), ["h (s)", "not allowed"]),
+    ("seed", -5, ["seed", "not allowed"]),
+    ("outage window (s)", [60.0, 40.0], ["outage window", "not allowed"]),
+]
+# Values of the wrong type for the Bokeh property: Bokeh refuses them (ERROR reply).
+BOKEH_CASES = [
+    ("duration (s)", "abc"),
+    ("duration (s)", [1, 2, 3]),
+    ("duration (s)", {"type": "object", "name": "Slider", "id": "p-evil"}),
+    ("seed", "1; DROP TABLE"),
+]
+# Values Bokeh takes but Panel's widget refuses before the dashboard sees them (its param
+# validation raises and is logged on the server; the client gets OK).
+PANEL_CASES = [
+    ("seed", 2.5),
+    ("mode", 42),
+    ("mode", "evil"),
+    ("motion profile", "../../etc/passwd"),
+]
+
+
+def _ids(cases):
+    return [f"{c[0]}={json.dumps(c[1])[:24]}" for c in cases]
+
+
+async def _send_bad(server: ServerProcess, title: str, raw) -> dict:
+    """Open a session, patch ``title``'s value with ``raw``, then make a good change."""
+    async with BokehClient(server.url) as c:
+        await c.pull()
+        w = c.widget(title)
+        before = w.attributes.get("value")
+        changes = {"value": raw}
+        if w.type in ("Slider", "RangeSlider", "Spinner"):
+            changes["value_throttled"] = raw
+        msgid, n = await c.patch(w.id, changes)
+        reply = await c.reply_to(msgid, n)
+        await asyncio.sleep(0.6)  # the dashboard's debounce and alert
+        alerts = c.alerts_since(n)
+        synced = c.models[w.id].attributes.get("value")
+        status = await _valid_change_works(c)
+        c.check_no_traceback()
+        return {"reply": reply, "alerts": alerts, "before": before, "synced": synced, "status": status}
+
+
+@pytest.mark.parametrize("title, raw, words", ALERT_CASES, ids=_ids(ALERT_CASES))
+def test_out_of_range_value_gets_the_alert_and_is_set_back(server, title, raw, words):
+    r = run(_send_bad(server, title, raw), 90)
+    assert server.alive()
+    assert r["reply"].msgtype == "OK", r["reply"].content
+    assert r["alerts"], f"no alert for {title} = {raw!r}"
+    assert all(w in r["alerts"][-1] for w in words), r["alerts"]
+    assert r["synced"] == r["before"], f"{title}: the widget shows {r['synced']!r}, not {r['before']!r}"
+    assert LAB_STEPS in r["status"], f"the refused value changed the run: {r['status']}"
+
+
+@pytest.mark.parametrize("title, raw", BOKEH_CASES, ids=_ids(BOKEH_CASES))
+def test_wrong_type_is_refused_by_bokeh_in_one_sentence(server, title, raw):
+    r = run(_send_bad(server, title, raw), 90)
+    assert server.alive()
+    assert r["reply"].msgtype == "ERROR", r["reply"].content
+    assert r["reply"].content.get("traceback") is None
+    assert r["reply"].content["text"].startswith("The server refused this change")
+    assert LAB_STEPS in r["status"]
+
+
+@pytest.mark.parametrize("title, raw", PANEL_CASES, ids=_ids(PANEL_CASES))
+def test_value_panel_refuses_is_not_applied_and_the_session_goes_on(server, title, raw):
+    r = run(_send_bad(server, title, raw), 90)
+    assert server.alive()
+    assert r["reply"].msgtype in ("OK", "ERROR")
+    assert LAB_STEPS in r["status"] and "seed 0" in r["status"] and "mode direct" in r["status"]
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "issue 3 contract (clamp or alert): Panel's IntInput/Select refuse these values in their own "
+    "param validation before app/dashboard.py sees them, so no alert is shown and the browser-side "
+    "model keeps the bad value; see the report of issue 4"))
+@pytest.mark.parametrize("title, raw", PANEL_CASES[:2], ids=_ids(PANEL_CASES[:2]))
+def test_value_panel_refuses_gets_the_alert(server, title, raw):
+    r = run(_send_bad(server, title, raw), 90)
+    assert r["alerts"], f"no alert for {title} = {raw!r}"
+
+
+def test_unknown_model_and_malformed_messages_leave_the_server_up(server):
+    async def go():
+        results = {}
+        async with BokehClient(server.url) as c:
+            await c.pull()
+            msgid, n = await c.patch("p-no-such-model", {"value": 1})
+            results["unknown model"] = (await c.reply_to(msgid, n)).msgtype
+            n = len(c.messages)
+            msgid = await c.send("NO-SUCH-TYPE", {})
+            try:
+                results["unknown type"] = (await c.reply_to(msgid, n, timeout=5)).msgtype
+            except (ProtocolError, TimeoutError):
+                results["unknown type"] = "closed" if c.closed_reason else "no answer"
+            c.check_no_traceback()
+        # A malformed frame: the server closes this connection, nothing more.
+        c2 = BokehClient(server.url)
+        await c2.connect()
+        for _ in range(3):  # header, metadata, content: none of them JSON
+            await c2.ws.send("this is not json")
+        try:
+            await asyncio.wait_for(c2.ws.wait_closed(), 10)
+            results["malformed"] = f"closed {c2.ws.close_code}"
+        except TimeoutError:
+            results["malformed"] = "open"
+        await c2.close()
+        c2.check_no_traceback()
+        # And a new session still computes.
+        async with BokehClient(server.url) as c3:
+            await c3.pull()
+            results["after"] = await _valid_change_works(c3)
+        return results
+
+    results = run(go(), 90)
+    print("\nunknown model:", results["unknown model"], "/ unknown message type:", results["unknown type"])
+    assert results["unknown model"] in ("OK", "ERROR")
+    assert results["unknown type"] in ("ERROR", "closed")
+    print("malformed frames:", results["malformed"])
+    assert results["malformed"].startswith("closed")
+    assert server.alive()
+
+
+def test_a_message_over_the_size_limit_closes_only_that_connection(server):
+    async def go():
+        c = BokehClient(server.url)
+        await c.connect()
+        await c.pull()
+        big = "x" * (512 * 1024)  # the server's limit is 256 KiB
+        await c.ws.send(json.dumps({"msgid": "big", "msgtype": "PATCH-DOC"}))
+        await c.ws.send("{}")
+        await c.ws.send(json.dumps({"events": [{"kind": "ModelChanged", "model": {"id": "x"},
+                                                "attr": "value", "new": big}]}))
+        code = None
+        try:
+            await asyncio.wait_for(c.ws.wait_closed(), 15)
+            code = c.ws.close_code
+        finally:
+            await c.close()
+        async with BokehClient(server.url) as c2:
+            await c2.pull()
+            await _valid_change_works(c2)
+        return code
+
+    code = run(go(), 90)
+    assert code == 1009  # "message too big"
+    assert server.alive()

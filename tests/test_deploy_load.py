@@ -1,0 +1,111 @@
+"""A class on one server: 30 students at once, and one slow student among five.
+
+Each student is a browser-equivalent Bokeh websocket client (tests/deploy_helpers.py): it
+fetches the page and its token, opens the websocket, pulls the document, announces
+``document_ready``, then releases a slider (``value`` + ``value_throttled``) and waits
+for the server's patch of the plot data. Everything runs on 127.0.0.1; every loop is
+bounded in count and time. About 90 s on 2 cores; the figures are printed (``-s``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import random
+import time
+
+import pytest
+from deploy_helpers import (
+    LivenessProbe,
+    ServerProcess,
+    StudentLog,
+    class_load,
+    figures,
+    move_sliders,
+    open_student,
+    percentile,
+    run,
+)
+
+pytestmark = pytest.mark.slow
+
+SESSIONS, CHANGES = 30, 10
+THINK = (1.0, 4.0)  # s between two slider releases of one student
+
+
+@pytest.fixture(scope="module")
+def server():
+    with ServerProcess() as s:
+        yield s
+
+
+def test_thirty_students_at_once(server):
+    with LivenessProbe(server.url, interval=0.1) as probe:
+        t0 = time.perf_counter()
+        log = run(class_load(server.url, SESSIONS, CHANGES, THINK, seed=1), timeout=240)
+        wall = time.perf_counter() - t0
+    print(f"\nload: {SESSIONS} sessions x {CHANGES} slider changes, think {THINK[0]:g}-{THINK[1]:g} s, "
+          f"{wall:.1f} s wall")
+    print(figures("  connect (page + websocket + pull)", log.connect))
+    print(figures("  change-to-data", log.latencies))
+    print(figures("  /liveness during load", probe.latencies))
+    print(f"  errors: {len(log.errors)}", *log.errors[:5], sep="\n    ")
+    assert not log.errors
+    assert not probe.failures, probe.failures[:3]
+    assert len(log.latencies) == SESSIONS * CHANGES
+    assert percentile(log.latencies, 95) <= 0.5
+    assert percentile(probe.latencies, 95) <= 0.2
+    assert server.alive()
+
+
+async def _students(url: str, n: int, changes: int, seed: int, log: StudentLog) -> None:
+    clients = [await open_student(url, log) for _ in range(n)]
+    try:
+        await asyncio.gather(*(move_sliders(c, random.Random(seed + i), changes, (0.5, 1.5), log)
+                               for i, c in enumerate(clients)))
+    finally:
+        await asyncio.gather(*(c.close() for c in clients))
+
+
+async def _slow_student(url: str, stop: asyncio.Event, log: StudentLog, runs: list[float]) -> None:
+    """One session on a 1e6-step scenario (h = 1e-4 s, 100 s), re-run with a new seed over and over."""
+    c = await open_student(url, log)
+    try:
+        await c.change_and_wait_data("h (s)", -4.0, timeout=60)  # log10(1e-4): 1,000,001 steps
+        seed = 0
+        while not stop.is_set() and len(runs) < 200:
+            seed += 1
+            runs.append(await c.change_and_wait_data("seed", seed, timeout=60))
+        status = [t for t in c.texts_since(0) if "1,000,001 steps" in t]
+        assert status, "the slow student's run is not the 1e6-step scenario"
+    finally:
+        await c.close()
+
+
+def test_a_slow_student_does_not_slow_the_others(server):
+    async def loaded():
+        log, slow_log, runs = StudentLog(), StudentLog(), []
+        stop = asyncio.Event()
+        slow = asyncio.create_task(_slow_student(server.url, stop, slow_log, runs))
+        while not runs and not slow.done():  # the big runs are going
+            await asyncio.sleep(0.2)
+        try:
+            await _students(server.url, 5, 12, seed=200, log=log)
+        finally:
+            stop.set()
+            await slow
+        return log, slow_log, runs
+
+    base = StudentLog()
+    run(_students(server.url, 5, 12, seed=100, log=base), timeout=120)
+    log, slow_log, runs = run(loaded(), timeout=240)
+    p_base, p_load = percentile(base.latencies, 95), percentile(log.latencies, 95)
+    print("\nslow student: one session re-running a 1,000,001-step scenario while 5 others move sliders")
+    print(figures("  unloaded change-to-data (5 students)", base.latencies))
+    print(figures("  loaded change-to-data (5 students)", log.latencies))
+    print(figures("  the slow student's runs (1e6 steps)", runs))
+    print(f"  p95 loaded / unloaded = {p_load / p_base:.2f} (limit 2)")
+    errors = base.errors + log.errors + slow_log.errors
+    assert not errors, errors
+    assert len(runs) >= 3  # the slow student really kept the server busy
+    assert p_load <= 2 * p_base
+    assert server.alive()
