@@ -707,13 +707,9 @@ class RunResult:
     _texts: dict = field(default_factory=dict, repr=False)
     _lock: Any = field(default_factory=threading.Lock, repr=False)
 
-    @property
-    def sigma(self) -> np.ndarray:
-        """(N, 5) the filter's one-sigma (computed once per run)."""
-        sig = self._texts.get("sigma")
-        if sig is None:
-            sig = self._texts["sigma"] = self.est.sigma
-        return sig
+    def var(self, i: int, est=None) -> np.ndarray:
+        """(N,) the filter's variance of state ``i``: a view of ``P``'s diagonal, no copy."""
+        return (self.est if est is None else est).P[:, i, i]
 
     def series(self, keys) -> dict[str, dict]:
         """``{key: columns}`` of the sources ``keys`` (computed on first use, then kept)."""
@@ -745,11 +741,11 @@ class RunResult:
         if kind == "est":
             return L(t, est.x_hat[:, i], uniform=True)
         if kind == "band":
-            return B(t, est.x_hat[:, i], self.sigma[:, i])
+            return B(t, est.x_hat[:, i], self.var(i))
         if kind == "err":
             return L(t, est.x_hat[:, i] - getattr(sim, s), uniform=True)
         if kind == "eband":
-            return B(t, None, self.sigma[:, i])
+            return B(t, None, self.var(i))
         raise KeyError(key)
 
     def _compare_series(self, key: str) -> dict:
@@ -767,7 +763,7 @@ class RunResult:
         if key == "cmp_err_fb":
             return L(t, fb.x_hat[:, 0] - sim.x, uniform=True)
         if key == "cmp_band_indirect":
-            return B(t, None, np.sqrt(ff.P[:, 0, 0]))
+            return B(t, None, self.var(0, ff))
         i = _STATE[key[5:]]
         return L(t, self.est.x_hat[:, i] - ff.x_hat[:, i], uniform=True)
 
@@ -789,11 +785,9 @@ class RunResult:
                 sim, est = self.sim, self.est
                 _, ne = self._nees()
                 stride = self._texts["nees"][2]
-                sig = self.sigma
                 err = [est.x_hat[:, i] - getattr(sim, s) for i, s in enumerate(inscore.STATE_NAMES)]
                 rmse = np.array([math.sqrt(float(np.dot(e, e)) / e.size) for e in err])
-                rms_sigma = np.array([math.sqrt(float(np.dot(c, c)) / c.size)
-                                      for c in (np.ascontiguousarray(sig[:, i]) for i in range(5))])
+                rms_sigma = np.sqrt([float(np.mean(self.var(i))) for i in range(5)])
                 b5, b2 = inscore.chi2_bounds(5), inscore.chi2_bounds(2)
                 table = summary_table(rmse, rms_sigma, float(np.mean(ne)), inscore.fraction_inside(ne, b5),
                                       float(np.mean(est.nis)) if est.nis.size else math.nan,

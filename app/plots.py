@@ -93,8 +93,8 @@ def line(t: np.ndarray, y: np.ndarray, n: int = LINE_POINTS, uniform: bool | Non
 
 
 @njit(cache=True, nogil=True)
-def _envelope_kernel(center, sigma, factor, k, lo, hi):  # pragma: no cover - compiled
-    n = sigma.shape[0]
+def _envelope_kernel(center, var, factor, k, lo, hi):  # pragma: no cover - compiled
+    n = var.shape[0]
     for b in range(lo.shape[0]):
         i0 = b * k
         i1 = min(i0 + k, n)
@@ -102,7 +102,7 @@ def _envelope_kernel(center, sigma, factor, k, lo, hi):  # pragma: no cover - co
         mx = -np.inf
         for i in range(i0, i1):
             c = center[i] if center.shape[0] else 0.0
-            d = factor * sigma[i]
+            d = factor * np.sqrt(var[i])
             if c - d < mn:
                 mn = c - d
             if c + d > mx:
@@ -111,27 +111,29 @@ def _envelope_kernel(center, sigma, factor, k, lo, hi):  # pragma: no cover - co
         hi[b] = mx
 
 
-def band(t: np.ndarray, center: np.ndarray | None, sigma: np.ndarray, factor: float = 2.0,
+def band(t: np.ndarray, center: np.ndarray | None, var: np.ndarray, factor: float = 2.0,
          bins: int = BAND_BINS) -> dict[str, np.ndarray]:
-    """Columns ``{t, lo, hi}`` of the band ``center -+ factor * sigma`` reduced to a per-bin envelope.
+    """Columns ``{t, lo, hi}`` of the band ``center -+ factor * sqrt(var)`` as a per-bin envelope.
 
+    ``var`` is the variance (e.g. a strided view ``P[:, i, i]``: no sigma array is made);
     ``center=None`` is a band around zero (an error band). Each bin becomes two points (its
     first and last time) carrying the bin's minimum of the lower edge and maximum of the upper
     edge: the band drawn always contains the full-resolution one. One compiled pass, no
-    temporaries (1e6 samples: about 1 ms); float32 output.
+    temporaries (1e6 samples: about 2 ms); float32 output.
     """
     t = np.asarray(t, dtype=float)
-    sigma = np.asarray(sigma, dtype=float)
+    var = np.asarray(var, dtype=float)
     N = t.shape[0]
     if N <= 2 * bins:
         c = np.zeros(N) if center is None else np.asarray(center, dtype=float)
-        return {"t": t.astype(np.float32), "lo": (c - factor * sigma).astype(np.float32),
-                "hi": (c + factor * sigma).astype(np.float32)}
+        d = factor * np.sqrt(var)
+        return {"t": t.astype(np.float32), "lo": (c - d).astype(np.float32),
+                "hi": (c + d).astype(np.float32)}
     k = -(-N // bins)
     nb = -(-N // k)
     lo, hi = np.empty(nb), np.empty(nb)
     c = np.empty(0) if center is None else np.asarray(center, dtype=float)
-    _envelope_kernel(c, sigma, float(factor), k, lo, hi)
+    _envelope_kernel(c, var, float(factor), k, lo, hi)
     first = np.arange(nb) * k
     last = np.minimum(first + k, N) - 1
     out_t = np.column_stack([t[first], t[last]]).ravel()

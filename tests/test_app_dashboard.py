@@ -280,7 +280,7 @@ def test_downsampling_keeps_extremes_and_band_envelope():
     assert np.isfinite(plots.line(t, y)["y"]).all()
     y[5] = 0.0
     s = 0.1 + 0.05 * np.sin(37 * t) ** 2
-    b = plots.band(t, y, s, factor=1.0)
+    b = plots.band(t, y, s * s, factor=1.0)
     assert b["t"].size == 2 * plots.BAND_BINS and b["t"].dtype == np.float32
     assert b["hi"].max() == pytest.approx((y + s).max()) and b["lo"].min() == pytest.approx((y - s).min())
     # the drawn band contains the full-resolution one at every sample
@@ -288,7 +288,7 @@ def test_downsampling_keeps_extremes_and_band_envelope():
     hi = np.interp(t, b["t"], b["hi"])
     inside = (lo <= y - s + 1e-5) & (y + s - 1e-5 <= hi)
     assert inside[::1000].all()
-    z = plots.band(t, None, s)  # an error band around zero
+    z = plots.band(t, None, s * s)  # an error band around zero
     assert np.allclose(z["hi"], -z["lo"]) and z["hi"].max() == pytest.approx(2 * s.max())
-    short = plots.band(t[:50], y[:50], s[:50])
+    short = plots.band(t[:50], y[:50], s[:50] ** 2)
     np.testing.assert_allclose(short["hi"], (y[:50] + 2 * s[:50]).astype(np.float32))
