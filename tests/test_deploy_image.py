@@ -100,7 +100,9 @@ def test_dockerfile_image_rules():
     assert any(i == "RUN" and cache in a and f"-o {users[-1]}" in a for i, a in ins[:idx_install])
     # The install script compiles the kernels (numba cache warmed at build time) from the pins.
     script = (ROOT / "scripts" / "install.sh").read_text()
-    assert "-c constraints.txt" in script and "inscore.run_filter(" in script
+    assert "-c constraints.txt" in script
+    last = [ln for ln in script.splitlines() if ln.strip() and not ln.startswith("#")][-1]
+    assert last.startswith(".venv/bin/python -c") and "import inscore" in last, last
     health = [a for i, a in ins if i == "HEALTHCHECK"]
     assert len(health) == 1
     hc = exec_form(health[0].split("CMD", 1)[1].strip())
