@@ -23,11 +23,13 @@ Behaviour (issue 3):
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import logging
 import math
 import tempfile
 import threading
+import urllib.parse
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -68,6 +70,7 @@ _EXECUTOR = ThreadPoolExecutor(max_workers=2, thread_name_prefix="inscore-run")
 _WARN_LOCK = threading.Lock()
 
 _LAB = inscore.Scenario()
+_DURATION_MAX = 1000.0
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,10 @@ CONTROLS: dict[str, Control] = {
     "r1": Control("r1 (m^2 s)", "m^2 s", log=True),
     "r2": Control("r2 (rad^2 s)", "rad^2 s", log=True),
     "profile": Control("motion profile", kind="select"),
+    "amplitude": Control("amplitude (m/s^2)", "m/s^2", step=0.05),
+    "rate_amplitude": Control("rate amplitude (rad/s)", "rad/s", step=0.01),
+    "frequency": Control("frequency (Hz)", "Hz", step=0.005),
+    "step_time": Control("step time (s)", "s", step=0.5),
     "seed": Control("seed", kind="int"),
     "outage": Control("outage", kind="check"),
     "outage_window": Control("outage window (s)", "s", step=0.5, kind="range"),
@@ -105,6 +112,10 @@ CONTROLS: dict[str, Control] = {
     "r_scale": Control("R scale", log=True),
     "p0_scale": Control("P0 scale", log=True),
 }
+
+#: Profile parameters -> the profiles that use them (their controls are hidden for the others).
+PROFILE_CONTROLS = {"amplitude": ("sine", "step"), "rate_amplitude": ("sine", "step"),
+                    "frequency": ("sine",), "step_time": ("step",)}
 
 #: The widget titles (Panel ``name``), stable: the load tests find widgets by them.
 WIDGET_NAMES = tuple(c.title for c in CONTROLS.values()) + ("Lab values", "Download CSV", "Download NPZ")
@@ -123,7 +134,7 @@ class Dashboard(pn.viewable.Viewer):
 
     # --- scenario -----------------------------------------------------------------
     h = param.Number(_LAB.h, bounds=(1e-4, 0.1), doc="IMU sample interval and filter step (s).")
-    duration = param.Number(_LAB.duration, bounds=(1.0, 1000.0), doc="Length of the run (s).")
+    duration = param.Number(_LAB.duration, bounds=(1.0, _DURATION_MAX), doc="Length of the run (s).")
     aid_interval = param.Number(_LAB.aid_interval, bounds=(1e-4, 10.0),
                                 doc="Time between aiding measurements (s), snapped to a multiple of h.")
     T1 = param.Number(_LAB.T1, bounds=(0.01, 100.0), doc="Accelerometer bias correlation time (s).")
@@ -135,6 +146,13 @@ class Dashboard(pn.viewable.Viewer):
     r1 = param.Number(_LAB.r1, bounds=(1e-6, 1.0), doc="Position aiding noise PSD (m^2 s).")
     r2 = param.Number(_LAB.r2, bounds=(1e-8, 0.1), doc="Angle aiding noise PSD (rad^2 s).")
     profile = param.Selector(default=_LAB.profile, objects=list(inscore.PROFILES), doc="Motion profile.")
+    amplitude = param.Number(_LAB.amplitude, bounds=(-5.0, 5.0),
+                             doc="Acceleration amplitude of the sine and step profiles (m/s^2).")
+    rate_amplitude = param.Number(_LAB.rate_amplitude, bounds=(-2.0, 2.0),
+                                  doc="Angular-rate amplitude of the sine and step profiles (rad/s).")
+    frequency = param.Number(_LAB.frequency, bounds=(0.0, 5.0),
+                             doc="Frequency of the sine profile (Hz); the lab's 1 rad/s is 0.159 Hz.")
+    step_time = param.Number(_LAB.step_time, bounds=(0.0, 1000.0), doc="Time of the step profile's step (s).")
     seed = param.Integer(0, bounds=(0, 2**31 - 1), doc="Seed of the random numbers.")
     outage = param.Boolean(False, doc="Switch the aiding off inside the outage window.")
     outage_window = param.Range((40.0, 60.0), bounds=(0.0, 1000.0), doc="Outage (start, end) in s.")
@@ -156,6 +174,7 @@ class Dashboard(pn.viewable.Viewer):
         self._location = pn.state.location if served else None
         self._base = inscore.Scenario()       # fields without a control (kept from load())
         self._tuning_base = inscore.Tuning()  # the same for the tuning
+        self._more_outages: tuple = ()        # outage windows after the first (load(), URL)
         self._gen = 0            # generation of the newest requested run
         self._drawn = 0          # generation now on screen
         self._running = False
@@ -183,6 +202,9 @@ class Dashboard(pn.viewable.Viewer):
         if served:
             pn.state.onload(self._on_load)
         self._request(sync=True)
+        if self.last is not None:  # every tab starts with this first run's data (never empty)
+            with self._held():
+                self._fill(self.last, [k for keys in self._tab_sources for k in keys])
         if url_errors:
             self._show_error("The link's parameters were not all usable: " + " ".join(url_errors))
         self._layout = self._make_layout()
@@ -290,7 +312,8 @@ class Dashboard(pn.viewable.Viewer):
                 w = pn.widgets.FloatSlider(start=math.log10(lo), end=math.log10(hi), step=c.step,
                                            value=self._to_widget(name, value), format=log_fmt, **kw)
             elif c.kind == "slider":
-                w = pn.widgets.FloatSlider(start=p.bounds[0], end=p.bounds[1], step=c.step, value=value, **kw)
+                end = max(self.duration, value) if name == "step_time" else p.bounds[1]
+                w = pn.widgets.FloatSlider(start=p.bounds[0], end=end, step=c.step, value=value, **kw)
             elif c.kind == "range":
                 w = pn.widgets.RangeSlider(start=0.0, end=self.duration, step=c.step, value=value, **kw)
             elif c.kind == "select":
@@ -309,7 +332,7 @@ class Dashboard(pn.viewable.Viewer):
                 w.param.watch(partial(self._on_widget, name), "value")
             self.widgets[name] = w
             if name in ("h", "aid_interval", "q1", "q2", "q3", "q4", "r1", "r2", "T1", "T2",
-                        "q_scale", "r_scale", "p0_scale", "duration"):
+                        "q_scale", "r_scale", "p0_scale", "duration", "frequency"):
                 self.labels[name] = pn.pane.HTML("", styles={"font-size": "11px", "color": "#555"},
                                                  margin=(-8, 12, 2, 12), sizing_mode="stretch_width")
         self.reset_button = pn.widgets.Button(label="Lab values", button_type="primary",
@@ -405,6 +428,8 @@ class Dashboard(pn.viewable.Viewer):
                         w.end = max(self.duration, v[1])
                     if w.value != v:
                         w.value = v
+                if "duration" in names or "step_time" in names:
+                    self.widgets["step_time"].end = max(self.duration, self.step_time)
                 if "duration" in names:
                     ow = self.widgets["outage_window"]
                     ow.end = self.duration
@@ -418,7 +443,19 @@ class Dashboard(pn.viewable.Viewer):
         for n in ("q_scale", "r_scale"):
             self.widgets[n].disabled = not mistuned
         self.widgets["outage_window"].disabled = not self.outage
-        for name, text in side_labels(self.param.values()).items():
+        for name, profiles in PROFILE_CONTROLS.items():  # shown only where they matter
+            shown = self.profile in profiles
+            self.widgets[name].visible = shown
+            if name in self.labels:
+                self.labels[name].visible = shown
+        texts = side_labels(self.param.values())
+        tb = self._tuning_base
+        for key, own, scale in (("q_scale", tb.Q, self.q_scale), ("r_scale", tb.R, self.r_scale)):
+            if own is not None:  # from the Explore tab or the link: the filter has its own Q/R
+                f = scale if mistuned else 1.0
+                texts[key] = (f"filter {key[0].upper()} = {f:.3g} x its own "
+                              f"({', '.join(f'{x:.3g}' for x in own)}), not the truth's")
+        for name, text in texts.items():
             if name in self.labels:
                 self.labels[name].object = text
 
@@ -444,6 +481,15 @@ class Dashboard(pn.viewable.Viewer):
                 errors.append(str(exc))
             except Exception:  # whatever a link holds, the page opens
                 errors.append(f"{CONTROLS[name].title} = {str(raw)[:40]!r} could not be read.")
+        extras, bad = parse_extras(query)
+        errors += bad
+        if extras:
+            with self._lock:
+                tq = {k: extras[k] for k in ("Q", "R") if k in extras}
+                if tq:
+                    self._tuning_base = dataclasses.replace(self._tuning_base, **tq)
+                if "more_outages" in extras:
+                    self._more_outages = extras["more_outages"]
         if good:
             self.param.update(**good)
             self._sync_widgets(list(good))
@@ -453,14 +499,22 @@ class Dashboard(pn.viewable.Viewer):
         if self._location is None:
             return
         try:
-            self._location.update_query(**url_query(self.param.values()))
+            ours = url_query(self.values(), self._base, self._tuning_base)
+            query = {k: v for k, v in self._location.query_params.items()
+                     if k not in URL_PARAMS and k not in URL_EXTRAS}  # keep what is not ours
+            query.update(ours)
+            search = "?" + urllib.parse.urlencode(query, safe=",")
+            if search != self._location.search:
+                self._location.search = search
         except Exception:
             log.exception("dashboard: URL update failed")
 
     # ------------------------------------------------------------------ runs
     def values(self) -> dict[str, Any]:
-        """The current parameter values (a snapshot)."""
-        return {k: getattr(self, k) for k in URL_PARAMS}
+        """The current parameter values (a snapshot), with the outage windows after the first."""
+        out = {k: getattr(self, k) for k in URL_PARAMS}
+        out["more_outages"] = self._more_outages
+        return out
 
     def _visible(self) -> tuple[list[str], tuple[str, ...]]:
         """Source keys and text panes ("table", "compare") of the tab on screen."""
@@ -545,9 +599,11 @@ class Dashboard(pn.viewable.Viewer):
         """``pn.io.hold`` on the session's document (a no-op context without one)."""
         return pn.io.hold(self._doc) if self._doc is not None else contextlib.nullcontext()
 
-    def _fill(self, r: RunResult) -> None:
-        """Put run ``r`` into the visible tab's sources and texts that do not show it yet."""
-        keys, texts = self._visible()
+    def _fill(self, r: RunResult, keys=None) -> None:
+        """Put run ``r`` into the visible tab's sources and texts (or into ``keys``) that do not
+        show it yet."""
+        visible, texts = self._visible()
+        keys = visible if keys is None else keys
         stale = [k for k in keys if self._shows.get(k) is not r]
         data = r.series(stale)
         self.figs.update(data)
@@ -574,26 +630,25 @@ class Dashboard(pn.viewable.Viewer):
         self.alert.visible = False
 
     def _on_tab(self, event) -> None:
-        """Another tab opened: prepare its data from the run on screen (off the event loop)."""
+        """Another tab opens: prepare its data from the run on screen, here (a Panel callback
+        thread when served), and put them in on the document's thread right after Panel has
+        rendered the tab (its figures arrive with the data they last showed, then the current)."""
         self._active = int(event.new)
         r = self.last
         if r is None:
             return
+        try:
+            keys, texts = self._visible()
+            r.series(keys)
+            for name in texts:
+                getattr(r, name)
+        except Exception:
+            log.exception("dashboard: preparing a tab failed")
+            return
         if self._doc is None:
             self._fill(r)
-            return
-
-        def prepare():
-            try:
-                keys, texts = self._visible()
-                r.series(keys)
-                for name in texts:
-                    getattr(r, name)
-                self._doc.add_next_tick_callback(partial(self._fill_if_current, r))
-            except Exception:
-                log.exception("dashboard: preparing a tab failed")
-
-        _EXECUTOR.submit(prepare)
+        else:
+            pn.state.execute(partial(self._fill_if_current, r))
 
     def _fill_if_current(self, r: RunResult) -> None:
         if r is self.last:
@@ -608,8 +663,10 @@ class Dashboard(pn.viewable.Viewer):
     # ------------------------------------------------------------------ actions
     def reset(self) -> None:
         """Set every parameter back to the lab's values ("Lab values" button)."""
-        self._base = inscore.Scenario()
-        self._tuning_base = inscore.Tuning()
+        with self._lock:
+            self._base = inscore.Scenario()
+            self._tuning_base = inscore.Tuning()
+            self._more_outages = ()
         defaults = {k: self.param[k].default for k in URL_PARAMS}
         changed = {k: v for k, v in defaults.items() if getattr(self, k) != v}
         if changed:
@@ -620,7 +677,7 @@ class Dashboard(pn.viewable.Viewer):
     def load(self, scenario: inscore.Scenario, tuning: inscore.Tuning | None = None) -> None:
         """Set every parameter from an engine ``scenario`` and ``tuning`` (the Explore tab).
 
-        Fields without a control (amplitude, x0, P0, further outages, the tuning's own Q/R)
+        Fields without a control (x0, P0, further outages, the tuning's own Q/R)
         are kept and used; values outside the dashboard's ranges are refused with a message.
         """
         tuning = inscore.Tuning() if tuning is None else tuning
@@ -629,7 +686,9 @@ class Dashboard(pn.viewable.Viewer):
         sc = scenario
         fields = {"h": sc.h, "duration": sc.duration, "aid_interval": sc.aid_interval, "T1": sc.T1,
                   "T2": sc.T2, "q1": sc.q1, "q2": sc.q2, "q3": sc.q3, "q4": sc.q4, "r1": sc.r1, "r2": sc.r2,
-                  "profile": sc.profile, "discretization": sc.discretization, "outage": bool(sc.outages),
+                  "profile": sc.profile, "amplitude": sc.amplitude, "rate_amplitude": sc.rate_amplitude,
+                  "frequency": sc.frequency, "step_time": sc.step_time,
+                  "discretization": sc.discretization, "outage": bool(sc.outages),
                   "q_scale": tuning.q_scale, "r_scale": tuning.r_scale, "p0_scale": tuning.p0_scale,
                   "tuning": "matched" if (tuning.q_scale == 1 and tuning.r_scale == 1 and tuning.Q is None
                                           and tuning.R is None) else "mistuned"}
@@ -644,6 +703,7 @@ class Dashboard(pn.viewable.Viewer):
             new["mode"] = "direct"
         with self._lock:
             self._base = sc
+            self._more_outages = tuple(sc.outages[1:])
             self._tuning_base = inscore.Tuning(Q=tuning.Q, R=tuning.R, P0=tuning.P0, x0=tuning.x0)
         changed = {k: v for k, v in new.items() if getattr(self, k) != v}
         if changed:
@@ -871,7 +931,7 @@ def build(values: dict[str, Any], base: inscore.Scenario | None = None,
             f"duration / h = {duration:g} s / {h:g} s = {steps:,} steps is over this shared dashboard's "
             f"limit of {DASHBOARD_MAX_STEPS:,} steps: shorten duration or increase h (or use "
             f"`inscore run` on your own machine).", "duration")
-    outages = base.outages[1:] if base.outages else ()
+    outages = tuple(values.get("more_outages", base.outages[1:]))
     if values["outage"]:
         s0, s1 = values["outage_window"]
         s0, s1 = min(s0, duration), min(s1, duration)
@@ -880,7 +940,8 @@ def build(values: dict[str, Any], base: inscore.Scenario | None = None,
     else:
         outages = ()
     kw = {k: values[k] for k in ("h", "duration", "T1", "T2", "q1", "q2", "q3", "q4", "r1", "r2",
-                                 "profile", "discretization")}
+                                 "profile", "amplitude", "rate_amplitude", "frequency", "step_time",
+                                 "discretization")}
     kw["aid_interval"] = _snap_aid(h, float(values["aid_interval"]))
     kw["outages"] = outages
     with _WARN_LOCK, warnings.catch_warnings():
@@ -958,6 +1019,8 @@ def side_labels(v: dict[str, Any]) -> dict[str, str]:
         "r_scale": f"filter R = {v['r_scale']:.3g} x true R" if v["tuning"] == "mistuned"
                    else "matched: filter R = true R",
         "p0_scale": f"filter P0 = {v['p0_scale']:.3g} x true P0",
+        "frequency": (f"period {1 / v['frequency']:.3g} s, 2 pi f = {2 * math.pi * v['frequency']:.3g} rad/s"
+                      if v["frequency"] > 0 else "f = 0: a constant a = 0, omega = rate amplitude"),
     }
     return out
 
@@ -985,6 +1048,8 @@ def compute(values: dict[str, Any], base: inscore.Scenario | None = None,
         status += f" Aiding interval snapped to {sc.aid_interval:g} s (a whole multiple of h)."
     if values["outage"] and not sc.outages:
         status += " The outage window lies after the end of the run: no outage."
+    if sc.profile == "step" and sc.step_time >= sc.duration:
+        status += " The step time lies after the end of the run: no step."
     return RunResult(scenario=sc, tuning=tuning, mode=mode, sim=sim, est=ests[modes[0]], ests=ests,
                      note=discretization_note(sc), status=status, values=dict(values))
 
@@ -1001,20 +1066,71 @@ def parse_pair(raw: Any) -> tuple[float, float]:
                                 "outage_window") from None
 
 
-def url_query(values: dict[str, Any]) -> dict[str, str]:
-    """The URL query for parameter ``values`` (short, readable numbers)."""
+#: URL keys beyond the controls: what ``load()`` may bring that has no widget.
+URL_EXTRAS = ("Q", "R", "more_outages")
+
+
+def _g(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def url_query(values: dict[str, Any], base: inscore.Scenario | None = None,
+              tuning_base: inscore.Tuning | None = None) -> dict[str, str]:
+    """The URL query for parameter ``values`` (short, readable numbers; a default that 6 digits
+    cannot hold, like the lab's frequency 1/(2 pi) Hz, in full), plus the extras of ``load()``:
+    the tuning's own ``Q``/``R`` and the outage windows after the first (``more_outages``)."""
     out = {}
     for k in URL_PARAMS:
         v = values[k]
         if isinstance(v, bool):
             out[k] = "true" if v else "false"
         elif isinstance(v, float):
-            out[k] = f"{v:.6g}"
+            out[k] = _g(v)
+            if float(out[k]) != v and v == Dashboard.param[k].default:
+                out[k] = repr(v)
         elif isinstance(v, tuple):
-            out[k] = ",".join(f"{x:.6g}" for x in v)
+            out[k] = ",".join(_g(x) for x in v)
         else:
             out[k] = str(v)
+    if tuning_base is not None:
+        for k in ("Q", "R"):
+            if getattr(tuning_base, k) is not None:
+                out[k] = ",".join(_g(x) for x in getattr(tuning_base, k))
+    more = values.get("more_outages") or ()
+    if more:
+        out["more_outages"] = ",".join(f"{_g(a)}-{_g(b)}" for a, b in more)
     return out
+
+
+def parse_extras(query: dict[str, str]) -> tuple[dict[str, Any], list[str]]:
+    """The URL's ``Q``, ``R`` and ``more_outages``, checked by the engine: ``({field: value}, errors)``."""
+    good: dict[str, Any] = {}
+    errors = []
+    for key, n, what in (("Q", 4, "q1,q2,q3,q4 of the filter"), ("R", 2, "r1,r2 of the filter")):
+        if key not in query:
+            continue
+        raw = str(query[key])
+        try:
+            vals = tuple(float(x) for x in raw.split(","))
+            if len(vals) != n:
+                raise ValueError
+            inscore.Tuning(**{key: vals})  # the engine's validation
+            good[key] = vals
+        except InscoreValueError as exc:
+            errors.append(f"{key}: {exc}")
+        except (TypeError, ValueError):
+            errors.append(f"{key} = {raw[:40]!r} is not allowed: give {n} numbers ({what}), comma-separated.")
+    if "more_outages" in query:
+        raw = str(query["more_outages"])
+        try:
+            wins = tuple(tuple(float(x) for x in w.split("-")) for w in raw.split(",") if w)
+            if not all(len(w) == 2 and 0 <= w[0] < w[1] <= _DURATION_MAX for w in wins):
+                raise ValueError
+            good["more_outages"] = wins
+        except (TypeError, ValueError):
+            errors.append(f"more_outages = {raw[:40]!r} is not allowed: give start-end windows in s, "
+                          f"comma-separated, with 0 <= start < end <= {_DURATION_MAX:g}.")
+    return good, errors
 
 
 def create_app() -> pn.viewable.Viewable:

@@ -51,9 +51,13 @@ def test_create_app_gives_a_new_viewer_with_the_lab_run():
 
 
 def test_every_plot_has_data_and_at_most_a_few_thousand_points(dash):
-    # only the open tab's data are prepared and sent
+    # the first run fills every tab; after a change only the open tab's data are prepared and sent
+    first = {k: src.data for k, src in dash.figs.sources.items()}
+    assert all(len(first[k]["t"]) > 0 for k in first if not k.startswith(("cmp_", "diff_")))
+    release(dash, "T1", 0.2)
     assert set(dash.last.data) == set(dash._tab_sources[0])
     assert "table" not in dash.last._texts and dash.table.object == ""
+    assert dash.figs.sources["a_m"].data is first["a_m"]  # a hidden tab keeps the old run until opened
     for i, keys in enumerate(dash._tab_sources):
         dash.tabs.active = i
         for key in keys:
@@ -176,12 +180,17 @@ def test_lab_values_resets_everything(dash):
 
 def test_load_sets_every_parameter_from_a_scenario(dash):
     sc = inscore.Scenario(h=0.005, duration=30, aid_interval=0.05, T1=2.0, T2=1.0, q1=0.02,
-                          profile="step", outages=((5.0, 10.0),), discretization="exact")
-    dash.load(sc, inscore.Tuning(q_scale=4.0))
+                          profile="step", amplitude=1.2, rate_amplitude=-0.1, step_time=4.0,
+                          outages=((5.0, 10.0), (20.0, 22.0)), discretization="exact")
+    dash.load(sc, inscore.Tuning(q_scale=4.0, R=(0.002, 1e-4)))
     assert (dash.h, dash.duration, dash.T1, dash.profile, dash.discretization) == (0.005, 30, 2.0, "step",
                                                                                    "exact")
+    assert (dash.amplitude, dash.rate_amplitude, dash.step_time) == (1.2, -0.1, 4.0)
     assert dash.outage and dash.outage_window == (5.0, 10.0) and dash.tuning == "mistuned"
     assert dash.last.scenario == sc and dash.last.tuning.q_scale == 4.0
+    assert dash.last.tuning.R == (0.002, 1e-4)
+    q = dmod.url_query(dash.values(), dash._base, dash._tuning_base)
+    assert q["more_outages"] == "20-22" and q["R"] == "0.002,0.0001" and q["step_time"] == "4"
     assert dash.widgets["h"].value == pytest.approx(math.log10(0.005), abs=1e-3)
 
 
@@ -212,6 +221,59 @@ def test_url_query_round_trip_and_bad_link_values():
     assert float(q["h"]) == 0.005 and q["mode"] == "compare"
     release(d, "T1", 0.0)
     assert float(d._location.query_params["T1"]) == 1.0
+
+
+def test_profile_controls_are_shown_where_they_matter_and_change_the_truth(dash):
+    shown = lambda: {n for n in dmod.PROFILE_CONTROLS if dash.widgets[n].visible}  # noqa: E731
+    assert shown() == set()  # the lab's profile has fixed numbers
+    dash.widgets["profile"].value = "sine"
+    assert shown() == {"amplitude", "rate_amplitude", "frequency"}
+    assert "2 pi f = 1 rad/s" in dash.labels["frequency"].object  # the lab's 1 rad/s
+    for name, value, key in (("amplitude", 2.0, "a"), ("rate_amplitude", -0.5, "omega"),
+                             ("frequency", 0.5, "a")):
+        before = ydata(dash, key)
+        release(dash, name, value)
+        assert getattr(dash.last.scenario, name) == value and dash.error == ""
+        assert not np.array_equal(before, ydata(dash, key)), name
+    dash.widgets["profile"].value = "step"
+    assert shown() == {"amplitude", "rate_amplitude", "step_time"}
+    before = ydata(dash, "a")
+    release(dash, "step_time", 30.0)
+    a = dash.last.sim.a
+    assert a[dash.last.sim.t < 30].max() == 0 and a[dash.last.sim.t >= 30].min() == 2.0
+    assert not np.array_equal(before, ydata(dash, "a"))
+    release(dash, "amplitude", 9.0)  # validated like the rest
+    assert dash.alert.visible and "amplitude (m/s^2) = 9 m/s^2 is not allowed" in dash.alert.object
+    release(dash, "duration", 20.0)  # the step slider follows the run's length
+    assert dash.widgets["step_time"].end == 30.0 and "no step" in dash.status.object
+    release(dash, "step_time", 5.0)
+    assert dash.widgets["step_time"].end == 20.0
+
+
+def test_url_holds_profile_parameters_and_the_extras_of_load():
+    d = Dashboard()
+    d._location = Location(search="?profile=sine&amplitude=1.5&frequency=0.5&Q=0.02,0.16,0.0025,0.1"
+                                  "&R=0.002,4e-5&outage=true&outage_window=10,20&more_outages=70-80&foo=bar")
+    assert d._read_url() == []
+    d._request()
+    sc, tu = d.last.scenario, d.last.tuning
+    assert (sc.profile, sc.amplitude, sc.frequency) == ("sine", 1.5, 0.5)
+    assert tu.Q == (0.02, 0.16, 0.0025, 0.1) and tu.R == (0.002, 4e-5)
+    assert sc.outages == ((10.0, 20.0), (70.0, 80.0))
+    assert "its own (0.02, 0.16, 0.0025, 0.1)" in d.labels["q_scale"].object
+    d._write_url()
+    q = d._location.query_params
+    assert q["Q"] == "0.02,0.16,0.0025,0.1" and q["more_outages"] == "70-80" and float(q["amplitude"]) == 1.5
+    assert q["foo"] == "bar"  # not ours: kept
+    d.reset()  # Lab values: the extras leave the URL; the lab frequency 1/(2 pi) is written in full
+    q = d._location.query_params
+    assert "Q" not in q and "more_outages" not in q and float(q["frequency"]) == inscore.Scenario().frequency
+    assert d.last.scenario == inscore.Scenario() and d.last.tuning == inscore.Tuning()
+    d._location = Location(search="?Q=1,2&R=a,b&more_outages=5-3&frequency=-1")
+    errors = d._read_url()
+    assert len(errors) == 4 and "Q = '1,2' is not allowed: give 4 numbers" in errors[1]
+    assert any("more_outages" in e and "start < end" in e for e in errors)
+    assert d._tuning_base.Q is None and d.frequency == inscore.Scenario().frequency
 
 
 def test_downloads_give_the_engines_csv_and_npz(dash, tmp_path):

@@ -78,6 +78,11 @@ def test_url_parameters_restore_the_state_both_ways(open_page):
     p.wait_change("est_x", s)
     p.pg.wait_for_function("() => location.search.includes('duration=51')")
     assert "h=0.005" in p.pg.url and "mode=compare" in p.pg.url
+    step = open_page("?profile=step&step_time=30&amplitude=1.5")  # profile parameters: shown for step
+    assert step.slider_title("step time (s)") == "step time (s): 30"
+    assert step.slider_title("amplitude (m/s^2)") == "amplitude (m/s^2): 1.50"
+    assert step.pg.get_by_text("frequency (Hz):").count() == 0 or not step.pg.get_by_text(
+        "frequency (Hz):").first.is_visible()
     bad = open_page("?duration=1e9&T1=abc&h=0.02")
     assert bad.shows("duration (s) = 1e+09 s is not allowed") and bad.shows("T1 (s) = 'abc' is not allowed")
     assert bad.slider_title("h (s)") == "h (s): 0.02"
