@@ -306,7 +306,7 @@ class Dashboard(pn.viewable.Viewer):
         for name, c in CONTROLS.items():
             p = self.param[name]
             value = getattr(self, name)
-            kw = dict(name=c.title, sizing_mode="stretch_width", margin=(2, 8))
+            kw = dict(label=c.title, sizing_mode="stretch_width", margin=(2, 8))
             if c.kind == "slider" and c.log:
                 lo, hi = p.bounds
                 w = pn.widgets.FloatSlider(start=math.log10(lo), end=math.log10(hi), step=c.step,
@@ -319,7 +319,7 @@ class Dashboard(pn.viewable.Viewer):
             elif c.kind == "select":
                 w = pn.widgets.Select(options=list(p.objects), value=value, **kw)
             elif c.kind == "radio":
-                w = pn.widgets.RadioButtonGroup(options=list(p.objects), value=value, button_type="default",
+                w = pn.widgets.RadioButtonGroup(options=list(p.objects), value=value, color="default",
                                                 **kw)
             elif c.kind == "int":
                 w = pn.widgets.IntInput(start=p.bounds[0], end=p.bounds[1], value=value, **kw)
@@ -335,16 +335,16 @@ class Dashboard(pn.viewable.Viewer):
                         "q_scale", "r_scale", "p0_scale", "duration", "frequency"):
                 self.labels[name] = pn.pane.HTML("", styles={"font-size": "11px", "color": "#555"},
                                                  margin=(-8, 12, 2, 12), sizing_mode="stretch_width")
-        self.reset_button = pn.widgets.Button(label="Lab values", button_type="primary",
+        self.reset_button = pn.widgets.Button(label="Lab values", color="primary",
                                               sizing_mode="stretch_width", margin=(6, 8))
         self.reset_button.on_click(lambda event: self.reset())
         self.csv_button = pn.widgets.FileDownload(callback=self._csv_bytes, filename="inscore-run.csv",
                                                   label="Download CSV",
-                                                  button_type="default", sizing_mode="stretch_width",
+                                                  color="default", sizing_mode="stretch_width",
                                                   margin=(2, 8))
         self.npz_button = pn.widgets.FileDownload(callback=self._npz_bytes, filename="inscore-run.npz",
                                                   label="Download NPZ",
-                                                  button_type="default", sizing_mode="stretch_width",
+                                                  color="default", sizing_mode="stretch_width",
                                                   margin=(2, 8))
 
     def _make_panes(self) -> None:

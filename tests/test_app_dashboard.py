@@ -79,10 +79,10 @@ def test_every_plot_has_data_and_at_most_a_few_thousand_points(dash):
 
 def test_widget_titles_are_stable():
     d = Dashboard()
-    titles = {w.name for w in d.widgets.values()} | {d.reset_button.label, d.csv_button.label,
+    titles = {w.label for w in d.widgets.values()} | {d.reset_button.label, d.csv_button.label,
                                                       d.npz_button.label}
     assert titles == set(WIDGET_NAMES)
-    assert d.widgets["h"].name == "h (s)" and d.widgets["duration"].name == "duration (s)"
+    assert d.widgets["h"].label == "h (s)" and d.widgets["duration"].name == "duration (s)"
 
 
 def test_bounds_are_the_widget_range(dash):
