@@ -334,7 +334,7 @@ class Dashboard(pn.viewable.Viewer):
             if name in ("h", "aid_interval", "q1", "q2", "q3", "q4", "r1", "r2", "T1", "T2",
                         "q_scale", "r_scale", "p0_scale", "duration", "frequency"):
                 self.labels[name] = pn.pane.HTML("", styles={"font-size": "11px", "color": "#555"},
-                                                 margin=(-8, 12, 2, 12), sizing_mode="stretch_width")
+                                                 margin=(0, 12, 6, 12), sizing_mode="stretch_width")
         self.reset_button = pn.widgets.Button(label="Lab values", color="primary",
                                               sizing_mode="stretch_width", margin=(6, 8))
         self.reset_button.on_click(lambda event: self.reset())
