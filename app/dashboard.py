@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
+import itertools
 import logging
 import math
 import tempfile
@@ -185,7 +186,7 @@ class Dashboard(pn.viewable.Viewer):
         self.runs_drawn = 0
         self.runs_skipped = 0
         self._active = 0         # index of the tab on screen
-        self._shows: dict[str, RunResult] = {}  # source/text -> the run it shows
+        self._shows: dict[str, int] = {}  # source/text -> serial of the run it shows
         self._url_ready = not served  # served: the URL is written once the page has loaded
 
         b5, b2 = inscore.chi2_bounds(5), inscore.chi2_bounds(2)
@@ -604,16 +605,16 @@ class Dashboard(pn.viewable.Viewer):
         show it yet."""
         visible, texts = self._visible()
         keys = visible if keys is None else keys
-        stale = [k for k in keys if self._shows.get(k) is not r]
+        stale = [k for k in keys if self._shows.get(k) != r.serial]
         data = r.series(stale)
         self.figs.update(data)
         for k in stale:
-            self._shows[k] = r
+            self._shows[k] = r.serial
         for name in texts:
-            if self._shows.get(name) is not r:
+            if self._shows.get(name) != r.serial:
                 pane = self.table if name == "table" else self.compare_info
                 pane.object = getattr(r, name)
-                self._shows[name] = r
+                self._shows[name] = r.serial
 
     def _draw(self, r: RunResult) -> None:
         self._fill(r)
@@ -743,6 +744,9 @@ class Dashboard(pn.viewable.Viewer):
 #: Source keys of the truth (one simulation array each).
 _TRUTH_KEYS = ("a", "omega", "x", "v", "theta", "b1", "b2", "a_m", "omega_m")
 _STATE = {s: i for i, s in enumerate(inscore.STATE_NAMES)}
+#: Serial numbers of runs: a source remembers which run it shows by number, so an old run
+#: (a 1e6-step one holds ~300 MB) is freed as soon as the page stops showing it.
+_SERIALS = itertools.count(1)
 
 
 @dataclass(eq=False)
@@ -764,6 +768,7 @@ class RunResult:
     note: str = ""
     status: str = ""
     values: dict = field(default_factory=dict)
+    serial: int = field(default_factory=lambda: next(_SERIALS))
     _texts: dict = field(default_factory=dict, repr=False)
     _lock: Any = field(default_factory=threading.Lock, repr=False)
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import gc
 import io
 import math
 import time
+import weakref
 
 import numpy as np
 import panel as pn
@@ -74,7 +76,7 @@ def test_every_plot_has_data_and_at_most_a_few_thousand_points(dash):
         assert len(dash.figs.sources[key].data["t"]) > 0, key
     dash.tabs.active = 0
     for key in dash._tab_sources[0]:
-        assert dash._shows[key] is dash.last
+        assert dash._shows[key] == dash.last.serial
 
 
 def test_widget_titles_are_stable():
@@ -285,6 +287,13 @@ def test_downloads_give_the_engines_csv_and_npz(dash, tmp_path):
     d = inscore.load_npz(path)
     np.testing.assert_array_equal(d["x_hat"], dash.last.est.x_hat)
     assert isinstance(dash._npz_bytes(), io.BytesIO)
+
+
+def test_an_old_run_is_freed_once_it_is_off_screen(dash):
+    first = weakref.ref(dash.last)  # the first run fills every tab, then a change replaces it
+    release(dash, "T1", 0.2)
+    gc.collect()
+    assert first() is None and dash.last.serial > 0
 
 
 def test_two_sessions_are_isolated():
