@@ -46,7 +46,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{wall:.1f} s wall")
     print(figures("connect (page + websocket + pull)", log.connect))
     print(figures("change-to-data", log.latencies))
-    print(figures("/liveness during the run", probe.latencies))
+    print(figures("/liveness while the pages open", probe.between(0, log.t_sliders)))
+    print(figures("/liveness while the students move sliders", probe.between(log.t_sliders)))
     mib = 2**20
     print(f"server memory: {before['rss_bytes'] / mib:.0f} MiB before, {after['rss_bytes'] / mib:.0f} MiB "
           f"with {after['sessions']} sessions still open")

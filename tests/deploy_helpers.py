@@ -500,6 +500,7 @@ class LivenessProbe:
     def __init__(self, url: str, interval: float = 0.1, max_count: int = 3000, max_s: float = 300.0):
         self.url, self.interval, self.max_count, self.max_s = url + "liveness", interval, max_count, max_s
         self.latencies: list[float] = []
+        self.starts: list[float] = []  # time.perf_counter() of each request
         self.failures: list[str] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -508,6 +509,7 @@ class LivenessProbe:
         t_end = time.monotonic() + self.max_s
         while not self._stop.is_set() and len(self.latencies) < self.max_count and time.monotonic() < t_end:
             t0 = time.perf_counter()
+            self.starts.append(t0)
             try:
                 status, _ = http_get(self.url, timeout=10)
                 if status != 200:
@@ -516,6 +518,10 @@ class LivenessProbe:
                 self.failures.append(repr(e))
             self.latencies.append(time.perf_counter() - t0)
             self._stop.wait(self.interval)
+
+    def between(self, t0: float, t1: float = math.inf) -> list[float]:
+        """Latencies of the requests started between ``t0`` and ``t1`` (perf_counter)."""
+        return [lat for t, lat in zip(self.starts, self.latencies, strict=False) if t0 <= t < t1]
 
     def __enter__(self) -> LivenessProbe:
         self._thread.start()
@@ -533,6 +539,7 @@ class StudentLog:
     latencies: list[float] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
     connect: list[float] = field(default_factory=list)
+    t_sliders: float = 0.0  # perf_counter when every student was connected and began to move
 
 
 async def open_student(url: str, log: StudentLog) -> BokehClient:
@@ -585,6 +592,7 @@ async def class_load(url: str, sessions: int = 30, changes: int = 10, think=(1.0
                 return None
 
     clients = await asyncio.gather(*(connect_one() for _ in range(sessions)))
+    log.t_sliders = time.perf_counter()
     try:
         await asyncio.gather(*(move_sliders(c, random.Random(seed * 1000 + i), changes, think, log)
                                for i, c in enumerate(clients) if c is not None))
