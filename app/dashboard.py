@@ -3,8 +3,9 @@
 Every control of the lab is a ``param`` parameter of :class:`Dashboard`; its bounds
 are at once the validation (:meth:`Dashboard.coerce`) and the widget's range. One
 function, :func:`build`, turns the parameters into an :class:`inscore.Scenario` and
-:class:`inscore.Tuning`, and :func:`compute` runs the engine and prepares the
-downsampled plot data. Plots live in :mod:`app.plots`, the layout at the end here.
+:class:`inscore.Tuning`, and :func:`compute` runs the engine; its :class:`RunResult`
+prepares the downsampled plot data per source, on demand. Plots live in :mod:`app.plots`,
+the layout in :mod:`app.layout`.
 
 Behaviour (issue 3):
 
@@ -13,7 +14,10 @@ Behaviour (issue 3):
 * the engine runs off the event loop in a small thread pool; at most one run per
   session is in flight, a run overtaken by a newer value is not drawn, and the
   drawing happens on the document's thread (``doc.add_next_tick_callback``) inside
-  ``pn.io.hold`` so the browser gets one message;
+  ``pn.io.hold`` so the browser gets one message (data, texts, side labels and URL);
+* only the open tab's data are prepared (on the worker thread) and sent; another tab
+  gets the current run's data when it opens; a filter-only change (mode, tuning, P0)
+  reuses the simulation;
 * a bad value or combination shows the engine's message in an alert; the last good
   plots stay; values from the URL go through the same validation;
 * the URL query holds the parameters (read once when the session opens, written on

@@ -8,9 +8,9 @@ uncertainty bands by a per-bin envelope (min of the lower edge, max of the upper
 :data:`BAND_BINS` bins), so a 1e6-step run sends as many points as the lab's. Columns are
 float32 (half the bytes; plenty for a plot and its hover).
 
-The plot code knows nothing of the engine: :func:`series` turns arrays into the
-``{source key: columns}`` dict that :meth:`Figures.update` swaps into the
-``ColumnDataSource`` objects.
+The plot code knows nothing of the engine: :func:`line` and :func:`band` turn arrays into
+columns, and :meth:`Figures.update` swaps a ``{source key: columns}`` dict into the
+``ColumnDataSource`` objects (named ``src_<key>``).
 """
 
 from __future__ import annotations
