@@ -24,7 +24,7 @@ COPY app/ app/
 # The same install as CI and the README (pip -c constraints.txt into /app/.venv); it also
 # compiles the numba kernels once. Run it as the server's user so the numba cache is theirs;
 # the code itself stays root-owned (read-only for the server).
-RUN install -d -o inscore -g inscore /app/.venv /home/inscore/.cache/numba \
+RUN install -d -o inscore -g inscore /app/.venv /home/inscore/.cache /home/inscore/.cache/numba \
     && chown inscore:inscore /app
 USER inscore
 RUN bash scripts/install.sh

@@ -4,23 +4,24 @@ One server process, one Bokeh document per browser tab, built by
 :func:`app.dashboard.create_app`. Every setting has a safe default, can be set by an
 environment variable (what the Docker image uses) and is overridden by its flag:
 
-==============================  ==================================  ============================
-flag                            environment variable                default
-==============================  ==================================  ============================
-``--port``                      ``INSCORE_PORT``                    5006
-``--address``                   ``INSCORE_ADDRESS``                 127.0.0.1 (the image: 0.0.0.0)
-``--allow-websocket-origin``    ``INSCORE_ALLOW_WEBSOCKET_ORIGIN``  localhost:PORT,127.0.0.1:PORT
-``--num-threads``               ``INSCORE_NUM_THREADS``             4
-``--check-unused-sessions``     ``INSCORE_CHECK_UNUSED_SESSIONS``   10000 ms
-``--unused-session-lifetime``   ``INSCORE_UNUSED_SESSION_LIFETIME`` 60000 ms
-``--websocket-max-message-size````INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE`` 262144 bytes
-``--prefix``                    ``INSCORE_PREFIX``                  (none)
-``--metrics``                   ``INSCORE_METRICS=1``               off
-(secret, no flag)               ``BOKEH_SECRET_KEY``                unset: unsigned session ids
-(secret, no flag)               ``INSCORE_PASSWORD``                unset: no login page
-(secret, no flag)               ``INSCORE_COOKIE_SECRET``           derived from the secret key
-(tests only)                    ``INSCORE_FAULT_FILE``              unset (see install_fault_hook)
-==============================  ==================================  ============================
+==================================  ========================================  ================================
+flag                                environment variable                      default
+==================================  ========================================  ================================
+``--port``                          ``INSCORE_PORT``                          5006
+``--address``                       ``INSCORE_ADDRESS``                       127.0.0.1 (the image: 0.0.0.0)
+``--allow-websocket-origin``        ``INSCORE_ALLOW_WEBSOCKET_ORIGIN``        localhost:PORT,127.0.0.1:PORT
+``--num-threads``                   ``INSCORE_NUM_THREADS``                   4
+``--check-unused-sessions``         ``INSCORE_CHECK_UNUSED_SESSIONS``         10000 ms
+``--unused-session-lifetime``       ``INSCORE_UNUSED_SESSION_LIFETIME``       60000 ms
+``--websocket-max-message-size``    ``INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE``    262144 bytes
+``--prefix``                        ``INSCORE_PREFIX``                        (none)
+``--metrics``                       ``INSCORE_METRICS=1``                     off
+``--healthcheck``                                                             (do not serve: check /liveness)
+(secret, no flag)                   ``BOKEH_SECRET_KEY``                      unset: unsigned session ids
+(secret, no flag)                   ``INSCORE_PASSWORD``                      unset: no login page
+(secret, no flag)                   ``INSCORE_COOKIE_SECRET``                 derived from the secret key
+(tests only)                        ``INSCORE_FAULT_FILE``                    unset (see install_fault_hook)
+==================================  ========================================  ================================
 
 ``BOKEH_SECRET_KEY`` (at least 32 characters) turns on signed session ids: a session id
 or token not signed with it is refused. ``INSCORE_PASSWORD`` turns on Panel's basic-auth
