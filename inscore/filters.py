@@ -21,6 +21,7 @@ differing implementations or tuning, not from the method.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -65,9 +66,9 @@ class Estimate:
     x_ins: np.ndarray
     """(N, 5) the free INS: raw IMU integrated from the prior mean, biases 0 (drifts)."""
 
-    @property
+    @cached_property
     def sigma(self) -> np.ndarray:
-        """(N, 5) one-sigma of each state, ``sqrt(diag P)``."""
+        """(N, 5) one-sigma of each state, ``sqrt(diag P)`` (computed once)."""
         return np.sqrt(np.einsum("kii->ki", self.P))
 
 
