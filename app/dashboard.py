@@ -36,6 +36,7 @@ import tempfile
 import threading
 import urllib.parse
 import warnings
+import weakref
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import partial
@@ -214,6 +215,8 @@ class Dashboard(pn.viewable.Viewer):
             self._show_error("The link's parameters were not all usable: " + " ".join(url_errors))
         self._layout = self._make_layout()
         self.tabs.param.watch(self._on_tab, "active")
+        if served:  # Panel's own refusals of a widget value reach this session's alert
+            _BY_DOC[self._doc] = weakref.ref(self)
 
     def _on_load(self) -> None:
         """The page has loaded: write the URL (the browser applies location changes only now)
@@ -659,6 +662,48 @@ class Dashboard(pn.viewable.Viewer):
         if r is self.last:
             with self._held():
                 self._fill(r)
+
+    def refused(self, exc: BaseException) -> None:
+        """A widget refused a value in its own validation (e.g. a Select sent an option it does
+        not have, an integer box a fraction): name the control and the value in the alert and put
+        the control back on the value in use. Called from any thread; the page is changed on
+        the event loop."""
+
+        def on_loop():
+            try:
+                bad = []
+                for name, w in self.widgets.items():
+                    for model, _parent in list(getattr(w, "_models", {}).values()):
+                        shown = getattr(model, "value", w.value)
+                        if shown != w.value and not (isinstance(w.value, tuple)
+                                                     and tuple(shown) == w.value):
+                            bad.append((name, shown))
+                if bad:
+                    name, shown = bad[0]
+                    p = self.param[name]
+                    allowed = (f"choose one of {', '.join(map(repr, p.objects))}"
+                               if isinstance(p, param.Selector) else
+                               f"a whole number from {p.bounds[0]} to {p.bounds[1]}"
+                               if isinstance(p, param.Integer) else str(exc))
+                    message = f"{CONTROLS[name].title} = {shown!r} is not allowed: {allowed}."
+                else:
+                    message = f"A value sent to the page is not allowed: {exc}"
+                with self._held():
+                    self._show_error(message)
+                    with self._lock:
+                        self._syncing = True
+                        try:
+                            for name, _shown in bad:
+                                self.widgets[name].param.trigger("value")
+                        finally:
+                            self._syncing = False
+            except Exception:  # the handler of a handler: log, never raise into Bokeh
+                log.exception("dashboard: showing a refused value failed")
+
+        if self._doc is None:
+            on_loop()
+        else:
+            self._doc.add_next_tick_callback(on_loop)
 
     def _show_error(self, message: str) -> None:
         self.error = message
@@ -1140,6 +1185,27 @@ def parse_extras(query: dict[str, str]) -> tuple[dict[str, Any], list[str]]:
             errors.append(f"more_outages = {raw[:40]!r} is not allowed: give start-end windows in s, "
                           f"comma-separated, with 0 <= start < end <= {_DURATION_MAX:g}.")
     return good, errors
+
+
+#: session document -> weak reference to its Dashboard (for Panel's exception handler)
+_BY_DOC: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _exception_handler(exc: BaseException) -> None:
+    """``pn.config.exception_handler``: an exception Panel caught while applying a change from
+    the browser (a widget's own validation) becomes that session's alert, never a traceback."""
+    log.warning("dashboard: a change from the browser was refused: %s", exc)
+    doc = pn.state.curdoc
+    ref = _BY_DOC.get(doc) if doc is not None else None
+    dash = ref() if ref is not None else None
+    if dash is not None:
+        dash.refused(exc)
+
+
+# Process-wide (set outside any session: Panel keeps per-session copies of settings made
+# inside one). Panel calls it with the session's document as pn.state.curdoc.
+if pn.config.exception_handler is None:
+    pn.config.exception_handler = _exception_handler
 
 
 def create_app() -> pn.viewable.Viewable:

@@ -114,14 +114,14 @@ def test_value_panel_refuses_is_not_applied_and_the_session_goes_on(server, titl
     assert LAB_STEPS in r["status"] and "seed 0" in r["status"] and "mode direct" in r["status"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 3 contract (clamp or alert): Panel's IntInput/Select refuse these values in their own "
-    "param validation before app/dashboard.py sees them, so no alert is shown and the browser-side "
-    "model keeps the bad value; see the report of issue 4"))
-@pytest.mark.parametrize("title, raw", PANEL_CASES[:2], ids=_ids(PANEL_CASES[:2]))
+@pytest.mark.parametrize("title, raw", PANEL_CASES, ids=_ids(PANEL_CASES))
 def test_value_panel_refuses_gets_the_alert(server, title, raw):
+    """Panel's widget refuses the value in its own validation; the dashboard's exception
+    handler turns that into the page's alert and puts the control back."""
     r = run(_send_bad(server, title, raw), 90)
     assert r["alerts"], f"no alert for {title} = {raw!r}"
+    assert f"{title} = " in r["alerts"][-1] and "Traceback" not in r["alerts"][-1]
+    assert r["synced"] == r["before"], f"{title}: the widget shows {r['synced']!r}, not {r['before']!r}"
 
 
 def test_unknown_model_and_malformed_messages_leave_the_server_up(server):
