@@ -23,10 +23,9 @@ import os
 import time
 
 import numpy as np
-from numba import njit
 
 import inscore
-from inscore.kalman import _state_loop_batch, covariance_sequence
+from inscore.kalman import _mc_direct_block, _state_loop_batch, covariance_sequence
 from inscore.simulate import aiding_epochs
 from inscore.sweep import parse_grid, plan_sweep, run_sweep
 
@@ -94,64 +93,9 @@ def bench_mc(runs=100):
             "stack copies": t_stack, "run_steps": runs * N}
 
 
-@njit(cache=True, nogil=True)
-def fused_direct(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv, nees_sum, se_sum, nis_sum):
-    """Prototype: the block-model state recursion with the NEES/NIS/squared-error sums
-    accumulated in the same pass (no x_hat, innovation or error arrays)."""
-    R, N = u.shape[0], u.shape[1]
-    M = epochs.shape[0]
-    p00, p01, p02 = Phi[0, 0], Phi[0, 1], Phi[0, 2]
-    p10, p11, p12 = Phi[1, 0], Phi[1, 1], Phi[1, 2]
-    p20, p21, p22 = Phi[2, 0], Phi[2, 1], Phi[2, 2]
-    p33, p34, p43, p44 = Phi[3, 3], Phi[3, 4], Phi[4, 3], Phi[4, 4]
-    d0, d1, d2, d3, d4 = Delta[0, 0], Delta[1, 0], Delta[2, 0], Delta[3, 1], Delta[4, 1]
-    e = np.empty(5)
-    for r in range(R):
-        x, v, b1, th, b2 = x0[0], x0[1], x0[2], x0[3], x0[4]
-        j = 0
-        nxt = epochs[0] if M > 0 else -1
-        for k in range(N):
-            if k == nxt:
-                n1 = y[r, j, 0] - x
-                n2 = y[r, j, 1] - th
-                nis_sum[j] += (n1 * (Sinv[j, 0, 0] * n1 + Sinv[j, 0, 1] * n2)
-                               + n2 * (Sinv[j, 1, 0] * n1 + Sinv[j, 1, 1] * n2))
-                x = x + K[j, 0, 0] * n1
-                v = v + K[j, 1, 0] * n1
-                b1 = b1 + K[j, 2, 0] * n1
-                th = th + K[j, 3, 1] * n2
-                b2 = b2 + K[j, 4, 1] * n2
-                j += 1
-                nxt = epochs[j] if j < M else -1
-            e[0] = x_true[r, k, 0] - x
-            e[1] = x_true[r, k, 1] - v
-            e[2] = x_true[r, k, 2] - b1
-            e[3] = x_true[r, k, 3] - th
-            e[4] = x_true[r, k, 4] - b2
-            q = 0.0
-            for a in range(3):  # NEES of the [x, v, b1] block
-                acc = 0.0
-                for c in range(3):
-                    acc += Pinv[k, a, c] * e[c]
-                q += e[a] * acc
-            for a in range(3, 5):  # and of the [theta, b2] block
-                acc = 0.0
-                for c in range(3, 5):
-                    acc += Pinv[k, a, c] * e[c]
-                q += e[a] * acc
-            nees_sum[k] += q
-            for a in range(5):
-                se_sum[k, a] += e[a] * e[a]
-            a_ = u[r, k, 0]
-            w = u[r, k, 1]
-            x, v, b1 = (p00 * x + p01 * v + p02 * b1 + d0 * a_,
-                        p10 * x + p11 * v + p12 * b1 + d1 * a_,
-                        p20 * x + p21 * v + p22 * b1 + d2 * a_)
-            th, b2 = p33 * th + p34 * b2 + d3 * w, p43 * th + p44 * b2 + d4 * w
-
-
 def bench_fused(runs=100):
-    """Recursion + accumulation: the engine's (recursion, then numpy einsum) vs the fused prototype."""
+    """Recursion + accumulation: a recursion then numpy einsum passes, against the engine's fused
+    pass (``inscore.kalman._mc_direct_block``, what ``run_monte_carlo`` runs)."""
     sc, model, seq, aid, u, y, x_true = inputs(runs)
     N, M = sc.n_steps, aid.shape[0]
     Pinv = np.linalg.inv(np.asarray(seq.P))
@@ -168,7 +112,7 @@ def bench_fused(runs=100):
 
     def fused():
         out = (np.zeros(N), np.zeros((N, 5)), np.zeros(M))
-        fused_direct(model.Phi, model.Delta, seq.K, x0, u, y, aid, x_true, Pinv, Sinv, *out)
+        _mc_direct_block(model.Phi, model.Delta, seq.K, x0, u, y, aid, x_true, Pinv, Sinv, *out)
         return out
 
     a, b = engine(), fused()
@@ -236,8 +180,8 @@ def main(argv=None):
 
     eng, fus, ok = bench_fused()
     print("\n   recursion + NEES/NIS/RMSE sums, 100 runs x 1e4 steps:")
-    print(f"     engine (loop, then numpy einsum): {eng / 1e6:7.1f} M run-steps/s")
-    print(f"     fused prototype (one numba pass): {fus / 1e6:7.1f} M run-steps/s  ({fus / eng:.0f}x; "
+    print(f"     loop, then numpy einsum:           {eng / 1e6:7.1f} M run-steps/s")
+    print(f"     engine's fused pass (one numba):   {fus / 1e6:7.1f} M run-steps/s  ({fus / eng:.0f}x; "
           f"same sums to 1e-9: {ok})")
 
     hw = bench_hardware()

@@ -14,6 +14,7 @@ data (``ColumnDataSource.data``). Every wait has a time limit.
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import contextlib
 import html
 import http.cookiejar
@@ -480,10 +481,16 @@ def login_cookies(base_url: str, password: str, user: str = "student") -> dict:
 
 
 def run(coro, timeout: float = 300.0):
-    """Run ``coro`` on a new event loop with an overall time limit."""
+    """Run ``coro`` on a new event loop with an overall time limit (on a thread of its own if
+    this thread already runs a loop, e.g. while a sync Playwright is alive)."""
     async def bounded():
         return await asyncio.wait_for(coro, timeout)
-    return asyncio.run(bounded())
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:
+        return asyncio.run(bounded())
+    with concurrent.futures.ThreadPoolExecutor(1) as ex:
+        return ex.submit(asyncio.run, bounded()).result()
 
 
 # -- class scenarios (used by the tests and by benchmarks/deploy_load.py) -----------------------

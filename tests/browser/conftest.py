@@ -82,9 +82,10 @@ def server_url():
         stop_server(proc)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
-    """Headless Debian chromium driven by Playwright."""
+    """Headless Debian chromium driven by Playwright (per module: sync Playwright keeps an event
+    loop running in this thread while it lives, which would break later asyncio tests)."""
     from playwright.sync_api import sync_playwright
 
     assert Path(CHROMIUM).exists(), "the browser tests need /usr/bin/chromium (scripts/install.sh --test)"
