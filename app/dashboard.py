@@ -16,8 +16,9 @@ Behaviour (issue 3):
   drawing happens on the document's thread (``doc.add_next_tick_callback``) inside
   ``pn.io.hold`` so the browser gets one message (data, texts, side labels and URL);
 * only the open tab's data are prepared (on the worker thread) and sent; another tab
-  gets the current run's data when it opens; a filter-only change (mode, tuning, P0)
-  reuses the simulation;
+  gets the current run's data when it opens; its figures too are made only then (a new
+  session makes the first tab's 5 figures, not all 28: less event-loop time per page);
+  a filter-only change (mode, tuning, P0) reuses the simulation;
 * a bad value or combination shows the engine's message in an alert; the last good
   plots stay; values from the URL go through the same validation;
 * the URL query holds the parameters (read once when the session opens, written on
@@ -207,13 +208,13 @@ class Dashboard(pn.viewable.Viewer):
         self._refresh_labels()
         if served:
             pn.state.onload(self._on_load)
-        self._request(sync=True)
-        if self.last is not None:  # every tab starts with this first run's data (never empty)
-            with self._held():
-                self._fill(self.last, [k for keys in self._tab_sources for k in keys])
+        self._tabs_made: set[int] = set()  # tabs whose content is made (see _on_tab)
+        self._tabs_lock = threading.Lock()
+        self._request(sync=True)  # fills the first tab's sources (the other tabs': when opened)
         if url_errors:
             self._show_error("The link's parameters were not all usable: " + " ".join(url_errors))
         self._layout = self._make_layout()
+        self.tabs[0].extend(self._make_tab(0))  # only the first tab's figures, now
         self.tabs.param.watch(self._on_tab, "active")
         if served:  # Panel's own refusals of a widget value reach this session's alert
             _BY_DOC[self._doc] = weakref.ref(self)
@@ -607,11 +608,12 @@ class Dashboard(pn.viewable.Viewer):
         """``pn.io.hold`` on the session's document (a no-op context without one)."""
         return pn.io.hold(self._doc) if self._doc is not None else contextlib.nullcontext()
 
-    def _fill(self, r: RunResult, keys=None) -> None:
-        """Put run ``r`` into the visible tab's sources and texts (or into ``keys``) that do not
-        show it yet."""
-        visible, texts = self._visible()
+    def _fill(self, r: RunResult, keys=None, texts=None) -> None:
+        """Put run ``r`` into the visible tab's sources and texts (or into ``keys`` and ``texts``)
+        that do not show it yet."""
+        visible, shown = self._visible()
         keys = visible if keys is None else keys
+        texts = shown if texts is None else texts
         stale = [k for k in keys if self._shows.get(k) != r.serial]
         data = r.series(stale)
         self.figs.update(data)
@@ -637,31 +639,61 @@ class Dashboard(pn.viewable.Viewer):
         self.error = ""
         self.alert.visible = False
 
+    def _tab_keys(self, i: int) -> tuple[list[str], tuple[str, ...]]:
+        """Source keys and text panes of tab ``i``."""
+        if i >= len(self._tab_sources):
+            return [], ()
+        return self._tab_sources[i], self._tab_texts[i]
+
     def _on_tab(self, event) -> None:
-        """Another tab opens: prepare its data from the run on screen, here (a Panel callback
-        thread when served), and put them in on the document's thread right after Panel has
-        rendered the tab (its figures arrive with the data they last showed, then the current)."""
-        self._active = int(event.new)
+        """Another tab opens: here (a Panel callback thread when served) prepare its data from
+        the run on screen and, the first time, make its figures (not yet in the document); then,
+        on the document's thread, put the data in and, the first time, the figures after them
+        (so a figure arrives with the current run's data, never empty)."""
+        i = self._active = int(event.new)
         r = self.last
-        if r is None:
-            return
         try:
-            keys, texts = self._visible()
-            r.series(keys)
-            for name in texts:
-                getattr(r, name)
+            new = self._make_tab(i)
+            if r is not None:
+                keys, texts = self._tab_keys(i)
+                r.series(keys)
+                for name in texts:
+                    getattr(r, name)
         except Exception:
             log.exception("dashboard: preparing a tab failed")
             return
         if self._doc is None:
-            self._fill(r)
+            self._show_tab(i, new)
         else:
-            pn.state.execute(partial(self._fill_if_current, r))
+            pn.state.execute(partial(self._show_tab, i, new))
 
-    def _fill_if_current(self, r: RunResult) -> None:
-        if r is self.last:
+    def _make_tab(self, i: int) -> list | None:
+        """Tab ``i``'s content the first time it is asked for (``None`` afterwards). Any thread."""
+        from .layout import tab_content
+
+        with self._tabs_lock:
+            if i in self._tabs_made:
+                return None
+            self._tabs_made.add(i)
+        try:
+            return tab_content(self, i)
+        except BaseException:
+            with self._tabs_lock:
+                self._tabs_made.discard(i)
+            raise
+
+    def _show_tab(self, i: int, new: list | None) -> None:
+        """Document thread: tab ``i`` gets the run on screen (the newest drawn) and, when ``new``
+        is given, its content after it, in one hold."""
+        r = self.last
+        try:
             with self._held():
-                self._fill(r)
+                if r is not None:
+                    self._fill(r, *self._tab_keys(i))
+                if new:
+                    self.tabs[i].extend(new)
+        except Exception:
+            log.exception("dashboard: showing a tab failed")
 
     def refused(self, exc: BaseException) -> None:
         """A widget refused a value in its own validation (e.g. a Select sent an option it does

@@ -8,7 +8,7 @@ import panel as pn
 
 from .texts import INTRO, VIEW_TEXT
 
-__all__ = ["FIGURE_TABS", "make_layout"]
+__all__ = ["FIGURE_TABS", "make_layout", "tab_content"]
 
 
 class FigureTab(NamedTuple):
@@ -47,7 +47,7 @@ def _text(key: str) -> pn.pane.Markdown:
 
 
 def _fig(dash, key: str) -> pn.pane.Bokeh:
-    return pn.pane.Bokeh(dash.figs.figures[key], sizing_mode="stretch_width", margin=(2, 4))
+    return pn.pane.Bokeh(dash.figs.figure(key), sizing_mode="stretch_width", margin=(2, 4))
 
 
 def _row(dash, *keys: str) -> pn.Row:
@@ -66,6 +66,26 @@ def _controls(dash, names) -> list:
         if n in dash.labels:
             out.append(dash.labels[n])
     return out
+
+
+def tab_content(dash, i: int) -> list:
+    """The objects tab ``i`` shows after its text (its figures, table, compare note; or the
+    Explore view), new ones on every call: made once per session, when the tab first opens."""
+    if i >= len(FIGURE_TABS):
+        try:
+            from .explore import ExploreView
+
+            return [ExploreView(on_load=dash.load)]
+        except Exception as exc:  # the Explore tab must never take the dashboard down
+            return [pn.pane.Markdown(f"The Explore view could not be loaded ({type(exc).__name__}).")]
+    tab = FIGURE_TABS[i]
+    items = [_row(dash, *row) for row in tab.rows]
+    if "table" in tab.texts:
+        items += [pn.pane.HTML("<b>RMSE and the filter's own sigma, per state</b>", margin=(4, 10)),
+                  pn.Row(dash.table, margin=(0, 10))]
+    if "compare" in tab.texts:
+        items.append(pn.Row(dash.compare_info, margin=(0, 10)))
+    return items
 
 
 def make_layout(dash) -> pn.viewable.Viewable:
@@ -87,23 +107,10 @@ def make_layout(dash) -> pn.viewable.Viewable:
         width=330, scroll=True, sizing_mode="stretch_height",
         styles={"background": "#fafafa", "border-right": "1px solid #e0e0e0"},
     )
-    tabs = []
-    for tab in FIGURE_TABS:
-        items = [_text(tab.text), *(_row(dash, *row) for row in tab.rows)]
-        if "table" in tab.texts:
-            items += [pn.pane.HTML("<b>RMSE and the filter's own sigma, per state</b>", margin=(4, 10)),
-                      pn.Row(dash.table, margin=(0, 10))]
-        if "compare" in tab.texts:
-            items.append(pn.Row(dash.compare_info, margin=(0, 10)))
-        tabs.append(pn.Column(*items, sizing_mode="stretch_width", name=tab.title))
-    try:
-        from .explore import ExploreView
-
-        explore = ExploreView(on_load=dash.load)
-        tabs.append(pn.Column(explore, name="Explore", sizing_mode="stretch_width"))
-    except Exception as exc:  # the Explore tab must never take the dashboard down
-        tabs.append(pn.pane.Markdown(f"The Explore view could not be loaded ({type(exc).__name__}).",
-                                     name="Explore"))
+    # Every tab is a Column holding its text; the rest (figures, Explore) is made by
+    # tab_content() when the tab first opens (the first tab: by the dashboard, right away).
+    tabs = [pn.Column(_text(tab.text), sizing_mode="stretch_width", name=tab.title) for tab in FIGURE_TABS]
+    tabs.append(pn.Column(name="Explore", sizing_mode="stretch_width"))
     dash.tabs = pn.Tabs(*tabs, dynamic=True, sizing_mode="stretch_width")
     header = pn.Column(
         pn.pane.HTML("<h2 style='margin:4px 0'>inscore: INS + Kalman filter, live</h2>", margin=(4, 10)),

@@ -8,6 +8,9 @@ uncertainty bands by a per-bin envelope (min of the lower edge, max of the upper
 :data:`BAND_BINS` bins), so a 1e6-step run sends as many points as the lab's. Columns are
 float32 (half the bytes; plenty for a plot and its hover).
 
+Sources are made for every figure when the session opens; a figure itself only when its
+tab is first shown (:meth:`Figures.figure`).
+
 The plot code knows nothing of the engine: :func:`line` and :func:`band` turn arrays into
 columns, and :meth:`Figures.update` swaps a ``{source key: columns}`` dict into the
 ``ColumnDataSource`` objects (named ``src_<key>``).
@@ -15,6 +18,7 @@ columns, and :meth:`Figures.update` swaps a ``{source key: columns}`` dict into 
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -265,7 +269,9 @@ def source_kinds(all_specs: list[Spec]) -> dict[str, str]:
 
 @dataclass
 class Figures:
-    """The session's figures and their sources; make once, then :meth:`update`."""
+    """The session's sources (all made at once) and figures (made on first use by
+    :meth:`figure`: a Bokeh figure costs ~15 ms of CPU, so a session makes only those of the
+    tabs it opens); then :meth:`update`."""
 
     nees_bounds: tuple[float, float]
     nis_bounds: tuple[float, float]
@@ -276,10 +282,19 @@ class Figures:
     def __post_init__(self) -> None:
         self.x_range = DataRange1d(range_padding=0.0)
         self.specs = specs(self.nees_bounds, self.nis_bounds)
+        self._by_key = {sp.key: sp for sp in self.specs}
+        self._window = None  # the outage window shown (a figure made later gets it too)
+        self._lock = threading.Lock()
         for key, kind in source_kinds(self.specs).items():
             self.sources[key] = ColumnDataSource(data=_empty(kind), name=f"src_{key}")
-        for sp in self.specs:
-            self.figures[sp.key] = self._make(sp)
+
+    def figure(self, key: str):
+        """The figure ``key``, made on first call (thread-safe; the same object afterwards)."""
+        with self._lock:
+            fig = self.figures.get(key)
+            if fig is None:
+                fig = self.figures[key] = self._make(self._by_key[key])
+            return fig
 
     def _make(self, sp: Spec):
         fig = figure(height=sp.height, sizing_mode="stretch_width", x_range=self.x_range,
@@ -309,7 +324,9 @@ class Figures:
         for value in sp.spans:
             fig.add_layout(Span(location=value, dimension="width", line_color="#555555",
                                 line_dash="dashed", line_width=1))
-        box = BoxAnnotation(left=0, right=0, fill_color="#999999", fill_alpha=0.15, visible=False)
+        w = self._window
+        box = BoxAnnotation(left=0 if w is None else w[0], right=0 if w is None else w[1],
+                            fill_color="#999999", fill_alpha=0.15, visible=w is not None)
         fig.add_layout(box)
         self.outage_boxes.append(box)
         unit = f" {sp.unit}" if sp.unit and sp.unit != "state units" else ""
@@ -341,13 +358,15 @@ class Figures:
                 src.data = cols
         if outages is None:
             return
-        window = outages[0] if outages else None
-        for box in self.outage_boxes:
-            if window is None:
-                box.visible = False
-            else:
-                box.left, box.right = float(window[0]), float(window[1])
-                box.visible = True
+        window = (float(outages[0][0]), float(outages[0][1])) if outages else None
+        with self._lock:  # a figure being made meanwhile gets this window
+            self._window = window
+            for box in self.outage_boxes:
+                if window is None:
+                    box.visible = False
+                else:
+                    box.left, box.right = window
+                    box.visible = True
 
     def empty(self, key: str) -> dict[str, np.ndarray]:
         """Empty columns of the right kind for source ``key``."""
@@ -355,9 +374,8 @@ class Figures:
 
     def sources_of(self, figure_keys) -> list[str]:
         """The source keys the figures ``figure_keys`` draw, in order, without repeats."""
-        by_key = {sp.key: sp for sp in self.specs}
         out: dict[str, None] = {}
         for fk in figure_keys:
-            for g in by_key[fk].glyphs:
+            for g in self._by_key[fk].glyphs:
                 out[g.source] = None
         return list(out)

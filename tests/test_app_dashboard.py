@@ -19,6 +19,7 @@ import inscore
 from app import dashboard as dmod
 from app import plots
 from app.dashboard import CONTROLS, WIDGET_NAMES, Dashboard, create_app
+from app.layout import FIGURE_TABS
 
 
 def release(d: Dashboard, name: str, value) -> None:
@@ -53,15 +54,25 @@ def test_create_app_gives_a_new_viewer_with_the_lab_run():
 
 
 def test_every_plot_has_data_and_at_most_a_few_thousand_points(dash):
-    # the first run fills every tab; after a change only the open tab's data are prepared and sent
-    first = {k: src.data for k, src in dash.figs.sources.items()}
-    assert all(len(first[k]["t"]) > 0 for k in first if not k.startswith(("cmp_", "diff_")))
+    # a new session makes and fills only the first tab's figures; another tab's figures are made
+    # when it first opens, after its sources got the run on screen (never an empty plot)
+    first_figs = {k for row in FIGURE_TABS[0].rows for k in row}
+    assert set(dash.figs.figures) == first_figs
+    assert all(len(dash.figs.sources[k].data["t"]) > 0 for k in dash._tab_sources[0])
+    assert len(dash.figs.sources["a_m"].data["t"]) == 0  # a hidden tab's source: filled when opened
     release(dash, "T1", 0.2)
     assert set(dash.last.data) == set(dash._tab_sources[0])
     assert "table" not in dash.last._texts and dash.table.object == ""
-    assert dash.figs.sources["a_m"].data is first["a_m"]  # a hidden tab keeps the old run until opened
     for i, keys in enumerate(dash._tab_sources):
         dash.tabs.active = i
+        tab_figs = [k for row in FIGURE_TABS[i].rows for k in row]
+        shown = [o.object for row in dash.tabs[i][1:] if isinstance(row, pn.Row) for o in row
+                 if isinstance(o, pn.pane.Bokeh)]
+        assert shown == [dash.figs.figures[k] for k in tab_figs]  # made once, in the tab
+        n_items, n_figs = len(dash.tabs[i]), len(dash.figs.figures)
+        dash.tabs.active = 0
+        dash.tabs.active = i  # opened again: the same figures, not a second set
+        assert (len(dash.tabs[i]), len(dash.figs.figures)) == (n_items, n_figs)
         for key in keys:
             n = len(dash.figs.sources[key].data["t"])
             if key.startswith(("cmp_", "diff_")):
@@ -363,3 +374,16 @@ def test_downsampling_keeps_extremes_and_band_envelope():
     assert np.allclose(z["hi"], -z["lo"]) and z["hi"].max() == pytest.approx(2 * s.max())
     short = plots.band(t[:50], y[:50], s[:50] ** 2)
     np.testing.assert_allclose(short["hi"], (y[:50] + 2 * s[:50]).astype(np.float32))
+
+
+def test_a_tab_first_opened_after_an_outage_change_shows_the_outage_and_the_current_run(dash):
+    dash.widgets["outage"].value = True  # drawn on the first tab, before the others' figures exist
+    from bokeh.models import BoxAnnotation
+
+    ins = next(i for i, t in enumerate(FIGURE_TABS) if "ins_x" in t.rows[0])
+    assert "ins_x" not in dash.figs.figures
+    dash.tabs.active = ins
+    boxes = [m for m in dash.figs.figures["ins_x"].center if isinstance(m, BoxAnnotation)]
+    assert [(b.visible, b.left, b.right) for b in boxes] == [(True, 40.0, 60.0)]
+    for key in dash._tab_sources[ins]:
+        assert dash._shows[key] == dash.last.serial and len(dash.figs.sources[key].data["t"]) > 0
