@@ -216,6 +216,31 @@ def _state_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # prag
             x[a] = xn[a]
 
 
+@njit(cache=True, inline="always")
+def _blk_coeffs(Phi, Delta):  # pragma: no cover
+    """The non-zero entries of the block model's ``Phi`` and ``Delta``, as scalars."""
+    return (Phi[0, 0], Phi[0, 1], Phi[0, 2], Phi[1, 0], Phi[1, 1], Phi[1, 2],
+            Phi[2, 0], Phi[2, 1], Phi[2, 2], Phi[3, 3], Phi[3, 4], Phi[4, 3], Phi[4, 4],
+            Delta[0, 0], Delta[1, 0], Delta[2, 0], Delta[3, 1], Delta[4, 1])
+
+
+@njit(cache=True, inline="always")
+def _blk_update(K, j, n1, n2, x, v, b1, th, b2):  # pragma: no cover
+    """(16) ``x + K (y - H x)`` on the blocks, from the innovations ``n1`` (x), ``n2`` (theta)."""
+    return (x + K[j, 0, 0] * n1, v + K[j, 1, 0] * n1, b1 + K[j, 2, 0] * n1,
+            th + K[j, 3, 1] * n2, b2 + K[j, 4, 1] * n2)
+
+
+@njit(cache=True, inline="always")
+def _blk_predict(c, x, v, b1, th, b2, a, w):  # pragma: no cover
+    """(18a) ``Phi x + Delta u`` on the blocks (``c`` from :func:`_blk_coeffs`)."""
+    return (c[0] * x + c[1] * v + c[2] * b1 + c[13] * a,
+            c[3] * x + c[4] * v + c[5] * b1 + c[14] * a,
+            c[6] * x + c[7] * v + c[8] * b1 + c[15] * a,
+            c[9] * th + c[10] * b2 + c[16] * w,
+            c[11] * th + c[12] * b2 + c[17] * w)
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, ins):  # pragma: no cover
     """:func:`_state_loop` for the lab's block model (``H`` picks x and theta, ``Phi`` has the
@@ -224,11 +249,7 @@ def _direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, 
     as the generic loop without its multiplications by structural zeros."""
     N = u.shape[0]
     M = epochs.shape[0]
-    p00, p01, p02 = Phi[0, 0], Phi[0, 1], Phi[0, 2]
-    p10, p11, p12 = Phi[1, 0], Phi[1, 1], Phi[1, 2]
-    p20, p21, p22 = Phi[2, 0], Phi[2, 1], Phi[2, 2]
-    p33, p34, p43, p44 = Phi[3, 3], Phi[3, 4], Phi[4, 3], Phi[4, 4]
-    d0, d1, d2, d3, d4 = Delta[0, 0], Delta[1, 0], Delta[2, 0], Delta[3, 1], Delta[4, 1]
+    cf = _blk_coeffs(Phi, Delta)
     x, v, b1, th, b2 = x0[0], x0[1], x0[2], x0[3], x0[4]
     zx, zv, zb1, zth, zb2 = z0[0], z0[1], z0[2], z0[3], z0[4]
     j = 0
@@ -239,11 +260,7 @@ def _direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, 
             n2 = y[j, 1] - th
             innov_out[j, 0] = n1
             innov_out[j, 1] = n2
-            x = x + K[j, 0, 0] * n1  # (16) x = x + K (y - H x)
-            v = v + K[j, 1, 0] * n1
-            b1 = b1 + K[j, 2, 0] * n1
-            th = th + K[j, 3, 1] * n2
-            b2 = b2 + K[j, 4, 1] * n2
+            x, v, b1, th, b2 = _blk_update(K, j, n1, n2, x, v, b1, th, b2)  # (16)
             j += 1
             nxt = epochs[j] if j < M else -1
         x_out[k, 0] = x
@@ -253,21 +270,14 @@ def _direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, 
         x_out[k, 4] = b2
         a = u[k, 0]
         w = u[k, 1]
-        # (18a) x = Phi x + Delta u
-        x, v, b1 = (p00 * x + p01 * v + p02 * b1 + d0 * a,
-                    p10 * x + p11 * v + p12 * b1 + d1 * a,
-                    p20 * x + p21 * v + p22 * b1 + d2 * a)
-        th, b2 = p33 * th + p34 * b2 + d3 * w, p43 * th + p44 * b2 + d4 * w
+        x, v, b1, th, b2 = _blk_predict(cf, x, v, b1, th, b2, a, w)  # (18a)
         if ins:
             z_out[k, 0] = zx
             z_out[k, 1] = zv
             z_out[k, 2] = zb1
             z_out[k, 3] = zth
             z_out[k, 4] = zb2
-            zx, zv, zb1 = (p00 * zx + p01 * zv + p02 * zb1 + d0 * a,
-                           p10 * zx + p11 * zv + p12 * zb1 + d1 * a,
-                           p20 * zx + p21 * zv + p22 * zb1 + d2 * a)
-            zth, zb2 = p33 * zth + p34 * zb2 + d3 * w, p43 * zth + p44 * zb2 + d4 * w
+            zx, zv, zb1, zth, zb2 = _blk_predict(cf, zx, zv, zb1, zth, zb2, a, w)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -279,11 +289,7 @@ def _mc_direct_block(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv,
     ``Pinv (N, 5, 5)``, ``Sinv (M, 2, 2)`` are the (shared) inverse covariances."""
     R, N = u.shape[0], u.shape[1]
     M = epochs.shape[0]
-    p00, p01, p02 = Phi[0, 0], Phi[0, 1], Phi[0, 2]
-    p10, p11, p12 = Phi[1, 0], Phi[1, 1], Phi[1, 2]
-    p20, p21, p22 = Phi[2, 0], Phi[2, 1], Phi[2, 2]
-    p33, p34, p43, p44 = Phi[3, 3], Phi[3, 4], Phi[4, 3], Phi[4, 4]
-    d0, d1, d2, d3, d4 = Delta[0, 0], Delta[1, 0], Delta[2, 0], Delta[3, 1], Delta[4, 1]
+    cf = _blk_coeffs(Phi, Delta)
     e = np.empty(5)
     for r in range(R):
         x, v, b1, th, b2 = x0[0], x0[1], x0[2], x0[3], x0[4]
@@ -295,11 +301,7 @@ def _mc_direct_block(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv,
                 n2 = y[r, j, 1] - th
                 nis_sum[j] += (n1 * (Sinv[j, 0, 0] * n1 + Sinv[j, 0, 1] * n2)
                                + n2 * (Sinv[j, 1, 0] * n1 + Sinv[j, 1, 1] * n2))
-                x = x + K[j, 0, 0] * n1  # (16)
-                v = v + K[j, 1, 0] * n1
-                b1 = b1 + K[j, 2, 0] * n1
-                th = th + K[j, 3, 1] * n2
-                b2 = b2 + K[j, 4, 1] * n2
+                x, v, b1, th, b2 = _blk_update(K, j, n1, n2, x, v, b1, th, b2)  # (16)
                 j += 1
                 nxt = epochs[j] if j < M else -1
             e[0] = x_true[r, k, 0] - x
@@ -323,10 +325,7 @@ def _mc_direct_block(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv,
                 se_sum[k, a] += e[a] * e[a]
             a_ = u[r, k, 0]
             w = u[r, k, 1]
-            x, v, b1 = (p00 * x + p01 * v + p02 * b1 + d0 * a_,  # (18a)
-                        p10 * x + p11 * v + p12 * b1 + d1 * a_,
-                        p20 * x + p21 * v + p22 * b1 + d2 * a_)
-            th, b2 = p33 * th + p34 * b2 + d3 * w, p43 * th + p44 * b2 + d4 * w
+            x, v, b1, th, b2 = _blk_predict(cf, x, v, b1, th, b2, a_, w)  # (18a)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
