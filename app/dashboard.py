@@ -373,9 +373,7 @@ class Dashboard(pn.viewable.Viewer):
         if self._syncing:
             return
         with self._lock:
-            old = self._timers.pop(name, None)
-            if old is not None:
-                old.cancel()
+            self._cancel_timer(name)
             timer = threading.Timer(DEBOUNCE_S, self._commit_safe, args=(name, event.new))
             timer.daemon = True
             self._timers[name] = timer
@@ -386,10 +384,14 @@ class Dashboard(pn.viewable.Viewer):
         if self._syncing:
             return
         with self._lock:
-            old = self._timers.pop(name, None)
-            if old is not None:
-                old.cancel()
+            self._cancel_timer(name)
         self._commit_safe(name, event.new)
+
+    def _cancel_timer(self, name: str) -> None:
+        """Drop a pending debounced commit of ``name`` (caller holds the lock)."""
+        old = self._timers.pop(name, None)
+        if old is not None:
+            old.cancel()
 
     def _on_widget(self, name: str, event) -> None:
         if self._syncing:
