@@ -21,7 +21,6 @@ A bad value or combination shows one sentence in the alert and keeps the last go
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import io
 import logging
 import tempfile
@@ -40,6 +39,7 @@ from inscore.fields import FIELDS
 from . import plots
 from .controls import WIDGET_NAMES, Sidebar, coerce, control_state, from_field, side_labels
 from .grades import datasheet_texts, grade_texts, with_grades
+from .links import LinkState
 from .results import DASHBOARD_MAX_STEPS, DOWNLOAD_MAX_STEPS, RunResult, build, compute
 from .scheduler import LatestWins
 from .session import register, set_nodelay
@@ -57,7 +57,7 @@ _Parameters = param.parameterized_class(
     "DashboardParameters", {f.name: from_field(f) for f in FIELDS.values()}, bases=pn.viewable.Viewer)
 
 
-class Dashboard(TabHost, _Parameters):
+class Dashboard(LinkState, TabHost, _Parameters):
     """One session's dashboard: the lab's parameters, the engine runs, the tabs.
 
     Create with no arguments for the lab's values (URL query parameters, when served,
@@ -77,6 +77,8 @@ class Dashboard(TabHost, _Parameters):
         self._tuning_base = inscore.Tuning()  # the same for the tuning
         self._more_outages: tuple = ()        # outage windows after the first (load(), URL)
         self._syncing = False
+        self._adopting = False  # parameters set from a link: the caller runs once (adopt)
+        self._linked = False
         self._url_ready = not served  # served: the URL is written once the page has loaded
         self.last: RunResult | None = None    # last good run (on screen)
         self.error = ""                       # message of the alert, "" when none
@@ -104,12 +106,7 @@ class Dashboard(TabHost, _Parameters):
                                    styles={"font-size": "12px", "color": "#4a4a4a"})
         self.download_note = pn.pane.HTML("", styles={"font-size": "11px", "color": "#4a4a4a"},
                                           margin=(0, 12))
-        values, extras, url_errors = self.url.read()
-        self._apply_extras(extras)
-        if values:
-            values = with_grades(self.param.values(), values)  # ?sensor=tactical: its values
-            self.param.update(**values)
-            self._sync_controls(list(values))
+        url_errors = self._apply_link()
         self.param.watch(self._on_params, list(URL_PARAMS))
         self.runs = LatestWins(self._doc if served else None, self._work, self._finish)
         from .layout import make_layout
@@ -171,6 +168,8 @@ class Dashboard(TabHost, _Parameters):
         self.controls.send(name, value)
 
     def _on_params(self, *events) -> None:
+        if self._adopting:
+            return
         self._request()  # first: the run starts; the controls and URL follow with its drawing
         self._sync_controls([e.name for e in events])
 
@@ -188,34 +187,6 @@ class Dashboard(TabHost, _Parameters):
         state = {"side": texts, "datasheet": datasheet_texts(v), **control_state(v)}
         if state != self.controls.state:
             self.controls.state = state
-
-    # ------------------------------------------------------------------ URL
-    def _apply_extras(self, extras: dict) -> None:
-        with self._lock:
-            tq = {k: extras[k] for k in ("Q", "R") if k in extras}
-            if tq:
-                self._tuning_base = dataclasses.replace(self._tuning_base, **tq)
-            if "more_outages" in extras:
-                self._more_outages = extras["more_outages"]
-
-    def read_url(self) -> list[str]:
-        """Apply the URL query's parameters that pass validation; one sentence per other one."""
-        values, extras, errors = self.url.read()
-        self._apply_extras(extras)
-        if values:
-            self.param.update(**with_grades(self.param.values(), values))
-        return errors
-
-    def query(self) -> dict[str, str]:
-        """The URL query of the current state (parameters and extras)."""
-        return url_query(self.values(), self._base, self._tuning_base)
-
-    def write_url(self) -> None:
-        """Put the current state into the page's URL (after every drawn run, once loaded)."""
-        try:
-            self.url.write(self.values(), self._base, self._tuning_base)
-        except Exception:
-            log.exception("dashboard: URL update failed")
 
     # ------------------------------------------------------------------ runs
     def values(self) -> dict[str, Any]:

@@ -23,7 +23,8 @@ import logging
 from typing import Any
 
 __all__ = ["CHECKED_AGAINST", "InternalsChanged", "check", "hide_tracebacks_from_clients",
-           "http_server", "session_websockets", "set_nodelay"]
+           "http_server", "install_document_factory", "placeholder_session", "serve_json_once",
+           "session_websockets", "set_nodelay", "set_session_prefix", "take_request_location"]
 
 log = logging.getLogger(__name__)
 
@@ -122,6 +123,123 @@ def hide_tracebacks_from_clients() -> None:
     ServerConnection.error = error
 
 
+# ---------------------------------------------------------------- prepared pages (app.pool)
+def install_document_factory(factory) -> None:
+    """Make Bokeh's server take each new session's document from ``factory()``.
+
+    Internal: ``bokeh.server.contexts.ApplicationContext.create_session_if_needed`` creates the
+    document with the module-level name ``bokeh.server.contexts.Document`` (its only use as a
+    constructor), then sets its session context and calls ``Application.initialize_document``.
+    :mod:`app.pool` returns a document built ahead from ``factory`` (or a new empty one).
+    ``factory=None`` puts Bokeh's own class back.
+    """
+    from bokeh.document import Document
+    from bokeh.server import contexts
+
+    current = getattr(contexts, "Document", None)
+    if current is not Document and not getattr(current, "_inscore_factory", False):
+        raise InternalsChanged("bokeh.server.contexts.Document is no longer bokeh's Document class")
+    if factory is None:
+        contexts.Document = Document
+        return
+
+    def document():
+        return factory()
+
+    document._inscore_factory = True
+    contexts.Document = document
+
+
+def placeholder_session(doc, server_context, session_id: str):
+    """A session context for ``doc`` while it is built ahead, with a request for ``/`` with no
+    query, cookies or headers, so the app builds it as a served page on the link's defaults.
+    Bokeh replaces it with the real session's before :meth:`Application.initialize_document`.
+    Returns it: the caller keeps it alive.
+
+    Internals: ``Document._session_context`` (a weak reference, as Bokeh sets it),
+    ``BokehSessionContext._request`` and ``bokeh.server.contexts._RequestProxy`` (as
+    ``ApplicationContext.create_session_if_needed`` sets them).
+    """
+    import weakref
+
+    from bokeh.server.contexts import BokehSessionContext, _RequestProxy
+    from tornado.httputil import HTTPHeaders, HTTPServerRequest, RequestStartLine
+
+    if not hasattr(doc, "_session_context"):
+        raise InternalsChanged("bokeh.document.Document._session_context is gone")
+    ctx = BokehSessionContext(session_id, server_context, doc)
+    request = HTTPServerRequest(start_line=RequestStartLine("GET", "/", "HTTP/1.1"),
+                                headers=HTTPHeaders({"Host": "localhost"}))
+    ctx._request = _RequestProxy(request, arguments={}, cookies={}, headers={})
+    doc._session_context = weakref.ref(ctx)
+    return ctx
+
+
+def set_session_prefix(application, doc) -> None:
+    """Panel's per-session URL prefix (``--prefix``, a proxy's path) from ``doc``'s request.
+
+    Internal: ``panel.io.application.Application._set_session_prefix`` (called by Panel's
+    ``initialize_document``, which a prepared page skips).
+    """
+    fn = getattr(application, "_set_session_prefix", None)
+    if fn is None:
+        raise InternalsChanged("panel.io.application.Application._set_session_prefix is gone")
+    fn(doc)
+
+
+def take_request_location(location, request) -> None:
+    """Set a Panel ``Location``'s values from a session's ``request`` without telling its
+    Bokeh model (the browser sends its own URL when the page loads), so that a page built
+    ahead reads its link's query and its serialized JSON stays valid.
+
+    Uses ``panel.io.location.Location.from_request`` (public) for the values and
+    ``panel.util.edit_readonly`` (Panel's helper for its read-only parameters).
+    """
+    import param
+    from panel.io.location import Location
+    from panel.util import edit_readonly
+
+    values = {k: v for k, v in Location.from_request(request).param.values().items() if k != "name"}
+    with edit_readonly(location), param.parameterized.discard_events(location):
+        location.param.update(values)
+
+
+def serve_json_once(doc, serialized) -> None:
+    """Answer ``doc``'s first pull with ``serialized`` (``doc.to_json()`` taken ahead) if the
+    document has not changed since; any change drops it.
+
+    Internals: instance attributes over the public ``Document.to_json`` (which Bokeh's
+    ``PULL-DOC-REPLY`` calls) and over ``doc.callbacks.trigger_on_change``, through which
+    every change of a model, a column, a root or the title passes (``notify_change`` and the
+    ``Document`` methods call it) before any hold: ``Document.on_change`` would not do, since
+    Panel drops the events of a hold that ends before the session connects (they are in the
+    document's state, which it expects to be serialized afresh).
+    """
+    from bokeh.document import Document
+    from bokeh.document.events import DocumentPatchedEvent, MessageSentEvent
+
+    callbacks = doc.callbacks
+    original = getattr(callbacks, "trigger_on_change", None)
+    if not callable(getattr(Document, "to_json", None)) or original is None:
+        raise InternalsChanged("bokeh.document.Document.to_json / callbacks.trigger_on_change are gone")
+    cache = [serialized]
+
+    def trigger_on_change(event) -> None:
+        if isinstance(event, DocumentPatchedEvent) and not isinstance(event, MessageSentEvent):
+            cache.clear()  # the document's state changed (a message to send does not change it)
+        original(event)
+
+    def to_json(*, deferred: bool = True):
+        out = cache.pop() if cache and deferred else None
+        cache.clear()
+        doc.__dict__.pop("to_json", None)  # once: later pulls (a reconnect) serialize afresh
+        callbacks.__dict__.pop("trigger_on_change", None)
+        return out if out is not None else Document.to_json(doc, deferred=deferred)
+
+    callbacks.trigger_on_change = trigger_on_change
+    doc.to_json = to_json
+
+
 def check() -> None:
     """Raise :class:`InternalsChanged` if an internal above is missing from the installed
     libraries (checked on the classes' constructors, without starting a server)."""
@@ -137,3 +255,13 @@ def check() -> None:
             raise InternalsChanged(f"{cls.__module__}.{cls.__name__}.__init__ no longer sets {attr}")
     if not callable(getattr(ServerConnection, "error", None)):
         raise InternalsChanged("bokeh.server.connection.ServerConnection.error is gone")
+    from bokeh.server import contexts
+    from panel.io.application import Application
+
+    if "doc = Document()" not in inspect.getsource(contexts.ApplicationContext.create_session_if_needed):
+        raise InternalsChanged("ApplicationContext.create_session_if_needed no longer calls Document()")
+    if not hasattr(contexts, "_RequestProxy") or "self._request" not in inspect.getsource(
+            contexts.BokehSessionContext.__init__):
+        raise InternalsChanged("bokeh.server.contexts._RequestProxy / BokehSessionContext._request are gone")
+    if not callable(getattr(Application, "_set_session_prefix", None)):
+        raise InternalsChanged("panel.io.application.Application._set_session_prefix is gone")

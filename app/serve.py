@@ -20,6 +20,7 @@ flag                                environment variable                      de
 ``--unused-session-lifetime``       ``INSCORE_UNUSED_SESSION_LIFETIME``       60000 ms
 ``--websocket-max-message-size``    ``INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE``    262144 bytes
 ``--prefix``                        ``INSCORE_PREFIX``                        (none)
+``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                16 (per process; app.pool)
 ``--metrics``                       ``INSCORE_METRICS=1``                     off
 ``--healthcheck``                                                             (do not serve: check /liveness)
 ``--no-compression``                ``INSCORE_COMPRESSION=0``                 on (gzip, permessage-deflate)
@@ -65,6 +66,7 @@ DEFAULT_PORT = 5006
 DEFAULT_ADDRESS = "127.0.0.1"
 DEFAULT_NUM_THREADS = 4
 DEFAULT_NUM_PROCS = 0  # one per core
+DEFAULT_PREPARED_PAGES = 16  # app.pool.DEFAULT_SIZE (not imported: it loads Panel)
 #: permessage-deflate level of websocket messages. Measured on the JSON of five Bokeh figures
 #: (57 kB, this 2-core machine under load): level 1 -> 4.5 kB in 1.9 ms, level 6 -> 3.1 kB in
 #: 6.7 ms; level 1 keeps most of the saving for a quarter of the server's CPU.
@@ -95,6 +97,9 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
     "websocket-max-message-size": ("INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE", int, DEFAULT_MAX_MESSAGE_BYTES,
                                    "largest websocket message a browser may send, bytes"),
     "prefix": ("INSCORE_PREFIX", str, "", "URL prefix when served under a sub-path, e.g. /ins"),
+    "prepared-pages": ("INSCORE_PREPARED_PAGES", int, DEFAULT_PREPARED_PAGES,
+                       "pages built ahead while idle, per process, for a class opening the link at once "
+                       "(0: build each page in its request)"),
 }
 
 
@@ -112,6 +117,7 @@ class Settings(argparse.Namespace):
     unused_session_lifetime: int
     websocket_max_message_size: int
     prefix: str
+    prepared_pages: int
     metrics: bool
     healthcheck: bool
     secret_key: str | None
@@ -191,6 +197,7 @@ def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> 
     _check_range("port", ns.port, 1, 65535)
     _check_range("num-threads", ns.num_threads, 0, 64)
     _check_range("num-procs", ns.num_procs, 0, 64)
+    _check_range("prepared-pages", ns.prepared_pages, 0, 200)
     if ns.num_procs == 0:
         ns.num_procs = core_count()
     _check_range("check-unused-sessions", ns.check_unused_sessions, 100, 3_600_000)
@@ -363,7 +370,9 @@ def main(argv: list[str] | None = None) -> int:
         kw["log_function"] = page_log_function(chan, s.prefix)
     else:
         chan = None
-    server = pn.serve({"/": app}, **kw)
+    from app.pool import dashboard_applications
+
+    server = pn.serve(dashboard_applications(app, kw, s.prepared_pages), **kw)
     server_ref.append(server)
     # SIGTERM (docker stop) and SIGINT (Ctrl-C): stop the loop, exit 0 (asyncio's own signal
     # handling; Tornado's add_callback_from_signal is deprecated since 6.4).

@@ -3,23 +3,30 @@ hook (``INSCORE_FAULT_FILE``). Both are off unless asked for; see :mod:`app.serv
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import json
 import os
+import sys
 
 __all__ = ["install_fault_hook", "metrics_handler", "metrics_snapshot"]
 
 
 def metrics_snapshot(server=None) -> dict:
-    """Counts for the memory tests: open sessions, live Bokeh documents, resident memory, pid.
+    """Counts for the memory tests: open sessions, live Bokeh documents, resident memory, pid,
+    and the prepared pages (:func:`app.pool.stats`).
 
     ``documents`` counts every :class:`bokeh.document.Document` still alive in the process
-    after a garbage collection, so it catches documents that a closed session left behind.
+    after a garbage collection, but the prepared pages waiting for a session, so it catches
+    documents that a closed session left behind.
     """
     from bokeh.document import Document
 
-    gc.collect()
-    documents = sum(1 for o in gc.get_objects() if isinstance(o, Document))
+    pool = sys.modules.get("app.pool")
+    with pool.no_building() if pool is not None else contextlib.nullcontext():
+        gc.collect()
+        prepared = pool.stats() if pool is not None else {}
+        documents = sum(1 for o in gc.get_objects() if isinstance(o, Document)) - prepared.get("ready", 0)
     sessions = len(server.get_sessions()) if server is not None else 0
     try:
         import psutil
@@ -28,7 +35,9 @@ def metrics_snapshot(server=None) -> dict:
     except ImportError:  # psutil is a test extra; fall back on /proc
         with open("/proc/self/statm") as f:
             rss = int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-    return {"sessions": sessions, "documents": documents, "rss_bytes": rss, "pid": os.getpid()}
+    return {"sessions": sessions, "documents": documents, "rss_bytes": rss, "pid": os.getpid(),
+            "prepared": prepared}
+
 
 
 def metrics_handler(server_ref: list):

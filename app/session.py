@@ -10,7 +10,7 @@ import panel as pn
 
 from .internals import set_nodelay  # the one module that touches Bokeh's internals
 
-__all__ = ["register", "set_nodelay"]
+__all__ = ["dashboard_of", "register", "set_nodelay"]
 
 log = logging.getLogger(__name__)
 
@@ -24,13 +24,18 @@ def register(doc, dash) -> None:
     _BY_DOC[doc] = weakref.ref(dash)
 
 
+def dashboard_of(doc):
+    """The :class:`~app.dashboard.Dashboard` registered for ``doc`` (``None``: none, or gone)."""
+    ref = _BY_DOC.get(doc)
+    return ref() if ref is not None else None
+
+
 def _exception_handler(exc: BaseException) -> None:
     """``pn.config.exception_handler``: an exception Panel caught while applying a change from
     the browser becomes that session's alert, never a traceback."""
     log.warning("dashboard: a change from the browser was refused: %s", exc)
     doc = pn.state.curdoc
-    ref = _BY_DOC.get(doc) if doc is not None else None
-    dash = ref() if ref is not None else None
+    dash = dashboard_of(doc) if doc is not None else None
     if dash is not None:
         dash.refused(exc)
 

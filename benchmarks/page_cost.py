@@ -1,6 +1,7 @@
 """What a new page costs the server, and a class opening the link at the same instant.
 
     .venv/bin/python benchmarks/page_cost.py                       # this checkout
+    .venv/bin/python benchmarks/page_cost.py --both                # pages built in the request, then prepared
     git worktree add --detach /tmp/before f6c3bb2                  # main before issue 8
     .venv/bin/python benchmarks/page_cost.py --repo /tmp/before --repo .   # before and after
 
@@ -8,8 +9,10 @@ For each checkout (``--repo DIR``, served as ``python -m app.serve`` with DIR fi
 ``PYTHONPATH``; default: this one) it starts the serve command on a free loopback port with
 its default settings plus ``ARGS`` (``--args``), then:
 
-1. opens a few warm-up pages (imports, caches), then ``--open`` sessions that keep moving a
-   slider (random think time 0.3-0.8 s) for the whole burst;
+1. opens a few warm-up pages (imports, caches), waits until every process has its prepared
+   pages ready (:mod:`app.pool`; a server started before the class), then opens ``--open``
+   sessions that keep moving a slider (random think time 0.3-0.8 s) for the whole burst, and
+   waits for the prepared pages again;
 2. releases ``--pages`` Bokeh-protocol clients at the same instant (GET the page, websocket,
    pull the document, ``document_ready``; 30 s time-out each, as a browser tab);
 3. prints the server's CPU per new page (psutil: the server process and its workers), the
@@ -42,21 +45,48 @@ from deploy_helpers import (
     StudentLog,
     figures,
     first_visit_bytes,
+    http_get,
     move_sliders,
     open_burst,
     open_student,
     percentile,
     run,
     server_cpu_seconds,
+    worker_processes,
 )
 
 TARGET_P95_S, TARGET_LIVENESS_S, TARGET_CHANGE_S = 5.0, 1.0, 0.5
 
 
-async def _measure(url: str, pid: int, pages: int, n_open: int, timeout: float) -> dict:
+def _prepared(server: ServerProcess) -> list[dict]:
+    """Each server process's prepared pages (``app.pool.stats``; none for an older checkout)."""
+    ports = [port for _, port in worker_processes(server)] or [server.port]
+    out = []
+    for port in ports:
+        status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics")
+        if status == 200 and "prepared" in (m := json.loads(body)):
+            out.append(m["prepared"])
+    return out
+
+
+async def _at_rest(server: ServerProcess, limit: float = 300.0) -> float:
+    """Wait (bounded) until every process has its prepared pages ready, as a server started
+    before the class has; returns the seconds waited."""
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < limit:
+        stats = await asyncio.to_thread(_prepared, server)
+        if all(p["ready"] >= p["size"] for p in stats):
+            break
+        await asyncio.sleep(0.5)
+    return time.perf_counter() - t0
+
+
+async def _measure(server: ServerProcess, pages: int, n_open: int, timeout: float) -> dict:
+    url, pid = server.url, server.proc.pid
     for _ in range(2):  # warm-up: the first pages pay for imports and caches
         async with BokehClient(url, timeout=60) as c:
             await c.pull()
+    await _at_rest(server)
     cpu0 = server_cpu_seconds(pid)
     for _ in range(3):  # one page at a time: what a page costs the server when alone
         async with BokehClient(url, timeout=60) as c:
@@ -70,6 +100,7 @@ async def _measure(url: str, pid: int, pages: int, n_open: int, timeout: float) 
         while not stop.is_set():
             await move_sliders(c, rng, 1, (0.3, 0.8), open_log, timeout=timeout)
 
+    await _at_rest(server)  # the teacher started the server before the class came in
     movers = [asyncio.create_task(keep_moving(c, random.Random(7 + i))) for i, c in enumerate(opened)]
     await asyncio.sleep(1.0)
     n_before = len(open_log.latencies)
@@ -125,25 +156,29 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--open", type=int, default=3, help="sessions already open, moving sliders (default 3)")
     p.add_argument("--timeout", type=float, default=30.0, help="a page's time limit, s (default 30)")
     p.add_argument("--args", default="", help="extra flags for the serve command of every checkout")
+    p.add_argument("--both", action="store_true",
+                   help="serve each checkout twice: pages built in their request (--prepared-pages 0), "
+                        "then with its default prepared pages (before/after of app.pool)")
     p.add_argument("--check", action="store_true", help="exit 1 if the last checkout misses the target")
     a = p.parse_args(argv)
     if not (1 <= a.pages <= 200 and 0 <= a.open <= 20 and 1 <= a.timeout <= 300):
         p.error("pages 1..200, open 0..20, timeout 1..300")
-    repos = a.repo or [None]
+    runs = [(repo, extra) for repo in (a.repo or [None])
+            for extra in ((["--prepared-pages", "0"], []) if a.both else ([],))]
     lines: list[str] = []
     last = None
-    for repo in repos:
-        name = str(Path(repo).resolve()) if repo else "this checkout"
-        with ServerProcess(*a.args.split(), repo=repo, startup_timeout=240) as s:
+    for repo, extra in runs:
+        name = (str(Path(repo).resolve()) if repo else "this checkout") + "".join(f" {x}" for x in extra)
+        with ServerProcess(*a.args.split(), *extra, repo=repo, startup_timeout=240) as s:
             t0 = time.perf_counter()
-            last = run(_measure(s.url, s.proc.pid, a.pages, a.open, a.timeout), timeout=600)
+            last = run(_measure(s, a.pages, a.open, a.timeout), timeout=1200)
             log = s.log()
         workers = log.count("inscore dashboard: worker")
         block = _report(f"{name} ({workers or 1} server process{'es' if workers > 1 else ''}; "
                         f"{time.perf_counter() - t0:.0f} s)", last, a.pages)
         print("\n".join(block), flush=True)
         lines += block
-    if len(repos) > 1:
+    if len(runs) > 1:
         print("\n" + "\n".join(lines))
     if a.check and last is not None and not meets_target(last, a.pages):
         print("target missed: p95 <= 5 s, 0 errors, /liveness <= 1 s, change-to-data p95 <= 500 ms")

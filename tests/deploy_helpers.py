@@ -225,8 +225,9 @@ class BokehClient:
     """A browser tab without a browser (see the module docstring); use ``async with``."""
 
     def __init__(self, base_url: str, origin: str | None = None, cookies: dict | None = None,
-                 token: str | None = None, timeout: float = 30.0):
+                 token: str | None = None, timeout: float = 30.0, query: str = ""):
         self.base_url = base_url.rstrip("/") + "/"
+        self.query = query.lstrip("?")  # the page's URL query (the link's parameters)
         u = urllib.parse.urlsplit(self.base_url)
         self.origin = origin if origin is not None else f"{u.scheme}://{u.netloc}"
         self.cookies = cookies or {}
@@ -244,9 +245,10 @@ class BokehClient:
     async def fetch_token(self) -> str:
         """GET the page (as the browser does: it creates the session) and read its token."""
         headers = {"Cookie": "; ".join(f"{k}={v}" for k, v in self.cookies.items())} if self.cookies else {}
-        status, body = await asyncio.to_thread(http_get, self.base_url, headers, self.timeout)
+        page = self.base_url + (f"?{self.query}" if self.query else "")
+        status, body = await asyncio.to_thread(http_get, page, headers, self.timeout)
         if status != 200:
-            raise ProtocolError(f"GET {self.base_url} -> {status}")
+            raise ProtocolError(f"GET {page} -> {status}")
         m = TOKEN_RE.search(body.decode("utf-8", "replace"))
         if not m:
             raise ProtocolError("no session token in the page")

@@ -10,6 +10,10 @@ sessions on one process, while the two processes build the pages in parallel: a 
 session document is ~2 MB, many times the bound per session, and a leaked document is
 counted exactly (at most ``DOC_BOUND`` above the start, however many sessions).
 
+Each worker keeps ``PREPARED`` pages built ahead (:mod:`app.pool`); every snapshot waits until
+they are ready again, so the pool's documents are counted neither as leaks nor as savings, and
+the sessions that took one must free it like any other.
+
 The start is taken after a warm-up that also fills each worker's bounded covariance cache
 (inscore keeps the 16 latest models' covariance sequences, ~2 MB each for the lab scenario):
 memory that such a cache holds by design is not a leak.
@@ -41,6 +45,7 @@ RSS_FIXED_HALF = 8 * MIB
 RSS_PER_SESSION_HALF = 0.16 * MIB
 CACHE_MODELS = 20  # distinct slider values per worker in the warm-up (the cache keeps 16)
 DOC_BOUND = 2  # live documents above the start, per worker
+PREPARED = 4  # pages built ahead per worker (app.pool): taken by the sessions, built again
 
 
 async def _session(url: str, k: int) -> None:
@@ -86,20 +91,23 @@ def _metrics(workers) -> dict[int, dict]:
     return out
 
 
-def _settle(workers, timeout: float = 60.0) -> dict[int, dict]:
-    """Wait (bounded) until every worker has discarded every session; their metrics then."""
+def _settle(workers, timeout: float = 300.0) -> dict[int, dict]:
+    """Wait (bounded) until every worker has discarded every session and has its prepared
+    pages ready again (so every snapshot holds the same number); their metrics then."""
     deadline = time.monotonic() + timeout
     m = _metrics(workers)
-    while any(x["sessions"] > 0 for x in m.values()) and time.monotonic() < deadline:
+    while any(x["sessions"] > 0 or x["prepared"]["ready"] < PREPARED for x in m.values()) \
+            and time.monotonic() < deadline:
         time.sleep(0.5)
         m = _metrics(workers)
+    assert all(x["prepared"]["ready"] == PREPARED for x in m.values()), m
     time.sleep(1.0)  # one more cleanup pass
     return _metrics(workers)
 
 
 def test_a_hundred_sessions_leave_nothing_behind():
     with ServerProcess("--num-procs", "2", "--unused-session-lifetime", str(LIFETIME_MS),
-                       "--check-unused-sessions", "500") as s:
+                       "--check-unused-sessions", "500", "--prepared-pages", str(PREPARED)) as s:
         workers = worker_processes(s)
         pids = {pid for pid, _ in workers}
         assert len(pids) == 2
@@ -129,4 +137,7 @@ def test_a_hundred_sessions_leave_nothing_behind():
             assert c["documents"] <= a["documents"] + DOC_BOUND
             assert grow <= bound
             assert half_grow <= half_bound
+        taken = sum(end[pid]["prepared"]["taken"] - start[pid]["prepared"]["taken"] for pid in pids)
+        print(f"  prepared pages taken by the {SESSIONS} sessions: {taken}")
+        assert taken > 0  # the pool's documents were served and freed like the others
         assert s.alive()

@@ -85,3 +85,65 @@ def test_no_traceback_reaches_a_client():
     # ... the patched one a sentence only.
     assert msg.content == {"text": internals.REFUSED_TEXT, "traceback": None}
     assert msg.header["reqid"] == request.header["msgid"]
+
+
+def test_document_factory_is_installed_and_removed():
+    from bokeh.document import Document
+    from bokeh.server import contexts
+
+    made = []
+
+    def factory():
+        made.append(Document())
+        return made[-1]
+
+    internals.install_document_factory(factory)
+    try:
+        assert contexts.Document() is made[0]  # what create_session_if_needed calls
+        internals.install_document_factory(factory)  # again: replaces ours, never raises
+    finally:
+        internals.install_document_factory(None)
+    assert contexts.Document is Document
+
+
+def test_a_placeholder_session_makes_a_served_document_with_an_empty_query():
+    from bokeh.document import Document
+    from panel.io.state import set_curdoc, state
+
+    doc = Document()
+    ctx = internals.placeholder_session(doc, None, "prepared-x")
+    assert doc.session_context is ctx and ctx.id == "prepared-x"
+    assert ctx.request.arguments == {} and ctx.request.cookies == {}
+    with set_curdoc(doc):
+        assert state.location.query_params == {}
+        assert state.session_args == {}
+
+
+def test_take_request_location_reads_the_link_without_telling_the_browser():
+    from bokeh.document import Document
+    from bokeh.server.contexts import _RequestProxy
+    from panel.io.state import set_curdoc, state
+    from tornado.httputil import HTTPHeaders, HTTPServerRequest, RequestStartLine
+
+    doc = Document()
+    internals.placeholder_session(doc, None, "prepared-z")
+    with set_curdoc(doc):
+        loc = state.location
+        seen = []
+        loc.param.watch(lambda e: seen.append(e.name), ["search", "href"])
+        req = HTTPServerRequest(start_line=RequestStartLine("GET", "/?h=0.02&T1=5", "HTTP/1.1"),
+                                headers=HTTPHeaders({"Host": "x:1"}))
+        internals.take_request_location(loc, _RequestProxy(req))
+    assert loc.query_params == {"h": 0.02, "T1": 5}
+    assert seen == []  # no event: the Bokeh model (and a JSON taken ahead) is left as it was
+
+
+def test_set_session_prefix_uses_panels_own():
+    from bokeh.document import Document
+    from panel.io.application import Application
+
+    doc = Document()
+    internals.placeholder_session(doc, None, "prepared-y")
+    internals.set_session_prefix(Application(), doc)  # no server context: nothing to set, no error
+    with pytest.raises(internals.InternalsChanged, match="_set_session_prefix"):
+        internals.set_session_prefix(object(), doc)

@@ -1,0 +1,223 @@
+"""Pages prepared ahead: a class that opens the link at the same moment gets documents that
+were built while the server was idle.
+
+Why: building one dashboard document (the sidebar, the first tab's figures, the first run)
+and serializing it for the browser's pull cost about a second of one core, nearly all of it
+in Bokeh's and Panel's model construction and serialization (``benchmarks/page_cost.py``
+prints it; profiles are in the README). Thirty students at once then queue for half a
+minute. Most of that work does not depend on who asks: a page on the link's defaults is
+the same for everyone. So each server process keeps :data:`DEFAULT_SIZE` such documents
+ready, each with its pull's JSON serialized too, and hands one to the next new session:
+
+1. :class:`PreparedApplication` (a Panel ``Application``) starts a builder thread when the
+   server loads. The thread builds a document exactly as for a served page (the app's own
+   handler, under a placeholder session context without a request, so an empty URL query),
+   serializes it once (``Document.to_json``), and queues it. It builds only while no new
+   page has been asked for during :data:`QUIET_S` seconds, one document at a time, so it does
+   not compete with a class that is opening the link (a build under way then finishes).
+2. Bokeh's server creates a session's document through the factory installed here
+   (:func:`app.internals.install_document_factory`): the oldest prepared document, or a new
+   empty one when none is left (then the page is built as before, in the request).
+3. ``initialize_document`` of a prepared document only *adopts* it for its session: Panel's
+   ``init_doc`` claims it for the event loop's thread and records the session, the
+   session's URL prefix is set, the
+   Panel ``Location`` takes the request's URL (silently: the browser sends its own on load)
+   and :meth:`app.dashboard.Dashboard.adopt` applies the link's query, as a new page would.
+4. The first pull answers with the JSON serialized ahead unless the document has changed
+   since (:func:`app.internals.serve_json_once`): a link with its own query changes it, and
+   is then serialized in the pull as before.
+
+A prepared page is the same page: same objects, same callbacks, same data; only the time of
+its construction differs. ``--prepared-pages 0`` turns this off.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import logging
+import threading
+import time
+import uuid
+
+from bokeh.document import Document
+from panel.io.application import Application
+from panel.io.document import init_doc
+from panel.io.state import set_curdoc
+
+from . import internals
+from .session import dashboard_of
+
+__all__ = ["DEFAULT_SIZE", "QUIET_S", "PagePool", "PreparedApplication", "dashboard_applications",
+           "no_building", "stats"]
+
+log = logging.getLogger(__name__)
+
+#: Prepared documents kept ready per server process (``--prepared-pages``): with one process
+#: per core on the 2-core course server, 2 x 16 covers a class of 30 opening the link at once.
+DEFAULT_SIZE = 16
+
+#: Seconds without a new page before the builder starts the next document.
+QUIET_S = 1.0
+
+
+#: The pools of this process (one per served application).
+_POOLS: list = []
+
+
+@contextlib.contextmanager
+def no_building():
+    """No prepared page is being built in this process while inside (waits for one under way)."""
+    with contextlib.ExitStack() as stack:
+        for p in list(_POOLS):
+            stack.enter_context(p.building)
+        yield
+
+
+def stats() -> dict:
+    """This process's prepared pages: ``size`` kept, ``ready`` now, ``built``, ``taken`` by new sessions and
+    ``missed`` (new sessions that found none ready and were built in their request)."""
+    out = {"size": 0, "ready": 0, "built": 0, "taken": 0, "missed": 0}
+    for p in _POOLS:
+        for k in out:
+            out[k] += len(p) if k == "ready" else getattr(p, k)
+    return out
+
+
+class PagePool:
+    """Documents built ahead by one thread, taken by new sessions (oldest first).
+
+    ``build()`` returns a ready document (any thread); ``size`` documents are kept ready.
+    :meth:`take` never blocks: it returns ``None`` when none is ready.
+    """
+
+    def __init__(self, build, size: int, quiet_s: float = QUIET_S):
+        self._build = build
+        self.size = max(0, int(size))
+        self.quiet_s = quiet_s
+        self._ready: collections.deque = collections.deque()
+        self._last_demand = 0.0
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        #: Held while a document is being built. ``gc.get_objects()`` (the metrics' document
+        #: count) must not run meanwhile: it can see a tuple the builder is still filling, and
+        #: CPython then fails that build ("SystemError: ... bad argument to internal function").
+        self.building = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self.taken = self.missed = self.built = 0
+        _POOLS.append(self)
+
+    def __len__(self) -> int:
+        return len(self._ready)
+
+    def take(self) -> Document | None:
+        """The oldest prepared document, or ``None`` (and the builder waits for a quiet moment)."""
+        self._last_demand = time.monotonic()
+        try:
+            doc = self._ready.popleft()[0]
+        except IndexError:
+            self.missed += 1
+            return None
+        self.taken += 1
+        self._wake.set()
+        return doc
+
+    def start(self) -> None:
+        """Start the builder thread (idempotent; nothing with ``size`` 0)."""
+        if self.size and self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="inscore-prepared-pages", daemon=True)
+            self._thread.start()
+
+    def stop(self, timeout: float = 1.0) -> None:
+        """Stop the builder: it exits after the document it is building (a daemon thread, so
+        a stopping server does not wait for it longer than ``timeout``)."""
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def _run(self) -> None:
+        # Not niced: a low-priority thread that holds the GIL when the OS parks it would stall
+        # the event loop (priority inversion; a load test under contention timed out on it).
+        while not self._stop.is_set():
+            if len(self._ready) >= self.size:
+                self._wake.wait(5.0)
+                self._wake.clear()
+                continue
+            wait = self._last_demand + self.quiet_s - time.monotonic()
+            if wait > 0:
+                self._stop.wait(wait)
+                continue
+            try:
+                with self.building:
+                    self._ready.append(self._build())
+                self.built += 1
+            except Exception:  # the next page is then built in its request, as without the pool
+                log.exception("dashboard: preparing a page failed")
+                self._stop.wait(30.0)
+
+
+class PreparedApplication(Application):
+    """Panel's ``Application`` for the dashboard, with :class:`PagePool` documents.
+
+    ``handlers``: those of the application :func:`panel.io.application.build_applications`
+    made for the dashboard; ``size``: prepared documents to keep (0: none, plain Panel).
+    """
+
+    def __init__(self, *handlers, size: int = DEFAULT_SIZE, quiet_s: float = QUIET_S, **kwargs):
+        super().__init__(*handlers, **kwargs)
+        self.pool = PagePool(self._prepare, size, quiet_s)
+        self._server_context = None
+        self._prepared: dict[int, tuple] = {}  # id(doc) -> (doc, placeholder context)
+
+    def on_server_loaded(self, server_context) -> None:
+        """Bokeh: the server is up; start preparing pages for it."""
+        super().on_server_loaded(server_context)
+        if self.pool.size:
+            self._server_context = server_context
+            internals.install_document_factory(self.document)
+            self.pool.start()
+
+    def on_server_unloaded(self, server_context) -> None:
+        """Bokeh: the server stops; so does the builder."""
+        self.pool.stop()
+        super().on_server_unloaded(server_context)
+
+    def document(self) -> Document:
+        """A new session's document: a prepared one when ready, else a new empty one."""
+        doc = self.pool.take()
+        return doc if doc is not None else Document()
+
+    def _prepare(self):
+        """Builder thread: one document as a served page on an empty query, and its JSON."""
+        doc = Document()
+        ctx = internals.placeholder_session(doc, self._server_context, f"prepared-{uuid.uuid4().hex}")
+        super().initialize_document(doc)  # Panel's: the app's handler, claimed for this thread
+        if dashboard_of(doc) is None:  # the app failed (its alert page): never prepare that
+            raise RuntimeError("the prepared page has no dashboard")
+        internals.serve_json_once(doc, doc.to_json())
+        self._prepared[id(doc)] = (doc, ctx)
+        return doc, ctx
+
+    def initialize_document(self, doc) -> None:
+        """Bokeh: fill a new session's document; a prepared one is adopted instead."""
+        entry = self._prepared.pop(id(doc), None)
+        if entry is None or entry[0] is not doc:
+            super().initialize_document(doc)
+            return
+        init_doc(doc)  # Panel's per-session start: this thread (the loop's), the session's info
+        internals.set_session_prefix(self, doc)
+        with set_curdoc(doc):
+            dash = dashboard_of(doc)
+            dash.adopt(doc.session_context.request)
+
+
+def dashboard_applications(app, serve_kwargs: dict, size: int = DEFAULT_SIZE) -> dict:
+    """``{"/": application}`` for :func:`panel.serve`: the function ``app`` as Panel would serve
+    it, keeping ``size`` prepared pages. Sets ``serve_kwargs["server_id"]`` (Panel's handler
+    and server must share it)."""
+    from panel.io.application import build_applications
+
+    server_id = serve_kwargs.setdefault("server_id", uuid.uuid4().hex)
+    base = build_applications({"/": app}, title=serve_kwargs.get("title"), server_id=server_id)["/"]
+    return {"/": PreparedApplication(*base.handlers, size=size)}

@@ -1,0 +1,154 @@
+"""Pages prepared ahead (app/pool.py): the pool keeps its size and builds only when no page was
+asked for a while; a document's first pull reuses the JSON taken ahead only while nothing has
+changed; and on a served process a prepared page is the same page as one built in its request,
+for a bare link and for a link with its own query (values, data, alert). About 1 minute."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+from deploy_helpers import BokehClient, ServerProcess, run
+
+from app import internals
+from app.pool import PagePool
+
+
+def _wait(pred, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not pred():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.02)
+
+
+def test_pool_fills_to_its_size_takes_oldest_first_and_refills():
+    made = []
+
+    def build():
+        made.append(len(made))
+        return (f"doc{made[-1]}", None)
+
+    pool = PagePool(build, size=3, quiet_s=0.05)
+    assert pool.take() is None and pool.missed == 1  # nothing ready yet: the page is built in its request
+    pool.start()
+    try:
+        _wait(lambda: len(pool) == 3, 10, "three prepared pages")
+        time.sleep(0.2)
+        assert len(made) == 3  # never more than its size
+        assert [pool.take(), pool.take()] == ["doc0", "doc1"]  # oldest first
+        assert pool.taken == 2
+        _wait(lambda: len(pool) == 3, 10, "the refill")
+        assert made == [0, 1, 2, 3, 4]
+    finally:
+        pool.stop()
+
+
+def test_pool_waits_for_a_quiet_moment_before_building():
+    built = threading.Event()
+    pool = PagePool(lambda: (built.set(), None), size=1, quiet_s=0.5)
+    pool.take()  # a page was asked for just now
+    pool.start()
+    try:
+        assert not built.wait(0.3), "built while pages were being asked for"
+        assert built.wait(5), "never built after the quiet time"
+    finally:
+        pool.stop()
+
+
+def test_size_zero_builds_nothing():
+    pool = PagePool(lambda: pytest.fail("built"), size=0)
+    pool.start()
+    assert pool.take() is None and len(pool) == 0
+    pool.stop()
+
+
+def _doc():
+    from bokeh.document import Document
+    from bokeh.models import ColumnDataSource
+
+    doc = Document()
+    src = ColumnDataSource(data={"x": [1, 2, 3]})
+    doc.add_root(src)
+    return doc, src
+
+
+def test_first_pull_uses_the_json_taken_ahead_when_unchanged():
+    doc, _ = _doc()
+    ahead = doc.to_json()
+    internals.serve_json_once(doc, ahead)
+    assert doc.to_json() is ahead
+    again = doc.to_json()  # a second pull (a reconnect) serializes afresh
+    assert again is not ahead and again.content == ahead.content
+
+
+def test_any_change_even_in_a_hold_drops_the_json_taken_ahead():
+    doc, src = _doc()
+    internals.serve_json_once(doc, doc.to_json())
+    src.data = {"x": [4, 5]}
+    fresh = doc.to_json()
+    assert [4, 5] in [r["attributes"]["data"]["entries"][0][1] for r in fresh.content["roots"]]
+
+    doc, src = _doc()
+    ahead = doc.to_json()
+    internals.serve_json_once(doc, ahead)
+    doc.hold("combine")  # changes inside a hold have not reached on_change yet
+    src.data = {"x": [7]}
+    assert doc.to_json() is not ahead
+    doc.unhold()
+
+
+def test_a_change_in_a_hold_panel_drops_before_the_session_connects_still_counts():
+    """Panel's hold on a served document without a session drains its events (they are in the
+    state); the JSON taken ahead must still be dropped."""
+    import panel as pn
+    from bokeh.document import Document
+    from panel.io.state import set_curdoc
+
+    doc = Document()
+    ctx = internals.placeholder_session(doc, None, "prepared-t")
+    with set_curdoc(doc):
+        slider = pn.widgets.IntSlider(start=0, end=10, value=1)
+        slider.server_doc(doc)
+        ahead = doc.to_json()
+        internals.serve_json_once(doc, ahead)
+        with pn.io.hold(doc):
+            slider.value = 7
+    assert ctx is doc.session_context
+    fresh = doc.to_json()
+    assert fresh is not ahead and "7" in str(fresh.content)
+
+
+def _page(url: str, query: str = "") -> dict:
+    """What a browser gets: the sidebar's values, the texts (alerts, notes) and the data."""
+    async def go():
+        async with BokehClient(url, query=query, timeout=120) as c:
+            await c.pull()
+            side = c._sidebar()
+            sizes = sorted(len(str(m.attributes.get("data"))) for m in c.models.values()
+                           if m.type == "ColumnDataSource")
+            texts = sorted(str(m.attributes["text"]) for m in c.models.values()
+                           if isinstance(m.attributes.get("text"), str) and m.attributes["text"])
+            ok = await c.change_and_wait_data("r1 (m^2 s)", -3.5, timeout=60)
+            c.check_no_traceback()
+            return {"sidebar": {k: v for k, v in side.attributes.items() if k not in ("name", "tags")},
+                    "sources": sizes, "texts": texts, "moved": ok is not None}
+    return run(go())
+
+
+@pytest.mark.slow
+def test_a_prepared_page_is_the_page_built_in_its_request():
+    links = ["", "h=0.02&T1=5&outage=true&outage_window=10,20", "h=abc&mode=compare"]
+    with ServerProcess("--num-procs", "1", "--prepared-pages", "0") as plain:
+        want = [_page(plain.url, q) for q in links]
+    with ServerProcess("--num-procs", "1", "--prepared-pages", "3") as srv:
+        _wait(lambda: srv.read_metrics()["prepared"]["ready"] == 3, 240, "three prepared pages")
+        got = [_page(srv.url, q) for q in links]
+        prepared = srv.read_metrics()["prepared"]
+    assert prepared["taken"] == 3 and prepared["missed"] == 0, prepared
+    for q, g, w in zip(links, got, want, strict=True):
+        assert g == w, f"link ?{q}: the prepared page differs from the one built in its request"
+    assert got[1]["sidebar"]["h"] == 0.02 and got[1]["sidebar"]["T1"] == 5
+    assert any("not all usable" in t for t in got[2]["texts"]), got[2]["texts"]  # the link's alert
+    assert not any("not all usable" in t for t in got[0]["texts"])
+    assert all(g["moved"] for g in got)
