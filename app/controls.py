@@ -183,8 +183,8 @@ def coerce(name: str, value: Any, bounds: tuple | None = None) -> Any:
     if f.kind == "bool":
         if isinstance(value, bool | np.bool_):
             return bool(value)
-        if value in (0, 1, "true", "false", "True", "False") and not isinstance(value, float):
-            return value in (1, "true", "True")
+        if value in (0, 1, "0", "1", "true", "false", "True", "False") and not isinstance(value, float):
+            return value in (1, "1", "true", "True")  # a link may say ?smooth=1
         raise InscoreValueError(f"{title} = {value!r} is not allowed: it is on (true) or off (false).", name)
     if f.kind == "str":
         allowed = choices(name)

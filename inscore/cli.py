@@ -34,7 +34,8 @@ __all__ = ["COMMANDS_GROUP", "RUN_FLAGS", "build_parser", "main", "plugin_comman
 
 #: The ``inscore run`` flags generated from the parameter table: flag -> its :class:`Field`
 #: (every field of ``inscore.fields.FIELDS`` with a flag: the scenario and tuning fields,
-#: ``--mode`` and ``--seed``). The flag names are a contract; the table keeps them.
+#: ``--mode``, ``--seed`` and the switch ``--smooth``). The flag names are a contract; the table
+#: keeps them.
 RUN_FLAGS: dict[str, Field] = {f.flag: f for f in FIELDS.values() if f.flag is not None}
 
 #: argparse group titles of the table's groups, in the order the lab teaches them.
@@ -44,7 +45,10 @@ _GROUP_TITLES = {"imu": "IMU (Task 3) and its sample interval", "filter": "filte
 
 def _flag_help(f: Field) -> str:
     """The table's one-sentence help with the unit and default, e.g. ``"... (s; default 0.01)"``."""
-    default = f"{f.default:g}" if isinstance(f.default, float) else str(f.default)
+    if f.kind == "bool":
+        default = "on" if f.default else "off"
+    else:
+        default = f"{f.default:g}" if isinstance(f.default, float) else str(f.default)
     unit = f"{f.unit}; " if f.unit else ""
     return f"{f.help} ({unit}default {default})".replace("%", "%%")
 
@@ -56,6 +60,8 @@ def _add_field_flag(group, f: Field) -> None:
         kw.update(type=float, default=None, metavar="X")
     elif f.kind == "int":
         kw.update(type=int, default=f.default, metavar="N")
+    elif f.kind == "bool":  # a switch: --smooth
+        kw.update(action="store_true", default=f.default)
     else:
         kw.update(choices=list(f.choices), default=f.default if f.target == "run" else None)
     group.add_argument(f"--{f.flag}", **kw)
@@ -96,9 +102,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="N > 1: Monte Carlo over N runs, averaged NEES/NIS (default 1); --out "
                         "FILE.csv then writes the per-sample series with the N-run NEES band, "
                         "and FILE_nis.csv the per-epoch NIS with its band")
-    o.add_argument("--smooth", action="store_true",
-                   help="also run the RTS smoother; --out then includes x_s and P_s (NPZ) or "
-                        "the xs_<state>, sigma_s_<state> columns (CSV)")
     o.add_argument("--settle", type=float, default=1.0, metavar="S",
                    help="skip the first S seconds in the consistency figures (default 1)")
     o.add_argument("--out", type=Path, default=None, metavar="FILE",

@@ -19,6 +19,9 @@ Groups, in the order the lab teaches them: ``imu`` (the sensor grade, q1..q4, T1
 ``filter`` (mode and tuning), ``run`` (duration, seed, discretization), ``aiding`` (the aiding
 grade, interval, r1, r2, outage), ``profile`` (the motion).
 
+``smooth`` is a switch (target ``"view"``): the dashboard draws the RTS smoother over the
+estimates, errors and INS views, and ``inscore run --smooth`` adds it to the summary and exports.
+
 ``sensor`` and ``aiding`` are dashboard selects (target ``"view"``): a grade name of
 :data:`inscore.sensors.SENSOR_GRADES` / :data:`~inscore.sensors.AIDING_GRADES`, or ``"custom"``
 when the values are not a grade's; the default ``"lab"`` is the grade of the lab's values.
@@ -141,6 +144,10 @@ _TABLE = (
        "Factor on the filter's measurement densities r1, r2 (mistuning).", "R scale", "filter"),
     _f("p0_scale", "tuning", "float", "", 1.0, (0.01, 100.0), "log",
        "Factor on the filter's initial covariance P0.", "P0 scale", "filter"),
+    _f("smooth", "view", "bool", "", False, None, "linear",
+       "Also run the RTS smoother, which uses the data after each time as well: its estimate and "
+       "+-2 sigma band are drawn over the filter's, and exports add x_s and P_s.",
+       "smoother overlay (RTS)", "filter", flag="smooth"),
     # --- the run ---------------------------------------------------------------------------
     _f("duration", "scenario", "float", "s", 100.0, (1.0, 1000.0), "linear",
        "Length of the run.", "duration (s)", "run", step=1.0),
