@@ -13,14 +13,19 @@ estimate (the filter)     dashed blue line                    5.2:1
 free INS                  dash-dot reddish purple line        3.1:1
 NEES, NIS, feedforward    bluish green                        3.4:1
 filter's +-2 sigma        sky blue band (a fill)              -
+smoothed (RTS smoother)   long-dashed vermillion line         3.9:1
+smoother's +-2 sigma      vermillion band (a lighter fill)    -
 ========================  ==================================  =====================
+
+The smoother's series are an overlay (:attr:`Spec.overlay`): drawn only while the dashboard's
+``smooth`` switch is on, and made only the first time it is (:meth:`app.plots.Figures.show_overlay`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-__all__ = ["GUIDE", "OKABE_ITO", "OUTAGE", "TEXT", "Glyph", "Spec", "specs"]
+__all__ = ["GUIDE", "OKABE_ITO", "OUTAGE", "SMOOTHED", "SMOOTH_COLOR", "TEXT", "Glyph", "Spec", "specs"]
 
 #: The Okabe-Ito colour-blind-safe palette (Okabe & Ito, "Color Universal Design", 2008):
 #: the only colours the figures use, by name.
@@ -48,11 +53,16 @@ ESTIMATE = ("blue", "dashed")
 FREE_INS = ("reddish purple", "dashdot")
 STATISTIC = ("bluish green", "solid")
 FEEDFORWARD = ("bluish green", "dashed")
+#: The RTS smoother, in every tab that draws it (a long dash: Bokeh's "10 4" pattern).
+SMOOTHED = ("vermillion", "10 4")
+#: The smoother's colour as a hex string (for the tabs that draw with ``bokeh.plotting``).
+SMOOTH_COLOR = OKABE_ITO[SMOOTHED[0]]
 #: The five states of the difference plot: five colours and five dashes.
 STATE_STYLES = (("blue", "solid"), ("vermillion", "dashed"), ("bluish green", "dotted"),
                 ("reddish purple", "dashdot"), ("black", "dotdash"))
 _DASH_WORDS = {"solid": "solid", "dashed": "dashed", "dotted": "dotted", "dashdot": "dash-dot",
-               "dotdash": "dot-dash"}
+               "dotdash": "dot-dash",
+               SMOOTHED[1]: "long-dashed"}
 
 
 @dataclass
@@ -89,16 +99,23 @@ class Spec:
     y_log: bool = False
     spans: tuple[float, ...] = ()
     height: int = 210
+    #: Glyphs drawn only when the smoother overlay is switched on (empty: no overlay).
+    overlay: list[Glyph] = field(default_factory=list)
 
     @property
     def unit_suffix(self) -> str:
         """``" m"`` (a space and the unit), or "" where the values carry no single unit."""
         return f" {self.unit}" if self.unit and self.unit != "state units" else ""
 
-    def describe(self) -> str:
-        """The data-independent part of the figure's text alternative."""
+    def drawn(self, overlay: bool = False) -> list[Glyph]:
+        """The glyphs drawn: the figure's own, and with ``overlay`` the overlay's after them."""
+        return self.glyphs + self.overlay if overlay else self.glyphs
+
+    def describe(self, overlay: bool = False) -> str:
+        """The data-independent part of the figure's text alternative (``overlay``: the
+        smoother's series are drawn too)."""
         scale = " (logarithmic axis)" if self.y_log else ""
-        series = "; ".join(g.describe() for g in self.glyphs)
+        series = "; ".join(g.describe() for g in self.drawn(overlay))
         text = f"{self.title}. {self.ylabel}{scale} against time t (s). {series[0].upper()}{series[1:]}."
         if self.spans:
             text += (f" Dashed grey lines at {' and '.join(f'{v:.3g}' for v in self.spans)}: "
@@ -110,8 +127,26 @@ def _line(source: str, label: str, style: tuple[str, str], alpha: float = 1.0, w
     return Glyph("line", source, label, style[0], style[1], alpha, width)
 
 
-def _band(source: str, label: str, alpha: float = 0.3) -> Glyph:
-    return Glyph("band", source, label, "sky blue", alpha=alpha)
+def _band(source: str, label: str, alpha: float = 0.3, color: str = "sky blue") -> Glyph:
+    return Glyph("band", source, label, color, alpha=alpha)
+
+
+def _smoothed(band: str, line: str, label: str) -> list[Glyph]:
+    """The smoother overlay of a figure: its +-2 sigma band and its line."""
+    return [_band(band, "smoothed +-2 sigma", 0.22, SMOOTHED[0]), _line(line, label, SMOOTHED, 1.0, 2.0)]
+
+
+def _with_overlays(all_specs: list[Spec]) -> list[Spec]:
+    """The smoother overlay on the estimate (``est_*``), error (``err_*``) and INS (``ins_*``)
+    figures: source keys ``smooth_<state>``/``smband_<state>`` (the smoothed estimate and band),
+    ``smerr_<state>``/``smeband_<state>`` (the smoothed error and its band around zero)."""
+    for sp in all_specs:
+        kind, _, s = sp.key.partition("_")
+        if kind == "est":
+            sp.overlay = _smoothed(f"smband_{s}", f"smooth_{s}", "smoothed (RTS)")
+        elif kind in ("err", "ins"):
+            sp.overlay = _smoothed(f"smeband_{s}", f"smerr_{s}", "smoothed - true")
+    return all_specs
 
 
 def _est_glyphs(state: str) -> list[Glyph]:
@@ -137,7 +172,7 @@ def specs(nees_bounds: tuple[float, float], nis_bounds: tuple[float, float]) -> 
     """All figures of the dashboard, in the order the layout uses them."""
     S, G, T = Spec, Glyph, _truth
     states, units = ("x", "v", "b1", "theta", "b2"), ("m", "m/s", "m/s^2", "rad", "rad/s")
-    return [
+    return _with_overlays([
         # --- truth and sensors (lab figures 1-5) -------------------------------
         T("fig1_a", "Fig. 1: true acceleration a", "a (m/s^2)", "m/s^2", "a"),
         T("fig1_omega", "Fig. 1: true angular rate omega", "omega (rad/s)", "rad/s", "omega"),
@@ -187,4 +222,4 @@ def specs(nees_bounds: tuple[float, float], nis_bounds: tuple[float, float]) -> 
         S("cmp_diff", "Difference direct - indirect (feedforward), every state", "difference (state units)",
           "state units", [_line(f"diff_{s}", f"{s} ({u})", st, 1.0, 1.2)
                           for s, u, st in zip(states, units, STATE_STYLES, strict=True)]),
-    ]
+    ])

@@ -22,6 +22,11 @@ Accessibility (WCAG 2.1 AA):
   screen reader reads it with no help from the layout. A layout that wants the text in a
   visible or visually hidden element calls ``figs.summary(key)`` after each draw.
 
+The RTS smoother's overlay (:attr:`app.figspecs.Spec.overlay`: the smoothed series and band
+of the estimate, error and INS figures) is made on a figure the first time
+:meth:`Figures.show_overlay` shows it, and hidden (not removed) after: a session that never
+switches the smoother on has no model of it.
+
 Lighter figures: built from ``Plot`` with the models a figure needs, not through
 ``bokeh.plotting.figure``. Renderers have no selection/nonselection/muted glyph copies (the
 legend hides, nothing selects), tickers, formatters and label policies are shared by all
@@ -99,7 +104,7 @@ def source_kinds(all_specs: list[Spec]) -> dict[str, str]:
     """Every source key and its kind ("band" or "line")."""
     out: dict[str, str] = {}
     for sp in all_specs:
-        for g in sp.glyphs:
+        for g in sp.drawn(overlay=True):
             out[g.source] = "band" if g.kind == "band" else "line"
     return out
 
@@ -131,6 +136,12 @@ class Sources(Mapping):
 
     def __len__(self) -> int:
         return len(self.kinds)
+
+
+def _legend_columns(items) -> int | str:
+    """Two legend columns when one row of labels would be wider than a phone's figure (~330 px)."""
+    shown = [i for i in items if i.visible]
+    return 2 if sum(len(str(i.label.value)) + 4 for i in shown) > 40 else "auto"
 
 
 def _span_text(values) -> str:
@@ -165,6 +176,8 @@ class Figures:
         self._log = (LogTicker(), LogTickFormatter())
         self._edges = (Node.frame.top, Node.frame.bottom)
         self._handles = BoxAnnotation().handles  # Bokeh's default handles, made once (never shown)
+        self._overlays: dict[str, list[GlyphRenderer]] = {}  # figure key -> its overlay's renderers
+        self.overlay_on: set[str] = set()  #: figure keys whose smoother overlay is shown
 
     def figure(self, key: str):
         """The figure ``key``, made on first call (thread-safe; the same object afterwards)."""
@@ -195,20 +208,7 @@ class Figures:
         fig.add_layout(Grid(dimension=1, ticker=ticking[0]))
         items, targets = [], []
         for g in sp.glyphs:
-            color = OKABE_ITO[g.color]
-            if g.kind == "band":
-                glyph = VArea(x="t", y1="lo", y2="hi", fill_color=color, fill_alpha=g.alpha)
-            elif g.kind == "scatter":
-                glyph = Scatter(x="t", y="y", size=3, fill_color=color, line_color=color, fill_alpha=g.alpha,
-                                line_alpha=g.alpha)
-            else:
-                glyph = Line(x="t", y="y", line_color=color, line_alpha=g.alpha, line_width=g.width,
-                             line_dash=g.dash)
-            view = self._views.get(g.source)
-            if view is None:  # one view per source: its indices depend on the source only
-                view = self._views[g.source] = CDSView(filter=self._all)
-            r = GlyphRenderer(data_source=self.sources[g.source], glyph=glyph, view=view, name=g.label,
-                              selection_glyph=None, nonselection_glyph=None, muted_glyph=None)
+            r = self._renderer(g)
             fig.renderers.append(r)
             items.append(LegendItem(label=g.label, renderers=[r]))
             if g.kind != "band":
@@ -220,14 +220,71 @@ class Figures:
         self._boxes[sp.key] = []
         self._place_boxes(sp.key, fig)
         # outside the data area ("above"): it never hides a curve
-        # two columns when one row of labels would be wider than a phone's figure (~330 px)
-        ncols = 2 if sum(len(str(i.label.value)) + 4 for i in items) > 40 else "auto"
         fig.add_layout(Legend(items=items, click_policy="hide", orientation="horizontal", location="top_left",
-                              ncols=ncols,
+                              ncols=_legend_columns(items),
                               label_text_font_size="10px", label_text_color=TEXT, glyph_height=12,
                               glyph_width=16, spacing=8, padding=2, margin=0, border_line_alpha=0), "above")
         fig.html_attributes = {"role": "figure", "aria-label": self._summary(sp)}
         return fig
+
+    def _renderer(self, g) -> GlyphRenderer:
+        """The renderer of glyph spec ``g`` on its session source (no selection glyphs)."""
+        color = OKABE_ITO[g.color]
+        if g.kind == "band":
+            glyph = VArea(x="t", y1="lo", y2="hi", fill_color=color, fill_alpha=g.alpha)
+        elif g.kind == "scatter":
+            glyph = Scatter(x="t", y="y", size=3, fill_color=color, line_color=color, fill_alpha=g.alpha,
+                            line_alpha=g.alpha)
+        else:
+            glyph = Line(x="t", y="y", line_color=color, line_alpha=g.alpha, line_width=g.width,
+                         line_dash=g.dash)
+        view = self._views.get(g.source)
+        if view is None:  # one view per source: its indices depend on the source only
+            view = self._views[g.source] = CDSView(filter=self._all)
+        return GlyphRenderer(data_source=self.sources[g.source], glyph=glyph, view=view, name=g.label,
+                             selection_glyph=None, nonselection_glyph=None, muted_glyph=None)
+
+    def overlay_sources(self, figure_keys) -> list[str]:
+        """The source keys of the smoother overlay of figures ``figure_keys``, in order."""
+        return list(dict.fromkeys(g.source for fk in figure_keys for g in self._by_key[fk].overlay))
+
+    def show_overlay(self, figure_keys, on: bool) -> None:
+        """Show (``on``) or hide the smoother overlay of figures ``figure_keys`` (made figures
+        with an overlay only). Document thread. Its renderers and legend entries are made the
+        first time it is shown: a session that never switches it on makes no model for it. The
+        band goes after the figure's own bands (under every line), the line on top; the
+        figures' text alternatives follow."""
+        with self._lock:
+            for key in figure_keys:
+                sp, fig = self._by_key[key], self.figures.get(key)
+                if fig is None or not sp.overlay or (key in self.overlay_on) == on:
+                    continue
+                made = self._overlays.get(key)
+                if made is None and on:
+                    made = self._overlays[key] = self._add_overlay(sp, fig)
+                for r in made or ():
+                    r.visible = on
+                for item in fig.legend[0].items[len(sp.glyphs):]:
+                    item.visible = on
+                fig.legend[0].ncols = _legend_columns(fig.legend[0].items)
+                if on:
+                    self.overlay_on.add(key)
+                else:
+                    self.overlay_on.discard(key)
+                fig.html_attributes = {"role": "figure", "aria-label": self._summary(sp)}
+
+    def _add_overlay(self, sp: Spec, fig: Plot) -> list[GlyphRenderer]:
+        made = [self._renderer(g) for g in sp.overlay]
+        bands = [r for g, r in zip(sp.overlay, made, strict=True) if g.kind == "band"]
+        lines = [r for g, r in zip(sp.overlay, made, strict=True) if g.kind != "band"]
+        at = 1 + max((i for i, g in enumerate(sp.glyphs) if g.kind == "band"), default=-1)
+        fig.renderers = [*fig.renderers[:at], *bands, *fig.renderers[at:], *lines]
+        fig.legend[0].items = [*fig.legend[0].items,
+                               *(LegendItem(label=g.label, renderers=[r]) for g, r in zip(sp.overlay, made,
+                                                                                         strict=True))]
+        hover = next(t for t in fig.toolbar.tools if isinstance(t, HoverTool))
+        hover.renderers = [*hover.renderers, *lines]
+        return made
 
     def _place_boxes(self, key: str, fig: Plot) -> None:
         """Show one box per outage window in figure ``key``, making boxes where there are too few.
@@ -270,7 +327,7 @@ class Figures:
             changed = set(data)
             for key, fig in self.figures.items():
                 sp = self._by_key[key]
-                if outages is not None or any(g.source in changed for g in sp.glyphs):
+                if outages is not None or any(g.source in changed for g in sp.drawn(key in self.overlay_on)):
                     text = self._summary(sp)
                     if fig.html_attributes.get("aria-label") != text:
                         fig.html_attributes = {"role": "figure", "aria-label": text}
@@ -285,9 +342,10 @@ class Figures:
         return self._summary(self._by_key[key])
 
     def _summary(self, sp: Spec) -> str:
-        parts = [sp.describe()]
+        overlay = sp.key in self.overlay_on
+        parts = [sp.describe(overlay)]
         t_done = False
-        for g in sp.glyphs:
+        for g in sp.drawn(overlay):
             d = self.sources[g.source].data
             t = np.asarray(d["t"])
             if t.size == 0:

@@ -75,6 +75,16 @@ class RunResult:
                 self.ests[mode] = inscore.run_filter(self.sim, mode, self.tuning)
             return self.ests[mode]
 
+    @property
+    def smoothed(self):
+        """The RTS smoother over this run's estimate (:func:`inscore.smooth`; run on first use,
+        then kept: every tab and the summary table share it)."""
+        with self.lock:
+            sm = self.texts.get("smoothed")
+            if sm is None:
+                sm = self.texts["smoothed"] = inscore.smooth(self.est)
+            return sm
+
     def var(self, i: int, est=None) -> np.ndarray:
         """(N,) the filter's variance of state ``i``: a view of ``P``'s diagonal, no copy."""
         return (self.est if est is None else est).P[:, i, i]
@@ -116,7 +126,22 @@ class RunResult:
             return L(t, est.x_hat[:, i] - getattr(sim, s), uniform=True)
         if kind == "eband":
             return B(t, None, self.var(i))
+        if kind.startswith("sm"):  # the smoother overlay (app.figspecs)
+            return self._smooth_series(kind, i, s)
         raise KeyError(key)
+
+    def _smooth_series(self, kind: str, i: int, s: str) -> dict:
+        sm, t = self.smoothed, self.sim.t
+        var = sm.P_s[:, i, i]
+        if kind == "smooth":
+            return plots.line(t, sm.x_s[:, i], uniform=True)
+        if kind == "smband":
+            return plots.band(t, sm.x_s[:, i], var)
+        if kind == "smerr":
+            return plots.line(t, sm.x_s[:, i] - getattr(self.sim, s), uniform=True)
+        if kind == "smeband":
+            return plots.band(t, None, var)
+        raise KeyError(f"{kind}_{s}")
 
     def _compare_series(self, key: str) -> dict:
         sim, t = self.sim, self.sim.t
@@ -159,7 +184,7 @@ class RunResult:
                 rmse = np.array([math.sqrt(float(np.dot(e, e)) / e.size) for e in err])
                 rms_sigma = np.sqrt([float(np.mean(self.var(i))) for i in range(5)])
                 b5, b2 = inscore.chi2_bounds(5), inscore.chi2_bounds(2)
-                smoothed = inscore.rmse(sim.x_true, inscore.smooth(est).x_s)
+                smoothed = inscore.rmse(sim.x_true, self.smoothed.x_s)
                 table = summary_table(rmse, rms_sigma, float(np.mean(ne)), inscore.fraction_inside(ne, b5),
                                       float(np.mean(est.nis)) if est.nis.size else math.nan,
                                       inscore.fraction_inside(est.nis, b2), b5, b2, smoothed)
@@ -297,6 +322,10 @@ def compute(values: dict[str, Any], base: inscore.Scenario | None = None,
     modes = list(inscore.MODES) if mode == "compare" else [mode]
     old = previous.ests if same_sim and previous.tuning == tuning else {}
     ests = {m: old[m] if m in old else inscore.run_filter(sim, m, tuning) for m in modes}
+    # the same data and estimate (only a view setting changed, e.g. the smoother overlay): the
+    # same series, texts and serial, so the sources already showing them are not sent again
+    same = {"data": previous.data, "texts": previous.texts, "lock": previous.lock,
+            "serial": previous.serial} if old and previous.est is ests[modes[0]] else {}
     tuned = f", tuning {values['tuning']}" if values["tuning"] != "matched" else ""
     status = (f"{sc.n_steps:,} steps, {sim.aid_index.size:,} aiding epochs, mode {mode}{tuned}, "
               f"seed {values['seed']}.")
@@ -307,4 +336,4 @@ def compute(values: dict[str, Any], base: inscore.Scenario | None = None,
     if sc.profile == "step" and sc.step_time >= sc.duration:
         status += " The step time lies after the end of the run: no step."
     return RunResult(scenario=sc, tuning=tuning, mode=mode, sim=sim, est=ests[modes[0]], ests=ests,
-                     note=discretization_note(sc), status=status, values=dict(values))
+                     note=discretization_note(sc), status=status, values=dict(values), **same)

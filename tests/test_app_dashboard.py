@@ -91,7 +91,8 @@ def test_every_plot_has_data_and_at_most_a_few_thousand_points(dash):
             assert 0 < n <= 2 * plots.BAND_BINS + plots.LINE_POINTS, key
             assert dash.figs.sources[key].data["t"].dtype == np.float32
     assert "<td>x</td>" in view(dash, "Errors").panes["table"].object
-    assert set(dash.last.data) == set(dash.figs.sources)
+    overlay = set(dash.figs.overlay_sources(dash.figs.figures))  # the smoother's: only when switched on
+    assert set(dash.last.data) == set(dash.figs.sources) - overlay
     dash.open_tab(0)
     for key in tab_sources(dash, 0):
         assert dash.shows(key) == dash.last.serial

@@ -128,7 +128,8 @@ def test_the_first_tab_is_light(figs):
 
 
 def test_sources_list_every_key_and_are_made_once(figs):
-    assert set(figs.sources) == set(figs.sources_of(KEYS)) and len(figs.sources) == len(set(figs.sources))
+    every = set(figs.sources_of(KEYS)) | set(figs.overlay_sources(KEYS))  # with the smoother overlay's
+    assert set(figs.sources) == every and len(figs.sources) == len(set(figs.sources))
     src = figs.sources["band_x"]
     assert src is figs.sources["band_x"] and src.name == "src_band_x" and set(src.data) == {"t", "lo", "hi"}
     assert figs.sources.get("no such key") is None

@@ -16,6 +16,7 @@ when the view asks with ``ctx.rerun()``; a payload overtaken by a newer run is d
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Protocol
 
 __all__ = ["Run", "RunLike", "TabContext", "TabView"]
@@ -30,6 +31,7 @@ class RunLike(Protocol):
     sim: Any        #: inscore.Simulation
     est: Any        #: inscore.Estimate of the selected mode (direct when comparing)
     values: dict    #: the dashboard's current parameter values by name (inscore.fields)
+    smoothed: Any   #: inscore.Smoothed of ``est`` (the RTS smoother, run on first read, then kept)
 
 
 @dataclass
@@ -43,6 +45,13 @@ class Run:
     sim: Any
     est: Any
     values: dict = field(default_factory=dict)
+
+    @cached_property
+    def smoothed(self):
+        """The RTS smoother over :attr:`est` (:func:`inscore.smooth`), run on first read."""
+        import inscore
+
+        return inscore.smooth(self.est)
 
 
 class TabContext(Protocol):

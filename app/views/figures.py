@@ -74,11 +74,19 @@ class FigureView(TabView):
         return pn.Column(*rows, *self.extras(), sizing_mode="stretch_width", margin=0)
 
     def prepare(self, run) -> dict:
-        """The run's series of this tab's sources and its texts (worker thread)."""
-        return {"serial": run.serial, "data": run.series(self.source_keys()), "texts": self.texts(run)}
+        """The run's series of this tab's sources and its texts (worker thread); with the
+        ``smooth`` switch on (``run.values``), the smoother overlay's series too (the smoother
+        runs once per run, :attr:`app.results.RunResult.smoothed`; off, it does not run)."""
+        keys = self.source_keys()
+        overlay = self.ctx.figs.overlay_sources(self.figure_keys())
+        smooth = bool(overlay) and bool(run.values.get("smooth"))
+        data = run.series(keys + overlay if smooth else keys)
+        return {"serial": run.serial, "data": data, "texts": self.texts(run), "smooth": smooth}
 
     def show(self, payload: dict) -> None:
-        """Swap the series into the sources that do not show this run yet; set the texts."""
+        """Show or hide the smoother overlay (made the first time it is shown), swap the series
+        into the sources that do not show this run yet; set the texts."""
+        self.ctx.figs.show_overlay(self.figure_keys(), payload.get("smooth", False))
         self.ctx.push(payload["serial"], payload["data"])
         for name, text in payload["texts"].items():
             pane = self.panes.get(name)

@@ -8,6 +8,8 @@ import numpy as np
 
 import inscore
 
+from ..figspecs import SMOOTH_COLOR as SMOOTH
+from ..figspecs import SMOOTHED
 from . import TabView
 from .common import (
     OKABE_ITO,
@@ -26,14 +28,14 @@ TEXT = (
     "Rauch-Tung-Striebel smoother goes back over the run and uses the data after it as well "
     "(`x_s(k) = x̂(k) + C(k) (x_s(k+1) - x̄(k+1))`, with `x̄(k+1) = Φ x̂(k) + Δ u(k)`: the IMU input "
     "is part of the backward prediction). Top: truth (black), filter (blue) and smoother "
-    "(vermillion), each with its ±2σ band. Bottom: the errors with the same bands. Inside an outage "
-    "(grey) the filter's band grows until the aiding returns; the smoother's stays narrow because it "
-    "knows where the vehicle was afterwards: the textbook case of using the future. The table "
-    "compares the RMSE of both.\n\n"
+    "(long-dashed vermillion), each with its ±2σ band. Bottom: the errors with the same bands. "
+    "Inside an outage (grey) the filter's band grows until the aiding returns; the smoother's "
+    "stays narrow because it knows where the vehicle was afterwards: the textbook case of using "
+    "the future. The table compares the RMSE of both.\n\n"
     "**Try this:** pick b1, raise T1 to 5 s: the filter's bias estimate lags and wanders, the "
     "smoothed bias locks on to the truth."
 )
-FILTER, SMOOTH = OKABE_ITO["blue"], OKABE_ITO["vermillion"]
+FILTER = OKABE_ITO["blue"]
 
 
 def rmse_table(sim, est, sm) -> str:
@@ -88,7 +90,7 @@ class SmootherView(TabView):
             f.line("t", "y", source=self.src["est" if kind == "est" else "err_f"], color=FILTER,
                    line_width=1.5, legend_label="filter")
             f.line("t", "y", source=self.src["smooth" if kind == "est" else "err_s"], color=SMOOTH,
-                   line_width=2, legend_label="smoother")
+                   line_width=2, line_dash=SMOOTHED[1], legend_label="smoother")
             f.legend.click_policy = "hide"
             self.figs.append(f)
         self.table = markdown("", sizing_mode="stretch_width")
@@ -103,7 +105,7 @@ class SmootherView(TabView):
 
     def prepare(self, run) -> dict:
         sim, est = run.sim, run.est
-        sm = inscore.smooth(est)
+        sm = run.smoothed  # shared with the other tabs and the summary table
         i = int(np.clip(self.state, 0, 4))
         t = np.asarray(est.t)
         truth, xf, xs = sim.x_true[:, i], est.x_hat[:, i], sm.x_s[:, i]
