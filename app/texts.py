@@ -17,8 +17,10 @@ VIEW_TEXT = {
         "**What am I looking at?** The filter's estimates (blue) against the truth (black), with a "
         "shaded band of plus/minus two standard deviations the filter itself predicts. About 95% of "
         "the time the truth should lie inside the band. Position and angle are measured directly and "
-        "stay close; velocity and the biases are only inferred, so their bands are wider. Raise T1 or "
-        "T2 and watch the filter lock on to the biases (lab figures 6-9)."
+        "stay close; velocity and the biases are only inferred, so their bands are wider. With the "
+        "smoother overlay on (Filter section), the RTS smoother's estimate (long-dashed vermillion) and its "
+        "narrower band use the data after each time as well. Raise T1 or T2 and watch the filter lock "
+        "on to the biases (lab figures 6-9)."
     ),
     "truth": (
         "**What am I looking at?** The simulated world (lab figures 1-5): the true motion (Fig. 1-2), "
@@ -31,14 +33,21 @@ VIEW_TEXT = {
         "filter's own plus/minus two sigma band. A consistent filter keeps the error inside the band "
         "about 95% of the time. NEES compares the error with the covariance (it needs the truth); NIS "
         "does the same for the innovations (it does not). Both should stay between the dashed chi-square "
-        "bounds. Mistune Q or R and watch them leave the band."
+        "bounds. With the smoother overlay on, the RTS smoother's error (long-dashed vermillion) and its "
+        "band are drawn too: smaller, because it also uses the measurements that come later. Mistune Q "
+        "or R and watch them leave the band."
     ),
     "ins": (
         "**What am I looking at?** A free-running INS integrates the raw IMU readings without any "
         "aiding (red): its errors grow without bound because the biases and noise are integrated "
         "(once for velocity, twice for position). The Kalman filter (blue) stays near zero. Switch "
         "on an outage: inside the grey window the filter has no aiding, its error and its band grow "
-        "like the INS's, and shrink again when the aiding returns."
+        "like the INS's, and shrink again when the aiding returns. The smoother overlay adds the RTS "
+        "smoother's error (long-dashed vermillion) and its band, computed from the whole run.\n\n"
+        "**Try this:** switch on an outage and the smoother overlay (Filter section): inside the grey "
+        "window the filter's band balloons until the aiding returns, while the smoother's stays narrow "
+        "and bulges only mid-outage, because it knows where the vehicle was when the aiding came back: "
+        "the textbook case of using the future."
     ),
     "compare": (
         "**What am I looking at?** The same data filtered by the direct (total-state) filter and by "
