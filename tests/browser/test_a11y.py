@@ -19,7 +19,8 @@ AXE = ROOT / ".venv" / "node" / "node_modules" / "axe-core" / "axe.min.js"
 #: The impacts that fail the test (axe's scale: minor, moderate, serious, critical).
 FAILING = ("serious", "critical")
 
-_RUN_JS = """async () => {
+#: JavaScript: axe-core's violations on the page (after :func:`axe_source` is injected).
+RUN_AXE_JS = """async () => {
   const r = await axe.run(document, {resultTypes: ['violations']});
   return r.violations.map(v => ({id: v.id, impact: v.impact, help: v.help,
     nodes: v.nodes.map(n => n.target.flat().slice(-1)[0])}));
@@ -54,7 +55,7 @@ def test_no_serious_or_critical_axe_violation_on_any_tab_and_nothing_fetched_fro
         unlabelled = []
         for title in titles:
             plots = open_tab(page, title)
-            found[title] = page.pg.evaluate(_RUN_JS)
+            found[title] = page.pg.evaluate(RUN_AXE_JS)
             labels = page.pg.evaluate(_FIGURES_JS)
             shown = [p["name"] for p in plots if p["name"].startswith("fig_")]
             if len(labels) != len(shown) or not all(len(text) > 40 for text in labels):
