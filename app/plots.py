@@ -138,6 +138,16 @@ class Sources(Mapping):
         return len(self.kinds)
 
 
+@contextlib.contextmanager
+def _frozen(figures):
+    """The documents of ``figures`` with their model set frozen: models added meanwhile are
+    found in one recompute at the end, not one per change (~0.1 s each on a page)."""
+    with contextlib.ExitStack() as stack:
+        for doc in {id(f.document): f.document for f in figures if f.document}.values():
+            stack.enter_context(doc.models.freeze())
+        yield
+
+
 def _legend_columns(items) -> int | str:
     """Two legend columns when one row of labels would be wider than a phone's figure (~330 px)."""
     shown = [i for i in items if i.visible]
@@ -254,7 +264,9 @@ class Figures:
         first time it is shown: a session that never switches it on makes no model for it. The
         band goes after the figure's own bands (under every line), the line on top; the
         figures' text alternatives follow."""
-        with self._lock:
+        new = [self.figures[k] for k in figure_keys if on and k in self.figures and k not in self._overlays
+               and self._by_key[k].overlay]
+        with self._lock, _frozen(new):  # new models: one recompute of the document's, not one per change
             for key in figure_keys:
                 sp, fig = self._by_key[key], self.figures.get(key)
                 if fig is None or not sp.overlay or (key in self.overlay_on) == on:
@@ -320,8 +332,7 @@ class Figures:
             if outages is not None:
                 self._windows = tuple((float(a), float(b)) for a, b in outages)
                 # new boxes: one recompute of the document's models, not one per box (~0.1 s each)
-                for doc in {id(f.document): f.document for f in self.figures.values() if f.document}.values():
-                    frozen.enter_context(doc.models.freeze())
+                frozen.enter_context(_frozen(self.figures.values()))
                 for key, fig in self.figures.items():
                     self._place_boxes(key, fig)
             changed = set(data)

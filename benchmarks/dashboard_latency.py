@@ -11,7 +11,10 @@ scenario and a 1e6-step scenario (duration 1000 s, h = 1 ms):
 
 The times include Panel's fixed 50 ms debounce of widget events. Targets (2 cores, server and
 browser sharing them): lab p50 <= 150 ms, p95 <= 300 ms; 1e6 steps p95 <= 500 ms; first
-render <= 3 s. Options: ``--moves N`` (default 20).
+render <= 3 s. Options: ``--moves N`` (default 20); ``--smooth``: the same with the RTS smoother
+overlay on (``?smooth=1``: the smoother runs for every move and its series are sent with the
+estimates'), and the latency of switching the overlay on (the first time: its figure models are
+made; then shown again in place) and off, until the page has painted it.
 """
 
 from __future__ import annotations
@@ -64,6 +67,51 @@ READY_JS = """() => new Promise((resolve) => {
   };
   check();
 })"""
+
+
+#: Set the sidebar's ``smooth``; resolve after the overlay's position source has data (or, off,
+#: its renderer is hidden) and two animation frames: [ms to the change, ms to painted].
+TOGGLE_JS = """async (on) => {
+  const doc = Bokeh.documents[0];
+  const side = [...doc._all_models.values()].find(m => m.properties && m.properties.spec !== undefined
+                                                 && m.properties.smooth);
+  const done = () => { for (const m of doc._all_models.values())
+    if (m.glyph !== undefined && m.data_source && m.data_source.name === 'src_smooth_x')
+      return on ? m.visible && m.data_source.get_length() > 0 : !m.visible;
+    return false; };
+  const t0 = performance.now();
+  side.smooth = on;
+  return await new Promise((resolve) => {
+    const poll = () => {
+      if (!done()) { setTimeout(poll, 1); return; }
+      const t1 = performance.now();
+      requestAnimationFrame(() => requestAnimationFrame(() => resolve([t1 - t0, performance.now() - t0])));
+    };
+    poll();
+  });
+}"""
+
+
+def toggles(browser, url: str, times: int) -> None:
+    """Print the latency of switching the smoother overlay on (first: models made) and off."""
+    page = browser.new_page(viewport={"width": 1500, "height": 1000})
+    page.goto(url)
+    page.evaluate(READY_JS)
+    page.wait_for_timeout(500)
+    rows = []
+    for i in range(times):
+        on = page.evaluate(TOGGLE_JS, True)
+        page.wait_for_timeout(200)
+        off = page.evaluate(TOGGLE_JS, False)
+        page.wait_for_timeout(200)
+        rows.append((on[1], off[1]))
+        if i == 0:
+            print(f"smoother overlay, first switch on (models made): painted {on[1]:6.0f} ms", flush=True)
+    rest = np.array(rows[1:]) if len(rows) > 1 else np.array(rows)
+    print(f"smoother overlay, switched again: on p50 {np.percentile(rest[:, 0], 50):6.0f} ms "
+          f"p95 {np.percentile(rest[:, 0], 95):6.0f} ms | off p50 {np.percentile(rest[:, 1], 50):6.0f} ms "
+          f"p95 {np.percentile(rest[:, 1], 95):6.0f} ms", flush=True)
+    page.close()
 
 
 def free_port() -> int:
@@ -119,6 +167,7 @@ def main(argv=None) -> int:
     """Run the benchmark and print the figures against the targets."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--moves", type=int, default=20)
+    ap.add_argument("--smooth", action="store_true", help="also with the smoother overlay on")
     ns = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
@@ -131,6 +180,10 @@ def main(argv=None) -> int:
             measure(browser, base, 2, "(warm-up)")
             lab = measure(browser, base, ns.moves, "lab (10,001 steps)")
             big = measure(browser, base + "?duration=1000&h=0.001", ns.moves, "1e6 steps (1,000,001)")
+            if ns.smooth:
+                measure(browser, base + "?smooth=1", ns.moves, "lab, smoother overlay on")
+                measure(browser, base + "?smooth=1&duration=1000&h=0.001", ns.moves, "1e6 steps, smoother on")
+                toggles(browser, base, max(3, ns.moves // 2))
             browser.close()
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
