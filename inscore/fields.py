@@ -145,8 +145,9 @@ _TABLE = (
     _f("p0_scale", "tuning", "float", "", 1.0, (0.01, 100.0), "log",
        "Factor on the filter's initial covariance P0.", "P0 scale", "filter"),
     _f("smooth", "view", "bool", "", False, None, "linear",
-       "Also run the RTS smoother, which uses the data after each time as well: its estimate and "
-       "+-2 sigma band are drawn over the filter's, and exports add x_s and P_s.",
+       "Also run the RTS smoother, which uses the data after each time as well: the dashboard draws "
+       "its estimate and +-2 sigma band over the filter's, inscore run prints its RMSE and its "
+       "exports add x_s and P_s.",
        "smoother overlay (RTS)", "filter", flag="smooth"),
     # --- the run ---------------------------------------------------------------------------
     _f("duration", "scenario", "float", "s", 100.0, (1.0, 1000.0), "linear",

@@ -50,6 +50,17 @@ def test_smooth_is_a_view_switch_of_the_parameter_table():
     assert f.help.endswith(".") and "smoother" in f.help
 
 
+def test_inscore_run_smooth_is_the_tables_switch_and_keeps_its_name():
+    from inscore.cli import RUN_FLAGS, build_parser
+
+    assert RUN_FLAGS["smooth"] is FIELDS["smooth"]
+    p = build_parser()
+    assert p.parse_args(["run", "--smooth"]).smooth is True and p.parse_args(["run"]).smooth is False
+    run = p._subparsers._group_actions[0].choices["run"]
+    action = next(a for a in run._actions if "--smooth" in a.option_strings)
+    assert FIELDS["smooth"].help in action.help and "default off" in action.help
+
+
 @pytest.mark.parametrize("title", OVERLAY_TABS)
 def test_off_the_payload_has_no_smoothed_series_and_the_smoother_does_not_run(title):
     d = Dashboard()

@@ -28,7 +28,7 @@ RUN_AXE_JS = """async () => {
 
 
 #: JavaScript: the aria-label of every element shown with role "figure" (a figure's text alternative).
-_FIGURES_JS = "() => {" + DEEP_JS + """
+FIGURE_LABELS_JS = "() => {" + DEEP_JS + """
   const out = [];
   for (const el of deep(document))
     if (el.getAttribute('role') === 'figure' && el.getBoundingClientRect().width > 0)
@@ -56,7 +56,7 @@ def test_no_serious_or_critical_axe_violation_on_any_tab_and_nothing_fetched_fro
         for title in titles:
             plots = open_tab(page, title)
             found[title] = page.pg.evaluate(RUN_AXE_JS)
-            labels = page.pg.evaluate(_FIGURES_JS)
+            labels = page.pg.evaluate(FIGURE_LABELS_JS)
             shown = [p["name"] for p in plots if p["name"].startswith("fig_")]
             if len(labels) != len(shown) or not all(len(text) > 40 for text in labels):
                 unlabelled.append((title, shown, labels))

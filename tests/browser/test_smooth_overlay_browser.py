@@ -5,8 +5,8 @@ and a phone, accessible (axe-core), with nothing fetched from outside the server
 from __future__ import annotations
 
 import pytest
-from offline import DEEP_JS, Offline, open_tab
-from test_a11y import FAILING, RUN_AXE_JS, axe_source
+from offline import Offline, open_tab
+from test_a11y import FAILING, FIGURE_LABELS_JS, RUN_AXE_JS, axe_source
 
 pytestmark = pytest.mark.browser
 
@@ -21,12 +21,6 @@ _OVERLAY_JS = """() => { const out = {};
   for (const doc of Bokeh.documents) for (const m of doc._all_models.values())
     if (m.glyph !== undefined && m.data_source && /^src_sm/.test(m.data_source.name || ''))
       out[m.data_source.name.slice(4)] = [m.visible, m.data_source.get_length()];
-  return out; }"""
-_LABELS_JS = "() => {" + DEEP_JS + """
-  const out = [];
-  for (const el of deep(document))
-    if (el.getAttribute('role') === 'figure' && el.getBoundingClientRect().width > 0)
-      out.push(el.getAttribute('aria-label') || '');
   return out; }"""
 
 
@@ -53,7 +47,7 @@ def test_a_link_with_smooth_1_draws_the_overlay_in_every_tab_accessibly(browser,
             plots = open_tab(page, title)
             assert plots and all(min(p["points"]) > 0 for p in plots if p["name"].startswith("fig_")), title
             _wait_overlay(page, keys)
-            labels = page.pg.evaluate(_LABELS_JS)
+            labels = page.pg.evaluate(FIGURE_LABELS_JS)
             assert any("long-dashed vermillion line: smoothed" in t for t in labels), (title, labels)
             slug = title.split()[0].lower()
             page.pg.screenshot(path=str(artifacts / f"smooth_overlay_{w}x{h}_{slug}.png"), full_page=True)
@@ -66,7 +60,7 @@ def test_a_link_with_smooth_1_draws_the_overlay_in_every_tab_accessibly(browser,
         page.control(CHECKBOX).uncheck()  # the one switch: off hides it, in place
         _wait_overlay(page, OVERLAY_TABS["INS drift and outages"], visible=False)
         page.pg.wait_for_function("() => location.search.includes('smooth=false')")
-        assert not any("smoothed" in t for t in page.pg.evaluate(_LABELS_JS))
+        assert not any("smoothed" in t for t in page.pg.evaluate(FIGURE_LABELS_JS))
         assert net.blocked == [] and page.errors == []
     finally:
         net.close()
