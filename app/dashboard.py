@@ -369,13 +369,15 @@ class Dashboard(TabHost, _Parameters):
             self._show_error("Loaded with changes: " + " ".join(errors))
 
     def download(self, kind: str) -> io.BytesIO | None:
-        """The run on screen as the engine's ``"csv"`` or ``"npz"`` (None when too large)."""
+        """The run on screen as the engine's ``"csv"`` or ``"npz"`` (None when too large); with
+        the smoother overlay on, the smoothed ``x_s``, ``P_s`` too (as ``inscore run --smooth``)."""
         r = self.last
         if r is None or r.scenario.n_steps > DOWNLOAD_MAX_STEPS:
             return None
+        sm = r.smoothed if r.values.get("smooth") else None
         with tempfile.TemporaryDirectory() as d:
             path = Path(d) / f"run.{kind}"
-            (inscore.save_csv if kind == "csv" else inscore.save_npz)(path, r.sim, r.est)
+            (inscore.save_csv if kind == "csv" else inscore.save_npz)(path, r.sim, r.est, sm)
             return io.BytesIO(path.read_bytes())
 
     def __panel__(self):

@@ -146,7 +146,7 @@ _TABLE = (
        "Factor on the filter's initial covariance P0.", "P0 scale", "filter"),
     _f("smooth", "view", "bool", "", False, None, "linear",
        "Also run the RTS smoother, which uses the data after each time as well: the dashboard draws "
-       "its estimate and +-2 sigma band over the filter's, inscore run prints its RMSE and its "
+       "its estimate and +-2 sigma band over the filter's, inscore run prints its RMSE, and the "
        "exports add x_s and P_s.",
        "smoother overlay (RTS)", "filter", flag="smooth"),
     # --- the run ---------------------------------------------------------------------------

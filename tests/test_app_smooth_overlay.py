@@ -174,3 +174,13 @@ def test_a_new_page_without_the_switch_has_no_overlay_model():
     names = {getattr(m, "name", None) for m in doc.models}
     assert not {g.label for sp in d.figs.specs for g in sp.overlay} & names
     assert not any(str(n).startswith(("src_smooth", "src_smband", "src_smerr", "src_smeband")) for n in names)
+
+
+def test_downloads_carry_the_smoothed_arrays_when_the_switch_is_on():
+    d = Dashboard()
+    assert "x_s" not in np.load(d.download("npz"))
+    d.set("smooth", True)
+    npz = np.load(d.download("npz"))
+    sm = inscore.smooth(d.last.est)
+    assert np.array_equal(npz["x_s"], sm.x_s) and np.array_equal(npz["P_s"], sm.P_s)
+    assert "xs_b1" in d.download("csv").read().decode().splitlines()[0]
