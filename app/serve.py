@@ -57,10 +57,11 @@ import signal
 import sys
 from collections.abc import Callable, Sequence
 
+from app.banner import DISCONNECT_MESSAGE, session_app
 from app.serve_hooks import install_fault_hook, metrics_handler, metrics_snapshot
 
 __all__ = ["Settings", "SettingsError", "build_parser", "healthcheck", "install_fault_hook", "main",
-           "metrics_snapshot", "resolve_settings", "server_kwargs", "session_app"]
+           "metrics_snapshot", "resolve_settings", "server_kwargs", "session_app", "DISCONNECT_MESSAGE"]
 
 DEFAULT_PORT = 5006
 DEFAULT_ADDRESS = "127.0.0.1"
@@ -75,8 +76,6 @@ DEFAULT_CHECK_UNUSED_MS = 10_000
 DEFAULT_UNUSED_LIFETIME_MS = 60_000
 DEFAULT_MAX_MESSAGE_BYTES = 256 * 1024
 METRICS_PATH = "/inscore-metrics"
-DISCONNECT_MESSAGE = ("Lost the connection to the server: your changes are no longer computed. "
-                      "Reload the page when the server is back.")
 
 #: flag -> (environment variable, type, default, help)
 _OPTIONS: dict[str, tuple[str, type, object, str]] = {
@@ -237,39 +236,6 @@ def core_count() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover (not Linux)
         return max(1, os.cpu_count() or 1)
-
-
-_BANNER_JS = """
-if (!document.getElementById('inscore-connection-lost')) {
-  const d = document.createElement('div')
-  d.id = 'inscore-connection-lost'
-  d.setAttribute('role', 'alert')
-  d.textContent = message
-  d.style.cssText = 'position:fixed;top:0;left:0;right:0;z-index:100000;padding:14px 18px;' +
-    'background:#b00020;color:#fff;font:600 16px system-ui,sans-serif;text-align:center;' +
-    'box-shadow:0 2px 8px rgba(0,0,0,.35)'
-  document.body.appendChild(d)
-}
-"""
-
-
-def session_app(create_app: Callable[[], object]) -> Callable[[], object]:
-    """``create_app`` for one session, plus a banner that says so when the connection is lost
-    (server stopped or restarted, network gone): the page never just freezes silently."""
-    from bokeh.models import CustomJS
-
-    def app():
-        view = create_app()
-        import panel as pn
-
-        doc = pn.state.curdoc
-        if doc is not None:
-            banner = CustomJS(args={"message": DISCONNECT_MESSAGE}, code=_BANNER_JS)
-            doc.js_on_event("connection_lost", banner)
-        return view
-
-    app.__doc__ = create_app.__doc__
-    return app
 
 
 def server_kwargs(s: Settings) -> dict:
