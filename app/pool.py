@@ -213,11 +213,14 @@ class PreparedApplication(Application):
 
 
 def dashboard_applications(app, serve_kwargs: dict, size: int = DEFAULT_SIZE) -> dict:
-    """``{"/": application}`` for :func:`panel.serve`: the function ``app`` as Panel would serve
-    it, keeping ``size`` prepared pages. Sets ``serve_kwargs["server_id"]`` (Panel's handler
-    and server must share it)."""
+    """``{"/": application}`` for :func:`panel.serve`: the function ``app`` as Panel's own
+    ``serve`` builds it, keeping ``size`` prepared pages.
+
+    Like ``panel.serve`` (``get_server``), no ``server_id`` is given to Panel's handler: with
+    one, Panel appends every session's document to a per-server list it never shortens (each
+    closed session's document then stays in memory; ``tests/test_deploy_memory.py`` found it).
+    """
     from panel.io.application import build_applications
 
-    server_id = serve_kwargs.setdefault("server_id", uuid.uuid4().hex)
-    base = build_applications({"/": app}, title=serve_kwargs.get("title"), server_id=server_id)["/"]
+    base = build_applications({"/": app}, title=serve_kwargs.get("title"))["/"]
     return {"/": PreparedApplication(*base.handlers, size=size)}
