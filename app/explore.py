@@ -7,7 +7,8 @@ cancelled, and a session runs one sweep at a time (the server at most one per co
 Two heatmaps fill in as the points finish: the RMSE of a chosen state and the NEES
 (or NIS) consistency, i.e. the fraction of the time the run-averaged NEES lies inside
 its 95% chi-square band. Clicking a cell calls ``on_load(scenario, tuning)`` with that
-point, which the dashboard loads into its main view.
+point, which the dashboard loads into its main view. This module runs the sweep and holds
+its state; what the tab draws (the heatmaps, the layout) is :mod:`app.explore_page`.
 
 Thread safety: the sweep thread never touches a Bokeh model or a widget itself; it
 hands each batch of finished rows to the session's event loop with
@@ -17,7 +18,6 @@ results of a superseded or cancelled sweep are dropped by a run token.
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -25,28 +25,16 @@ from functools import partial
 
 import panel as pn
 import param
-from bokeh.models import (
-    BasicTicker,
-    ColorBar,
-    ColumnDataSource,
-    FixedTicker,
-    HoverTool,
-    LinearColorMapper,
-    LogColorMapper,
-    TapTool,
-)
-from bokeh.palettes import Viridis256
-from bokeh.plotting import figure
 from panel.io.state import set_curdoc
 
 import inscore
 from inscore.sweep import FIELDS, parse_grid, plan_sweep, run_sweep
 
 from . import scheduler
-from .inputs import CheckBox, NumberBox, bind
-from .views.figures import ROW_CSS
+from .explore_page import CONSISTENCY, SweepHeatmaps, explore_layout, short
 
-__all__ = ["MAX_POINTS_PER_AXIS", "MAX_RUN_STEPS", "ExploreView", "default_range"]
+__all__ = ["CONSISTENCY", "MAX_POINTS_PER_AXIS", "MAX_RUN_STEPS", "NUMERIC_FIELDS", "ExploreView",
+           "default_range"]
 
 #: Largest number of values per axis of the Explore grid.
 MAX_POINTS_PER_AXIS = 15
@@ -56,16 +44,9 @@ MAX_RUN_STEPS = 100_000_000
 #: Sweeps running at once on this server (each uses one thread): :func:`app.scheduler.sweep_slots`,
 #: sized with the run pool by one setting (:func:`app.scheduler.compute_threads`).
 
+#: The fields the Explore tab can sweep: the numeric ones of :data:`inscore.sweep.FIELDS`.
 NUMERIC_FIELDS = [n for n, f in FIELDS.items() if f.kind is float]
-_LABELS = {"q_scale": "Q scale (filter Q / true Q)", "r_scale": "R scale (filter R / true R)",
-           "p0_scale": "P0 scale (filter P0 / true P0)"}
-CONSISTENCY = {"NEES inside its 95% band": "nees_inside", "NIS inside its 95% band": "nis_inside"}
 _UPDATE_EVERY = 0.25  # s between two heatmap updates while a sweep runs
-
-
-def _label(name: str) -> str:
-    unit = FIELDS[name].unit
-    return _LABELS.get(name, f"{name} ({unit})" if unit else name)
 
 
 def default_range(name: str, scenario: inscore.Scenario | None = None,
@@ -77,10 +58,6 @@ def default_range(name: str, scenario: inscore.Scenario | None = None,
     if v > 0:
         return float(f"{v / 10:.6g}"), float(f"{v * 10:.6g}"), True
     return 0.0, 1.0, False
-
-
-def _fmt(v: float) -> str:
-    return f"{v:.3g}"
 
 
 class ExploreView(pn.viewable.Viewer):
@@ -125,11 +102,9 @@ class ExploreView(pn.viewable.Viewer):
         self._plan = None
         self._rows: dict[int, dict] = {}
         self._doc = None
-        self._source = ColumnDataSource(self._empty_data())
-        self._rmse_mapper = LogColorMapper(palette=Viridis256, low=1e-3, high=1.0, nan_color="#eeeeee")
-        self._cons_mapper = LinearColorMapper(palette=Viridis256, low=0.0, high=1.0, nan_color="#eeeeee")
-        self.rmse_figure = self._heatmap("rmse", self._rmse_mapper, "RMSE")
-        self.consistency_figure = self._heatmap("cons", self._cons_mapper, "fraction inside")
+        self.heatmaps = SweepHeatmaps()
+        self._source = self.heatmaps.source
+        self.rmse_figure, self.consistency_figure = self.heatmaps.figures
         self._source.selected.on_change("indices", self._on_select)
         self._layout = None
         self._set_titles()
@@ -138,99 +113,20 @@ class ExploreView(pn.viewable.Viewer):
                 (self._x_defaults if ax == "x" else self._y_defaults)()
 
     # ------------------------------------------------------------------ plots
-    @staticmethod
-    def _empty_data() -> dict[str, list]:
-        keys = ("i", "j", "xv", "yv", "rmse", "cons", "rmse_txt", "cons_txt", "rmse_tc", "cons_tc",
-                "state", "nees_mean", "nis_mean", "nees_inside", "nis_inside", "error")
-        return {k: [] for k in keys}
-
-    def _heatmap(self, col: str, mapper, bar_title: str):
-        fig = figure(height=360, sizing_mode="stretch_width", min_width=260, tools="tap,reset,save",
-                     toolbar_location="right",
-                     x_range=(-0.5, 0.5), y_range=(-0.5, 0.5))
-        fig.rect(x="i", y="j", width=1, height=1, source=self._source,
-                 fill_color={"field": col, "transform": mapper}, line_color="white",
-                 selection_line_color="#d62728", selection_line_width=3,
-                 nonselection_fill_alpha=1.0, nonselection_line_color="white")
-        fig.text(x="i", y="j", text=f"{col}_txt", source=self._source, text_align="center",
-                 text_baseline="middle", text_font_size="8pt", text_color=f"{col}_tc")
-        fig.add_layout(ColorBar(color_mapper=mapper, title=bar_title, ticker=BasicTicker()), "right")
-        fig.add_tools(HoverTool(tooltips=[
-            ("x", "@xv"), ("y", "@yv"), ("status", "@state"), ("RMSE", "@rmse{0.000g}"),
-            ("NEES mean", "@nees_mean{0.00} (5 when consistent)"),
-            ("NEES inside", "@nees_inside{0%}"), ("NIS mean", "@nis_mean{0.00} (2)"),
-            ("NIS inside", "@nis_inside{0%}"), ("", "@error")]))
-        fig.select_one(TapTool).mode = "replace"
-        fig.grid.visible = False
-        fig.xaxis.major_label_orientation = 0.8
-        return fig
-
-    def _axis(self, fig, values_x, values_y) -> None:
-        nx, ny = len(values_x), len(values_y)
-        fig.x_range.update(start=-0.5, end=nx - 0.5)
-        fig.y_range.update(start=-0.5, end=ny - 0.5)
-        fig.xaxis.ticker = FixedTicker(ticks=list(range(nx)))
-        fig.yaxis.ticker = FixedTicker(ticks=list(range(ny)))
-        fig.xaxis.major_label_overrides = {i: _fmt(v) for i, v in enumerate(values_x)}
-        fig.yaxis.major_label_overrides = {i: _fmt(v) for i, v in enumerate(values_y)}
-        fig.xaxis.axis_label = _label(self.x_field)
-        fig.yaxis.axis_label = _label(self.y_field)
-
     def _set_titles(self) -> None:
-        unit = inscore.STATE_UNITS[inscore.STATE_NAMES.index(self.rmse_state)]
-        self.rmse_figure.title.text = f"RMSE of {self.rmse_state} ({unit}) over runs and time"
-        self.consistency_figure.title.text = f"Consistency: {self.consistency} (1 = always)"
+        self.heatmaps.set_titles(self.rmse_state, self.consistency)
 
-    def _data(self) -> dict[str, list]:
-        """The heatmaps' columns for the current plan and the rows finished so far."""
-        d = self._empty_data()
-        plan = self._plan
-        if plan is None:
-            return d
-        xs, ys = plan.grids[0][1], plan.grids[1][1]
-        ny = len(ys)
-        rcol = f"rmse_{self.rmse_state}"
-        ccol = CONSISTENCY[self.consistency]
-        ok = [r[rcol] for r in self._rows.values() if r["status"] == "ok" and r[rcol] > 0]
-        lo, hi = (min(ok), max(ok)) if ok else (1e-3, 1.0)
-        if hi <= lo:
-            lo, hi = lo / 1.5, hi * 1.5
-        nan = float("nan")
-        for p in plan.points:
-            i, j = divmod(p.index, ny)
-            row = self._rows.get(p.index)
-            good = row is not None and row["status"] == "ok"
-            rv = row[rcol] if good else nan
-            cv = row[ccol] if good else nan
-            d["i"].append(i)
-            d["j"].append(j)
-            d["xv"].append(_fmt(xs[i]))
-            d["yv"].append(_fmt(ys[j]))
-            d["rmse"].append(rv)
-            d["cons"].append(cv)
-            d["rmse_txt"].append(_fmt(rv) if good else ("failed" if row else ""))
-            d["cons_txt"].append(f"{100 * cv:.0f}%" if good and math.isfinite(cv) else "")
-            rfrac = (math.log(rv / lo) / math.log(hi / lo)) if good and rv > 0 else 0.0
-            d["rmse_tc"].append("black" if rfrac > 0.6 else "white")
-            d["cons_tc"].append("black" if good and cv > 0.6 else "white")
-            d["state"].append("pending" if row is None else row["status"])
-            for k in ("nees_mean", "nis_mean", "nees_inside", "nis_inside"):
-                d[k].append(row[k] if good else nan)
-            d["error"].append(row["error"] if row else "")
-        self._rmse_mapper.update(low=lo, high=hi)
-        return d
+    def _draw(self) -> None:
+        self.heatmaps.draw(self._plan, self._rows, self.rmse_state, self.consistency)
 
     def _redraw(self) -> None:
-        def draw():
-            self._source.data = self._data()
-
-        self._schedule(draw)
+        self._schedule(self._draw)
 
     @param.depends("rmse_state", "consistency", watch=True)
     def _restyle(self) -> None:
         def restyle():
             self._set_titles()
-            self._source.data = self._data()
+            self._draw()
 
         self._schedule(restyle)
 
@@ -309,10 +205,9 @@ class ExploreView(pn.viewable.Viewer):
             self.status = f"Running {len(plan.points)} points x {self.runs} runs...{warn}"
 
             def reset():
-                for fig in (self.rmse_figure, self.consistency_figure):
-                    self._axis(fig, plan.grids[0][1], plan.grids[1][1])
+                self.heatmaps.set_axes(plan, self.x_field, self.y_field)
                 self._source.selected.indices = []
-                self._source.data = self._data()
+                self._draw()
 
             self._schedule(reset)
             self._thread = threading.Thread(target=self._work, args=(plan, token, self._cancel),
@@ -440,7 +335,7 @@ class ExploreView(pn.viewable.Viewer):
         if index >= len(self._plan.points):
             return
         p = self._plan.points[index]
-        what = ", ".join(f"{k} = {_fmt(p.params[k])}" for k, _ in self._plan.grids)
+        what = ", ".join(f"{k} = {short(p.params[k])}" for k, _ in self._plan.grids)
         if self.on_load is None:
             self.status = f"Selected {what}."
             return
@@ -460,49 +355,9 @@ class ExploreView(pn.viewable.Viewer):
         """The view's layout: controls on the left, the two heatmaps and the progress on the right."""
         if self._layout is not None:
             return self._layout
-        W = pn.widgets
-        run = W.Button(label="Run sweep", color="primary")
-        stop = W.Button(label="Cancel", color="warning", disabled=True)
-        run.on_click(lambda e: self.start())
-        stop.on_click(lambda e: self.cancel())
-        bar = pn.indicators.Progress(value=0, max=1, sizing_mode="stretch_width", visible=False)
-
-        def sync(*_):
-            run.disabled = self.running
-            stop.disabled = not self.running
-            bar.max = max(1, self.total)
-            bar.value = min(self.done, bar.max)
-            bar.visible = self.running or self.done > 0
-
-        self.param.watch(sync, ["running", "done", "total"])
-        sync()
-
-        def axis(ax):
-            return pn.Column(
-                pn.widgets.Select.from_param(getattr(self.param, f"{ax}_field"), width=240),
-                pn.Row(bind(self, f"{ax}_start", NumberBox(width=110)),
-                       bind(self, f"{ax}_stop", NumberBox(width=110))),
-                pn.Row(bind(self, f"{ax}_count", NumberBox(step=1, width=110)),
-                       bind(self, f"{ax}_log", CheckBox(width=110))))
-
-        controls = pn.Column(
-            "### Sweep", axis("x"), axis("y"),
-            bind(self, "runs", NumberBox(step=1, width=240)),
-            pn.widgets.Select.from_param(self.param.mode, width=240),
-            bind(self, "seed", NumberBox(step=1, width=240)),
-            pn.Row(run, stop), width=260)
-        views = pn.Column(
-            pn.Row(pn.widgets.Select.from_param(self.param.rmse_state, width=120),
-                   pn.widgets.Select.from_param(self.param.consistency, width=220)),
-            pn.FlexBox(pn.pane.Bokeh(self.rmse_figure), pn.pane.Bokeh(self.consistency_figure),
-                       flex_wrap="wrap", stylesheets=[ROW_CSS], sizing_mode="stretch_width"),
-            bar, pn.pane.Markdown(self.param.status, sizing_mode="stretch_width"),
-            styles={"flex": "1 1 600px"})  # beside the controls on a laptop, below them on a tablet
-        # Wraps: the controls above the heatmaps, and one heatmap per row, on a phone or tablet.
-        self._layout = pn.FlexBox(controls, views, flex_wrap="wrap", sizing_mode="stretch_width")
+        self._layout, self.run_button, self.cancel_button, self.progress = explore_layout(self)
         if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
             pn.state.on_session_destroyed(self._session_destroyed)
-        self.run_button, self.cancel_button, self.progress = run, stop, bar
         return self._layout
 
 
