@@ -12,7 +12,7 @@ import panel as pn
 from .texts import INTRO
 from .views.common import markdown
 
-__all__ = ["PAGE_CSS", "PAGE_TEMPLATE", "SIDEBAR_CSS", "make_layout", "tab_text"]
+__all__ = ["PAGE_CSS", "PAGE_TEMPLATE", "SIDEBAR_CSS", "TABS_CSS", "make_layout", "tab_text"]
 
 #: The page: a row on wide screens, one column below 900 px (no horizontal scrolling).
 PAGE_CSS = """
@@ -33,6 +33,20 @@ _MAIN_CSS = """
 :host { min-width: 0; flex: 1 1 auto; }
 @media (max-width: 900px) {
   :host { width: 100% !important; flex: 0 0 auto !important; height: auto !important; }
+}
+"""
+#: The tab headers (Bokeh's ``Tabs``, its shadow root): they wrap into rows instead of Bokeh's
+#: sideways-scrolling strip (13 headers are wider than a laptop's tab area, let alone a phone),
+#: so every tab is in view. Below 900 px each header is a touch target at least 32 px high
+#: (WCAG 2.5.8 asks 24 px). Focus (Tab) and click stay Bokeh's own.
+TABS_CSS = """
+:host(.bk-above) .bk-headers-wrapper { flex-wrap: wrap; overflow-x: visible; }
+@media (max-width: 900px) {
+  :host(.bk-above) .bk-headers-wrapper { row-gap: 4px; padding-top: 2px; }
+  :host(.bk-above) .bk-tab { min-height: 32px; box-sizing: border-box; display: flex; align-items: center;
+                             padding: 4px 10px; border-width: var(--block-start-border-width) 1px 1px 1px;
+                             border-color: #d0d0d0; border-radius: var(--border-radius); margin-right: 4px; }
+  :host(.bk-above) .bk-tab.bk-active { border-color: #0072b2; font-weight: 600; }  /* not by colour alone */
 }
 """
 _HEADER = ("<h1 style='margin:4px 0;font-size:1.35em'>inscore: INS + Kalman filter, live</h1>")
@@ -75,7 +89,7 @@ def tab_text(text: str) -> pn.pane.Markdown:
 def make_layout(dash) -> pn.viewable.Viewable:
     """The page of one :class:`~app.dashboard.Dashboard`; sets ``dash.tabs``.
 
-    (On a phone the tab headers do not wrap: Bokeh's header row scrolls sideways by itself.)
+    The tab headers wrap into rows (:data:`TABS_CSS`), none hidden to the side.
 
     Every tab is a Column holding its text; the dashboard appends the view's content when
     the tab first opens (the first tab's at once).
@@ -87,7 +101,8 @@ def make_layout(dash) -> pn.viewable.Viewable:
         width=330, sizing_mode="stretch_height", scroll=True, stylesheets=[SIDEBAR_CSS],
     )
     dash.tabs = pn.Tabs(*(pn.Column(tab_text(v.text), sizing_mode="stretch_width", name=v.title, margin=0)
-                          for v in dash.views), dynamic=True, sizing_mode="stretch_width")
+                          for v in dash.views), dynamic=True, sizing_mode="stretch_width",
+                        stylesheets=[TABS_CSS])
     header = pn.Column(
         pn.pane.HTML(_HEADER, margin=(4, 10)),
         markdown(INTRO, sizing_mode="stretch_width", styles={"font-size": "13px"}, margin=(0, 10)),

@@ -1,8 +1,10 @@
 """The dashboard on a laptop, a tablet and a phone, and from the keyboard (Playwright + chromium).
 
-At every size: no horizontal scrolling, every tab draws its figures with data, and each figure
-is readable (on a tablet or phone: full width, one per row). Screenshots of every tab at every
-size go to ``artifacts/`` (look at them). The page may reach nothing but the server.
+At every size: no horizontal scrolling, every tab header inside the screen's width (they wrap
+into rows, no sideways strip; on a touch screen each at least 24 px high), every tab draws its
+figures with data, and each figure is readable (on a tablet or phone: full width, one per row).
+Screenshots of every tab at every size go to ``artifacts/`` (look at them). The page may reach
+nothing but the server.
 """
 
 from __future__ import annotations
@@ -23,6 +25,17 @@ _MATH_JS = ("() => {" + DEEP_JS
             + " let n = 0; for (const el of deep(document)) if (el.tagName === 'MJX-CONTAINER') n++;"
             + " return n; }")
 
+#: JavaScript: every tab header's text and box.
+_TAB_BOXES_JS = ("() => {" + DEEP_JS + """
+  const out = [];
+  for (const el of deep(document)) if (el.classList.contains('bk-tab')) {
+    const b = el.getBoundingClientRect();
+    out.push({title: el.innerText.trim(), left: b.left, right: b.right, width: b.width, height: b.height});
+  }
+  return out; }""")
+#: Smallest touch target (px) of a tab header on a touch screen (WCAG 2.5.8: 24 px).
+MIN_TARGET = 24
+
 _FOCUSED_JS = "() => {" + DEEP_JS + """
   let a = document.activeElement;
   while (a && a.shadowRoot && a.shadowRoot.activeElement) a = a.shadowRoot.activeElement;
@@ -32,6 +45,18 @@ _FOCUSED_JS = "() => {" + DEEP_JS + """
   const name = a.getAttribute('aria-label') || (a.labels && a.labels[0] ? a.labels[0].innerText : '');
   return {tag: a.tagName.toLowerCase(), type: a.type || '', role: a.getAttribute('role') || '', slider,
           disabled, name, value: slider ? (a.getAttribute('aria-valuenow') ?? a.value) : null}; }"""
+
+
+def _header_problems(boxes: list[dict], width: int, touch: bool) -> list[str]:
+    """Tab headers outside the viewport's width (a sideways strip hides them) or too small to touch."""
+    out = [] if boxes else ["no tab header found"]
+    for b in boxes:
+        if b["width"] <= 0 or b["left"] < -1 or b["right"] > width + 1:
+            out.append(f"tab header {b['title']!r} spans x = {b['left']:.0f}..{b['right']:.0f}, "
+                       f"outside 0..{width}")
+        if touch and b["height"] < MIN_TARGET:
+            out.append(f"tab header {b['title']!r} is {b['height']:.0f} px high (< {MIN_TARGET})")
+    return out
 
 
 def _problems(title: str, plots: list[dict], width: int, wide: bool, math: int = 0) -> list[str]:
@@ -64,15 +89,10 @@ def test_every_tab_fits_the_screen_and_is_filled(browser, server_url, artifacts,
         if inner != w:  # a phone lays a page without <meta name=viewport> out 980 px wide
             problems.append(f"the layout viewport is {inner} px wide on a {w} px screen "
                             "(no <meta name='viewport' content='width=device-width'>)")
+        problems += _header_problems(page.pg.evaluate(_TAB_BOXES_JS), inner, touch=mobile)
         for i, title in enumerate(tab_titles(page)):
             plots = open_tab(page, title, timeout=3.0 if title in MATH_TABS else 15.0)
-            math = 0
-            if title in MATH_TABS:
-                for _ in range(100):  # MathJax typesets after the tab's content arrives
-                    math = page.pg.evaluate(_MATH_JS)
-                    if math >= 3:
-                        break
-                    page.pg.wait_for_timeout(200)
+            math = _typeset(page) if title in MATH_TABS else 0
             page.pg.screenshot(path=str(artifacts / f"viewport_{device}_{w}x{h}_tab{i}.png"), full_page=True)
             scroll = page.pg.evaluate("() => document.documentElement.scrollWidth")
             if scroll > inner:
@@ -84,6 +104,17 @@ def test_every_tab_fits_the_screen_and_is_filled(browser, server_url, artifacts,
         assert page.errors == []
     finally:
         net.close()
+
+
+def _typeset(page, least: int = 3) -> int:
+    """The typeset equations in the page once there are ``least`` (or after 20 s)."""
+    math = 0
+    for _ in range(100):  # MathJax typesets after the tab's content arrives
+        math = page.pg.evaluate(_MATH_JS)
+        if math >= least:
+            break
+        page.pg.wait_for_timeout(200)
+    return math
 
 
 def _kind(f: dict) -> str:
