@@ -386,14 +386,13 @@ class Dashboard(TabHost, _Parameters):
 def create_app() -> pn.viewable.Viewable:
     """A new dashboard for one session (the URL query sets its parameters)."""
     try:
-        # Bokeh's own MathJax bundle (served from this server, never a CDN) for the model and
-        # one-step tabs; it is loaded with the page because the tabs are built when opened.
-        pn.extension("mathjax")
+        # No pn.extension("mathjax"): the page loads Bokeh's MathJax bundle (from this server)
+        # only when a tab of equations opens (app.lazymath, through PAGE_TEMPLATE).
         from .layout import PAGE_TEMPLATE
 
         doc = pn.state.curdoc
         if doc is not None and doc.session_context is not None:
-            doc.template = PAGE_TEMPLATE  # app.layout: viewport tag, MathJax's SVG hidden
+            doc.template = PAGE_TEMPLATE  # app.layout: viewport tag, MathJax on demand, its SVG hidden
         return Dashboard()
     except Exception:  # never a traceback in the browser: one sentence, the details in the log
         log.exception("dashboard: the session could not be created")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import panel as pn
 
+from .lazymath import load_when_opened
 from .texts import INTRO
 from .views.common import markdown
 
@@ -103,6 +104,7 @@ def make_layout(dash) -> pn.viewable.Viewable:
     dash.tabs = pn.Tabs(*(pn.Column(tab_text(v.text), sizing_mode="stretch_width", name=v.title, margin=0)
                           for v in dash.views), dynamic=True, sizing_mode="stretch_width",
                         stylesheets=[TABS_CSS])
+    load_when_opened(dash.tabs, [i for i, v in enumerate(dash.views) if getattr(v, "math", False)])
     header = pn.Column(
         pn.pane.HTML(_HEADER, margin=(4, 10)),
         markdown(INTRO, sizing_mode="stretch_width", styles={"font-size": "13px"}, margin=(0, 10)),

@@ -60,6 +60,9 @@ class TabView:
     title: str = ""
     #: The "what am I looking at?" paragraph and one "try this" suggestion (Markdown).
     text: str = ""
+    #: True when the content typesets ``$$...$$`` equations: the page loads MathJax when such a
+    #: tab first opens (:mod:`app.lazymath`).
+    math: bool = False
 
     def build(self, ctx: TabContext) -> Any:
         """Make the tab's content (a Panel viewable); called once, on the document thread."""

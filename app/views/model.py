@@ -56,6 +56,7 @@ class ModelView(TabView):
 
     title = "Model"
     text = TEXT
+    math = True
 
     def build(self, ctx):
         import panel as pn

@@ -54,6 +54,7 @@ class StepView(TabView):
 
     title = "One step"
     text = TEXT
+    math = True
 
     def __init__(self) -> None:
         self.epoch = 0  # read by prepare (worker thread); set on the document thread

@@ -10,7 +10,7 @@ nothing but the server.
 from __future__ import annotations
 
 import pytest
-from offline import DEEP_JS, Offline, open_tab, tab_titles
+from offline import DEEP_JS, Offline, is_local, open_tab, tab_titles
 
 pytestmark = pytest.mark.browser
 
@@ -115,6 +115,30 @@ def _typeset(page, least: int = 3) -> int:
             break
         page.pg.wait_for_timeout(200)
     return math
+
+
+def test_mathjax_comes_with_the_first_tab_of_equations_only(browser, server_url):
+    """Bokeh's MathJax bundle (1.8 MB) is no part of a first visit: opening a tab of equations
+    loads it, once, from this server, and the equations are typeset (app.lazymath)."""
+    net = Offline(browser, viewport={"width": 1440, "height": 900})
+    asked: list[str] = []
+    net.ctx.on("request", lambda r: asked.append(r.url))
+    try:
+        page = net.open(server_url)
+        page.pg.wait_for_timeout(500)
+        assert [u for u in asked if "mathjax" in u] == [], "MathJax came with the first page"
+        assert page.pg.evaluate(_MATH_JS) == 0
+        open_tab(page, MATH_TABS[0], timeout=3.0)
+        assert _typeset(page) >= 3, f"{MATH_TABS[0]}: MathJax did not typeset the equations"
+        bundle = [u for u in asked if "mathjax" in u]
+        assert len(bundle) == 1 and "bokeh-mathjax" in bundle[0] and is_local(bundle[0]), bundle
+        open_tab(page, MATH_TABS[1], timeout=3.0)  # (a dynamic tab: the other's content goes)
+        assert _typeset(page) >= 3, f"{MATH_TABS[1]}: MathJax did not typeset the equations"
+        assert [u for u in asked if "mathjax" in u] == bundle  # loaded once
+        assert net.blocked == [], f"requests to other hosts: {net.blocked}"
+        assert page.errors == []
+    finally:
+        net.close()
 
 
 def _kind(f: dict) -> str:
