@@ -58,7 +58,9 @@ _HEADER = ("<h1 style='margin:4px 0;font-size:1.35em'>inscore: INS + Kalman filt
 #: - a script that hides MathJax's SVG output (``role="img"`` without a name) from screen
 #:   readers: each equation's text alternative is the visually hidden text beside it
 #:   (:func:`app.views.common.equation`). Bokeh renders into shadow roots, which a
-#:   MutationObserver on the document does not see, hence the scan every 1.5 s.
+#:   MutationObserver on the document does not see, hence the scan every 1.5 s;
+#: - the tab headers' keys: Bokeh's headers take focus (Tab) but open only on a click, so Enter
+#:   or Space opens the focused header and Left/Right move to the next one (WAI-ARIA tabs keys).
 PAGE_TEMPLATE = """{% block preamble %}{{ super() }}
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <script>
@@ -77,6 +79,27 @@ PAGE_TEMPLATE = """{% block preamble %}{{ super() }}
     }
   }, 1500);
 })();
+const tabRows = new WeakSet();
+document.addEventListener("keydown", function (e) {
+  const el = e.composedPath()[0];  // inside the Tabs' shadow root
+  if (!(el instanceof Element) || !el.classList.contains("bk-tab")) return;
+  if (e.altKey || e.ctrlKey || e.metaKey) return;
+  const row = el.parentElement, i = Array.prototype.indexOf.call(row.children, el);
+  if (!tabRows.has(row)) {  // Panel's dynamic tabs have Bokeh draw the headers anew: keep the focus
+    tabRows.add(row);
+    new MutationObserver(function () {
+      const to = row.children[row.inscoreFocus];
+      if (to && document.activeElement === document.body && Date.now() - row.inscoreAt < 5000) to.focus();
+    }).observe(row, {childList: true});
+  }
+  const j = {ArrowRight: i + 1, ArrowLeft: i - 1, Enter: i, " ": i}[e.key];
+  if (j === undefined || !row.children[j]) return;
+  row.inscoreFocus = j;
+  row.inscoreAt = Date.now();
+  if (j === i) el.click();
+  else row.children[j].focus();
+  e.preventDefault();
+});
 </script>
 {% endblock %}"""
 

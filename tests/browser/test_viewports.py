@@ -10,7 +10,7 @@ nothing but the server.
 from __future__ import annotations
 
 import pytest
-from offline import DEEP_JS, Offline, is_local, open_tab, tab_titles
+from offline import DEEP_JS, PLOTS_JS, Offline, is_local, open_tab, tab_titles
 
 pytestmark = pytest.mark.browser
 
@@ -136,6 +136,50 @@ def test_mathjax_comes_with_the_first_tab_of_equations_only(browser, server_url)
         assert _typeset(page) >= 3, f"{MATH_TABS[1]}: MathJax did not typeset the equations"
         assert [u for u in asked if "mathjax" in u] == bundle  # loaded once
         assert net.blocked == [], f"requests to other hosts: {net.blocked}"
+        assert page.errors == []
+    finally:
+        net.close()
+
+
+#: JavaScript: the text of the focused tab header (None when the focus is elsewhere) and of the open one.
+_TAB_FOCUS_JS = "() => {" + DEEP_JS + """
+  let a = document.activeElement;
+  while (a && a.shadowRoot && a.shadowRoot.activeElement) a = a.shadowRoot.activeElement;
+  let open = null;
+  for (const el of deep(document)) if (el.classList.contains('bk-tab') && el.classList.contains('bk-active'))
+    open = el.innerText.trim();
+  return {focused: a && a.classList.contains('bk-tab') ? a.innerText.trim() : null, open}; }"""
+
+
+def _after_keys(page, open_title: str) -> dict:
+    """The focused and open tab headers once ``open_title`` is open and its content has come
+    (no click: a click would move the focus itself)."""
+    for _ in range(75):
+        state = page.pg.evaluate(_TAB_FOCUS_JS)
+        if state["open"] == open_title and page.pg.evaluate(PLOTS_JS):
+            break
+        page.pg.wait_for_timeout(200)
+    page.pg.wait_for_timeout(1000)  # Panel redraws the headers when a dynamic tab's content comes
+    return page.pg.evaluate(_TAB_FOCUS_JS)
+
+
+def test_tab_headers_open_from_the_keyboard(browser, server_url):
+    """Arrow keys move between the tab headers, Enter or Space opens the focused one, and the
+    focus stays on it while Panel redraws the headers (app.layout.PAGE_TEMPLATE)."""
+    net = Offline(browser, viewport={"width": 390, "height": 844}, is_mobile=True, has_touch=True)
+    try:
+        page = net.open(server_url)
+        titles = tab_titles(page)
+        page.pg.locator(".bk-tab", has_text=titles[0]).first.focus()
+        page.pg.keyboard.press("ArrowRight")
+        assert page.pg.evaluate(_TAB_FOCUS_JS) == {"focused": titles[1], "open": titles[0]}
+        page.pg.keyboard.press("Enter")
+        assert _after_keys(page, titles[1]) == {"focused": titles[1], "open": titles[1]}
+        page.pg.keyboard.press("ArrowRight")
+        page.pg.keyboard.press(" ")
+        assert _after_keys(page, titles[2]) == {"focused": titles[2], "open": titles[2]}
+        page.pg.keyboard.press("ArrowLeft")
+        assert page.pg.evaluate(_TAB_FOCUS_JS)["focused"] == titles[1]
         assert page.errors == []
     finally:
         net.close()
