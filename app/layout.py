@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import panel as pn
 
+from .lazymath import load_when_opened
 from .texts import INTRO
 from .views.common import markdown
 
-__all__ = ["PAGE_CSS", "PAGE_TEMPLATE", "SIDEBAR_CSS", "make_layout", "tab_text"]
+__all__ = ["PAGE_CSS", "PAGE_TEMPLATE", "SIDEBAR_CSS", "TABS_CSS", "make_layout", "tab_text"]
 
 #: The page: a row on wide screens, one column below 900 px (no horizontal scrolling).
 PAGE_CSS = """
@@ -35,6 +36,20 @@ _MAIN_CSS = """
   :host { width: 100% !important; flex: 0 0 auto !important; height: auto !important; }
 }
 """
+#: The tab headers (Bokeh's ``Tabs``, its shadow root): they wrap into rows instead of Bokeh's
+#: sideways-scrolling strip (13 headers are wider than a laptop's tab area, let alone a phone),
+#: so every tab is in view. Below 900 px each header is a touch target at least 32 px high
+#: (WCAG 2.5.8 asks 24 px). Focus (Tab) and click stay Bokeh's own.
+TABS_CSS = """
+:host(.bk-above) .bk-headers-wrapper { flex-wrap: wrap; overflow-x: visible; }
+@media (max-width: 900px) {
+  :host(.bk-above) .bk-headers-wrapper { row-gap: 4px; padding-top: 2px; }
+  :host(.bk-above) .bk-tab { min-height: 32px; box-sizing: border-box; display: flex; align-items: center;
+                             padding: 4px 10px; border-width: var(--block-start-border-width) 1px 1px 1px;
+                             border-color: #d0d0d0; border-radius: var(--border-radius); margin-right: 4px; }
+  :host(.bk-above) .bk-tab.bk-active { border-color: #0072b2; font-weight: 600; }  /* not by colour alone */
+}
+"""
 _HEADER = ("<h1 style='margin:4px 0;font-size:1.35em'>inscore: INS + Kalman filter, live</h1>")
 
 
@@ -43,7 +58,9 @@ _HEADER = ("<h1 style='margin:4px 0;font-size:1.35em'>inscore: INS + Kalman filt
 #: - a script that hides MathJax's SVG output (``role="img"`` without a name) from screen
 #:   readers: each equation's text alternative is the visually hidden text beside it
 #:   (:func:`app.views.common.equation`). Bokeh renders into shadow roots, which a
-#:   MutationObserver on the document does not see, hence the scan every 1.5 s.
+#:   MutationObserver on the document does not see, hence the scan every 1.5 s;
+#: - the tab headers' keys: Bokeh's headers take focus (Tab) but open only on a click, so Enter
+#:   or Space opens the focused header and Left/Right move to the next one (WAI-ARIA tabs keys).
 PAGE_TEMPLATE = """{% block preamble %}{{ super() }}
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <script>
@@ -62,6 +79,27 @@ PAGE_TEMPLATE = """{% block preamble %}{{ super() }}
     }
   }, 1500);
 })();
+const tabRows = new WeakSet();
+document.addEventListener("keydown", function (e) {
+  const el = e.composedPath()[0];  // inside the Tabs' shadow root
+  if (!(el instanceof Element) || !el.classList.contains("bk-tab")) return;
+  if (e.altKey || e.ctrlKey || e.metaKey) return;
+  const row = el.parentElement, i = Array.prototype.indexOf.call(row.children, el);
+  if (!tabRows.has(row)) {  // Panel's dynamic tabs have Bokeh draw the headers anew: keep the focus
+    tabRows.add(row);
+    new MutationObserver(function () {
+      const to = row.children[row.inscoreFocus];
+      if (to && document.activeElement === document.body && Date.now() - row.inscoreAt < 5000) to.focus();
+    }).observe(row, {childList: true});
+  }
+  const j = {ArrowRight: i + 1, ArrowLeft: i - 1, Enter: i, " ": i}[e.key];
+  if (j === undefined || !row.children[j]) return;
+  row.inscoreFocus = j;
+  row.inscoreAt = Date.now();
+  if (j === i) el.click();
+  else row.children[j].focus();
+  e.preventDefault();
+});
 </script>
 {% endblock %}"""
 
@@ -75,7 +113,7 @@ def tab_text(text: str) -> pn.pane.Markdown:
 def make_layout(dash) -> pn.viewable.Viewable:
     """The page of one :class:`~app.dashboard.Dashboard`; sets ``dash.tabs``.
 
-    (On a phone the tab headers do not wrap: Bokeh's header row scrolls sideways by itself.)
+    The tab headers wrap into rows (:data:`TABS_CSS`), none hidden to the side.
 
     Every tab is a Column holding its text; the dashboard appends the view's content when
     the tab first opens (the first tab's at once).
@@ -87,7 +125,9 @@ def make_layout(dash) -> pn.viewable.Viewable:
         width=330, sizing_mode="stretch_height", scroll=True, stylesheets=[SIDEBAR_CSS],
     )
     dash.tabs = pn.Tabs(*(pn.Column(tab_text(v.text), sizing_mode="stretch_width", name=v.title, margin=0)
-                          for v in dash.views), dynamic=True, sizing_mode="stretch_width")
+                          for v in dash.views), dynamic=True, sizing_mode="stretch_width",
+                        stylesheets=[TABS_CSS])
+    load_when_opened(dash.tabs, [i for i, v in enumerate(dash.views) if getattr(v, "math", False)])
     header = pn.Column(
         pn.pane.HTML(_HEADER, margin=(4, 10)),
         markdown(INTRO, sizing_mode="stretch_width", styles={"font-size": "13px"}, margin=(0, 10)),
