@@ -36,10 +36,10 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
-import numpy as np
-
 from .errors import InscoreValueError
 from .profiles import PROFILES
+from .tuning import Tuning
+from .values import STATE_NAMES, STATE_UNITS, fail, finite, nonneg, positive, vector
 
 __all__ = [
     "MAX_STEPS",
@@ -54,9 +54,6 @@ __all__ = [
 #: The largest run (number of IMU samples) the engine accepts.
 MAX_STEPS = 20_000_000
 
-#: Names and units of the five filter states, in order.
-STATE_NAMES = ("x", "v", "b1", "theta", "b2")
-STATE_UNITS = ("m", "m/s", "m/s^2", "rad", "rad/s")
 
 DISCRETIZATIONS = ("euler", "exact")
 
@@ -81,48 +78,6 @@ def euler_variance_inflation(h: float, T: float) -> float:
     return math.inf if r >= 1.0 else 1.0 / (1.0 - r)
 
 
-def _fail(name: str, value: Any, allowed: str) -> None:
-    raise InscoreValueError(f"{name} = {value!r} is not allowed: {allowed}.", name)
-
-
-def _finite(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        _fail(name, value, "it must be a number")
-    if not math.isfinite(v):
-        _fail(name, value, "it must be a finite number (not NaN or infinity)")
-    return v
-
-
-def _positive(name: str, value: Any, unit: str) -> float:
-    v = _finite(name, value)
-    if v <= 0.0:
-        _fail(name, value, f"it must be greater than 0 {unit}".rstrip())
-    return v
-
-
-def _nonneg(name: str, value: Any, unit: str) -> float:
-    v = _finite(name, value)
-    if v < 0.0:
-        _fail(name, value, f"a variance or density must be >= 0 {unit}".rstrip())
-    return v
-
-
-def _vector(name: str, value: Any, n: int, positive: bool = False) -> tuple[float, ...]:
-    try:
-        seq = tuple(value)
-    except TypeError:
-        _fail(name, value, f"it must be a sequence of {n} numbers")
-    if len(seq) != n:
-        _fail(name, value, f"it must have exactly {n} entries ({', '.join(STATE_NAMES[:n])})"
-              if n == 5 else f"it must have exactly {n} entries")
-    out = tuple(_finite(f"{name}[{i}]", x) for i, x in enumerate(seq))
-    if positive:
-        for i, x in enumerate(out):
-            if x <= 0.0:
-                _fail(f"{name}[{i}]", x, "a prior variance must be greater than 0")
-    return out
 
 
 @dataclass(frozen=True)
@@ -187,31 +142,31 @@ class Scenario:
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731  (frozen)
-        h = _positive("h", self.h, "s")
+        h = positive("h", self.h, "s")
         set_("h", h)
-        duration = _positive("duration", self.duration, "s")
+        duration = positive("duration", self.duration, "s")
         set_("duration", duration)
         for name in ("T1", "T2"):
-            set_(name, _positive(name, getattr(self, name), "s"))
+            set_(name, positive(name, getattr(self, name), "s"))
         for name in ("q1", "q2", "q3", "q4"):
-            set_(name, _nonneg(name, getattr(self, name), ""))
+            set_(name, nonneg(name, getattr(self, name), ""))
         for name in ("r1", "r2"):
-            set_(name, _positive(name, getattr(self, name),
+            set_(name, positive(name, getattr(self, name),
                                  "(a Kalman update with zero measurement noise divides by zero)"))
         if self.profile not in PROFILES:
-            _fail("profile", self.profile, f"choose one of {', '.join(map(repr, PROFILES))}")
+            fail("profile", self.profile, f"choose one of {', '.join(map(repr, PROFILES))}")
         for name in ("amplitude", "rate_amplitude"):
-            set_(name, _finite(name, getattr(self, name)))
-        freq = _finite("frequency", self.frequency)
+            set_(name, finite(name, getattr(self, name)))
+        freq = finite("frequency", self.frequency)
         if freq < 0:
-            _fail("frequency", self.frequency, "it must be >= 0 Hz")
+            fail("frequency", self.frequency, "it must be >= 0 Hz")
         set_("frequency", freq)
-        st = _finite("step_time", self.step_time)
+        st = finite("step_time", self.step_time)
         if st < 0:
-            _fail("step_time", self.step_time, "it must be >= 0 s")
+            fail("step_time", self.step_time, "it must be >= 0 s")
         set_("step_time", st)
         if self.discretization not in DISCRETIZATIONS:
-            _fail("discretization", self.discretization, 'choose "euler" or "exact"')
+            fail("discretization", self.discretization, 'choose "euler" or "exact"')
 
         # --- the run's size --------------------------------------------------
         ratio = duration / h
@@ -225,19 +180,19 @@ class Scenario:
                 f"duration or increase h.", "duration")
 
         # --- aiding --------------------------------------------------------
-        ai = _finite("aid_interval", self.aid_interval)
+        ai = finite("aid_interval", self.aid_interval)
         # Tolerances for decimal values stored in binary: 1e-9 (relative) keeps aid_interval = h
         # or = duration legal when computed differently (0.3 / 3 = 0.09999999999999999); 1e-6 of
         # the ratio takes 0.3 at h = 0.1 (ratio 2.9999999999999996) as exactly 3 steps (snapped
         # below) but refuses a real fraction of a step (0.15 at h = 0.1, off by 0.5).
         if ai < h * (1 - 1e-9):
-            _fail("aid_interval", self.aid_interval, f"it must be >= h = {h:g} s")
+            fail("aid_interval", self.aid_interval, f"it must be >= h = {h:g} s")
         if ai > duration * (1 + 1e-9):
-            _fail("aid_interval", self.aid_interval, f"it must be <= duration = {duration:g} s")
+            fail("aid_interval", self.aid_interval, f"it must be <= duration = {duration:g} s")
         ratio = ai / h
         if abs(ratio - round(ratio)) > 1e-6 * ratio:
             lo, hi = math.floor(ratio) * h, math.ceil(ratio) * h
-            _fail("aid_interval", self.aid_interval,
+            fail("aid_interval", self.aid_interval,
                   f"it must be a whole multiple of h = {h:g} s (for example {lo:g} or {hi:g} s)")
         set_("aid_interval", round(ratio) * h)
 
@@ -245,23 +200,23 @@ class Scenario:
         try:
             windows = tuple(tuple(w) for w in self.outages)
         except TypeError:
-            _fail("outages", self.outages, "give a sequence of (start, end) pairs in s")
+            fail("outages", self.outages, "give a sequence of (start, end) pairs in s")
         clean = []
         for i, w in enumerate(windows):
             if len(w) != 2:
-                _fail(f"outages[{i}]", w, "each outage is a (start, end) pair in s")
-            s0 = _finite(f"outages[{i}] start", w[0])
-            s1 = _finite(f"outages[{i}] end", w[1])
+                fail(f"outages[{i}]", w, "each outage is a (start, end) pair in s")
+            s0 = finite(f"outages[{i}] start", w[0])
+            s1 = finite(f"outages[{i}] end", w[1])
             if not (0.0 <= s0 < s1 <= duration):
-                _fail(f"outages[{i}]", w,
+                fail(f"outages[{i}]", w,
                       f"it needs 0 <= start < end <= duration = {duration:g} s")
             clean.append((s0, s1))
         set_("outages", tuple(clean))
 
         # --- initial state ---------------------------------------------------
-        set_("x0", _vector("x0", self.x0, 5))
+        set_("x0", vector("x0", self.x0, 5))
         if self.P0 is not None:
-            set_("P0", _vector("P0", self.P0, 5, positive=True))
+            set_("P0", vector("P0", self.P0, 5, positive=True))
 
         # --- forward Euler of the Gauss-Markov biases --------------------------
         if self.discretization == "euler":
@@ -356,68 +311,3 @@ class Scenario:
         return cls(**d)
 
 
-@dataclass(frozen=True)
-class Tuning:
-    """What the filter believes about the noise and the initial state.
-
-    By default it is *matched*: the filter uses the scenario's own ``q1..q4``,
-    ``r1, r2``, ``x0`` and ``P0``. To show mistuning, give the filter its own
-    values (``Q``, ``R``, ``P0``, ``x0``: diagonals, in the scenario's units) and/or
-    scale factors, applied on top: ``Q_filter = q_scale * Q``, and likewise ``r_scale``
-    and ``p0_scale``.
-    """
-
-    q_scale: float = 1.0
-    """Factor on the filter's process densities q1..q4, > 0."""
-    r_scale: float = 1.0
-    """Factor on the filter's measurement densities r1, r2, > 0."""
-    p0_scale: float = 1.0
-    """Factor on the filter's initial covariance P0, > 0."""
-    Q: tuple[float, float, float, float] | None = None
-    """The filter's own (q1, q2, q3, q4); ``None``: the scenario's."""
-    R: tuple[float, float] | None = None
-    """The filter's own (r1, r2); ``None``: the scenario's."""
-    P0: tuple[float, float, float, float, float] | None = None
-    """The filter's own initial variances; ``None``: the scenario's ``P0_diag()``."""
-    x0: tuple[float, float, float, float, float] | None = None
-    """The filter's own prior mean; ``None``: the scenario's ``x0``."""
-
-    def __post_init__(self) -> None:
-        for name in ("q_scale", "r_scale", "p0_scale"):
-            object.__setattr__(self, name, _positive(name, getattr(self, name), ""))
-        if self.Q is not None:
-            q = _vector("Q", self.Q, 4)
-            for i, v in enumerate(q):
-                _nonneg(f"Q[{i}]", v, "")
-            object.__setattr__(self, "Q", q)
-        if self.R is not None:
-            r = _vector("R", self.R, 2, positive=True)
-            object.__setattr__(self, "R", r)
-        if self.P0 is not None:
-            object.__setattr__(self, "P0", _vector("P0", self.P0, 5, positive=True))
-        if self.x0 is not None:
-            object.__setattr__(self, "x0", _vector("x0", self.x0, 5))
-
-    @classmethod
-    def matched(cls) -> Tuning:
-        """The filter that knows the truth's statistics (the default)."""
-        return cls()
-
-    @property
-    def is_matched(self) -> bool:
-        """True when the filter uses exactly the scenario's statistics."""
-        return self == Tuning()
-
-    def resolve(self, scenario: Scenario) -> dict[str, np.ndarray]:
-        """The filter's continuous ``q (4,)``, ``r (2,)`` and its ``x0 (5,)``, ``P0 (5,)``."""
-        q = np.array(self.Q if self.Q is not None else
-                     (scenario.q1, scenario.q2, scenario.q3, scenario.q4)) * self.q_scale
-        r = np.array(self.R if self.R is not None else (scenario.r1, scenario.r2)) * self.r_scale
-        p0 = np.array(self.P0 if self.P0 is not None else scenario.P0_diag()) * self.p0_scale
-        x0 = np.array(self.x0 if self.x0 is not None else scenario.x0, dtype=float)
-        return {"q": q, "r": r, "P0": p0, "x0": x0}
-
-    def to_dict(self) -> dict[str, Any]:
-        """The fields as plain JSON-able values."""
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
-                for f in fields(self)}

@@ -36,9 +36,19 @@ def test_the_kalman_package_keeps_the_old_names():
 
 
 def test_no_engine_module_is_over_about_400_lines():
-    # "~400": scenario.py (frozen dataclasses with their validation) is the longest, at ~423
-    long = {str(p.relative_to(ROOT)): n for p in _modules() if (n := len(p.read_text().splitlines())) > 430}
+    long = {str(p.relative_to(ROOT)): n for p in _modules() if (n := len(p.read_text().splitlines())) > 400}
     assert not long, long
+
+
+def test_the_scenario_module_keeps_the_old_names():
+    """scenario.py was split by job (values.py: state names and checks; tuning.py: Tuning)."""
+    import inscore.scenario as scm
+
+    for name in ("MAX_STEPS", "STATE_NAMES", "STATE_UNITS", "Scenario", "Tuning", "bytes_per_step",
+                 "euler_variance_inflation", "DISCRETIZATIONS"):
+        assert hasattr(scm, name), name
+    assert scm.Tuning is inscore.Tuning and scm.STATE_NAMES is inscore.STATE_NAMES
+    assert scm.Tuning.__module__ == "inscore.tuning"
 
 
 def test_the_sweep_package_keeps_the_old_names():
