@@ -38,23 +38,27 @@ import inscore  # noqa: E402
 TARGET_RATIO = 500.0
 #: The engine before issue 9 (eager free INS, generic indirect loops, fresh output arrays).
 BEFORE_REV = "f6c3bb2"
-_ENGINE_FILES = ("__init__", "discretize", "errors", "fields", "filters", "io", "kalman", "metrics",
-                 "montecarlo", "profiles", "scenario", "simulate")
 
 
 def load_before(rev):
-    """The ``inscore`` package at git ``rev`` as a separate module ``inscore_before``."""
+    """The ``inscore`` package at git ``rev`` (every ``.py`` file below ``inscore/``) as a
+    separate module ``inscore_before``."""
     import importlib.util
 
     root = subprocess.run(["git", "rev-parse", "--show-toplevel"], capture_output=True, text=True,
                           check=True).stdout.strip()
     folder = tempfile.mkdtemp(prefix="inscore_before_")
     pkg = os.path.join(folder, "inscore_before")
-    os.mkdir(pkg)
-    for name in _ENGINE_FILES:
-        text = subprocess.run(["git", "-C", root, "show", f"{rev}:inscore/{name}.py"], capture_output=True,
+    names = subprocess.run(["git", "-C", root, "ls-tree", "-r", "--name-only", rev, "inscore/"],
+                           capture_output=True, text=True, check=True).stdout.split()
+    for name in names:
+        if not name.endswith(".py"):
+            continue
+        text = subprocess.run(["git", "-C", root, "show", f"{rev}:{name}"], capture_output=True,
                               text=True, check=True).stdout
-        with open(os.path.join(pkg, f"{name}.py"), "w") as f:
+        path = os.path.join(pkg, os.path.relpath(name, "inscore"))
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, "w") as f:
             f.write(text)
     spec = importlib.util.spec_from_file_location("inscore_before", os.path.join(pkg, "__init__.py"),
                                                   submodule_search_locations=[pkg])

@@ -28,6 +28,7 @@ import numpy as np
 from .discretize import Model, build_model
 from .errors import InscoreValueError
 from .kalman import (
+    CovarianceSequence,
     covariance_sequence,
     direct_block,
     feedback_block,
@@ -60,8 +61,9 @@ class Estimate:
     """(N,) times (s)."""
     x_hat: np.ndarray
     """(N, 5) estimates: posterior at aiding epochs, prior elsewhere."""
-    P: np.ndarray
-    """(N, 5, 5) their covariances (read-only, shared between modes)."""
+    covariance: CovarianceSequence
+    """The covariance/gain sequence the run used (shared between modes and seeds):
+    :attr:`P` is its ``P``."""
     aid_index: np.ndarray
     """(M,) aiding epochs (indices into ``t``)."""
     innovation: np.ndarray
@@ -84,6 +86,15 @@ class Estimate:
         if self.u is None:
             raise AttributeError("x_ins: this Estimate was made without its IMU readings (u)")
         return free_ins(self.model, self.u)
+
+    @property
+    def P(self) -> np.ndarray:
+        """(N, 5, 5) the covariances of :attr:`x_hat` (read-only, shared between modes).
+
+        The shared :attr:`CovarianceSequence.P <inscore.CovarianceSequence.P>`: its periodic
+        part is copied out when first read, not by every :func:`run_filter`.
+        """
+        return self.covariance.P
 
     @cached_property
     def sigma(self) -> np.ndarray:
@@ -183,7 +194,7 @@ def run_filter(simulation: Simulation, mode: str = "direct", tuning: Tuning | No
         loop = state_loop if mode == "direct" else feedback_loop
         loop(model.Phi, model.Delta, model.H, seq.K, x0, u, y, mask, x_hat, innov)
     est = Estimate(mode=mode, scenario=sc, tuning=tuning, model=model, t=simulation.t,
-                   x_hat=x_hat, P=seq.P, aid_index=aid, innovation=innov, S=seq.S,
+                   x_hat=x_hat, covariance=seq, aid_index=aid, innovation=innov, S=seq.S,
                    nis=_nis(innov, seq.S), u=u)
     if ins is not None:
         est.__dict__["x_ins"] = ins  # already made: the cached property's value

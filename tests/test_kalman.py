@@ -77,3 +77,17 @@ def test_a_sequence_up_to_half_the_cache_is_kept(monkeypatch):
     kal.clear_cache()
     a = kal.covariance_sequence(model, sim.t.shape[0], sim.aid_index)
     assert kal.covariance_sequence(model, sim.t.shape[0], sim.aid_index) is a
+
+
+def test_P_is_completed_when_first_read_and_equals_the_full_recursion():
+    """run_filter does not write P's periodic copies; the first reader of P does, bitwise."""
+    sim = inscore.simulate(inscore.Scenario(duration=60), seed=0)
+    kal.clear_cache()
+    est = inscore.run_filter(sim)
+    seq = est.covariance
+    assert not seq.complete and seq.nbytes == 25 * 8 * sim.t.shape[0] + seq.K.nbytes + seq.S.nbytes
+    full = kal.compute_sequence(est.model, sim.t.shape[0], sim.aid_index, shortcut=False)
+    assert full.complete
+    assert np.array_equal(est.P, full.P) and seq.complete and est.P is seq.P
+    assert not est.P.flags.writeable  # the cached, shared sequence stays read-only
+    assert np.array_equal(est.sigma, np.sqrt(np.einsum("kii->ki", full.P)))

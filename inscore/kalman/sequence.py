@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,16 +30,58 @@ __all__ = [
 BLOCKS = (np.array([0, 1, 2]), np.array([3, 4]))
 
 
-@dataclass(frozen=True, eq=False)
 class CovarianceSequence:
-    """The data-independent part of a filter run (read-only arrays)."""
+    """The data-independent part of a filter run (read-only arrays ``P``, ``K``, ``S``).
 
-    P: np.ndarray
-    """(N, n, n) covariance: posterior at aiding epochs, prior elsewhere."""
-    K: np.ndarray
-    """(M, n, m) gains at the aiding epochs."""
-    S: np.ndarray
-    """(M, m, m) innovation covariances at the aiding epochs."""
+    ``P`` is completed when first read. Once the Riccati recursion is at a bitwise fixed
+    point (:func:`~inscore.kalman.kernels.cov_blocks`), the rest of ``P`` is copies of one
+    segment: those copies (200 bytes a step, most of a run's memory traffic) are made by the
+    first reader of :attr:`P`, not by every :func:`covariance_sequence`, so a run whose
+    ``P`` nobody reads never writes them (the free INS is lazy for the same reason).
+    ``K`` and ``S`` (one entry per aiding epoch) are complete from the start.
+    """
+
+    def __init__(self, P: np.ndarray, K: np.ndarray, S: np.ndarray, repeats=()):
+        self._P = P
+        self.K = K
+        """(M, n, m) gains at the aiding epochs."""
+        self.S = S
+        """(M, m, m) innovation covariances at the aiding epochs."""
+        self._repeats = tuple(repeats)  # (k0, k1, gap): P[k0:k1] repeats P[k0 - gap:k0]
+        self._lock = threading.Lock()
+
+    @property
+    def P(self) -> np.ndarray:
+        """(N, n, n) covariance: posterior at aiding epochs, prior elsewhere (completed when
+        first read; thread-safe)."""
+        if self._repeats:
+            with self._lock:
+                if self._repeats:
+                    P = self._P
+                    frozen = not P.flags.writeable
+                    P.flags.writeable = True  # P owns its memory: it may be made writable again
+                    for k0, k1, gap in self._repeats:  # a broadcast copy, memory speed
+                        whole = (k1 - k0) // gap
+                        P[k0:k0 + whole * gap].reshape(whole, gap, *P.shape[1:])[:] = P[k0 - gap:k0]
+                        P[k0 + whole * gap:k1] = P[k0 - gap:k0 - gap + (k1 - k0 - whole * gap)]
+                    P.flags.writeable = not frozen
+                    self._repeats = ()
+        return self._P
+
+    @property
+    def complete(self) -> bool:
+        """True once every row of ``P`` is written (after the first read of :attr:`P`)."""
+        return not self._repeats
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of ``P``, ``K`` and ``S`` (without completing ``P``)."""
+        return self._P.nbytes + self.K.nbytes + self.S.nbytes
+
+    def freeze(self) -> None:
+        """Make the arrays read-only (the cached sequences are shared)."""
+        for arr in (self._P, self.K, self.S):
+            arr.flags.writeable = False
 
 
 def is_block_model(model) -> bool:
@@ -86,22 +127,22 @@ def compute_sequence(model, N: int, aid_index, shortcut: bool = True) -> Covaria
     aid_index = np.asarray(aid_index, dtype=np.int64)
     M = aid_index.shape[0]
     if not is_block_model(model):
-        return CovarianceSequence(**reference_sequence(model, N, aid_index))
-    P_out = np.empty((N, 5, 5))  # every entry is written by the kernel
+        ref = reference_sequence(model, N, aid_index)
+        return CovarianceSequence(ref["P"], ref["K"], ref["S"])
+    P_out = np.empty((N, 5, 5))  # every row is written by the kernel or by CovarianceSequence.P
     K_out = np.zeros((M, 5, 2))
     S_out = np.zeros((M, 2, 2))
     runs = np.empty((max(M, 1), 4), dtype=np.int64)
     nruns = cov_blocks(np.ascontiguousarray(model.Phi), np.ascontiguousarray(model.process_cov),
                         np.ascontiguousarray(model.Rd), np.ascontiguousarray(model.P0, dtype=float),
                         aid_index, N, P_out, K_out, S_out, shortcut, runs)
-    for k0, k1, j0, j1 in runs[:nruns]:  # fill the repeats (a broadcast copy, memory speed)
+    repeats = []
+    for k0, k1, j0, j1 in runs[:nruns]:  # K and S now; P's copies when P is first read
         gap = int(aid_index[j0 + 1] - aid_index[j0]) if j0 + 1 < M else int(k1 - k0)
-        whole = (k1 - k0) // gap
-        P_out[k0:k0 + whole * gap].reshape(whole, gap, 5, 5)[:] = P_out[k0 - gap:k0]
-        P_out[k0 + whole * gap:k1] = P_out[k0 - gap:k0 - gap + (k1 - k0 - whole * gap)]
+        repeats.append((int(k0), int(k1), gap))
         K_out[j0:j1] = K_out[j0 - 1]
         S_out[j0:j1] = S_out[j0 - 1]
-    return CovarianceSequence(P=P_out, K=K_out, S=S_out)
+    return CovarianceSequence(P_out, K_out, S_out, repeats)
 
 
 class _Flight:
@@ -147,8 +188,7 @@ def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
         return flight.result
     try:
         seq = compute_sequence(model, N, aid_index)
-        for arr in (seq.P, seq.K, seq.S):
-            arr.flags.writeable = False
+        seq.freeze()
         flight.result = seq
     except BaseException as exc:
         flight.error = exc
@@ -164,12 +204,12 @@ def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
 
 def _store(key: bytes, seq: CovarianceSequence) -> None:
     """Cache ``seq`` (the caller holds the lock); the oldest entries go first."""
-    size = seq.P.nbytes + seq.K.nbytes + seq.S.nbytes
+    size = seq.nbytes
     if size > _CACHE_MAX_BYTES // 2:  # up to 256 MiB: a 1e6-step run (200 MB) is kept, so a
         return  # new seed or mode does not fault in and recompute 200 MB (benchmarks/engine.py)
     _CACHE[key] = seq
     while len(_CACHE) > _CACHE_MAX_ENTRIES or sum(
-            s.P.nbytes + s.K.nbytes + s.S.nbytes for s in _CACHE.values()) > _CACHE_MAX_BYTES:
+            s.nbytes for s in _CACHE.values()) > _CACHE_MAX_BYTES:
         _CACHE.popitem(last=False)
 
 
