@@ -241,3 +241,26 @@ def test_run_filter_reuses_the_buffers_of_an_estimate_it_is_given():
     assert np.array_equal(b.x_hat, fresh.x_hat) and np.array_equal(b.nis, fresh.nis)
     other = inscore.run_filter(inscore.simulate(sc.replace(duration=5), seed=2), out=b)
     assert other.x_hat is not x_buf and other.x_hat.shape[0] == 501  # wrong shape: a new array
+
+
+@pytest.mark.parametrize("disc", ["euler", "exact"])
+def test_block_kernels_equal_the_generic_loops_bitwise(disc):
+    """Euler's block rows drop the terms with a coefficient of exactly 0 or 1 (the exact model's
+    Phi and Delta have no such pattern and take the general rows): the numbers are the
+    generic loop's, bit for bit, in the direct and the feedforward mode."""
+    import inscore.kalman as kal
+
+    sim = inscore.simulate(inscore.Scenario(duration=20, discretization=disc, outages=((5.0, 9.0),)),
+                           seed=6)
+    m = inscore.build_model(sim.scenario)
+    N = sim.t.shape[0]
+    mask = np.zeros(N, dtype=np.bool_)
+    mask[sim.aid_index] = True
+    seq = kal.covariance_sequence(m, N, sim.aid_index)
+    u, y = np.ascontiguousarray(sim.u), np.ascontiguousarray(sim.y)
+    for Delta in (m.Delta, np.zeros_like(m.Delta)):  # direct; the error state of the feedforward mode
+        x, nu = np.empty((N, 5)), np.empty((sim.aid_index.shape[0], 2))
+        kal.state_loop(m.Phi, Delta, m.H, seq.K, m.x0, u, y, mask, x, nu)
+        xb, nub = np.empty((N, 5)), np.empty_like(nu)
+        kal.direct_block(m.Phi, Delta, seq.K, m.x0, m.x0, u, y, sim.aid_index, xb, xb[:0], nub, False)
+        assert np.array_equal(xb, x) and np.array_equal(nub, nu)

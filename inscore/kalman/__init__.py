@@ -20,7 +20,8 @@ Three modules, one job each:
 
 * :mod:`~inscore.kalman.reference` -- eq. 14-18 in numpy, line by line (the oracle);
 * :mod:`~inscore.kalman.kernels` -- the compiled loops (numba), with the scalar Joseph
-  update, the mirrored prediction and the fixed-point shortcut derived next to the code;
+  update, the mirrored prediction and the fixed-point shortcut derived next to the code
+  (the generic loops for any model in :mod:`~inscore.kalman.generic`);
 * :mod:`~inscore.kalman.sequence` -- the data-independent covariance/gain sequence,
   computed once per model and epochs and cached (single-flight), reused by the three
   filter modes, a new seed and every Monte Carlo run.

@@ -3,10 +3,12 @@
 Each loop is checked against the numpy reference (:mod:`inscore.kalman.reference`) in
 ``tests/test_filters.py``. The covariance loop :func:`cov_blocks` is the only one with
 arithmetic of its own (the scalar Joseph update, the mirrored prediction and the bitwise
-fixed-point shortcut): its docstring derives each from the lab's equations. The state
-loops are eq. 16 and 18a line by line; the ``*_block`` variants unroll them for the lab's
-block model (``[x, v, b1]``, ``[theta, b2]``; ``H`` picks ``x`` and ``theta``), doing the
-same arithmetic in the same order without the multiplications by structural zeros.
+fixed-point shortcut): its docstring derives each from the lab's equations. The generic
+state loops (eq. 16 and 18a line by line, any model) live in :mod:`inscore.kalman.generic`
+and are importable from here; the ``*_block`` variants unroll them for the lab's block model
+(``[x, v, b1]``, ``[theta, b2]``; ``H`` picks ``x`` and ``theta``), doing the same arithmetic
+in the same order without the multiplications by structural zeros (and, for forward Euler,
+without those by the exact zeros and ones of ``I + hA``: :func:`_blk_predict`).
 
 All loops take preallocated output arrays and return nothing (or a count), so a caller
 controls every allocation.
@@ -16,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from .generic import feedback_loop, state_loop
 
 __all__ = [
     "cov_blocks",
@@ -147,41 +151,6 @@ def cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut, runs): 
     return nruns
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def state_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # pragma: no cover
-    """State recursion (eq. 16, 18a) with a precomputed gain sequence ``K (M, n, m)``."""
-    N = aid_mask.shape[0]
-    n, m = Delta.shape
-    x = x0.copy()
-    xn = np.empty(n)
-    nu = np.empty(m)
-    j = 0
-    for k in range(N):
-        if aid_mask[k]:
-            for i in range(m):
-                acc = y[j, i]
-                for c in range(n):
-                    acc -= H[i, c] * x[c]
-                nu[i] = acc
-                innov_out[j, i] = acc
-            for a in range(n):  # (16) x = x + K (y - H x)
-                acc = x[a]
-                for i in range(m):
-                    acc += K[j, a, i] * nu[i]
-                x[a] = acc
-            j += 1
-        for a in range(n):
-            x_out[k, a] = x[a]
-        for a in range(n):  # (18a) x = Phi x + Delta u
-            acc = 0.0
-            for c in range(n):
-                acc += Phi[a, c] * x[c]
-            for i in range(m):
-                acc += Delta[a, i] * u[k, i]
-            xn[a] = acc
-        for a in range(n):
-            x[a] = xn[a]
-
 
 @njit(cache=True, inline="always")
 def _blk_coeffs(Phi, Delta):  # pragma: no cover
@@ -199,8 +168,34 @@ def _blk_update(K, j, n1, n2, x, v, b1, th, b2):  # pragma: no cover
 
 
 @njit(cache=True, inline="always")
-def _blk_predict(c, x, v, b1, th, b2, a, w):  # pragma: no cover
-    """(18a) ``Phi x + Delta u`` on the blocks (``c`` from :func:`_blk_coeffs`)."""
+def _blk_euler(c):  # pragma: no cover
+    """True when the block model has forward Euler's pattern (lab eq. 11): ``Phi = I + hA``
+    has ones on the diagonal of ``x, v, theta`` and zeros at ``[0, 2]``, ``[1, 0]``,
+    ``[2, 0]``, ``[2, 1]``, ``[4, 3]``, and ``Delta = hB`` zeros at ``[0, 0]``, ``[2, 0]``,
+    ``[4, 1]`` (``c`` from :func:`_blk_coeffs`)."""
+    return (c[0] == 1.0 and c[2] == 0.0 and c[3] == 0.0 and c[4] == 1.0 and c[6] == 0.0
+            and c[7] == 0.0 and c[9] == 1.0 and c[11] == 0.0 and c[13] == 0.0 and c[15] == 0.0
+            and c[17] == 0.0)
+
+
+@njit(cache=True, inline="always")
+def _blk_predict(c, euler, x, v, b1, th, b2, a, w):  # pragma: no cover
+    """(18a) ``Phi x + Delta u`` on the blocks (``c`` from :func:`_blk_coeffs`).
+
+    With ``euler`` (:func:`_blk_euler`) the terms whose coefficient is exactly 0 or 1 are
+    dropped: ``1 * x`` is ``x``, and adding ``0 * x`` (``+0.0`` for a finite ``x``) leaves a
+    sum unchanged, so each row is the general row's sum, in the same order, bit for bit
+    (tested). It halves the chain of dependent operations from one step to the next:
+    ``v' = (v + c5 b1) + c14 a`` is two additions deep instead of a product and three
+    additions. (The general row's ``0 * inf`` makes a NaN out of a diverged state: the
+    sparse row keeps the ``inf``.)
+    """
+    if euler:
+        return (x + c[1] * v,
+                (v + c[5] * b1) + c[14] * a,
+                c[8] * b1,
+                (th + c[10] * b2) + c[16] * w,
+                c[12] * b2)
     return (c[0] * x + c[1] * v + c[2] * b1 + c[13] * a,
             c[3] * x + c[4] * v + c[5] * b1 + c[14] * a,
             c[6] * x + c[7] * v + c[8] * b1 + c[15] * a,
@@ -217,6 +212,7 @@ def direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, i
     N = u.shape[0]
     M = epochs.shape[0]
     cf = _blk_coeffs(Phi, Delta)
+    eu = _blk_euler(cf)
     x, v, b1, th, b2 = x0[0], x0[1], x0[2], x0[3], x0[4]
     zx, zv, zb1, zth, zb2 = z0[0], z0[1], z0[2], z0[3], z0[4]
     j = 0
@@ -237,14 +233,14 @@ def direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, i
         x_out[k, 4] = b2
         a = u[k, 0]
         w = u[k, 1]
-        x, v, b1, th, b2 = _blk_predict(cf, x, v, b1, th, b2, a, w)  # (18a)
+        x, v, b1, th, b2 = _blk_predict(cf, eu, x, v, b1, th, b2, a, w)  # (18a)
         if ins:
             z_out[k, 0] = zx
             z_out[k, 1] = zv
             z_out[k, 2] = zb1
             z_out[k, 3] = zth
             z_out[k, 4] = zb2
-            zx, zv, zb1, zth, zb2 = _blk_predict(cf, zx, zv, zb1, zth, zb2, a, w)
+            zx, zv, zb1, zth, zb2 = _blk_predict(cf, eu, zx, zv, zb1, zth, zb2, a, w)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -257,6 +253,7 @@ def mc_direct_block(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv,
     R, N = u.shape[0], u.shape[1]
     M = epochs.shape[0]
     cf = _blk_coeffs(Phi, Delta)
+    eu = _blk_euler(cf)
     e = np.empty(5)
     for r in range(R):
         x, v, b1, th, b2 = x0[0], x0[1], x0[2], x0[3], x0[4]
@@ -292,53 +289,8 @@ def mc_direct_block(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv,
                 se_sum[k, a] += e[a] * e[a]
             a_ = u[r, k, 0]
             w = u[r, k, 1]
-            x, v, b1, th, b2 = _blk_predict(cf, x, v, b1, th, b2, a_, w)  # (18a)
+            x, v, b1, th, b2 = _blk_predict(cf, eu, x, v, b1, th, b2, a_, w)  # (18a)
 
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def feedback_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # pragma: no cover
-    """Indirect filter, closed loop: an INS ``z`` compensated by its bias estimates and an
-    error state ``e`` that is injected into the INS after each update and reset to 0."""
-    N = aid_mask.shape[0]
-    n, m = Delta.shape
-    z = x0.copy()  # INS: [x, v, b1_hat, theta, b2_hat]; starts at the prior mean
-    e = np.zeros(n)  # error state dx = x - z, prior mean 0
-    zn = np.empty(n)
-    en = np.empty(n)
-    nu = np.empty(m)
-    j = 0
-    for k in range(N):
-        if aid_mask[k]:
-            for i in range(m):  # dy = y - H z, innovation dy - H e
-                acc = y[j, i]
-                for c in range(n):
-                    acc -= H[i, c] * (z[c] + e[c])
-                nu[i] = acc
-                innov_out[j, i] = acc
-            for a in range(n):  # (16) on the error state
-                acc = e[a]
-                for i in range(m):
-                    acc += K[j, a, i] * nu[i]
-                e[a] = acc
-            for a in range(n):  # inject into the INS, reset the error state
-                z[a] += e[a]
-                e[a] = 0.0
-            j += 1
-        for a in range(n):
-            x_out[k, a] = z[a] + e[a]
-        for a in range(n):  # INS mechanisation with compensated IMU; error propagation
-            acc = 0.0
-            acc_e = 0.0
-            for c in range(n):
-                acc += Phi[a, c] * z[c]
-                acc_e += Phi[a, c] * e[c]
-            for i in range(m):
-                acc += Delta[a, i] * u[k, i]
-            zn[a] = acc
-            en[a] = acc_e
-        for a in range(n):
-            z[a] = zn[a]
-            e[a] = en[a]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -350,6 +302,7 @@ def feedback_block(Phi, Delta, K, x0, u, y, epochs, x_out, innov_out):  # pragma
     N = u.shape[0]
     M = epochs.shape[0]
     cf = _blk_coeffs(Phi, Delta)
+    eu = _blk_euler(cf)
     zx, zv, zb1, zth, zb2 = x0[0], x0[1], x0[2], x0[3], x0[4]  # INS, from the prior mean
     ex, ev, eb1, eth, eb2 = 0.0, 0.0, 0.0, 0.0, 0.0  # error state dx = x - z, prior mean 0
     j = 0
@@ -372,8 +325,8 @@ def feedback_block(Phi, Delta, K, x0, u, y, epochs, x_out, innov_out):  # pragma
         x_out[k, 4] = zb2 + eb2
         a = u[k, 0]
         w = u[k, 1]
-        zx, zv, zb1, zth, zb2 = _blk_predict(cf, zx, zv, zb1, zth, zb2, a, w)  # INS mechanisation
-        ex, ev, eb1, eth, eb2 = _blk_predict(cf, ex, ev, eb1, eth, eb2, 0.0, 0.0)  # e = Phi e
+        zx, zv, zb1, zth, zb2 = _blk_predict(cf, eu, zx, zv, zb1, zth, zb2, a, w)  # INS mechanisation
+        ex, ev, eb1, eth, eb2 = _blk_predict(cf, eu, ex, ev, eb1, eth, eb2, 0.0, 0.0)  # e = Phi e
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -84,21 +84,26 @@ class CovarianceSequence:
             arr.flags.writeable = False
 
 
+def _off_blocks() -> np.ndarray:
+    mask = np.ones((5, 5), dtype=bool)
+    for b in BLOCKS:
+        mask[np.ix_(b, b)] = False
+    return mask
+
+
+_OFF_BLOCKS = _off_blocks()  # True outside the blocks
+_H_BLOCKS = np.array([[1, 0, 0, 0, 0], [0, 0, 0, 1, 0]], dtype=float)
+
+
 def is_block_model(model) -> bool:
     """True when ``model`` has the lab's structure that the fast loops exploit: blocks
     ``[x, v, b1]`` and ``[theta, b2]`` in ``Phi``, ``Gamma Qd Gamma'`` and ``P0``, ``H``
     picking ``x`` and ``theta``, diagonal ``Rd``."""
-    n = model.Phi.shape[0]
-    if n != 5 or model.H.shape != (2, 5):
+    if model.Phi.shape != (5, 5) or model.H.shape != (2, 5) or model.P0.shape != (5, 5):
         return False
-    mask = np.zeros((5, 5), dtype=bool)
-    for b in BLOCKS:
-        mask[np.ix_(b, b)] = True
-    GQG = model.process_cov
-    off = ~mask
-    H_ok = np.array_equal(model.H, np.array([[1, 0, 0, 0, 0], [0, 0, 0, 1, 0]], dtype=float))
-    return (H_ok and not np.any(model.Phi[off]) and not np.any(GQG[off])
-            and not np.any(model.P0[off]) and model.Rd[0, 1] == 0 and model.Rd[1, 0] == 0)
+    return bool(np.array_equal(model.H, _H_BLOCKS) and not model.Phi[_OFF_BLOCKS].any()
+                and not model.process_cov[_OFF_BLOCKS].any() and not model.P0[_OFF_BLOCKS].any()
+                and model.Rd[0, 1] == 0 and model.Rd[1, 0] == 0)
 
 
 _CACHE: OrderedDict[bytes, CovarianceSequence] = OrderedDict()
