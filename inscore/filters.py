@@ -33,6 +33,7 @@ from .kalman import (
     direct_block,
     feedback_block,
     feedback_loop,
+    feedforward_block,
     is_block_model,
     state_loop,
 )
@@ -105,13 +106,19 @@ class Estimate:
 _NO_EPOCHS = np.zeros(0, dtype=np.int64)
 
 
+def _ins_start(model: Model) -> np.ndarray:
+    """The free INS's start: the prior mean with the bias states 0."""
+    z0 = np.array(model.x0, dtype=float)
+    z0[[2, 4]] = 0.0
+    return z0
+
+
 def free_ins(model: Model, u: np.ndarray) -> np.ndarray:
     """The free-running INS: ``z[k+1] = Phi z[k] + Delta u[k]`` from the prior mean with
     the bias states zero (raw IMU integrated, no aiding). Returns ``(N, 5)``."""
     u = np.ascontiguousarray(u, dtype=float)
     N = u.shape[0]
-    z0 = np.array(model.x0, dtype=float)
-    z0[[2, 4]] = 0.0
+    z0 = _ins_start(model)
     out = np.empty((N, 5))
     if is_block_model(model):  # the direct loop with no aiding epoch is the free INS
         direct_block(model.Phi, model.Delta, np.zeros((0, 5, 2)), z0, z0, u, np.zeros((0, 2)),
@@ -176,17 +183,17 @@ def run_filter(simulation: Simulation, mode: str = "direct", tuning: Tuning | No
         direct_block(model.Phi, model.Delta, seq.K, x0, x0, u, y, aid, x_hat, x_hat[:0], innov, False)
     elif mode == "indirect-feedback" and block:
         feedback_block(model.Phi, model.Delta, seq.K, x0, u, y, aid, x_hat, innov)
+    elif mode == "indirect-feedforward" and block:  # INS, error-state filter, sum: one pass
+        ins = np.empty((N, 5))
+        feedforward_block(model.Phi, model.Delta, seq.K, x0, _ins_start(model), u, y, aid, x_hat, ins,
+                          innov)
     elif mode == "indirect-feedforward":  # error-state filter on y - H z, no input
         ins = free_ins(model, u)
         e0 = x0 - ins[0]
         dy = np.ascontiguousarray(y - ins[aid] @ model.H.T)
-        zero = np.zeros_like(model.Delta)
-        if block:
-            direct_block(model.Phi, zero, seq.K, e0, e0, u, dy, aid, x_hat, x_hat[:0], innov, False)
-        else:
-            mask = np.zeros(N, dtype=np.bool_)
-            mask[aid] = True
-            state_loop(model.Phi, zero, model.H, seq.K, e0, u, dy, mask, x_hat, innov)
+        mask = np.zeros(N, dtype=np.bool_)
+        mask[aid] = True
+        state_loop(model.Phi, np.zeros_like(model.Delta), model.H, seq.K, e0, u, dy, mask, x_hat, innov)
         x_hat += ins
     else:  # any other model: the generic loops
         mask = np.zeros(N, dtype=np.bool_)

@@ -95,16 +95,29 @@ def nees(x_true: np.ndarray, x_hat: np.ndarray, P: np.ndarray) -> np.ndarray:
     return quadratic_form(e, P)
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _nis_2x2(nu, S, out):  # pragma: no cover
+    """``nu' S^-1 nu`` with the closed-form 2x2 inverse, the same expression as numpy's
+    (a diverged run gives inf/nan, silently)."""
+    for j in range(nu.shape[0]):
+        a, b, c, d = S[j, 0, 0], S[j, 0, 1], S[j, 1, 0], S[j, 1, 1]
+        n1, n2 = nu[j, 0], nu[j, 1]
+        out[j] = (d * n1 * n1 - (b + c) * n1 * n2 + a * n2 * n2) / (a * d - b * c)
+
+
 def nis(innovation: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """NIS ``nu' S^-1 nu`` per aiding epoch; ``(M,)``."""
+    """NIS ``nu' S^-1 nu`` per aiding epoch; ``(M,)``.
+
+    For ``S (M, 2, 2)`` the closed-form 2x2 inverse in a compiled loop (20x a batched solve,
+    and no temporaries); any other shape goes through :func:`quadratic_form`.
+    """
     nu, S = np.asarray(innovation), np.asarray(S)
     if nu.shape[0] == 0:
         return np.zeros(0)
-    if S.shape[-2:] == (2, 2):  # closed-form 2x2 inverse: 20x faster than a batched solve
-        a, b, c, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 0], S[:, 1, 1]
-        n1, n2 = nu[:, 0], nu[:, 1]
-        with np.errstate(invalid="ignore", over="ignore"):  # a diverged run gives inf/nan
-            return (d * n1 * n1 - (b + c) * n1 * n2 + a * n2 * n2) / (a * d - b * c)
+    if S.shape[-2:] == (2, 2) and S.ndim == 3 and nu.shape == (S.shape[0], 2):
+        out = np.empty(nu.shape[0])
+        _nis_2x2(np.ascontiguousarray(nu, dtype=float), np.ascontiguousarray(S, dtype=float), out)
+        return out
     return quadratic_form(nu, S)
 
 

@@ -8,7 +8,7 @@ filter uses, so a matched filter sees exactly the statistics it assumes:
 * exact: the same, plus the zero-order-hold term ``h^2/2 a[k]`` in ``x``.
 
 The biases follow ``b[k+1] = phi b[k] + n[k]`` (:func:`inscore.gauss_markov`),
-run by :func:`scipy.signal.lfilter`, starting from a draw of the prior. There is
+run by a compiled loop (:func:`gauss_markov_series`), starting from a draw of the prior. There is
 no Python loop per sample.
 
 Randomness: ``seed`` feeds a :class:`numpy.random.SeedSequence` that is split
@@ -23,13 +23,13 @@ from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
 import numpy as np
-from scipy.signal import lfilter
+from numba import njit
 
 from .discretize import gauss_markov
 from .profiles import profile_values
 from .scenario import Scenario
 
-__all__ = ["Simulation", "aiding_epochs", "simulate", "seed_streams"]
+__all__ = ["Simulation", "aiding_epochs", "gauss_markov_series", "simulate", "seed_streams"]
 
 _SOURCES = ("init", "w1", "w2", "w3", "w4", "v1", "v2")
 
@@ -85,12 +85,40 @@ class _ProfileArgs:
     step_time: float
 
 
-def _gm(b0: float, phi: float, var: float, n: np.ndarray) -> np.ndarray:
-    """``b[0] = b0``, ``b[k] = phi b[k-1] + sqrt(var) n[k-1]`` by lfilter."""
+@njit(cache=True, nogil=True, error_model="numpy")
+def _gm_loop(e, phi, out):  # pragma: no cover
+    """``out[0] = e[0]``, ``out[k] = e[k] + phi out[k-1]``: the recursion of
+    ``lfilter([1], [1, -phi], e)``, in its order of operations (bit for bit, tested)."""
+    b = e[0]
+    out[0] = b
+    for k in range(1, e.shape[0]):
+        b = e[k] + phi * b
+        out[k] = b
+
+
+def gauss_markov_series(b0: float, phi: float, var: float, n: np.ndarray) -> np.ndarray:
+    """A Gauss-Markov series ``b[0] = b0``, ``b[k] = phi b[k-1] + sqrt(var) n[k-1]``.
+
+    Parameters
+    ----------
+    b0 : float
+        The first value.
+    phi, var : float
+        One step of the process (:func:`inscore.gauss_markov`).
+    n : ndarray, shape (N - 1,)
+        Standard normal draws.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The numbers of ``scipy.signal.lfilter([1], [1, -phi], [b0, sqrt(var) n])``, bit
+        for bit, from a compiled loop (1.5-2x faster).
+    """
     e = np.empty(n.shape[0] + 1)
     e[0] = b0
-    e[1:] = np.sqrt(var) * n
-    return lfilter([1.0], [1.0, -phi], e)
+    np.multiply(np.sqrt(var), n, out=e[1:])
+    _gm_loop(e, float(phi), e)  # in place: out[k] is written after e[k] is read
+    return e
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,8 +199,8 @@ def simulate(scenario: Scenario | None = None, seed=0) -> Simulation:
     # Gauss-Markov biases (lab eq. 6-7)
     phi1, var1 = gauss_markov(s.T1, s.q2, h, s.discretization)
     phi2, var2 = gauss_markov(s.T2, s.q4, h, s.discretization)
-    b1 = _gm(x0[2], phi1, var1, rng["w2"].standard_normal(N - 1))
-    b2 = _gm(x0[4], phi2, var2, rng["w4"].standard_normal(N - 1))
+    b1 = gauss_markov_series(x0[2], phi1, var1, rng["w2"].standard_normal(N - 1))
+    b2 = gauss_markov_series(x0[4], phi2, var2, rng["w4"].standard_normal(N - 1))
 
     # Truth (lab eq. 4): cumulative sums of the forward-Euler recursion
     v = np.empty(N)

@@ -264,3 +264,23 @@ def test_block_kernels_equal_the_generic_loops_bitwise(disc):
         xb, nub = np.empty((N, 5)), np.empty_like(nu)
         kal.direct_block(m.Phi, Delta, seq.K, m.x0, m.x0, u, y, sim.aid_index, xb, xb[:0], nub, False)
         assert np.array_equal(xb, x) and np.array_equal(nub, nu)
+
+
+@pytest.mark.parametrize("disc", ["euler", "exact"])
+def test_feedforward_in_one_pass_is_the_three_passes_bit_for_bit(disc):
+    """feedforward_block (INS, error state, sum in one loop) against the free INS, then the
+    direct loop on y - H z with Delta = 0, then e + z."""
+    import inscore.kalman as kal
+
+    sim = inscore.simulate(inscore.Scenario(duration=20, discretization=disc, outages=((5.0, 9.0),)),
+                           seed=8)
+    est = inscore.run_filter(sim, mode="indirect-feedforward", tuning=TUNINGS["mistuned"])
+    m = est.model
+    ins = inscore.free_ins(m, sim.u)
+    e0 = m.x0 - ins[0]
+    dy = np.ascontiguousarray(sim.y - ins[sim.aid_index] @ m.H.T)
+    e, nu = np.empty_like(ins), np.empty((sim.aid_index.shape[0], 2))
+    kal.direct_block(m.Phi, np.zeros_like(m.Delta), est.covariance.K, e0, e0, np.ascontiguousarray(sim.u),
+                     dy, sim.aid_index, e, e[:0], nu, False)
+    assert np.array_equal(est.x_hat, e + ins) and np.array_equal(est.innovation, nu)
+    assert np.array_equal(est.x_ins, ins)

@@ -7,6 +7,7 @@ import pytest
 from scipy import stats
 
 import inscore
+from inscore.metrics import quadratic_form
 
 
 def test_chi2_bounds_single_and_averaged():
@@ -53,3 +54,18 @@ def test_compiled_nees_equals_the_batched_solve_and_falls_back():
     P = np.array(est.P)
     P[3] = np.diag([1.0, 1.0, 0.0, 1.0, 1.0])  # singular: pseudo-inverse, no exception
     assert np.isfinite(inscore.nees(sim.x_true, est.x_hat, P)[3])
+
+
+def test_nis_compiled_loop_is_the_closed_form_bit_for_bit():
+    rng = np.random.default_rng(3)
+    nu = rng.standard_normal((500, 2))
+    A = rng.standard_normal((500, 2, 2))
+    S = A @ A.transpose(0, 2, 1) + 0.1 * np.eye(2)
+    S[7] = 0.0  # a diverged run: inf/nan, no warning, no exception
+    a, b, c, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 0], S[:, 1, 1]
+    n1, n2 = nu[:, 0], nu[:, 1]
+    with np.errstate(all="ignore"):
+        want = (d * n1 * n1 - (b + c) * n1 * n2 + a * n2 * n2) / (a * d - b * c)
+    got = inscore.nis(nu, S)
+    assert np.array_equal(got, want, equal_nan=True) and np.isnan(got[7])
+    assert np.allclose(got[:7], quadratic_form(nu[:7], S[:7]), rtol=1e-10)

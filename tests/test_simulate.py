@@ -105,3 +105,15 @@ def test_profiles_run(profile):
     assert s.a.shape == s.t.shape and np.all(np.isfinite(s.a_m))
     if profile == "still":
         assert not s.a.any() and not s.omega.any()
+
+
+def test_gauss_markov_loop_is_lfilter_bit_for_bit():
+    from scipy.signal import lfilter
+
+    from inscore.simulate import gauss_markov_series
+
+    rng = np.random.default_rng(5)
+    n = rng.standard_normal(20_000)
+    for phi, var in ((0.98, 0.0016), (float(np.exp(-0.01 / 0.2)), 0.01), (0.95, 0.0)):
+        e = np.concatenate([[0.3], np.sqrt(var) * n])
+        assert np.array_equal(gauss_markov_series(0.3, phi, var, n), lfilter([1.0], [1.0, -phi], e))

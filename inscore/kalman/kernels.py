@@ -26,6 +26,7 @@ __all__ = [
     "direct_block",
     "feedback_block",
     "feedback_loop",
+    "feedforward_block",
     "mc_direct_block",
     "state_loop",
     "state_loop_batch",
@@ -241,6 +242,44 @@ def direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, i
             z_out[k, 3] = zth
             z_out[k, 4] = zb2
             zx, zv, zb1, zth, zb2 = _blk_predict(cf, eu, zx, zv, zb1, zth, zb2, a, w)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def feedforward_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out):  # pragma: no cover
+    """Indirect filter, open loop, for the lab's block model in one pass: the free INS ``z``
+    (raw IMU from ``z0``), the error state ``e = x - z`` estimated from ``dy = y - H z``
+    (prior mean ``x0 - z0``, no input: ``e = Phi e``) and ``x_out = e + z``, ``z_out = z``.
+    The same operations, in the same order, as the free INS, then :func:`direct_block` on
+    ``dy`` with ``Delta = 0``, then ``e + z`` (tested bit for bit)."""
+    N = u.shape[0]
+    M = epochs.shape[0]
+    cf = _blk_coeffs(Phi, Delta)
+    eu = _blk_euler(cf)
+    zx, zv, zb1, zth, zb2 = z0[0], z0[1], z0[2], z0[3], z0[4]
+    ex, ev, eb1, eth, eb2 = x0[0] - zx, x0[1] - zv, x0[2] - zb1, x0[3] - zth, x0[4] - zb2
+    j = 0
+    nxt = epochs[0] if M > 0 else -1
+    for k in range(N):
+        if k == nxt:
+            n1 = (y[j, 0] - zx) - ex  # innovation dy - H e, with dy = y - H z
+            n2 = (y[j, 1] - zth) - eth
+            innov_out[j, 0] = n1
+            innov_out[j, 1] = n2
+            ex, ev, eb1, eth, eb2 = _blk_update(K, j, n1, n2, ex, ev, eb1, eth, eb2)  # (16) on e
+            j += 1
+            nxt = epochs[j] if j < M else -1
+        x_out[k, 0] = ex + zx
+        x_out[k, 1] = ev + zv
+        x_out[k, 2] = eb1 + zb1
+        x_out[k, 3] = eth + zth
+        x_out[k, 4] = eb2 + zb2
+        z_out[k, 0] = zx
+        z_out[k, 1] = zv
+        z_out[k, 2] = zb1
+        z_out[k, 3] = zth
+        z_out[k, 4] = zb2
+        ex, ev, eb1, eth, eb2 = _blk_predict(cf, eu, ex, ev, eb1, eth, eb2, 0.0, 0.0)  # e = Phi e
+        zx, zv, zb1, zth, zb2 = _blk_predict(cf, eu, zx, zv, zb1, zth, zb2, u[k, 0], u[k, 1])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
