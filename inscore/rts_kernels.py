@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["cov_pass", "distinct_steps", "gain_times_innovation", "gains_table", "mean_pass"]
+__all__ = ["cov_pass", "distinct_steps", "gain_times_innovation", "gains_table", "mean_pass",
+           "mean_pass_blocks"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -235,3 +236,35 @@ def gains_table(P, roots, Phi, GQG, gains, terms):  # pragma: no cover
                     acc -= A[a, c] * gains[g, b, c]
                 terms[g, a, b] = acc
                 terms[g, b, a] = acc
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def mean_pass_blocks(x_hat, index, gains, K, innov, epochs, x_s):  # pragma: no cover
+    """:func:`mean_pass` for the lab's block model (``C`` on ``[x, v, b1]``, ``[theta, b2]``)
+    with the filter's prior recovered from the filter's own gains: ``x_bar = x_hat - K nu``
+    (16), ``K (M, 5, 2)`` as the filter used it, instead of recomputing ``K nu`` from ``P``.
+    Unrolled; the previous smoothed row is kept in registers."""
+    N = x_hat.shape[0]
+    j = epochs.shape[0] - 1
+    s0, s1, s2, s3, s4 = x_hat[N - 1, 0], x_hat[N - 1, 1], x_hat[N - 1, 2], x_hat[N - 1, 3], x_hat[N - 1, 4]
+    x_s[N - 1, 0], x_s[N - 1, 1], x_s[N - 1, 2], x_s[N - 1, 3], x_s[N - 1, 4] = s0, s1, s2, s3, s4
+    h0, h1, h2, h3, h4 = s0, s1, s2, s3, s4  # x_hat[k + 1]
+    for k in range(N - 2, -1, -1):
+        r0, r1, r2, r3, r4 = s0 - h0, s1 - h1, s2 - h2, s3 - h3, s4 - h4
+        while j >= 0 and epochs[j] > k + 1:
+            j -= 1
+        if j >= 0 and epochs[j] == k + 1:  # (16) x_bar = x_hat - K nu: r = x_s - x_hat + K nu
+            n1, n2 = innov[j, 0], innov[j, 1]
+            r0 += K[j, 0, 0] * n1 + K[j, 0, 1] * n2
+            r1 += K[j, 1, 0] * n1 + K[j, 1, 1] * n2
+            r2 += K[j, 2, 0] * n1 + K[j, 2, 1] * n2
+            r3 += K[j, 3, 0] * n1 + K[j, 3, 1] * n2
+            r4 += K[j, 4, 0] * n1 + K[j, 4, 1] * n2
+        g = index[k]
+        h0, h1, h2, h3, h4 = x_hat[k, 0], x_hat[k, 1], x_hat[k, 2], x_hat[k, 3], x_hat[k, 4]
+        s0 = h0 + gains[g, 0, 0] * r0 + gains[g, 0, 1] * r1 + gains[g, 0, 2] * r2
+        s1 = h1 + gains[g, 1, 0] * r0 + gains[g, 1, 1] * r1 + gains[g, 1, 2] * r2
+        s2 = h2 + gains[g, 2, 0] * r0 + gains[g, 2, 1] * r1 + gains[g, 2, 2] * r2
+        s3 = h3 + gains[g, 3, 3] * r3 + gains[g, 3, 4] * r4
+        s4 = h4 + gains[g, 4, 3] * r3 + gains[g, 4, 4] * r4
+        x_s[k, 0], x_s[k, 1], x_s[k, 2], x_s[k, 3], x_s[k, 4] = s0, s1, s2, s3, s4

@@ -50,7 +50,7 @@ import numpy as np
 
 from .errors import InscoreValueError
 from .lru import ByteLRU
-from .rts_kernels import cov_pass, distinct_steps, gains_table, mean_pass
+from .rts_kernels import cov_pass, distinct_steps, gains_table, mean_pass, mean_pass_blocks
 
 __all__ = ["Smoothed", "smooth"]
 
@@ -178,12 +178,12 @@ def _cache_key(model, N: int, aid_index: np.ndarray) -> bytes:
     return hsh.digest()
 
 
-def _backward_cached(model, P: np.ndarray, aid_index: np.ndarray) -> _Backward:
-    key = _cache_key(model, P.shape[0], aid_index)
+def _backward_cached(model, estimate, aid_index: np.ndarray) -> _Backward:
+    key = _cache_key(model, estimate.x_hat.shape[0], aid_index)
     hit = _CACHE.get(key)
     if hit is not None:
         return hit
-    back = _backward(model, P, aid_index)
+    back = _backward(model, estimate.P, aid_index)  # P only when it is not cached
     for arr in (back.index, back.gains, back.P_s):
         arr.flags.writeable = False
     _CACHE.put(key, back, back.P_s.nbytes + back.gains.nbytes + back.index.nbytes)
@@ -222,7 +222,7 @@ def smooth(estimate, u: np.ndarray | None = None) -> Smoothed:
     N, n = x_hat.shape
     m = model.H.shape[0]
     aid = np.ascontiguousarray(estimate.aid_index, dtype=np.int64)
-    back = _backward_cached(model, estimate.P, aid)
+    back = _backward_cached(model, estimate, aid)
     explicit = u is not None
     if explicit:
         u = np.ascontiguousarray(u, dtype=float)
@@ -236,7 +236,12 @@ def smooth(estimate, u: np.ndarray | None = None) -> Smoothed:
         S = np.ascontiguousarray(estimate.S, dtype=float)
         innov = np.ascontiguousarray(estimate.innovation, dtype=float)
     x_s = np.empty_like(x_hat)
-    if N > 1:
+    K = getattr(getattr(estimate, "covariance", None), "K", None)
+    blocks = (not explicit and K is not None and K.shape == (aid.shape[0], 5, 2)
+              and back.starts.tolist() == [0, 3] and back.sizes.tolist() == [3, 2])
+    if N > 1 and blocks:  # the lab's blocks, the filter's own gains (no P read)
+        mean_pass_blocks(x_hat, back.index, back.gains, np.ascontiguousarray(K), innov, aid, x_s)
+    elif N > 1:
         mean_pass(x_hat, back.index, back.gains, back.starts, back.sizes, estimate.P, S, innov, aid,
                    np.ascontiguousarray(model.Phi, dtype=float),
                    np.ascontiguousarray(model.Delta, dtype=float),

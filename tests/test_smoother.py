@@ -176,3 +176,23 @@ def test_bad_input_names_the_parameter():
     est = inscore.run_filter(inscore.simulate(inscore.Scenario(duration=1.0)))
     with pytest.raises(inscore.InscoreValueError, match="u has shape"):
         inscore.smooth(est, u=np.zeros((3, 2)))
+
+
+@pytest.mark.parametrize("disc", sorted(OUTAGE))
+def test_block_mean_pass_with_the_filters_gains_equals_the_general_pass(disc):
+    """The lab's blocks take mean_pass_blocks (x_bar = x_hat - K nu with the filter's own K);
+    an estimate without its covariance sequence takes the general pass, which recomputes K nu
+    from P: the same numbers to rounding."""
+    sim = inscore.simulate(OUTAGE[disc].replace(duration=30.0), seed=11)
+    est = inscore.run_filter(sim)
+    fast = inscore.smooth(est)
+
+    class NoSequence:  # the estimate's fields, no covariance attribute
+        def __getattr__(self, name):
+            if name == "covariance":
+                raise AttributeError(name)
+            return getattr(est, name)
+
+    slow = inscore.smooth(NoSequence())
+    np.testing.assert_allclose(fast.x_s, slow.x_s, rtol=1e-12, atol=1e-13 * np.max(np.abs(slow.x_s)))
+    assert not np.array_equal(fast.x_s, est.x_hat)
