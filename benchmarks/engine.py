@@ -219,6 +219,7 @@ def main(argv=None) -> int:
           f"one core, same run (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     ratio = math.inf
     agree = 0.0
+    smoother_ratio = 0.0
     for steps in ((10_000,) if ns.quick else (100_000, 1_000_000)):
         sc = inscore.Scenario(duration=(steps - 1) * 0.01)
         sim = inscore.simulate(sc, seed=0)
@@ -241,14 +242,19 @@ def main(argv=None) -> int:
         print(f"  FilterPy, faster loop       {fp / 1e3:10.1f} k steps/s   (max relative difference of "
               f"the estimates {agree:.1e})")
         inscore.smooth(est)  # the smoother's covariance part is cached per model, like the filter's
-        t_sm = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            inscore.smooth(est)
-            t_sm.append(time.perf_counter() - t0)
-        sm = steps / float(np.median(t_sm))
-        print(f"  inscore smooth (RTS, warm)  {sm / 1e6:10.2f} M steps/s   ({ins / sm:.2f}x the filter's "
-              f"time; target <= 2x)")
+        t_fw, t_sm = _paired_median_times(lambda: inscore.run_filter(sim),  # noqa: B023
+                                          lambda: inscore.smooth(est), 5)  # noqa: B023
+        print(f"  inscore smooth (RTS, warm)  {steps / t_sm / 1e6:10.2f} M steps/s   (smoother pass / filter "
+              f"pass: {t_sm / t_fw:.2f}x warm, {t_sm * ins / steps:.2f}x the cold filter; target <= 2x)")
+        if steps == 1_000_000:
+            smoother_ratio = t_sm / t_fw
+        inscore.kalman.clear_cache()
+        fresh = inscore.run_filter(sim)
+        t0 = time.perf_counter()
+        fresh.P  # noqa: B018  (completes the shared sequence's periodic copies, once)
+        t_p = time.perf_counter() - t0
+        print(f"  first read of Estimate.P (writes its {steps * 200 / 1e6:.0f} MB of periodic copies, once "
+              f"per model): {t_p * 1e3:.1f} ms; run_filter + that read: {(steps / ins + t_p) * 1e3:.1f} ms")
         if steps == 1_000_000 or ns.quick:
             sim2 = inscore.simulate(sc, seed=1)  # a new seed of the same model: covariance reused
             sim2_b = before.simulate(before.Scenario(duration=sc.duration), seed=1)
@@ -282,6 +288,9 @@ def main(argv=None) -> int:
     if agree > 1e-9:
         print("FAIL: inscore and FilterPy disagree")
         return 1
+    if smoother_ratio:
+        print(f"smoother pass / filter pass at 1e6 steps (warm, median): {smoother_ratio:.2f}x "
+              f"(target <= 2x: {'met' if smoother_ratio <= 2.0 else 'NOT met'})")
     if ratio < TARGET_RATIO / 2:
         print(f"FAIL: ratio {ratio:.0f}x is below half the target")
         return 1
