@@ -34,6 +34,7 @@ IEEE Trans. Automatic Control 23(3), 1978.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.linalg import expm
@@ -140,10 +141,12 @@ class Model:
     h: float
     """Step (s)."""
 
-    @property
+    @cached_property
     def process_cov(self) -> np.ndarray:
-        """``Gamma Qd Gamma'`` (5, 5)."""
-        return self.Gamma @ self.Qd @ self.Gamma.T
+        """``Gamma Qd Gamma'`` (5, 5), computed once (read-only)."""
+        out = self.Gamma @ self.Qd @ self.Gamma.T
+        out.flags.writeable = False
+        return out
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The matrices by name (the NPZ export's model keys)."""
@@ -153,15 +156,24 @@ class Model:
 def build_model(scenario, tuning=None) -> Model:
     """The discrete model of ``scenario`` as the filter with ``tuning`` sees it.
 
-    ``tuning=None`` is the matched filter (:meth:`Tuning.matched`).
+    ``tuning=None`` is the matched filter (:meth:`Tuning.matched`). Equal scenarios and
+    tunings give the same :class:`Model` object (the last 64 are kept): every filter mode,
+    seed and run of a view reuses one, and its arrays are read-only.
     """
     from .scenario import Tuning
 
-    tuning = Tuning() if tuning is None else tuning
+    return _build_model(scenario, Tuning() if tuning is None else tuning)
+
+
+@lru_cache(maxsize=64)
+def _build_model(scenario, tuning) -> Model:
     par = tuning.resolve(scenario)
     cm = continuous_model(scenario.T1, scenario.T2)
     disc = euler if scenario.discretization == "euler" else exact
     Phi, Delta, Gamma, Qd = disc(cm["A"], cm["B"], cm["E"], np.diag(par["q"]), scenario.h)
     Rd = np.diag(par["r"] / scenario.aid_interval)
-    return Model(Phi=Phi, Delta=Delta, Gamma=Gamma, H=cm["H"], Qd=Qd, Rd=Rd,
-                 x0=par["x0"], P0=np.diag(par["P0"]), h=scenario.h)
+    model = Model(Phi=Phi, Delta=Delta, Gamma=Gamma, H=cm["H"], Qd=Qd, Rd=Rd,
+                  x0=par["x0"], P0=np.diag(par["P0"]), h=scenario.h)
+    for arr in model.arrays().values():  # shared between callers
+        arr.flags.writeable = False
+    return model

@@ -68,3 +68,12 @@ def test_euler_inflation_factor_is_the_stationary_variance_ratio():
     phi, var = inscore.gauss_markov(T, q, h, "euler")
     assert var / (1 - phi**2) / (q * T / 2) == pytest.approx(inscore.euler_variance_inflation(h, T))
     assert inscore.euler_variance_inflation(0.4, 0.2) == np.inf
+
+
+def test_equal_scenarios_share_one_read_only_model():
+    a = inscore.build_model(inscore.Scenario(duration=7.0))
+    assert inscore.build_model(inscore.Scenario(duration=7.0), inscore.Tuning()) is a
+    assert inscore.build_model(inscore.Scenario(duration=7.0), inscore.Tuning(q_scale=2.0)) is not a
+    for name, arr in a.arrays().items():
+        assert not arr.flags.writeable, name
+    assert not a.process_cov.flags.writeable and a.process_cov is a.process_cov
