@@ -248,11 +248,15 @@ def main(argv=None) -> int:
               f"pass: {t_sm / t_fw:.2f}x warm, {t_sm * ins / steps:.2f}x the cold filter; target <= 2x)")
         if steps == 1_000_000:
             smoother_ratio = t_sm / t_fw
-        inscore.kalman.clear_cache()
-        fresh = inscore.run_filter(sim)
-        t0 = time.perf_counter()
-        fresh.P  # noqa: B018  (completes the shared sequence's periodic copies, once)
-        t_p = time.perf_counter() - t0
+        t_reads = []
+        for _ in range(3):  # the median of three (memory traffic is what a busy machine slows most)
+            inscore.kalman.clear_cache()
+            fresh = inscore.run_filter(sim)
+            t0 = time.perf_counter()
+            fresh.P  # noqa: B018  (completes the shared sequence's periodic copies, once)
+            t_reads.append(time.perf_counter() - t0)
+            del fresh
+        t_p = float(np.median(t_reads))
         print(f"  first read of Estimate.P (writes its {steps * 200 / 1e6:.0f} MB of periodic copies, once "
               f"per model): {t_p * 1e3:.1f} ms; run_filter + that read: {(steps / ins + t_p) * 1e3:.1f} ms")
         if steps == 1_000_000 or ns.quick:
