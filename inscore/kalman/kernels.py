@@ -169,6 +169,16 @@ def _blk_update(K, j, n1, n2, x, v, b1, th, b2):  # pragma: no cover
 
 
 @njit(cache=True, inline="always")
+def _blk_row(out, k, x, v, b1, th, b2):  # pragma: no cover
+    """``out[k] = [x, v, b1, th, b2]``."""
+    out[k, 0] = x
+    out[k, 1] = v
+    out[k, 2] = b1
+    out[k, 3] = th
+    out[k, 4] = b2
+
+
+@njit(cache=True, inline="always")
 def _blk_euler(c):  # pragma: no cover
     """True when the block model has forward Euler's pattern (lab eq. 11): ``Phi = I + hA``
     has ones on the diagonal of ``x, v, theta`` and zeros at ``[0, 2]``, ``[1, 0]``,
@@ -227,20 +237,12 @@ def direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, i
             x, v, b1, th, b2 = _blk_update(K, j, n1, n2, x, v, b1, th, b2)  # (16)
             j += 1
             nxt = epochs[j] if j < M else -1
-        x_out[k, 0] = x
-        x_out[k, 1] = v
-        x_out[k, 2] = b1
-        x_out[k, 3] = th
-        x_out[k, 4] = b2
+        _blk_row(x_out, k, x, v, b1, th, b2)
         a = u[k, 0]
         w = u[k, 1]
         x, v, b1, th, b2 = _blk_predict(cf, eu, x, v, b1, th, b2, a, w)  # (18a)
         if ins:
-            z_out[k, 0] = zx
-            z_out[k, 1] = zv
-            z_out[k, 2] = zb1
-            z_out[k, 3] = zth
-            z_out[k, 4] = zb2
+            _blk_row(z_out, k, zx, zv, zb1, zth, zb2)
             zx, zv, zb1, zth, zb2 = _blk_predict(cf, eu, zx, zv, zb1, zth, zb2, a, w)
 
 
@@ -268,16 +270,8 @@ def feedforward_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_o
             ex, ev, eb1, eth, eb2 = _blk_update(K, j, n1, n2, ex, ev, eb1, eth, eb2)  # (16) on e
             j += 1
             nxt = epochs[j] if j < M else -1
-        x_out[k, 0] = ex + zx
-        x_out[k, 1] = ev + zv
-        x_out[k, 2] = eb1 + zb1
-        x_out[k, 3] = eth + zth
-        x_out[k, 4] = eb2 + zb2
-        z_out[k, 0] = zx
-        z_out[k, 1] = zv
-        z_out[k, 2] = zb1
-        z_out[k, 3] = zth
-        z_out[k, 4] = zb2
+        _blk_row(x_out, k, ex + zx, ev + zv, eb1 + zb1, eth + zth, eb2 + zb2)
+        _blk_row(z_out, k, zx, zv, zb1, zth, zb2)
         ex, ev, eb1, eth, eb2 = _blk_predict(cf, eu, ex, ev, eb1, eth, eb2, 0.0, 0.0)  # e = Phi e
         zx, zv, zb1, zth, zb2 = _blk_predict(cf, eu, zx, zv, zb1, zth, zb2, u[k, 0], u[k, 1])
 
@@ -357,11 +351,7 @@ def feedback_block(Phi, Delta, K, x0, u, y, epochs, x_out, innov_out):  # pragma
             ex, ev, eb1, eth, eb2 = 0.0, 0.0, 0.0, 0.0, 0.0  # and reset
             j += 1
             nxt = epochs[j] if j < M else -1
-        x_out[k, 0] = zx + ex
-        x_out[k, 1] = zv + ev
-        x_out[k, 2] = zb1 + eb1
-        x_out[k, 3] = zth + eth
-        x_out[k, 4] = zb2 + eb2
+        _blk_row(x_out, k, zx + ex, zv + ev, zb1 + eb1, zth + eth, zb2 + eb2)
         a = u[k, 0]
         w = u[k, 1]
         zx, zv, zb1, zth, zb2 = _blk_predict(cf, eu, zx, zv, zb1, zth, zb2, a, w)  # INS mechanisation
