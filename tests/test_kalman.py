@@ -6,6 +6,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 
 import inscore
 import inscore.kalman as kal
@@ -91,3 +92,20 @@ def test_P_is_completed_when_first_read_and_equals_the_full_recursion():
     assert np.array_equal(est.P, full.P) and seq.complete and est.P is seq.P
     assert not est.P.flags.writeable  # the cached, shared sequence stays read-only
     assert np.array_equal(est.sigma, np.sqrt(np.einsum("kii->ki", full.P)))
+
+
+def test_the_cache_key_tells_epoch_sets_apart():
+    """The epochs enter the key in run-length form: sets that differ in one epoch, in where a
+    gap changes, or only in their first epoch are different keys."""
+    sim = inscore.simulate(inscore.Scenario(duration=10), seed=0)
+    model = inscore.build_model(sim.scenario)
+    N = sim.t.shape[0]
+    base = np.arange(0, N - 5, 10)
+    variants = [base, np.delete(base, 40), np.delete(base, 41), base[1:], base + 1, base[:-1],
+                np.concatenate([base[:50], base[50:] + 1]), np.concatenate([base[:51], base[51:] + 1])]
+    kal.clear_cache()
+    seqs = [kal.covariance_sequence(model, N, v) for v in variants]
+    assert len({id(s) for s in seqs}) == len(variants)
+    assert kal.covariance_sequence(model, N, base.copy()) is seqs[0]
+    with pytest.raises(ValueError, match="strictly increasing"):
+        kal.covariance_sequence(model, N, np.array([0, 10, 10, 20]))

@@ -112,13 +112,20 @@ _CACHE_MAX_BYTES = 512 * 2**20
 _CACHE_MAX_ENTRIES = 16
 
 
-def _key(model, N, aid_index) -> bytes:
+def _key(model, N, aid_index, gaps) -> bytes:
+    """Digest of the model's matrices, ``N`` and the epochs. The epochs enter in run-length
+    form (the first epoch, then where the gap between epochs changes and to what): the
+    same information as the array, a few numbers instead of 8 bytes an epoch to hash."""
     hsh = hashlib.blake2b(digest_size=20)
-    for arr in (model.Phi, model.process_cov, model.H, model.Rd, model.P0,
-                np.asarray(aid_index, dtype=np.int64)):
+    for arr in (model.Phi, model.process_cov, model.H, model.Rd, model.P0):
         hsh.update(np.ascontiguousarray(arr).tobytes())
         hsh.update(str(arr.shape).encode())
-    hsh.update(str(N).encode())
+    change = np.flatnonzero(gaps[1:] != gaps[:-1]) + 1  # gaps[change[i]] starts a new run
+    first = aid_index[:1]
+    for arr in (first, gaps[:1], change, gaps[change]):
+        hsh.update(np.ascontiguousarray(arr, dtype=np.int64).tobytes())
+        hsh.update(str(arr.shape).encode())
+    hsh.update(f"{N} {aid_index.shape[0]}".encode())
     return hsh.digest()
 
 
@@ -174,9 +181,10 @@ def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
     compiled loop releases the GIL). The arrays are read-only; copy them to modify.
     """
     aid_index = np.ascontiguousarray(aid_index, dtype=np.int64)
-    if aid_index.size and (aid_index[0] < 0 or aid_index[-1] >= N or np.any(np.diff(aid_index) <= 0)):
+    gaps = np.diff(aid_index)
+    if aid_index.size and (aid_index[0] < 0 or aid_index[-1] >= N or (gaps.size and gaps.min() <= 0)):
         raise ValueError("aid_index must be strictly increasing indices in [0, N)")
-    key = _key(model, N, aid_index)
+    key = _key(model, N, aid_index, gaps)
     with _CACHE_LOCK:
         hit = _CACHE.get(key)
         if hit is not None:
