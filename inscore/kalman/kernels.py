@@ -77,7 +77,8 @@ def cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut, runs): 
     again, and by induction every following segment of that length repeats too. With
     ``shortcut``, such a run of repeats is not computed: it is recorded in ``runs`` as
     ``(k0, k1, j0, j1)`` -- steps ``k0..k1-1`` repeat ``P_out[k0 - gap:k0]`` and epochs
-    ``j0..j1-1`` repeat epoch ``j0 - 1`` -- and filled by the caller with array copies.
+    ``j0..j1-1`` repeat epoch ``j0 - 1``; the loop copies ``K`` and ``S`` of those epochs (a few
+    numbers each), and the caller copies ``P`` (200 bytes a step) when it is first read.
     The lab's Riccati recursion reaches such a fixed point after about 120 epochs. The
     test ``test_periodic_shortcut_is_bitwise_the_full_recursion`` compares both paths
     bitwise. Returns the number of runs.
@@ -110,6 +111,13 @@ def cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut, runs): 
                     runs[nruns, 2] = j
                     runs[nruns, 3] = j1
                     nruns += 1
+                    for jj in range(j, j1):  # the gains and S of the repeated epochs, here
+                        for a in range(5):
+                            K_out[jj, a, 0] = K_out[j - 1, a, 0]
+                            K_out[jj, a, 1] = K_out[j - 1, a, 1]
+                        for a in range(2):
+                            S_out[jj, a, 0] = S_out[j - 1, a, 0]
+                            S_out[jj, a, 1] = S_out[j - 1, a, 1]
                     k = k1
                     j = j1
                     continue  # P is still the prior of the epoch at k1

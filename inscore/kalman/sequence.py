@@ -149,11 +149,9 @@ def compute_sequence(model, N: int, aid_index, shortcut: bool = True) -> Covaria
                         np.ascontiguousarray(model.Rd), np.ascontiguousarray(model.P0, dtype=float),
                         aid_index, N, P_out, K_out, S_out, shortcut, runs)
     repeats = []
-    for k0, k1, j0, j1 in runs[:nruns]:  # K and S now; P's copies when P is first read
+    for k0, k1, j0, _j1 in runs[:nruns]:  # K and S are complete; P's copies when P is first read
         gap = int(aid_index[j0 + 1] - aid_index[j0]) if j0 + 1 < M else int(k1 - k0)
         repeats.append((int(k0), int(k1), gap))
-        K_out[j0:j1] = K_out[j0 - 1]
-        S_out[j0:j1] = S_out[j0 - 1]
     return CovarianceSequence(P_out, K_out, S_out, repeats)
 
 
