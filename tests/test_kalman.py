@@ -6,6 +6,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 
 import inscore
 import inscore.kalman as kal
@@ -77,3 +78,34 @@ def test_a_sequence_up_to_half_the_cache_is_kept(monkeypatch):
     kal.clear_cache()
     a = kal.covariance_sequence(model, sim.t.shape[0], sim.aid_index)
     assert kal.covariance_sequence(model, sim.t.shape[0], sim.aid_index) is a
+
+
+def test_P_is_completed_when_first_read_and_equals_the_full_recursion():
+    """run_filter does not write P's periodic copies; the first reader of P does, bitwise."""
+    sim = inscore.simulate(inscore.Scenario(duration=60), seed=0)
+    kal.clear_cache()
+    est = inscore.run_filter(sim)
+    seq = est.covariance
+    assert not seq.complete and seq.nbytes == 25 * 8 * sim.t.shape[0] + seq.K.nbytes + seq.S.nbytes
+    full = kal.compute_sequence(est.model, sim.t.shape[0], sim.aid_index, shortcut=False)
+    assert full.complete
+    assert np.array_equal(est.P, full.P) and seq.complete and est.P is seq.P
+    assert not est.P.flags.writeable  # the cached, shared sequence stays read-only
+    assert np.array_equal(est.sigma, np.sqrt(np.einsum("kii->ki", full.P)))
+
+
+def test_the_cache_key_tells_epoch_sets_apart():
+    """The epochs enter the key in run-length form: sets that differ in one epoch, in where a
+    gap changes, or only in their first epoch are different keys."""
+    sim = inscore.simulate(inscore.Scenario(duration=10), seed=0)
+    model = inscore.build_model(sim.scenario)
+    N = sim.t.shape[0]
+    base = np.arange(0, N - 5, 10)
+    variants = [base, np.delete(base, 40), np.delete(base, 41), base[1:], base + 1, base[:-1],
+                np.concatenate([base[:50], base[50:] + 1]), np.concatenate([base[:51], base[51:] + 1])]
+    kal.clear_cache()
+    seqs = [kal.covariance_sequence(model, N, v) for v in variants]
+    assert len({id(s) for s in seqs}) == len(variants)
+    assert kal.covariance_sequence(model, N, base.copy()) is seqs[0]
+    with pytest.raises(ValueError, match="strictly increasing"):
+        kal.covariance_sequence(model, N, np.array([0, 10, 10, 20]))

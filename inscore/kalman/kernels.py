@@ -3,10 +3,12 @@
 Each loop is checked against the numpy reference (:mod:`inscore.kalman.reference`) in
 ``tests/test_filters.py``. The covariance loop :func:`cov_blocks` is the only one with
 arithmetic of its own (the scalar Joseph update, the mirrored prediction and the bitwise
-fixed-point shortcut): its docstring derives each from the lab's equations. The state
-loops are eq. 16 and 18a line by line; the ``*_block`` variants unroll them for the lab's
-block model (``[x, v, b1]``, ``[theta, b2]``; ``H`` picks ``x`` and ``theta``), doing the
-same arithmetic in the same order without the multiplications by structural zeros.
+fixed-point shortcut): its docstring derives each from the lab's equations. The generic
+state loops (eq. 16 and 18a line by line, any model) live in :mod:`inscore.kalman.generic`
+and are importable from here; the ``*_block`` variants unroll them for the lab's block model
+(``[x, v, b1]``, ``[theta, b2]``; ``H`` picks ``x`` and ``theta``), doing the same arithmetic
+in the same order without the multiplications by structural zeros (and, for forward Euler,
+without those by the exact zeros and ones of ``I + hA``: :func:`_blk_predict`).
 
 All loops take preallocated output arrays and return nothing (or a count), so a caller
 controls every allocation.
@@ -17,11 +19,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .generic import feedback_loop, state_loop
+
 __all__ = [
     "cov_blocks",
     "direct_block",
     "feedback_block",
     "feedback_loop",
+    "feedforward_block",
     "mc_direct_block",
     "state_loop",
     "state_loop_batch",
@@ -72,7 +77,8 @@ def cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut, runs): 
     again, and by induction every following segment of that length repeats too. With
     ``shortcut``, such a run of repeats is not computed: it is recorded in ``runs`` as
     ``(k0, k1, j0, j1)`` -- steps ``k0..k1-1`` repeat ``P_out[k0 - gap:k0]`` and epochs
-    ``j0..j1-1`` repeat epoch ``j0 - 1`` -- and filled by the caller with array copies.
+    ``j0..j1-1`` repeat epoch ``j0 - 1``; the loop copies ``K`` and ``S`` of those epochs (a few
+    numbers each), and the caller copies ``P`` (200 bytes a step) when it is first read.
     The lab's Riccati recursion reaches such a fixed point after about 120 epochs. The
     test ``test_periodic_shortcut_is_bitwise_the_full_recursion`` compares both paths
     bitwise. Returns the number of runs.
@@ -105,6 +111,13 @@ def cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut, runs): 
                     runs[nruns, 2] = j
                     runs[nruns, 3] = j1
                     nruns += 1
+                    for jj in range(j, j1):  # the gains and S of the repeated epochs, here
+                        for a in range(5):
+                            K_out[jj, a, 0] = K_out[j - 1, a, 0]
+                            K_out[jj, a, 1] = K_out[j - 1, a, 1]
+                        for a in range(2):
+                            S_out[jj, a, 0] = S_out[j - 1, a, 0]
+                            S_out[jj, a, 1] = S_out[j - 1, a, 1]
                     k = k1
                     j = j1
                     continue  # P is still the prior of the epoch at k1
@@ -147,41 +160,6 @@ def cov_blocks(Phi, Q, Rd, P0, epochs, N, P_out, K_out, S_out, shortcut, runs): 
     return nruns
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def state_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # pragma: no cover
-    """State recursion (eq. 16, 18a) with a precomputed gain sequence ``K (M, n, m)``."""
-    N = aid_mask.shape[0]
-    n, m = Delta.shape
-    x = x0.copy()
-    xn = np.empty(n)
-    nu = np.empty(m)
-    j = 0
-    for k in range(N):
-        if aid_mask[k]:
-            for i in range(m):
-                acc = y[j, i]
-                for c in range(n):
-                    acc -= H[i, c] * x[c]
-                nu[i] = acc
-                innov_out[j, i] = acc
-            for a in range(n):  # (16) x = x + K (y - H x)
-                acc = x[a]
-                for i in range(m):
-                    acc += K[j, a, i] * nu[i]
-                x[a] = acc
-            j += 1
-        for a in range(n):
-            x_out[k, a] = x[a]
-        for a in range(n):  # (18a) x = Phi x + Delta u
-            acc = 0.0
-            for c in range(n):
-                acc += Phi[a, c] * x[c]
-            for i in range(m):
-                acc += Delta[a, i] * u[k, i]
-            xn[a] = acc
-        for a in range(n):
-            x[a] = xn[a]
-
 
 @njit(cache=True, inline="always")
 def _blk_coeffs(Phi, Delta):  # pragma: no cover
@@ -199,8 +177,44 @@ def _blk_update(K, j, n1, n2, x, v, b1, th, b2):  # pragma: no cover
 
 
 @njit(cache=True, inline="always")
-def _blk_predict(c, x, v, b1, th, b2, a, w):  # pragma: no cover
-    """(18a) ``Phi x + Delta u`` on the blocks (``c`` from :func:`_blk_coeffs`)."""
+def _blk_row(out, k, x, v, b1, th, b2):  # pragma: no cover
+    """``out[k] = [x, v, b1, th, b2]``."""
+    out[k, 0] = x
+    out[k, 1] = v
+    out[k, 2] = b1
+    out[k, 3] = th
+    out[k, 4] = b2
+
+
+@njit(cache=True, inline="always")
+def _blk_euler(c):  # pragma: no cover
+    """True when the block model has forward Euler's pattern (lab eq. 11): ``Phi = I + hA``
+    has ones on the diagonal of ``x, v, theta`` and zeros at ``[0, 2]``, ``[1, 0]``,
+    ``[2, 0]``, ``[2, 1]``, ``[4, 3]``, and ``Delta = hB`` zeros at ``[0, 0]``, ``[2, 0]``,
+    ``[4, 1]`` (``c`` from :func:`_blk_coeffs`)."""
+    return (c[0] == 1.0 and c[2] == 0.0 and c[3] == 0.0 and c[4] == 1.0 and c[6] == 0.0
+            and c[7] == 0.0 and c[9] == 1.0 and c[11] == 0.0 and c[13] == 0.0 and c[15] == 0.0
+            and c[17] == 0.0)
+
+
+@njit(cache=True, inline="always")
+def _blk_predict(c, euler, x, v, b1, th, b2, a, w):  # pragma: no cover
+    """(18a) ``Phi x + Delta u`` on the blocks (``c`` from :func:`_blk_coeffs`).
+
+    With ``euler`` (:func:`_blk_euler`) the terms whose coefficient is exactly 0 or 1 are
+    dropped: ``1 * x`` is ``x``, and adding ``0 * x`` (``+0.0`` for a finite ``x``) leaves a
+    sum unchanged, so each row is the general row's sum, in the same order, bit for bit
+    (tested). It halves the chain of dependent operations from one step to the next:
+    ``v' = (v + c5 b1) + c14 a`` is two additions deep instead of a product and three
+    additions. (The general row's ``0 * inf`` makes a NaN out of a diverged state: the
+    sparse row keeps the ``inf``.)
+    """
+    if euler:
+        return (x + c[1] * v,
+                (v + c[5] * b1) + c[14] * a,
+                c[8] * b1,
+                (th + c[10] * b2) + c[16] * w,
+                c[12] * b2)
     return (c[0] * x + c[1] * v + c[2] * b1 + c[13] * a,
             c[3] * x + c[4] * v + c[5] * b1 + c[14] * a,
             c[6] * x + c[7] * v + c[8] * b1 + c[15] * a,
@@ -217,6 +231,7 @@ def direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, i
     N = u.shape[0]
     M = epochs.shape[0]
     cf = _blk_coeffs(Phi, Delta)
+    eu = _blk_euler(cf)
     x, v, b1, th, b2 = x0[0], x0[1], x0[2], x0[3], x0[4]
     zx, zv, zb1, zth, zb2 = z0[0], z0[1], z0[2], z0[3], z0[4]
     j = 0
@@ -230,21 +245,43 @@ def direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, i
             x, v, b1, th, b2 = _blk_update(K, j, n1, n2, x, v, b1, th, b2)  # (16)
             j += 1
             nxt = epochs[j] if j < M else -1
-        x_out[k, 0] = x
-        x_out[k, 1] = v
-        x_out[k, 2] = b1
-        x_out[k, 3] = th
-        x_out[k, 4] = b2
+        _blk_row(x_out, k, x, v, b1, th, b2)
         a = u[k, 0]
         w = u[k, 1]
-        x, v, b1, th, b2 = _blk_predict(cf, x, v, b1, th, b2, a, w)  # (18a)
+        x, v, b1, th, b2 = _blk_predict(cf, eu, x, v, b1, th, b2, a, w)  # (18a)
         if ins:
-            z_out[k, 0] = zx
-            z_out[k, 1] = zv
-            z_out[k, 2] = zb1
-            z_out[k, 3] = zth
-            z_out[k, 4] = zb2
-            zx, zv, zb1, zth, zb2 = _blk_predict(cf, zx, zv, zb1, zth, zb2, a, w)
+            _blk_row(z_out, k, zx, zv, zb1, zth, zb2)
+            zx, zv, zb1, zth, zb2 = _blk_predict(cf, eu, zx, zv, zb1, zth, zb2, a, w)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def feedforward_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out):  # pragma: no cover
+    """Indirect filter, open loop, for the lab's block model in one pass: the free INS ``z``
+    (raw IMU from ``z0``), the error state ``e = x - z`` estimated from ``dy = y - H z``
+    (prior mean ``x0 - z0``, no input: ``e = Phi e``) and ``x_out = e + z``, ``z_out = z``.
+    The same operations, in the same order, as the free INS, then :func:`direct_block` on
+    ``dy`` with ``Delta = 0``, then ``e + z`` (tested bit for bit)."""
+    N = u.shape[0]
+    M = epochs.shape[0]
+    cf = _blk_coeffs(Phi, Delta)
+    eu = _blk_euler(cf)
+    zx, zv, zb1, zth, zb2 = z0[0], z0[1], z0[2], z0[3], z0[4]
+    ex, ev, eb1, eth, eb2 = x0[0] - zx, x0[1] - zv, x0[2] - zb1, x0[3] - zth, x0[4] - zb2
+    j = 0
+    nxt = epochs[0] if M > 0 else -1
+    for k in range(N):
+        if k == nxt:
+            n1 = (y[j, 0] - zx) - ex  # innovation dy - H e, with dy = y - H z
+            n2 = (y[j, 1] - zth) - eth
+            innov_out[j, 0] = n1
+            innov_out[j, 1] = n2
+            ex, ev, eb1, eth, eb2 = _blk_update(K, j, n1, n2, ex, ev, eb1, eth, eb2)  # (16) on e
+            j += 1
+            nxt = epochs[j] if j < M else -1
+        _blk_row(x_out, k, ex + zx, ev + zv, eb1 + zb1, eth + zth, eb2 + zb2)
+        _blk_row(z_out, k, zx, zv, zb1, zth, zb2)
+        ex, ev, eb1, eth, eb2 = _blk_predict(cf, eu, ex, ev, eb1, eth, eb2, 0.0, 0.0)  # e = Phi e
+        zx, zv, zb1, zth, zb2 = _blk_predict(cf, eu, zx, zv, zb1, zth, zb2, u[k, 0], u[k, 1])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -257,6 +294,7 @@ def mc_direct_block(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv,
     R, N = u.shape[0], u.shape[1]
     M = epochs.shape[0]
     cf = _blk_coeffs(Phi, Delta)
+    eu = _blk_euler(cf)
     e = np.empty(5)
     for r in range(R):
         x, v, b1, th, b2 = x0[0], x0[1], x0[2], x0[3], x0[4]
@@ -292,53 +330,8 @@ def mc_direct_block(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv,
                 se_sum[k, a] += e[a] * e[a]
             a_ = u[r, k, 0]
             w = u[r, k, 1]
-            x, v, b1, th, b2 = _blk_predict(cf, x, v, b1, th, b2, a_, w)  # (18a)
+            x, v, b1, th, b2 = _blk_predict(cf, eu, x, v, b1, th, b2, a_, w)  # (18a)
 
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def feedback_loop(Phi, Delta, H, K, x0, u, y, aid_mask, x_out, innov_out):  # pragma: no cover
-    """Indirect filter, closed loop: an INS ``z`` compensated by its bias estimates and an
-    error state ``e`` that is injected into the INS after each update and reset to 0."""
-    N = aid_mask.shape[0]
-    n, m = Delta.shape
-    z = x0.copy()  # INS: [x, v, b1_hat, theta, b2_hat]; starts at the prior mean
-    e = np.zeros(n)  # error state dx = x - z, prior mean 0
-    zn = np.empty(n)
-    en = np.empty(n)
-    nu = np.empty(m)
-    j = 0
-    for k in range(N):
-        if aid_mask[k]:
-            for i in range(m):  # dy = y - H z, innovation dy - H e
-                acc = y[j, i]
-                for c in range(n):
-                    acc -= H[i, c] * (z[c] + e[c])
-                nu[i] = acc
-                innov_out[j, i] = acc
-            for a in range(n):  # (16) on the error state
-                acc = e[a]
-                for i in range(m):
-                    acc += K[j, a, i] * nu[i]
-                e[a] = acc
-            for a in range(n):  # inject into the INS, reset the error state
-                z[a] += e[a]
-                e[a] = 0.0
-            j += 1
-        for a in range(n):
-            x_out[k, a] = z[a] + e[a]
-        for a in range(n):  # INS mechanisation with compensated IMU; error propagation
-            acc = 0.0
-            acc_e = 0.0
-            for c in range(n):
-                acc += Phi[a, c] * z[c]
-                acc_e += Phi[a, c] * e[c]
-            for i in range(m):
-                acc += Delta[a, i] * u[k, i]
-            zn[a] = acc
-            en[a] = acc_e
-        for a in range(n):
-            z[a] = zn[a]
-            e[a] = en[a]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -350,6 +343,7 @@ def feedback_block(Phi, Delta, K, x0, u, y, epochs, x_out, innov_out):  # pragma
     N = u.shape[0]
     M = epochs.shape[0]
     cf = _blk_coeffs(Phi, Delta)
+    eu = _blk_euler(cf)
     zx, zv, zb1, zth, zb2 = x0[0], x0[1], x0[2], x0[3], x0[4]  # INS, from the prior mean
     ex, ev, eb1, eth, eb2 = 0.0, 0.0, 0.0, 0.0, 0.0  # error state dx = x - z, prior mean 0
     j = 0
@@ -365,15 +359,11 @@ def feedback_block(Phi, Delta, K, x0, u, y, epochs, x_out, innov_out):  # pragma
             ex, ev, eb1, eth, eb2 = 0.0, 0.0, 0.0, 0.0, 0.0  # and reset
             j += 1
             nxt = epochs[j] if j < M else -1
-        x_out[k, 0] = zx + ex
-        x_out[k, 1] = zv + ev
-        x_out[k, 2] = zb1 + eb1
-        x_out[k, 3] = zth + eth
-        x_out[k, 4] = zb2 + eb2
+        _blk_row(x_out, k, zx + ex, zv + ev, zb1 + eb1, zth + eth, zb2 + eb2)
         a = u[k, 0]
         w = u[k, 1]
-        zx, zv, zb1, zth, zb2 = _blk_predict(cf, zx, zv, zb1, zth, zb2, a, w)  # INS mechanisation
-        ex, ev, eb1, eth, eb2 = _blk_predict(cf, ex, ev, eb1, eth, eb2, 0.0, 0.0)  # e = Phi e
+        zx, zv, zb1, zth, zb2 = _blk_predict(cf, eu, zx, zv, zb1, zth, zb2, a, w)  # INS mechanisation
+        ex, ev, eb1, eth, eb2 = _blk_predict(cf, eu, ex, ev, eb1, eth, eb2, 0.0, 0.0)  # e = Phi e
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

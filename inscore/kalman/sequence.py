@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,33 +30,80 @@ __all__ = [
 BLOCKS = (np.array([0, 1, 2]), np.array([3, 4]))
 
 
-@dataclass(frozen=True, eq=False)
 class CovarianceSequence:
-    """The data-independent part of a filter run (read-only arrays)."""
+    """The data-independent part of a filter run (read-only arrays ``P``, ``K``, ``S``).
 
-    P: np.ndarray
-    """(N, n, n) covariance: posterior at aiding epochs, prior elsewhere."""
-    K: np.ndarray
-    """(M, n, m) gains at the aiding epochs."""
-    S: np.ndarray
-    """(M, m, m) innovation covariances at the aiding epochs."""
+    ``P`` is completed when first read. Once the Riccati recursion is at a bitwise fixed
+    point (:func:`~inscore.kalman.kernels.cov_blocks`), the rest of ``P`` is copies of one
+    segment: those copies (200 bytes a step, most of a run's memory traffic) are made by the
+    first reader of :attr:`P`, not by every :func:`covariance_sequence`, so a run whose
+    ``P`` nobody reads never writes them (the free INS is lazy for the same reason).
+    ``K`` and ``S`` (one entry per aiding epoch) are complete from the start.
+    """
+
+    def __init__(self, P: np.ndarray, K: np.ndarray, S: np.ndarray, repeats=()):
+        self._P = P
+        self.K = K
+        """(M, n, m) gains at the aiding epochs."""
+        self.S = S
+        """(M, m, m) innovation covariances at the aiding epochs."""
+        self._repeats = tuple(repeats)  # (k0, k1, gap): P[k0:k1] repeats P[k0 - gap:k0]
+        self._lock = threading.Lock()
+
+    @property
+    def P(self) -> np.ndarray:
+        """(N, n, n) covariance: posterior at aiding epochs, prior elsewhere (completed when
+        first read; thread-safe)."""
+        if self._repeats:
+            with self._lock:
+                if self._repeats:
+                    P = self._P
+                    frozen = not P.flags.writeable
+                    P.flags.writeable = True  # P owns its memory: it may be made writable again
+                    for k0, k1, gap in self._repeats:  # a broadcast copy, memory speed
+                        whole = (k1 - k0) // gap
+                        P[k0:k0 + whole * gap].reshape(whole, gap, *P.shape[1:])[:] = P[k0 - gap:k0]
+                        P[k0 + whole * gap:k1] = P[k0 - gap:k0 - gap + (k1 - k0 - whole * gap)]
+                    P.flags.writeable = not frozen
+                    self._repeats = ()
+        return self._P
+
+    @property
+    def complete(self) -> bool:
+        """True once every row of ``P`` is written (after the first read of :attr:`P`)."""
+        return not self._repeats
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of ``P``, ``K`` and ``S`` (without completing ``P``)."""
+        return self._P.nbytes + self.K.nbytes + self.S.nbytes
+
+    def freeze(self) -> None:
+        """Make the arrays read-only (the cached sequences are shared)."""
+        for arr in (self._P, self.K, self.S):
+            arr.flags.writeable = False
+
+
+def _off_blocks() -> np.ndarray:
+    mask = np.ones((5, 5), dtype=bool)
+    for b in BLOCKS:
+        mask[np.ix_(b, b)] = False
+    return mask
+
+
+_OFF_BLOCKS = _off_blocks()  # True outside the blocks
+_H_BLOCKS = np.array([[1, 0, 0, 0, 0], [0, 0, 0, 1, 0]], dtype=float)
 
 
 def is_block_model(model) -> bool:
     """True when ``model`` has the lab's structure that the fast loops exploit: blocks
     ``[x, v, b1]`` and ``[theta, b2]`` in ``Phi``, ``Gamma Qd Gamma'`` and ``P0``, ``H``
     picking ``x`` and ``theta``, diagonal ``Rd``."""
-    n = model.Phi.shape[0]
-    if n != 5 or model.H.shape != (2, 5):
+    if model.Phi.shape != (5, 5) or model.H.shape != (2, 5) or model.P0.shape != (5, 5):
         return False
-    mask = np.zeros((5, 5), dtype=bool)
-    for b in BLOCKS:
-        mask[np.ix_(b, b)] = True
-    GQG = model.process_cov
-    off = ~mask
-    H_ok = np.array_equal(model.H, np.array([[1, 0, 0, 0, 0], [0, 0, 0, 1, 0]], dtype=float))
-    return (H_ok and not np.any(model.Phi[off]) and not np.any(GQG[off])
-            and not np.any(model.P0[off]) and model.Rd[0, 1] == 0 and model.Rd[1, 0] == 0)
+    return bool(np.array_equal(model.H, _H_BLOCKS) and not model.Phi[_OFF_BLOCKS].any()
+                and not model.process_cov[_OFF_BLOCKS].any() and not model.P0[_OFF_BLOCKS].any()
+                and model.Rd[0, 1] == 0 and model.Rd[1, 0] == 0)
 
 
 _CACHE: OrderedDict[bytes, CovarianceSequence] = OrderedDict()
@@ -66,13 +112,20 @@ _CACHE_MAX_BYTES = 512 * 2**20
 _CACHE_MAX_ENTRIES = 16
 
 
-def _key(model, N, aid_index) -> bytes:
+def _key(model, N, aid_index, gaps) -> bytes:
+    """Digest of the model's matrices, ``N`` and the epochs. The epochs enter in run-length
+    form (the first epoch, then where the gap between epochs changes and to what): the
+    same information as the array, a few numbers instead of 8 bytes an epoch to hash."""
     hsh = hashlib.blake2b(digest_size=20)
-    for arr in (model.Phi, model.process_cov, model.H, model.Rd, model.P0,
-                np.asarray(aid_index, dtype=np.int64)):
+    for arr in (model.Phi, model.process_cov, model.H, model.Rd, model.P0):
         hsh.update(np.ascontiguousarray(arr).tobytes())
         hsh.update(str(arr.shape).encode())
-    hsh.update(str(N).encode())
+    change = np.flatnonzero(gaps[1:] != gaps[:-1]) + 1  # gaps[change[i]] starts a new run
+    first = aid_index[:1]
+    for arr in (first, gaps[:1], change, gaps[change]):
+        hsh.update(np.ascontiguousarray(arr, dtype=np.int64).tobytes())
+        hsh.update(str(arr.shape).encode())
+    hsh.update(f"{N} {aid_index.shape[0]}".encode())
     return hsh.digest()
 
 
@@ -86,22 +139,20 @@ def compute_sequence(model, N: int, aid_index, shortcut: bool = True) -> Covaria
     aid_index = np.asarray(aid_index, dtype=np.int64)
     M = aid_index.shape[0]
     if not is_block_model(model):
-        return CovarianceSequence(**reference_sequence(model, N, aid_index))
-    P_out = np.empty((N, 5, 5))  # every entry is written by the kernel
+        ref = reference_sequence(model, N, aid_index)
+        return CovarianceSequence(ref["P"], ref["K"], ref["S"])
+    P_out = np.empty((N, 5, 5))  # every row is written by the kernel or by CovarianceSequence.P
     K_out = np.zeros((M, 5, 2))
     S_out = np.zeros((M, 2, 2))
     runs = np.empty((max(M, 1), 4), dtype=np.int64)
     nruns = cov_blocks(np.ascontiguousarray(model.Phi), np.ascontiguousarray(model.process_cov),
                         np.ascontiguousarray(model.Rd), np.ascontiguousarray(model.P0, dtype=float),
                         aid_index, N, P_out, K_out, S_out, shortcut, runs)
-    for k0, k1, j0, j1 in runs[:nruns]:  # fill the repeats (a broadcast copy, memory speed)
+    repeats = []
+    for k0, k1, j0, _j1 in runs[:nruns]:  # K and S are complete; P's copies when P is first read
         gap = int(aid_index[j0 + 1] - aid_index[j0]) if j0 + 1 < M else int(k1 - k0)
-        whole = (k1 - k0) // gap
-        P_out[k0:k0 + whole * gap].reshape(whole, gap, 5, 5)[:] = P_out[k0 - gap:k0]
-        P_out[k0 + whole * gap:k1] = P_out[k0 - gap:k0 - gap + (k1 - k0 - whole * gap)]
-        K_out[j0:j1] = K_out[j0 - 1]
-        S_out[j0:j1] = S_out[j0 - 1]
-    return CovarianceSequence(P=P_out, K=K_out, S=S_out)
+        repeats.append((int(k0), int(k1), gap))
+    return CovarianceSequence(P_out, K_out, S_out, repeats)
 
 
 class _Flight:
@@ -128,9 +179,10 @@ def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
     compiled loop releases the GIL). The arrays are read-only; copy them to modify.
     """
     aid_index = np.ascontiguousarray(aid_index, dtype=np.int64)
-    if aid_index.size and (aid_index[0] < 0 or aid_index[-1] >= N or np.any(np.diff(aid_index) <= 0)):
+    gaps = np.diff(aid_index)
+    if aid_index.size and (aid_index[0] < 0 or aid_index[-1] >= N or (gaps.size and gaps.min() <= 0)):
         raise ValueError("aid_index must be strictly increasing indices in [0, N)")
-    key = _key(model, N, aid_index)
+    key = _key(model, N, aid_index, gaps)
     with _CACHE_LOCK:
         hit = _CACHE.get(key)
         if hit is not None:
@@ -147,8 +199,7 @@ def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
         return flight.result
     try:
         seq = compute_sequence(model, N, aid_index)
-        for arr in (seq.P, seq.K, seq.S):
-            arr.flags.writeable = False
+        seq.freeze()
         flight.result = seq
     except BaseException as exc:
         flight.error = exc
@@ -164,12 +215,12 @@ def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
 
 def _store(key: bytes, seq: CovarianceSequence) -> None:
     """Cache ``seq`` (the caller holds the lock); the oldest entries go first."""
-    size = seq.P.nbytes + seq.K.nbytes + seq.S.nbytes
+    size = seq.nbytes
     if size > _CACHE_MAX_BYTES // 2:  # up to 256 MiB: a 1e6-step run (200 MB) is kept, so a
         return  # new seed or mode does not fault in and recompute 200 MB (benchmarks/engine.py)
     _CACHE[key] = seq
     while len(_CACHE) > _CACHE_MAX_ENTRIES or sum(
-            s.P.nbytes + s.K.nbytes + s.S.nbytes for s in _CACHE.values()) > _CACHE_MAX_BYTES:
+            s.nbytes for s in _CACHE.values()) > _CACHE_MAX_BYTES:
         _CACHE.popitem(last=False)
 
 
