@@ -89,7 +89,7 @@ def test_every_tab_fits_the_screen_and_is_filled(browser, server_url, artifacts,
         if inner != w:  # a phone lays a page without <meta name=viewport> out 980 px wide
             problems.append(f"the layout viewport is {inner} px wide on a {w} px screen "
                             "(no <meta name='viewport' content='width=device-width'>)")
-        problems += _header_problems(page.pg.evaluate(_TAB_BOXES_JS), inner, touch=mobile)
+        problems += _header_problems(_tab_boxes(page), inner, touch=mobile)
         for i, title in enumerate(tab_titles(page)):
             plots = open_tab(page, title, timeout=3.0 if title in MATH_TABS else 15.0)
             math = _typeset(page) if title in MATH_TABS else 0
@@ -104,6 +104,18 @@ def test_every_tab_fits_the_screen_and_is_filled(browser, server_url, artifacts,
         assert page.errors == []
     finally:
         net.close()
+
+
+def _tab_boxes(page) -> list[dict]:
+    """The tab headers' boxes once they are laid out (the first figures can be drawn a moment
+    before the header row; bounded: 10 s)."""
+    boxes: list[dict] = []
+    for _ in range(50):
+        boxes = page.pg.evaluate(_TAB_BOXES_JS)
+        if boxes and all(b["width"] > 0 for b in boxes):
+            break
+        page.pg.wait_for_timeout(200)
+    return boxes
 
 
 def _typeset(page, least: int = 3) -> int:
