@@ -104,10 +104,12 @@ async def _measure(server: ServerProcess, pages: int, n_open: int, timeout: floa
     movers = [asyncio.create_task(keep_moving(c, random.Random(7 + i))) for i, c in enumerate(opened)]
     await asyncio.sleep(1.0)
     n_before = len(open_log.latencies)
+    pool0 = await asyncio.to_thread(_prepared, server)
     cpu0 = server_cpu_seconds(pid)
     with LivenessProbe(url, interval=0.1, max_s=120) as probe:
         burst = await open_burst(url, pages, timeout)
     cpu1 = server_cpu_seconds(pid)
+    pool1 = await asyncio.to_thread(_prepared, server)
     stop.set()
     await asyncio.gather(*movers)
     async with BokehClient(url, timeout=60) as c:
@@ -118,7 +120,9 @@ async def _measure(server: ServerProcess, pages: int, n_open: int, timeout: floa
     return {"cpu_per_page": (cpu1 - cpu0) / pages, "cpu_alone": cpu_alone, "burst": burst,
             "liveness": probe.between(burst.t0, burst.t1), "liveness_failures": probe.failures,
             "change": open_log.latencies[n_before:], "open_errors": open_log.errors,
-            "bytes_plain": plain, "bytes_gzip": gz, "files": len(sizes), "doc_bytes": len(doc)}
+            "bytes_plain": plain, "bytes_gzip": gz, "files": len(sizes), "doc_bytes": len(doc),
+            "prepared": {k: sum(p[k] for p in pool1) - sum(p[k] for p in pool0) for k in ("taken", "missed")}
+            if pool0 and pool1 else None}
 
 
 def _report(name: str, r: dict, pages: int) -> list[str]:
@@ -128,7 +132,9 @@ def _report(name: str, r: dict, pages: int) -> list[str]:
         f"server CPU per new page: {1e3 * r['cpu_alone']:.0f} ms opened alone; "
         f"{1e3 * r['cpu_per_page']:.0f} ms in the burst (its total / {pages}, until the last page "
         f"is in or has timed out)",
-        figures(f"burst of {pages}: time-to-document", b.times),
+        figures(f"burst of {pages}: time-to-document", b.times)
+        + (f" ({r['prepared']['taken']} prepared pages taken, {r['prepared']['missed']} built in the request)"
+           if r.get("prepared") else ""),
         f"errors / time-outs: {len(b.errors)}" + "".join(f"\n    {e}" for e in b.errors[:5]),
         figures("/liveness during the burst", r["liveness"])
         + (f" ({len(r['liveness_failures'])} failed)" if r["liveness_failures"] else ""),
