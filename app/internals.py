@@ -23,7 +23,8 @@ import logging
 from typing import Any
 
 __all__ = ["CHECKED_AGAINST", "InternalsChanged", "check", "hide_tracebacks_from_clients",
-           "http_server", "install_document_factory", "placeholder_session", "serve_json_once",
+           "http_server", "install_document_factory", "patch_css_as_the_page_will", "placeholder_session",
+           "serve_json_once",
            "session_websockets", "set_nodelay", "set_session_prefix", "take_request_location"]
 
 log = logging.getLogger(__name__)
@@ -204,9 +205,28 @@ def take_request_location(location, request) -> None:
         location.param.update(values)
 
 
-def serve_json_once(doc, serialized) -> None:
+def patch_css_as_the_page_will(doc) -> None:
+    """Do now, on a page built ahead, what Panel's page handler does to every document when it
+    writes the page: point each stylesheet's URL at this server's ``static/extensions/panel``
+    folder (``panel.io.server.server_html_page_for_session`` calls
+    ``panel.io.resources.patch_model_css`` with ``dist_url`` from the session's
+    ``state.rel_path``). Done twice with the same URL, the second changes nothing, so the
+    JSON taken ahead stays valid; a page whose URL differs (another ``rel_path``) is changed
+    by the handler and serialized afresh (:func:`serve_json_once`).
+    """
+    from panel.io.resources import LOCAL_DIST, patch_model_css
+    from panel.io.state import set_curdoc, state
+
+    with set_curdoc(doc):
+        dist_url = f"{state.rel_path}/{LOCAL_DIST}" if state.rel_path else LOCAL_DIST
+    for root in doc.roots:
+        patch_model_css(root, dist_url=dist_url)
+
+
+def serve_json_once(doc, serialized, used=None) -> None:
     """Answer ``doc``'s first pull with ``serialized`` (``doc.to_json()`` taken ahead) if the
-    document has not changed since; any change drops it.
+    document has not changed since; any change drops it. ``used(bool)`` is told, at that
+    pull, whether it was.
 
     Internals: instance attributes over the public ``Document.to_json`` (which Bokeh's
     ``PULL-DOC-REPLY`` calls) and over ``doc.callbacks.trigger_on_change``, through which
@@ -232,6 +252,8 @@ def serve_json_once(doc, serialized) -> None:
     def to_json(*, deferred: bool = True):
         out = cache.pop() if cache and deferred else None
         cache.clear()
+        if used is not None:
+            used(out is not None)
         doc.__dict__.pop("to_json", None)  # once: later pulls (a reconnect) serialize afresh
         callbacks.__dict__.pop("trigger_on_change", None)
         return out if out is not None else Document.to_json(doc, deferred=deferred)

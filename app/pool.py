@@ -55,7 +55,7 @@ log = logging.getLogger(__name__)
 
 #: Prepared documents kept ready per server process (``--prepared-pages``): with one process
 #: per core on the 2-core course server, 2 x 16 covers a class of 30 opening the link at once.
-DEFAULT_SIZE = 16
+DEFAULT_SIZE = 20
 
 #: Seconds without a new page before the builder starts the next document.
 QUIET_S = 1.0
@@ -76,8 +76,9 @@ def no_building():
 
 def stats() -> dict:
     """This process's prepared pages: ``size`` kept, ``ready`` now, ``built``, ``taken`` by new sessions and
-    ``missed`` (new sessions that found none ready and were built in their request)."""
-    out = {"size": 0, "ready": 0, "built": 0, "taken": 0, "missed": 0}
+    ``missed`` (new sessions that found none ready and were built in their request), and of the
+    prepared pages' first pulls, ``json_reused`` (the JSON taken ahead) and ``json_fresh``."""
+    out = {"size": 0, "ready": 0, "built": 0, "taken": 0, "missed": 0, "json_reused": 0, "json_fresh": 0}
     for p in _POOLS:
         for k in out:
             out[k] += len(p) if k == "ready" else getattr(p, k)
@@ -104,8 +105,16 @@ class PagePool:
         #: CPython then fails that build ("SystemError: ... bad argument to internal function").
         self.building = threading.Lock()
         self._thread: threading.Thread | None = None
-        self.taken = self.missed = self.built = 0
+        self.taken = self.missed = self.built = self.json_reused = self.json_fresh = 0
         _POOLS.append(self)
+
+    def pulled(self, reused: bool) -> None:
+        """A prepared page's first pull: answered with its JSON taken ahead (``reused``), or
+        serialized afresh because the page changed (a link with its own query)."""
+        if reused:
+            self.json_reused += 1
+        else:
+            self.json_fresh += 1
 
     def __len__(self) -> int:
         return len(self._ready)
@@ -195,7 +204,8 @@ class PreparedApplication(Application):
         super().initialize_document(doc)  # Panel's: the app's handler, claimed for this thread
         if dashboard_of(doc) is None:  # the app failed (its alert page): never prepare that
             raise RuntimeError("the prepared page has no dashboard")
-        internals.serve_json_once(doc, doc.to_json())
+        internals.patch_css_as_the_page_will(doc)  # else the page's GET changes it: JSON stale
+        internals.serve_json_once(doc, doc.to_json(), self.pool.pulled)
         self._prepared[id(doc)] = (doc, ctx)
         return doc, ctx
 

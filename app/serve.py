@@ -20,7 +20,7 @@ flag                                environment variable                      de
 ``--unused-session-lifetime``       ``INSCORE_UNUSED_SESSION_LIFETIME``       60000 ms
 ``--websocket-max-message-size``    ``INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE``    262144 bytes
 ``--prefix``                        ``INSCORE_PREFIX``                        (none)
-``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                16 (per process; app.pool)
+``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                20 (per process; app.pool)
 ``--metrics``                       ``INSCORE_METRICS=1``                     off
 ``--healthcheck``                                                             (do not serve: check /liveness)
 ``--no-compression``                ``INSCORE_COMPRESSION=0``                 on (gzip, permessage-deflate)
@@ -67,7 +67,7 @@ DEFAULT_PORT = 5006
 DEFAULT_ADDRESS = "127.0.0.1"
 DEFAULT_NUM_THREADS = 4
 DEFAULT_NUM_PROCS = 0  # one per core
-DEFAULT_PREPARED_PAGES = 16  # app.pool.DEFAULT_SIZE (not imported: it loads Panel)
+DEFAULT_PREPARED_PAGES = 20  # app.pool.DEFAULT_SIZE (not imported: it loads Panel)
 #: permessage-deflate level of websocket messages. Measured on the JSON of five Bokeh figures
 #: (57 kB, this 2-core machine under load): level 1 -> 4.5 kB in 1.9 ms, level 6 -> 3.1 kB in
 #: 6.7 ms; level 1 keeps most of the saving for a quarter of the server's CPU.

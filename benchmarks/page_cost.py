@@ -121,8 +121,9 @@ async def _measure(server: ServerProcess, pages: int, n_open: int, timeout: floa
             "liveness": probe.between(burst.t0, burst.t1), "liveness_failures": probe.failures,
             "change": open_log.latencies[n_before:], "open_errors": open_log.errors,
             "bytes_plain": plain, "bytes_gzip": gz, "files": len(sizes), "doc_bytes": len(doc),
-            "prepared": {k: sum(p[k] for p in pool1) - sum(p[k] for p in pool0) for k in ("taken", "missed")}
-            if pool0 and pool1 else None}
+            "prepared": {k: sum(p.get(k, 0) for p in pool1) - sum(p.get(k, 0) for p in pool0)
+                         for k in ("taken", "missed", "json_reused")}
+            if pool0 and pool1 and sum(p["size"] for p in pool1) else None}
 
 
 def _report(name: str, r: dict, pages: int) -> list[str]:
@@ -133,7 +134,8 @@ def _report(name: str, r: dict, pages: int) -> list[str]:
         f"{1e3 * r['cpu_per_page']:.0f} ms in the burst (its total / {pages}, until the last page "
         f"is in or has timed out)",
         figures(f"burst of {pages}: time-to-document", b.times)
-        + (f" ({r['prepared']['taken']} prepared pages taken, {r['prepared']['missed']} built in the request)"
+        + (f" ({r['prepared']['taken']} prepared pages taken, {r['prepared']['json_reused']} of them "
+           f"with their JSON taken ahead; {r['prepared']['missed']} built in the request)"
            if r.get("prepared") else ""),
         f"errors / time-outs: {len(b.errors)}" + "".join(f"\n    {e}" for e in b.errors[:5]),
         figures("/liveness during the burst", r["liveness"])

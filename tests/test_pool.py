@@ -146,6 +146,8 @@ def test_a_prepared_page_is_the_page_built_in_its_request():
         got = [_page(srv.url, q) for q in links]
         prepared = srv.read_metrics()["prepared"]
     assert prepared["taken"] == 3 and prepared["missed"] == 0, prepared
+    # the bare link's pull is the JSON taken ahead; the links with a query changed the page
+    assert prepared["json_reused"] == 1 and prepared["json_fresh"] == 2, prepared
     for q, g, w in zip(links, got, want, strict=True):
         assert g == w, f"link ?{q}: the prepared page differs from the one built in its request"
     assert got[1]["sidebar"]["h"] == 0.02 and got[1]["sidebar"]["T1"] == 5
