@@ -54,7 +54,8 @@ __all__ = ["DEFAULT_SIZE", "QUIET_S", "PagePool", "PreparedApplication", "dashbo
 log = logging.getLogger(__name__)
 
 #: Prepared documents kept ready per server process (``--prepared-pages``): with one process
-#: per core on the 2-core course server, 2 x 16 covers a class of 30 opening the link at once.
+#: per core on the 2-core course server, 2 x 20 covers a class of 30 opening the link at once, with
+#: room for the router's uneven split (about 4.4 MB of memory a page).
 DEFAULT_SIZE = 20
 
 #: Seconds without a new page before the builder starts the next document.
