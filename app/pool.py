@@ -13,8 +13,9 @@ ready, each with its pull's JSON serialized too, and hands one to the next new s
    server loads. The thread builds a document exactly as for a served page (the app's own
    handler, under a placeholder session context without a request, so an empty URL query),
    serializes it once (``Document.to_json``), and queues it. It builds only while no new
-   page has been asked for during :data:`QUIET_S` seconds, one document at a time, so it does
-   not compete with a class that is opening the link (a build under way then finishes).
+   page has been asked for and no session has asked for a run during :data:`QUIET_S` seconds,
+   one document at a time, so it does not compete with a class that is opening the link or
+   moving sliders (a build under way then finishes).
 2. Bokeh's server creates a session's document through the factory installed here
    (:func:`app.internals.install_document_factory`): the oldest prepared document, or a new
    empty one when none is left (then the page is built as before, in the request).
@@ -46,6 +47,7 @@ from panel.io.document import init_doc
 from panel.io.state import set_curdoc
 
 from . import internals
+from .scheduler import last_activity
 from .session import dashboard_of
 
 __all__ = ["DEFAULT_SIZE", "QUIET_S", "PagePool", "PreparedApplication", "dashboard_applications",
@@ -58,8 +60,11 @@ log = logging.getLogger(__name__)
 #: room for the router's uneven split (about 4.4 MB of memory a page).
 DEFAULT_SIZE = 20
 
-#: Seconds without a new page before the builder starts the next document.
-QUIET_S = 1.0
+#: Seconds without a new page and without a student's run before the builder starts. Measured
+#: here (benchmarks/deploy_load.py, 30 students moving sliders every 1-4 s, quiet machine):
+#: change-to-data p95 441 ms without prepared pages, 779 ms with 1 s (builds in the class's
+#: short pauses), 389 ms with 5 s.
+QUIET_S = 5.0
 
 
 #: The pools of this process (one per served application).
@@ -154,7 +159,9 @@ class PagePool:
                 self._wake.wait(5.0)
                 self._wake.clear()
                 continue
-            wait = self._last_demand + self.quiet_s - time.monotonic()
+            # quiet: no new page and no student's change for quiet_s (a build holds the GIL
+            # about half the time: during a class's slider moves it cost them ~3x in latency)
+            wait = max(self._last_demand, last_activity()) + self.quiet_s - time.monotonic()
             if wait > 0:
                 self._stop.wait(wait)
                 continue

@@ -18,15 +18,26 @@ from __future__ import annotations
 import logging
 import os
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import panel as pn
 
-__all__ = ["LatestWins", "compute_threads", "configure", "pool_size", "run_pool", "sweep_slots"]
+__all__ = ["LatestWins", "compute_threads", "configure", "last_activity", "pool_size", "run_pool",
+           "sweep_slots"]
 
 log = logging.getLogger(__name__)
+
+#: When a session of this process last asked for a run (``time.monotonic()``).
+_ACTIVITY = [0.0]
+
+
+def last_activity() -> float:
+    """``time.monotonic()`` of the last run a session of this process asked for (0: none):
+    :mod:`app.pool` builds its pages only when the students are not moving sliders."""
+    return _ACTIVITY[0]
 
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
@@ -104,7 +115,10 @@ class LatestWins:
         return self._gen
 
     def request(self, job: Any, sync: bool = False) -> None:
-        """Ask for ``job`` (a snapshot of the values); ``sync``: run it now on this thread."""
+        """Ask for ``job`` (a snapshot of the values); ``sync``: run it now on this thread.
+        A request off the thread (a student's change) is activity: :func:`last_activity`."""
+        if not sync and self.doc is not None:
+            _ACTIVITY[0] = time.monotonic()
         with self._lock:
             self._gen += 1
             gen = self._gen
