@@ -86,8 +86,15 @@ class Offline:
 
 
 def tab_titles(page: Page) -> list[str]:
-    """The titles of the dashboard's tabs, in order, as shown."""
-    return page.pg.evaluate(_TABS_JS)
+    """The titles of the dashboard's tabs, in order, as shown (once the header row is laid out:
+    the first figures can be drawn a moment before it; bounded, 10 s)."""
+    titles: list[str] = []
+    for _ in range(50):
+        titles = page.pg.evaluate(_TABS_JS)
+        if titles:
+            break
+        page.pg.wait_for_timeout(200)
+    return titles
 
 
 def open_tab(page: Page, title: str, timeout: float = 15.0) -> list[dict]:
