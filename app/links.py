@@ -23,15 +23,16 @@ class LinkState:
     ``_tuning_base``, ``_more_outages``, ``_adopting``, ``_linked``, ``values()``, ``_job()``,
     ``_sync_controls()`` and ``_show_error()``."""
 
-    def _apply_link(self) -> list[str]:
+    def _apply_link(self, quiet: bool = True) -> list[str]:
         """Set the parameters from the page's URL query (validated); returns the sentences
-        about the parts that could not be used. Whether anything was set: :attr:`_linked`."""
+        about the parts that could not be used. Whether anything was set: :attr:`_linked`.
+        ``quiet``: the change starts no run by itself (the caller runs once)."""
         values, extras, url_errors = self.url.read()
         self._apply_extras(extras)
         self._linked = bool(values or extras)
         if values:
             values = with_grades(self.param.values(), values)  # ?sensor=tactical: its values
-            with self._quiet_params():
+            with self._quiet_params() if quiet else contextlib.nullcontext():
                 self.param.update(**values)
             self._sync_controls(list(values))
         return url_errors
@@ -67,12 +68,9 @@ class LinkState:
                 self._more_outages = extras["more_outages"]
 
     def read_url(self) -> list[str]:
-        """Apply the URL query's parameters that pass validation; one sentence per other one."""
-        values, extras, errors = self.url.read()
-        self._apply_extras(extras)
-        if values:
-            self.param.update(**with_grades(self.param.values(), values))
-        return errors
+        """Apply the URL query's parameters that pass validation (a run follows, as for any
+        change); one sentence per other one."""
+        return self._apply_link(quiet=False)
 
     def query(self) -> dict[str, str]:
         """The URL query of the current state (parameters and extras)."""
