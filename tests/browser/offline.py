@@ -12,7 +12,10 @@ from urllib.parse import urlsplit
 
 from conftest import Page
 
-__all__ = ["DEEP_JS", "PLOTS_JS", "Offline", "is_local", "open_tab", "tab_titles"]
+__all__ = ["DEEP_JS", "MATH_TABS", "PLOTS_JS", "Offline", "is_local", "open_tab", "tab_titles", "typeset"]
+
+#: Tabs of typeset equations rather than figures: filled once MathJax has typeset them.
+MATH_TABS = ("Model", "One step")
 
 #: Schemes that never leave the browser.
 _INTERNAL = ("data", "blob", "about")
@@ -24,14 +27,16 @@ function* deep(root) {
 }
 """
 
-#: JavaScript: the plots drawn now (a view of non-zero size): name, box, points per glyph renderer.
+#: JavaScript: the plots drawn now (a view of non-zero size): model id, name, box, points per glyph
+#: renderer.
 PLOTS_JS = """() => { const out = [];
   const walk = (v) => {
     const m = v.model;
     if (m && Array.isArray(m.renderers) && m.x_range !== undefined) {
       const b = v.el.getBoundingClientRect();
       if (v.el.isConnected && b.width > 0 && b.height > 0)
-        out.push({name: m.name || '', left: b.left, right: b.right, width: b.width, height: b.height,
+        out.push({id: m.id, name: m.name || '', left: b.left, right: b.right, width: b.width,
+                  height: b.height,
                   points: m.renderers.filter(r => r.data_source).map(r => r.data_source.get_length())});
     }
     if (typeof v.children === 'function') for (const c of v.children()) walk(c);
@@ -98,18 +103,45 @@ def tab_titles(page: Page) -> list[str]:
 
 
 def open_tab(page: Page, title: str, timeout: float = 15.0) -> list[dict]:
-    """Open tab ``title`` and wait until its plots replace the last tab's, it draws something
-    and every dashboard figure it shows (``fig_*``) has data, or ``timeout`` s pass; the plots
-    shown (see :data:`PLOTS_JS`)."""
+    """Open tab ``title`` and wait until it is shown, or ``timeout`` s pass; the plots shown
+    (see :data:`PLOTS_JS`).
+
+    Shown: its plots (new plot models, told apart from the last tab's by model id, not by name:
+    several tabs have unnamed plots) replace the last tab's, it draws something and every
+    dashboard figure it shows (``fig_*``) has data; for a tab of equations (:data:`MATH_TABS`),
+    the last tab's plots are gone and MathJax has typeset at least 3 equations of this tab
+    (:func:`typeset`: the equations typeset before the click are marked and not counted)."""
     switching = page.pg.evaluate(_ACTIVE_TAB_JS) != title
-    before = [p["name"] for p in page.pg.evaluate(PLOTS_JS)]
+    before = [p["id"] for p in page.pg.evaluate(PLOTS_JS)]
+    page.pg.evaluate(_MARK_MATH_JS)
     page.tab(title)
     deadline = time.time() + timeout
     while True:
         page.pg.wait_for_timeout(200)
         plots = page.pg.evaluate(PLOTS_JS)
-        new = not switching or [p["name"] for p in plots] != before
-        filled = all(min(p["points"], default=0) > 0 for p in plots if p["name"].startswith("fig_"))
-        if (plots and new and filled) or time.time() > deadline:
+        new = not switching or [p["id"] for p in plots] != before
+        if title in MATH_TABS:
+            shown = not plots and typeset(page) >= 3
+        else:
+            filled = all(min(p["points"], default=0) > 0 for p in plots if p["name"].startswith("fig_"))
+            shown = bool(plots) and new and filled
+        if shown or time.time() > deadline:
             page.pg.wait_for_timeout(300)  # let the layout settle
             return page.pg.evaluate(PLOTS_JS)
+
+
+#: JavaScript: the equations typeset since the marks of ``_MARK_MATH_JS``, 0 while MathJax is still
+#: at work (its last step, ~0.1 s after it draws an equation, hides the drawing from screen readers
+#: in favour of its speech text: ``aria-hidden`` on the svg).
+_MATH_JS = ("() => {" + DEEP_JS + """ let n = 0, busy = false;
+  for (const el of deep(document)) if (el.tagName === 'MJX-CONTAINER' && !el.dataset.seen) {
+    n++; const svg = el.querySelector('svg'); if (svg && !svg.hasAttribute('aria-hidden')) busy = true; }
+  return busy ? 0 : n; }""")
+_MARK_MATH_JS = ("() => {" + DEEP_JS + """
+  for (const el of deep(document)) if (el.tagName === 'MJX-CONTAINER') el.dataset.seen = '1'; }""")
+
+
+def typeset(page: Page) -> int:
+    """How many equations MathJax has typeset in the page since the last :func:`open_tab` began
+    (0 while it is still at work on them)."""
+    return page.pg.evaluate(_MATH_JS)

@@ -10,7 +10,7 @@ nothing but the server.
 from __future__ import annotations
 
 import pytest
-from offline import DEEP_JS, PLOTS_JS, Offline, is_local, open_tab, tab_titles
+from offline import DEEP_JS, MATH_TABS, PLOTS_JS, Offline, is_local, open_tab, tab_titles, typeset
 
 pytestmark = pytest.mark.browser
 
@@ -19,11 +19,6 @@ VIEWPORTS = {"laptop": (1440, 900, False), "tablet": (768, 1024, True), "phone":
 #: Narrowest readable figure on a wide screen (px); on a tablet or phone a figure is full width.
 MIN_FIGURE = 300
 FULL_WIDTH = 0.85
-#: Tabs of typeset equations rather than figures: filled once MathJax has typeset them.
-MATH_TABS = ("Model", "One step")
-_MATH_JS = ("() => {" + DEEP_JS
-            + " let n = 0; for (const el of deep(document)) if (el.tagName === 'MJX-CONTAINER') n++;"
-            + " return n; }")
 
 #: JavaScript: every tab header's text and box.
 _TAB_BOXES_JS = ("() => {" + DEEP_JS + """
@@ -91,8 +86,8 @@ def test_every_tab_fits_the_screen_and_is_filled(browser, server_url, artifacts,
                             "(no <meta name='viewport' content='width=device-width'>)")
         problems += _header_problems(_tab_boxes(page), inner, touch=mobile)
         for i, title in enumerate(tab_titles(page)):
-            plots = open_tab(page, title, timeout=3.0 if title in MATH_TABS else 15.0)
-            math = _typeset(page) if title in MATH_TABS else 0
+            plots = open_tab(page, title)  # (a tab of equations: once they are typeset)
+            math = typeset(page) if title in MATH_TABS else 0
             page.pg.screenshot(path=str(artifacts / f"viewport_{device}_{w}x{h}_tab{i}.png"), full_page=True)
             scroll = page.pg.evaluate("() => document.documentElement.scrollWidth")
             if scroll > inner:
@@ -118,17 +113,6 @@ def _tab_boxes(page) -> list[dict]:
     return boxes
 
 
-def _typeset(page, least: int = 3) -> int:
-    """The typeset equations in the page once there are ``least`` (or after 20 s)."""
-    math = 0
-    for _ in range(100):  # MathJax typesets after the tab's content arrives
-        math = page.pg.evaluate(_MATH_JS)
-        if math >= least:
-            break
-        page.pg.wait_for_timeout(200)
-    return math
-
-
 def test_mathjax_comes_with_the_first_tab_of_equations_only(browser, server_url):
     """Bokeh's MathJax bundle (1.8 MB) is no part of a first visit: opening a tab of equations
     loads it, once, from this server, and the equations are typeset (app.lazymath)."""
@@ -139,13 +123,13 @@ def test_mathjax_comes_with_the_first_tab_of_equations_only(browser, server_url)
         page = net.open(server_url)
         page.pg.wait_for_timeout(500)
         assert [u for u in asked if "mathjax" in u] == [], "MathJax came with the first page"
-        assert page.pg.evaluate(_MATH_JS) == 0
-        open_tab(page, MATH_TABS[0], timeout=3.0)
-        assert _typeset(page) >= 3, f"{MATH_TABS[0]}: MathJax did not typeset the equations"
+        assert typeset(page) == 0
+        open_tab(page, MATH_TABS[0])
+        assert typeset(page) >= 3, f"{MATH_TABS[0]}: MathJax did not typeset the equations"
         bundle = [u for u in asked if "mathjax" in u]
         assert len(bundle) == 1 and "bokeh-mathjax" in bundle[0] and is_local(bundle[0]), bundle
-        open_tab(page, MATH_TABS[1], timeout=3.0)  # (a dynamic tab: the other's content goes)
-        assert _typeset(page) >= 3, f"{MATH_TABS[1]}: MathJax did not typeset the equations"
+        open_tab(page, MATH_TABS[1])  # (a dynamic tab: the other's content goes)
+        assert typeset(page) >= 3, f"{MATH_TABS[1]}: MathJax did not typeset the equations"
         assert [u for u in asked if "mathjax" in u] == bundle  # loaded once
         assert net.blocked == [], f"requests to other hosts: {net.blocked}"
         assert page.errors == []
