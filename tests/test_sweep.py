@@ -294,8 +294,10 @@ def test_ctrl_c_keeps_the_finished_points_and_the_same_command_resumes(tmp_path)
     import time
 
     out = tmp_path / "s.csv"
+    # 36 points of 40 runs of 100 s: ~0.2 s each on a 2-core machine, so the sweep is still
+    # running when the signal comes after the first three (at 20 s each it could end first)
     cmd = [sys.executable, "-m", "inscore.cli", "sweep", "--grid", "q_scale=0.01:100:12:log",
-           "--grid", "r_scale=0.1,1,10", "--set", "duration=20", "--runs", "40", "--workers", "2",
+           "--grid", "r_scale=0.1,1,10", "--set", "duration=100", "--runs", "40", "--workers", "2",
            "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
