@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     if not (1 <= a.sessions <= 200 and 1 <= a.changes <= 100 and 0 <= a.think[0] <= a.think[1] <= 30):
         p.error("sessions 1..200, changes 1..100, 0 <= think MIN <= MAX <= 30")
     extra = [] if a.num_threads is None else ["--num-threads", str(a.num_threads)]
-    with ServerProcess(*extra) as s:
+    with ServerProcess(*extra, prepared=None) as s:  # the serve command's defaults
         before = s.read_metrics()
         with LivenessProbe(s.url, interval=0.1) as probe:
             t0 = time.perf_counter()

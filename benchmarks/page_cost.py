@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     last = None
     for repo, extra in runs:
         name = (str(Path(repo).resolve()) if repo else "this checkout") + "".join(f" {x}" for x in extra)
-        with ServerProcess(*a.args.split(), *extra, repo=repo, startup_timeout=240) as s:
+        with ServerProcess(*a.args.split(), *extra, repo=repo, startup_timeout=240, prepared=None) as s:
             t0 = time.perf_counter()
             last = run(_measure(s, a.pages, a.open, a.timeout), timeout=1200)
             log = s.log()

@@ -91,10 +91,17 @@ class ServerProcess:
     ``repo`` serves another checkout's ``app`` and ``inscore`` (``python -m app.serve`` with
     that directory first on ``PYTHONPATH``), e.g. a ``git worktree`` of an older commit for
     before/after figures.
+
+    ``prepared`` is the pages each worker keeps built ahead (``INSCORE_PREPARED_PAGES``, unless
+    ``env`` or ``--prepared-pages`` says otherwise); ``None``: the server's default (20). A test
+    server keeps 2 by default: a prepared page costs a page's CPU (~1 s) whether or not a
+    session takes it, and a server that sits idle between a test's steps would otherwise build
+    40 pages nobody opens, taking the cores from the test's own browser and clients.
     """
 
     def __init__(self, *args: str, env: dict | None = None, port: int | None = None,
-                 metrics: bool = True, startup_timeout: float = 240.0, repo: Path | str | None = None):
+                 metrics: bool = True, startup_timeout: float = 240.0, repo: Path | str | None = None,
+                 prepared: int | None = 2):
         self.port = port or free_port()
         self.args = list(args)
         self.repo = Path(repo).resolve() if repo is not None else None
@@ -109,6 +116,8 @@ class ServerProcess:
             else:
                 self.env[k] = str(v)
         self.env["PYTHONUNBUFFERED"] = "1"
+        if prepared is not None and "--prepared-pages" not in self.args:
+            self.env.setdefault("INSCORE_PREPARED_PAGES", str(prepared))
         if self.repo is not None:
             self.env["PYTHONPATH"] = os.pathsep.join([str(self.repo), self.env.get("PYTHONPATH", "")]).rstrip(
                 os.pathsep)

@@ -32,7 +32,7 @@ from deploy_helpers import (
 pytestmark = pytest.mark.slow
 
 SESSIONS, CHANGES = 30, 10
-THINK = (1.0, 4.0)  # s between two slider releases of one student
+THINK = (0.5, 2.0)  # s between two slider releases of one student (brisker than a class: more load)
 BURST = 30  # pages opened at the same instant
 PAGE_LIMIT = 60.0  # s a page of the burst may take (a browser tab waits; the 5 s p95 target is
 # benchmarks/page_cost.py's to assert, on a quiet machine, not this test's)
@@ -40,7 +40,7 @@ PAGE_LIMIT = 60.0  # s a page of the burst may take (a browser tab waits; the 5 
 
 @pytest.fixture(scope="module")
 def server():
-    with ServerProcess() as s:
+    with ServerProcess(prepared=None) as s:  # the serve command's defaults
         yield s
 
 

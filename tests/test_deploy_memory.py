@@ -38,10 +38,11 @@ MIB = 2**20
 # caches; one worker grew +38 MiB over its first 25 sessions and +0.2 MiB over the next 25)
 # plus a bound per session served: 48 + 0.32 x 50 = 64 MiB, the bound the single process had
 # for 200 sessions. The second half (mid -> end, after the one-off growth) is the sharp check:
-# 8 + 0.16 x 25 = 12 MiB, where a leaked ~2 MB document per session would add ~50 MiB.
+# 12 + 0.16 x 25 = 16 MiB, where a leaked ~2 MB document per session would add ~50 MiB (a
+# worker with no leaked document grew +12.5 MiB once over its second 25: allocator arenas).
 RSS_FIXED = 48 * MIB
 RSS_PER_SESSION = 0.32 * MIB
-RSS_FIXED_HALF = 8 * MIB
+RSS_FIXED_HALF = 12 * MIB
 RSS_PER_SESSION_HALF = 0.16 * MIB
 CACHE_MODELS = 20  # distinct slider values per worker in the warm-up (the cache keeps 16)
 DOC_BOUND = 2  # live documents above the start, per worker

@@ -7,6 +7,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.request
 from pathlib import Path
@@ -47,20 +48,31 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+#: Pages each worker of the test server keeps built ahead (``--prepared-pages``; the serve
+#: command's default is 20): the browser tests' pages come from the pool and from their own
+#: request both, and an idle server does not build 40 pages nobody opens.
+PREPARED_PAGES = 4
+
+
 def start_server(port: int) -> subprocess.Popen:
     """``inscore dashboard --port PORT`` as a subprocess, once it answers HTTP."""
     exe = Path(sys.executable).parent / "inscore"
-    proc = subprocess.Popen([str(exe), "dashboard", "--port", str(port)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    env = {**os.environ}
+    env.setdefault("INSCORE_PREPARED_PAGES", str(PREPARED_PAGES))
+    log = tempfile.TemporaryFile()  # not a pipe: a pipe nobody reads would stop a chatty server
+    proc = subprocess.Popen([str(exe), "dashboard", "--port", str(port)], cwd=ROOT, env=env,
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     deadline = time.time() + 60
-    while time.time() < deadline:
-        if proc.poll() is not None:
-            raise RuntimeError(f"inscore dashboard exited: {proc.stdout.read().decode()[-2000:]}")
-        try:
-            with urllib.request.urlopen(f"http://127.0.0.1:{port}/liveness", timeout=2):
-                return proc
-        except OSError:
-            time.sleep(0.3)
+    with log:  # (the child has its own descriptor)
+        while time.time() < deadline:
+            if proc.poll() is not None:
+                log.seek(0)
+                raise RuntimeError(f"inscore dashboard exited: {log.read().decode()[-2000:]}")
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/liveness", timeout=2):
+                    return proc
+            except OSError:
+                time.sleep(0.3)
     stop_server(proc)
     raise RuntimeError("inscore dashboard did not answer within 60 s")
 
