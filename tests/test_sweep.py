@@ -299,7 +299,15 @@ def test_ctrl_c_keeps_the_finished_points_and_the_same_command_resumes(tmp_path)
     cmd = [sys.executable, "-m", "inscore.cli", "sweep", "--grid", "q_scale=0.01:100:12:log",
            "--grid", "r_scale=0.1,1,10", "--set", "duration=100", "--runs", "40", "--workers", "2",
            "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    def as_from_a_terminal():
+        # Ctrl-C's SIGINT neither ignored nor blocked: a child inherits both (a script's
+        # background job has SIGINT ignored); the whole suite once ran this sweep to its end,
+        # exit 0, while the same test alone stops it
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=as_from_a_terminal)
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and (not out.exists() or out.read_text().count("\n") < 4):
