@@ -86,8 +86,9 @@ class RunResult:
             return sm
 
     def var(self, i: int, est=None) -> np.ndarray:
-        """(N,) the filter's variance of state ``i``: a view of ``P``'s diagonal, no copy."""
-        return (self.est if est is None else est).P[:, i, i]
+        """(N,) the filter's variance of state ``i`` (:attr:`inscore.Estimate.variance`: ``P`` is
+        not completed for it)."""
+        return (self.est if est is None else est).variance[:, i]
 
     def series(self, keys) -> dict[str, dict]:
         """``{key: columns}`` of the sources ``keys`` (computed on first use, then kept)."""
@@ -169,7 +170,8 @@ class RunResult:
                 stride = max(1, -(-sim.t.shape[0] // NEES_SAMPLES))
                 sub = slice(0, None, stride)
                 xt = np.column_stack([getattr(sim, s)[sub] for s in inscore.STATE_NAMES])
-                ne = self.texts["nees"] = (sim.t[sub], inscore.nees(xt, est.x_hat[sub], est.P[sub]), stride)
+                P = est.covariance.rows(sub)  # (not all of P: it is completed only when read)
+                ne = self.texts["nees"] = (sim.t[sub], inscore.nees(xt, est.x_hat[sub], P), stride)
             return ne[0], ne[1]
 
     @property

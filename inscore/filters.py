@@ -97,10 +97,17 @@ class Estimate:
         """
         return self.covariance.P
 
+    @property
+    def variance(self) -> np.ndarray:
+        """(N, 5) the variance of each state, ``diag P`` (read-only, shared between modes; it
+        does not complete :attr:`P`: :meth:`CovarianceSequence.diagonal
+        <inscore.CovarianceSequence.diagonal>`)."""
+        return self.covariance.diagonal()
+
     @cached_property
     def sigma(self) -> np.ndarray:
         """(N, 5) one-sigma of each state, ``sqrt(diag P)`` (computed once)."""
-        return np.sqrt(np.einsum("kii->ki", self.P))
+        return np.sqrt(self.variance)
 
 
 _NO_EPOCHS = np.zeros(0, dtype=np.int64)

@@ -94,6 +94,24 @@ def test_P_is_completed_when_first_read_and_equals_the_full_recursion():
     assert np.array_equal(est.sigma, np.sqrt(np.einsum("kii->ki", full.P)))
 
 
+@pytest.mark.parametrize("outages", [(), ((20.0, 27.5),), ((5.0, 9.0), (30.0, 41.0))])
+def test_variance_and_rows_equal_the_full_recursion_without_completing_P(outages):
+    """The dashboard's bands and NEES read diag P and a subsample of P without the copies of P's
+    repeated runs (Estimate.variance, CovarianceSequence.rows): bitwise the full recursion's."""
+    sim = inscore.simulate(inscore.Scenario(duration=60, outages=outages), seed=0)
+    kal.clear_cache()
+    est = inscore.run_filter(sim)
+    seq = est.covariance
+    full = kal.compute_sequence(est.model, sim.t.shape[0], sim.aid_index, shortcut=False).P
+    assert seq.source_rows(np.arange(full.shape[0])).max() < full.shape[0]
+    assert np.array_equal(est.variance, np.einsum("kii->ki", full)) and not est.variance.flags.writeable
+    for index in (slice(0, None, 7), slice(3, None, 100), np.array([0, 5999, 4000, 17])):
+        assert np.array_equal(seq.rows(index), full[index])
+    assert np.array_equal(est.sigma, np.sqrt(np.einsum("kii->ki", full)))
+    assert not seq.complete  # none of it wrote P's copies
+    assert est.variance is seq.diagonal()  # computed once, shared by the three modes
+
+
 def test_the_cache_key_tells_epoch_sets_apart():
     """The epochs enter the key in run-length form: sets that differ in one epoch, in where a
     gap changes, or only in their first epoch are different keys."""

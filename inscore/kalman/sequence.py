@@ -49,6 +49,7 @@ class CovarianceSequence:
         """(M, m, m) innovation covariances at the aiding epochs."""
         self._repeats = tuple(repeats)  # (k0, k1, gap): P[k0:k1] repeats P[k0 - gap:k0]
         self._lock = threading.Lock()
+        self._diagonal: np.ndarray | None = None
 
     @property
     def P(self) -> np.ndarray:
@@ -68,6 +69,45 @@ class CovarianceSequence:
                     self._repeats = ()
         return self._P
 
+    def source_rows(self, index) -> np.ndarray:
+        """The rows of ``P`` already written that hold the covariances of rows ``index``: each
+        row inside a repeated run maps to its copy's original (the same index where ``P``
+        is written)."""
+        src = np.array(index, dtype=np.int64)
+        for k0, k1, gap in self._repeats:
+            inside = (src >= k0) & (src < k1)
+            src[inside] = k0 - gap + (src[inside] - k0) % gap
+        return src
+
+    def rows(self, index) -> np.ndarray:
+        """``P[index]`` (a new array; ``index``: anything that indexes the rows, a slice
+        included), without completing ``P``: e.g. NEES on a subsample."""
+        idx = np.arange(self._P.shape[0])[index]
+        with self._lock:
+            return self._P[self.source_rows(idx) if self._repeats else idx]
+
+    def diagonal(self) -> np.ndarray:
+        """(N, n) the diagonal of ``P``, the variances (read-only, computed once).
+
+        It does not complete ``P``: it gathers the diagonal of the written rows (40 bytes a
+        step, where completing ``P`` writes 200 to pages never touched before, whose first
+        touch costs more than the copy: ~0.3 s for 1e6 steps on a 2-core machine)."""
+        with self._lock:
+            if self._diagonal is None:
+                diag = np.einsum("kii->ki", self._P)  # a strided view
+                d = np.empty(diag.shape)
+                start = 0
+                for k0, k1, gap in self._repeats:  # as P's completion, on 5 numbers a step
+                    d[start:k0] = diag[start:k0]
+                    whole = (k1 - k0) // gap
+                    d[k0:k0 + whole * gap].reshape(whole, gap, d.shape[1])[:] = d[k0 - gap:k0]
+                    d[k0 + whole * gap:k1] = d[k0 - gap:k0 - gap + (k1 - k0 - whole * gap)]
+                    start = k1
+                d[start:] = diag[start:]
+                d.flags.writeable = False
+                self._diagonal = d
+            return self._diagonal
+
     @property
     def complete(self) -> bool:
         """True once every row of ``P`` is written (after the first read of :attr:`P`)."""
@@ -75,8 +115,9 @@ class CovarianceSequence:
 
     @property
     def nbytes(self) -> int:
-        """Bytes of ``P``, ``K`` and ``S`` (without completing ``P``)."""
-        return self._P.nbytes + self.K.nbytes + self.S.nbytes
+        """Bytes of ``P``, ``K``, ``S`` and, once made, the diagonal (without completing ``P``)."""
+        diag = 0 if self._diagonal is None else self._diagonal.nbytes
+        return self._P.nbytes + self.K.nbytes + self.S.nbytes + diag
 
     def freeze(self) -> None:
         """Make the arrays read-only (the cached sequences are shared)."""
