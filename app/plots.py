@@ -331,8 +331,10 @@ class Figures:
         with self._lock, contextlib.ExitStack() as frozen:  # a figure made meanwhile gets these windows
             if outages is not None:
                 self._windows = tuple((float(a), float(b)) for a, b in outages)
-                # new boxes: one recompute of the document's models, not one per box (~0.1 s each)
-                frozen.enter_context(_frozen(self.figures.values()))
+                # new boxes: one recompute of the document's models, not one per box (~0.1 s
+                # each); no new box, no freeze (leaving one recomputes every model: ~50 ms a run)
+                short = [f for k, f in self.figures.items() if len(self._boxes[k]) < len(self._windows)]
+                frozen.enter_context(_frozen(short))
                 for key, fig in self.figures.items():
                     self._place_boxes(key, fig)
             changed = set(data)
