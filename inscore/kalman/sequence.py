@@ -61,10 +61,7 @@ class CovarianceSequence:
                     P = self._P
                     frozen = not P.flags.writeable
                     P.flags.writeable = True  # P owns its memory: it may be made writable again
-                    for k0, k1, gap in self._repeats:  # a broadcast copy, memory speed
-                        whole = (k1 - k0) // gap
-                        P[k0:k0 + whole * gap].reshape(whole, gap, *P.shape[1:])[:] = P[k0 - gap:k0]
-                        P[k0 + whole * gap:k1] = P[k0 - gap:k0 - gap + (k1 - k0 - whole * gap)]
+                    _fill_repeats(P, self._repeats)
                     P.flags.writeable = not frozen
                     self._repeats = ()
         return self._P
@@ -97,13 +94,11 @@ class CovarianceSequence:
                 diag = np.einsum("kii->ki", self._P)  # a strided view
                 d = np.empty(diag.shape)
                 start = 0
-                for k0, k1, gap in self._repeats:  # as P's completion, on 5 numbers a step
+                for k0, k1, _gap in self._repeats:  # the written rows, then P's copies on 5 numbers a step
                     d[start:k0] = diag[start:k0]
-                    whole = (k1 - k0) // gap
-                    d[k0:k0 + whole * gap].reshape(whole, gap, d.shape[1])[:] = d[k0 - gap:k0]
-                    d[k0 + whole * gap:k1] = d[k0 - gap:k0 - gap + (k1 - k0 - whole * gap)]
                     start = k1
                 d[start:] = diag[start:]
+                _fill_repeats(d, self._repeats)
                 d.flags.writeable = False
                 self._diagonal = d
             return self._diagonal
@@ -123,6 +118,15 @@ class CovarianceSequence:
         """Make the arrays read-only (the cached sequences are shared)."""
         for arr in (self._P, self.K, self.S):
             arr.flags.writeable = False
+
+
+def _fill_repeats(arr: np.ndarray, repeats) -> None:
+    """Write the repeated runs of a per-step array (``arr[k0:k1]`` repeats ``arr[k0 - gap:k0]``)
+    as broadcast copies, at memory speed."""
+    for k0, k1, gap in repeats:
+        whole = (k1 - k0) // gap
+        arr[k0:k0 + whole * gap].reshape(whole, gap, *arr.shape[1:])[:] = arr[k0 - gap:k0]
+        arr[k0 + whole * gap:k1] = arr[k0 - gap:k0 - gap + (k1 - k0 - whole * gap)]
 
 
 def _off_blocks() -> np.ndarray:
