@@ -47,7 +47,7 @@ from panel.io.document import init_doc
 from panel.io.state import set_curdoc
 
 from . import internals
-from .scheduler import last_activity
+from .scheduler import last_activity, note_activity
 from .session import dashboard_of
 
 __all__ = ["DEFAULT_SIZE", "QUIET_S", "PagePool", "PreparedApplication", "dashboard_applications",
@@ -128,6 +128,7 @@ class PagePool:
     def take(self) -> Document | None:
         """The oldest prepared document, or ``None`` (and the builder waits for a quiet moment)."""
         self._last_demand = time.monotonic()
+        note_activity()  # the other workers' builders wait too
         try:
             doc = self._ready.popleft()[0]
         except IndexError:

@@ -34,6 +34,11 @@ How this works instead (Linux, no bytes are copied):
   was sent (``g``) :data:`ANSWERED_GRACE` s ago without being shown (a tab closed at once),
   or :data:`PAGE_SLOT_TIMEOUT` passed: the first
   students get their page in a second or two, and no one waits longer than before.
+- The workers share their last activity (a student's run or a new page, ``time.monotonic()``,
+  system-wide on Linux) through an 8-byte file the router makes and names to them in
+  :data:`ACTIVITY_FILE_ENV` (:func:`app.scheduler.last_activity`): a worker builds its prepared
+  pages only when the whole server is quiet, not while another worker serves a student on
+  the same cores.
 - SIGTERM/SIGINT stop the workers and the router (exit 0). A worker that dies is started
   again (its open sessions are lost: their pages show the connection-lost banner); a
   worker notices the router's death (its socket pair closes) and exits.
@@ -42,6 +47,7 @@ How this works instead (Linux, no bytes are copied):
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import os
 import selectors
@@ -49,9 +55,13 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 
-__all__ = ["DEFAULT_PEEK_TIMEOUT", "Router", "run"]
+__all__ = ["ACTIVITY_FILE_ENV", "DEFAULT_PEEK_TIMEOUT", "Router", "run"]
+
+#: Environment variable naming the workers' shared activity file (set by :func:`run`).
+ACTIVITY_FILE_ENV = "INSCORE_ACTIVITY_FILE"
 
 #: s a new connection may take to send its first request's headers before it is closed.
 DEFAULT_PEEK_TIMEOUT = 10.0
@@ -341,12 +351,19 @@ def run(address: str, port: int, n: int, worker_argv: list[str], announce, prefi
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
+    shm = "/dev/shm" if os.path.isdir("/dev/shm") else None
+    fd, activity = tempfile.mkstemp(prefix="inscore-activity-", dir=shm)
+    os.write(fd, bytes(8))
+    os.close(fd)
+    os.environ[ACTIVITY_FILE_ENV] = activity  # inherited by the workers
     try:
         router.start_workers()
         announce(router.port)
         router.serve_forever()
     finally:
         router.stop_workers()
+        with contextlib.suppress(OSError):
+            os.unlink(activity)
     return 0
 
 

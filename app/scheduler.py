@@ -16,7 +16,9 @@ overtaken by a newer request is not delivered; the delivery runs on the document
 from __future__ import annotations
 
 import logging
+import mmap
 import os
+import struct
 import threading
 import time
 from collections.abc import Callable
@@ -25,19 +27,53 @@ from typing import Any
 
 import panel as pn
 
-__all__ = ["LatestWins", "compute_threads", "configure", "last_activity", "pool_size", "run_pool",
-           "sweep_slots"]
+from .router import ACTIVITY_FILE_ENV
+
+__all__ = ["LatestWins", "compute_threads", "configure", "last_activity", "note_activity", "pool_size",
+           "run_pool", "sweep_slots"]
 
 log = logging.getLogger(__name__)
 
 #: When a session of this process last asked for a run (``time.monotonic()``).
 _ACTIVITY = [0.0]
+_shared: list = []  # [the workers' shared activity map, or None], once looked up
+_shared_lock = threading.Lock()
+
+
+def _shared_activity() -> mmap.mmap | None:
+    """The 8-byte activity file all workers of one server map (``app.router``), or None."""
+    if not _shared:
+        with _shared_lock:
+            if not _shared:
+                mm = None
+                path = os.environ.get(ACTIVITY_FILE_ENV)
+                if path:
+                    try:
+                        with open(path, "r+b") as f:
+                            mm = mmap.mmap(f.fileno(), 8)
+                    except (OSError, ValueError):
+                        log.warning("dashboard: no shared activity file %s; each worker judges its own", path)
+                _shared.append(mm)
+    return _shared[0]
+
+
+def note_activity() -> None:
+    """A student's run or a new page, now: this process's and (with several workers) the
+    whole server's last activity."""
+    now = time.monotonic()
+    _ACTIVITY[0] = now
+    mm = _shared_activity()
+    if mm is not None:
+        struct.pack_into("d", mm, 0, now)
 
 
 def last_activity() -> float:
-    """``time.monotonic()`` of the last run a session of this process asked for (0: none):
-    :mod:`app.pool` builds its pages only when the students are not moving sliders."""
-    return _ACTIVITY[0]
+    """``time.monotonic()`` of the last run a session asked for or the last new page, in this
+    process or any other worker of the same server (0: none): :mod:`app.pool` builds its pages
+    only when the students are not moving sliders anywhere on these cores."""
+    mm = _shared_activity()
+    other = struct.unpack_from("d", mm, 0)[0] if mm is not None else 0.0
+    return max(_ACTIVITY[0], other)
 
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
@@ -118,7 +154,7 @@ class LatestWins:
         """Ask for ``job`` (a snapshot of the values); ``sync``: run it now on this thread.
         A request off the thread (a student's change) is activity: :func:`last_activity`."""
         if not sync and self.doc is not None:
-            _ACTIVITY[0] = time.monotonic()
+            note_activity()
         with self._lock:
             self._gen += 1
             gen = self._gen

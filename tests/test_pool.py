@@ -56,6 +56,30 @@ def test_pool_waits_for_a_quiet_moment_before_building():
         pool.stop()
 
 
+def test_a_run_in_another_worker_of_the_server_is_activity_here(tmp_path):
+    """The workers of one server share their last activity (app.router makes the file): a
+    builder waits while a student moves sliders on another worker of the same cores."""
+    import os
+    import subprocess
+    import sys
+
+    from app.router import ACTIVITY_FILE_ENV
+
+    shared = tmp_path / "activity"
+    shared.write_bytes(bytes(8))
+    env = {**os.environ, ACTIVITY_FILE_ENV: str(shared)}
+    code = "from app import scheduler as s; {}"
+    before = time.monotonic()
+    subprocess.run([sys.executable, "-c", code.format("s.note_activity()")], env=env, check=True, timeout=60)
+    out = subprocess.run([sys.executable, "-c", code.format("print(repr(s.last_activity()))")], env=env,
+                         check=True, timeout=60, capture_output=True, text=True).stdout
+    assert before <= float(out) <= time.monotonic()  # the other process's note, read here
+    alone = subprocess.run([sys.executable, "-c", code.format("print(repr(s.last_activity()))")],
+                           env={k: v for k, v in env.items() if k != ACTIVITY_FILE_ENV}, check=True,
+                           timeout=60, capture_output=True, text=True).stdout
+    assert float(alone) == 0.0  # a single process judges its own activity only
+
+
 def test_size_zero_builds_nothing():
     pool = PagePool(lambda: pytest.fail("built"), size=0)
     pool.start()
