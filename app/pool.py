@@ -103,7 +103,6 @@ class PagePool:
         self.size = max(0, int(size))
         self.quiet_s = quiet_s
         self._ready: collections.deque = collections.deque()
-        self._last_demand = 0.0
         self._wake = threading.Event()
         self._stop = threading.Event()
         #: Held while a document is being built. ``gc.get_objects()`` (the metrics' document
@@ -127,8 +126,7 @@ class PagePool:
 
     def take(self) -> Document | None:
         """The oldest prepared document, or ``None`` (and the builder waits for a quiet moment)."""
-        self._last_demand = time.monotonic()
-        note_activity()  # the other workers' builders wait too
+        note_activity()  # this builder and the other workers' builders wait for a quiet moment
         try:
             doc = self._ready.popleft()[0]
         except IndexError:
@@ -162,7 +160,7 @@ class PagePool:
                 continue
             # quiet: no new page and no student's change for quiet_s (a build holds the GIL
             # about half the time: during a class's slider moves it cost them ~3x in latency)
-            wait = max(self._last_demand, last_activity()) + self.quiet_s - time.monotonic()
+            wait = last_activity() + self.quiet_s - time.monotonic()
             if wait > 0:
                 self._stop.wait(wait)
                 continue

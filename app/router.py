@@ -35,10 +35,11 @@ How this works instead (Linux, no bytes are copied):
   or :data:`PAGE_SLOT_TIMEOUT` passed: the first
   students get their page in a second or two, and no one waits longer than before.
 - The workers share their last activity (a student's run or a new page, ``time.monotonic()``,
-  system-wide on Linux) through an 8-byte file the router makes and names to them in
-  :data:`ACTIVITY_FILE_ENV` (:func:`app.scheduler.last_activity`): a worker builds its prepared
-  pages only when the whole server is quiet, not while another worker serves a student on
-  the same cores.
+  system-wide on Linux) through an 8-byte file the router makes and unlinks at once (nothing
+  is left behind, even after a SIGKILL); the workers inherit its descriptor, named
+  ``/dev/fd/N`` in :data:`ACTIVITY_FILE_ENV` (:func:`app.scheduler.last_activity`): a worker
+  builds its prepared pages only when the whole server is quiet, not while another worker
+  serves a student on the same cores.
 - SIGTERM/SIGINT stop the workers and the router (exit 0). A worker that dies is started
   again (its open sessions are lost: their pages show the connection-lost banner); a
   worker notices the router's death (its socket pair closes) and exits.
@@ -47,7 +48,6 @@ How this works instead (Linux, no bytes are copied):
 from __future__ import annotations
 
 import collections
-import contextlib
 import json
 import os
 import selectors
@@ -112,7 +112,10 @@ class _Worker:
         parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.chan = parent
         cmd = [sys.executable, "-m", "app.serve", *argv, "--worker-fd", str(child.fileno())]
-        self.proc = subprocess.Popen(cmd, pass_fds=[child.fileno()])
+        fds = [child.fileno()]
+        if (shared := os.environ.get(ACTIVITY_FILE_ENV, "")).startswith("/dev/fd/"):
+            fds.append(int(shared.removeprefix("/dev/fd/")))  # the activity file (see :func:`run`)
+        self.proc = subprocess.Popen(cmd, pass_fds=fds)
         child.close()
         self.chan.setblocking(False)
         self.ready = False
@@ -351,19 +354,20 @@ def run(address: str, port: int, n: int, worker_argv: list[str], announce, prefi
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
+    # The activity file is unlinked at once and lives only as an open descriptor that the
+    # workers inherit (``/dev/fd/N``): nothing is left in /dev/shm, even after a SIGKILL.
     shm = "/dev/shm" if os.path.isdir("/dev/shm") else None
-    fd, activity = tempfile.mkstemp(prefix="inscore-activity-", dir=shm)
+    fd, path = tempfile.mkstemp(prefix="inscore-activity-", dir=shm)
+    os.unlink(path)
     os.write(fd, bytes(8))
-    os.close(fd)
-    os.environ[ACTIVITY_FILE_ENV] = activity  # inherited by the workers
+    os.environ[ACTIVITY_FILE_ENV] = f"/dev/fd/{fd}"  # inherited by the workers, with the fd
     try:
         router.start_workers()
         announce(router.port)
         router.serve_forever()
     finally:
         router.stop_workers()
-        with contextlib.suppress(OSError):
-            os.unlink(activity)
+        os.close(fd)
     return 0
 
 

@@ -5,13 +5,16 @@ then driven (a slider release and its data patch). The test finds, with psutil, 
 process holds each websocket, and asks each worker (on its private loopback port) how many
 sessions it has: sessions land on both workers, every one computes its data, and the
 websocket always reaches the process that built the page (one session per page, not two).
-Then one worker is killed: the router starts it again and pages keep working. About 90 s.
+Then one worker is killed: the router starts it again (with the shared activity file) and
+pages keep working. Last the router itself is killed: it leaves no file behind. About 90 s.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import time
+from pathlib import Path
 
 import psutil
 import pytest
@@ -27,13 +30,40 @@ from deploy_helpers import (
 pytestmark = pytest.mark.slow
 
 PAGES = 6
+SHM = Path("/dev/shm")
+
+
+def shared_activity_fds(pid: int) -> list[str]:
+    """The (unlinked) shared activity files process ``pid`` holds open (psutil's
+    ``open_files`` leaves out deleted files, so this reads ``/proc/PID/fd``)."""
+    out = []
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if "inscore-activity-" in target:
+            out.append(target)
+    return out
+
+
+def leftover_activity_files() -> set[str]:
+    """Activity files in /dev/shm (there should be none: the router unlinks its file at once)."""
+    return {p.name for p in SHM.glob("inscore-activity-*")} if SHM.is_dir() else set()
 
 
 def test_sessions_open_and_compute_on_both_processes():
+    before = leftover_activity_files()
     with ServerProcess("--num-procs", "2", "--unused-session-lifetime", "600000") as s:
         workers = worker_processes(s)
         assert len(workers) == 2, workers
         assert s.proc.pid not in [pid for pid, _ in workers]
+        # The workers share one activity file (the inherited descriptor, and mmap's own copy
+        # of it), which has no name left to leak.
+        held_files = [set(shared_activity_fds(pid)) for pid, _ in workers]
+        assert len(held_files[0]) == 1 and held_files[0] == held_files[1], held_files
+        assert next(iter(held_files[0])).endswith("(deleted)")
+        assert leftover_activity_files() == before
 
         async def drive():
             held, times = [], []
@@ -92,3 +122,15 @@ def test_sessions_open_and_compute_on_both_processes():
 
         run(pages(), timeout=300)
         assert s.alive()
+        successor = (now - {survivor}).pop()  # the restarted worker maps the same file
+        assert set(shared_activity_fds(successor)) == held_files[0], successor
+
+        # A router killed outright leaves nothing in /dev/shm.
+        s.proc.kill()
+        s.proc.wait(10)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and any(psutil.pid_exists(p) for p in now):
+            time.sleep(0.2)  # the workers notice the closed socket pair and exit
+        assert leftover_activity_files() == before
+        assert not any(psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE
+                       for p in now), now
