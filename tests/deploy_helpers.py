@@ -164,13 +164,15 @@ class ServerProcess:
         if getattr(self, "_log", None) is not None:
             self._log.close()
             self._log = None
+            self._kept_log = self.log()  # kept for the test's messages; the file goes
+            self.log_path.unlink(missing_ok=True)
 
     def log(self) -> str:
-        """What the server printed so far."""
+        """What the server printed so far (after :meth:`stop`: all it printed)."""
         try:
             return self.log_path.read_text(errors="replace")
         except OSError:
-            return ""
+            return getattr(self, "_kept_log", "")
 
     def alive(self) -> bool:
         """Whether the process still runs."""
