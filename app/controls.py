@@ -150,6 +150,11 @@ class Sidebar(_Base):
     Test hook: :meth:`send` sets a control as the browser does.
     """
 
+    #: Panel holds a change from the browser 50 ms (``Syncable._debounce``) to batch a widget's
+    #: bursts; this component already sends one value per release (``controls.js``), so the
+    #: wait was only latency: 50 ms of every move's change-to-painted.
+    _debounce = 0
+
     def __init__(self, on_reset=None, **params):
         params.setdefault("spec", control_spec())
         params.setdefault("sizing_mode", "stretch_width")

@@ -69,6 +69,7 @@ class _Native(JSComponent):
 
     _esm = _ESM
     _stylesheets = [_CSS]
+    _debounce = 0  # the input sends once per release: no batching wait (see app.controls.Sidebar)
 
 
 class RangeInput(_Native):

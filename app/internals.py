@@ -22,10 +22,10 @@ from __future__ import annotations
 import logging
 from typing import Any
 
-__all__ = ["CHECKED_AGAINST", "InternalsChanged", "check", "hide_tracebacks_from_clients",
-           "http_server", "install_document_factory", "patch_css_as_the_page_will", "placeholder_session",
-           "serve_json_once",
-           "session_websockets", "set_nodelay", "set_session_prefix", "take_request_location"]
+__all__ = ["CHECKED_AGAINST", "InternalsChanged", "check", "hide_tracebacks_from_clients", "http_server",
+           "install_document_factory", "patch_css_as_the_page_will", "placeholder_session",
+           "serialize_busy_events", "serve_json_once", "session_websockets", "set_nodelay",
+           "set_session_prefix", "take_request_location"]
 
 log = logging.getLogger(__name__)
 
@@ -122,6 +122,48 @@ def hide_tracebacks_from_clients() -> None:
     error._inscore_safe = True
     error.__wrapped__ = original
     ServerConnection.error = error
+
+
+_BUSY_METHODS = ("_add_busy_event", "_remove_busy_event", "_cleanup_busy_counter", "_update_busy_counter")
+
+
+def serialize_busy_events() -> None:
+    """Make Panel's server-wide busy bookkeeping safe for its callback threads.
+
+    With ``--num-threads``, Panel processes each session's change in a thread pool, and every
+    change adds and removes an entry of ``state._busy_counter`` and sets the read-only
+    ``state.busy`` inside ``param.edit_readonly(state)``. Those steps are not atomic: two
+    sessions' changes at once lose entries (``state.busy`` then stays True for the entries'
+    30 s time-out) or one thread's ``edit_readonly`` ends while the other writes, which raises
+    "Read-only parameter 'busy' cannot be modified" and drops that student's change (the
+    class-load test saw it once or twice per 300 changes with Panel's debounce off).
+    Internal: wraps the ``panel.io.state._state`` methods in :data:`_BUSY_METHODS` with one
+    re-entrant lock (the counter's watcher runs inside the add). Idempotent.
+    """
+    import threading
+
+    from panel.io.state import state
+
+    cls = type(state)
+    missing = [m for m in _BUSY_METHODS if not callable(getattr(cls, m, None))]
+    if missing:
+        raise InternalsChanged(f"panel.io.state._state.{missing[0]} is gone")
+    lock = getattr(cls, "_inscore_busy_lock", None) or threading.RLock()
+    cls._inscore_busy_lock = lock
+
+    def locked(original):
+        def method(self, *args, **kwargs):
+            with lock:
+                return original(self, *args, **kwargs)
+        method._inscore_locked = True
+        method.__wrapped__ = original
+        method.__name__ = original.__name__
+        return method
+
+    for name in _BUSY_METHODS:
+        original = getattr(cls, name)
+        if not getattr(original, "_inscore_locked", False):
+            setattr(cls, name, locked(original))
 
 
 # ---------------------------------------------------------------- prepared pages (app.pool)
@@ -277,6 +319,11 @@ def check() -> None:
             raise InternalsChanged(f"{cls.__module__}.{cls.__name__}.__init__ no longer sets {attr}")
     if not callable(getattr(ServerConnection, "error", None)):
         raise InternalsChanged("bokeh.server.connection.ServerConnection.error is gone")
+    from panel.io.state import state
+
+    for name in _BUSY_METHODS:
+        if not callable(getattr(type(state), name, None)):
+            raise InternalsChanged(f"panel.io.state._state.{name} is gone")
     from bokeh.server import contexts
     from panel.io.application import Application
 

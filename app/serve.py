@@ -304,9 +304,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import panel as pn
 
-    from app.internals import hide_tracebacks_from_clients
+    from app.internals import hide_tracebacks_from_clients, serialize_busy_events
 
     hide_tracebacks_from_clients()
+    serialize_busy_events()  # Panel's busy bookkeeping races between its callback threads
 
     pn.config.autoreload = False
     pn.config.nthreads = s.num_threads

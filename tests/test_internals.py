@@ -147,3 +147,48 @@ def test_set_session_prefix_uses_panels_own():
     internals.set_session_prefix(Application(), doc)  # no server context: nothing to set, no error
     with pytest.raises(internals.InternalsChanged, match="_set_session_prefix"):
         internals.set_session_prefix(object(), doc)
+
+
+def test_busy_bookkeeping_is_safe_across_callback_threads():
+    """Panel's ``state._busy_counter`` (one entry per change being processed, in its thread
+    pool) loses entries when threads add and remove at once, and ``state.busy`` then stays
+    True; serialized, every entry added is removed and nothing raises. A 0.1 ms GIL switch
+    interval makes the race show within 1200 changes (unserialized, every run here left 2
+    entries, and some raised the read-only error that dropped a student's change)."""
+    import sys
+    import threading
+    import uuid
+
+    from panel.io.state import state
+
+    def hammer() -> tuple[list, list]:
+        errors = []
+
+        def work():
+            for _ in range(300):
+                eid = uuid.uuid4().hex
+                try:
+                    state._add_busy_event(eid)
+                    state._remove_busy_event(eid)
+                except Exception as e:  # the read-only 'busy' error of the race
+                    errors.append(repr(e))
+
+        old = sys.getswitchinterval()
+        sys.setswitchinterval(1e-4)
+        try:
+            threads = [threading.Thread(target=work) for _ in range(4)]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+        finally:
+            sys.setswitchinterval(old)
+        left = list(state._busy_counter)
+        state._cleanup_busy_counter(timeout=-1.0)  # drop what the race left
+        return errors, left
+
+    internals.serialize_busy_events()
+    internals.serialize_busy_events()  # idempotent: one lock, not two wrappers
+    assert not getattr(type(state)._add_busy_event.__wrapped__, "_inscore_locked", False)
+    errors, left = hammer()
+    assert errors == [] and left == [] and state.busy is False, (errors[:2], left[:2])
