@@ -9,7 +9,7 @@ scenario and a 1e6-step scenario (duration 1000 s, h = 1 ms):
   position estimate receives new data in the browser) and change-to-painted (two animation
   frames later), p50 and p95.
 
-The times include Panel's fixed 50 ms debounce of widget events. Targets (2 cores, server and
+The sidebar skips Panel's 50 ms change debounce (it sends once per release). Targets (2 cores, server and
 browser sharing them): lab p50 <= 150 ms, p95 <= 300 ms; 1e6 steps p95 <= 500 ms; first
 render <= 3 s. Options: ``--moves N`` (default 20); ``--smooth``: the same with the RTS smoother
 overlay on (``?smooth=1``: the smoother runs for every move and its series are sent with the
