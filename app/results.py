@@ -133,7 +133,7 @@ class RunResult:
 
     def _smooth_series(self, kind: str, i: int, s: str) -> dict:
         sm, t = self.smoothed, self.sim.t
-        var = sm.P_s[:, i, i]
+        var = sm.variance[:, i]  # diag P_s without writing the whole P_s
         if kind == "smooth":
             return plots.line(t, sm.x_s[:, i], uniform=True)
         if kind == "smband":

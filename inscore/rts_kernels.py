@@ -7,8 +7,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["cov_pass", "distinct_steps", "gain_times_innovation", "gains_table", "mean_pass",
+__all__ = ["CYCLE_MAX", "cov_pass", "distinct_steps", "gain_times_innovation", "gains_table", "mean_pass",
            "mean_pass_blocks"]
+
+#: The longest cycle (in aiding periods) in which :func:`cov_pass` looks for the smoothed
+#: covariances' bitwise steady state (the search stops at the first differing number, so
+#: trying many strides costs little while the recursion is still converging).
+CYCLE_MAX = 64
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -104,29 +109,36 @@ def mean_pass(x_hat, index, gains, starts, sizes, P, S, innov, epochs, Phi, Delt
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def cov_pass(P_last, index, gains, terms, starts, sizes, period, P_s):  # pragma: no cover
+def cov_pass(P_last, index, gains, terms, starts, sizes, period, P_s, src):  # pragma: no cover
     """Backward RTS pass over the covariances: ``P_s[k] = (P_k - C_k Pbar_{k+1} C_k') +
     C_k P_s[k+1] C_k'``, the bracket precomputed per distinct gain (``terms``), on the
     diagonal blocks ``starts[b]:starts[b] + sizes[b]`` (everything else is zero).
 
-    Once ``P_s[k]`` equals ``P_s[k + period]`` bitwise (the backward recursion's steady
-    state), every earlier step whose gain repeats the one ``period`` later repeats its
-    ``P_s`` too (same arithmetic on the same numbers): it is copied, not recomputed.
-    Returns the number of copied steps."""
+    Once ``P_s[k]`` equals ``P_s[k + M]`` bitwise for a stride ``M`` of one to
+    :data:`CYCLE_MAX` aiding periods (the backward recursion's steady state; in its last bits it
+    may cycle: 1e6 steps at h = 1 ms repeat every 3, 21 or 42 periods for T1 = 0.5, 0.6 and
+    0.8 s), every earlier step whose gain
+    repeats the one ``M`` later repeats its ``P_s`` too (the same arithmetic on the same
+    numbers, by induction): it is not recomputed and not even written. ``src[k]`` is the row
+    of ``P_s`` that holds step ``k``'s value (``k`` itself where it was computed), so the 200
+    bytes a step of a long steady state touch no fresh memory until someone reads the whole
+    ``P_s``. Returns the number of such steps."""
     N, n = P_s.shape[0], P_s.shape[1]
     T = np.empty((n, n))
     P_s[N - 1] = P_last
+    src[N - 1] = N - 1
     copied = 0
     repeating = False
+    stride = period
     for k in range(N - 2, -1, -1):
         g = index[k]
-        if repeating and index[k + period] == g:
-            for a in range(n):
-                for b in range(n):
-                    P_s[k, a, b] = P_s[k + period, a, b]
+        if repeating and index[k + stride] == g:
+            src[k] = src[k + stride]
             copied += 1
             continue
         repeating = False
+        src[k] = k
+        nxt = src[k + 1]
         P_s[k] = 0.0
         for blk in range(starts.shape[0]):
             o = starts[blk]
@@ -135,7 +147,7 @@ def cov_pass(P_last, index, gains, terms, starts, sizes, period, P_s):  # pragma
                 for b in range(o, o + w):
                     acc = 0.0
                     for c in range(o, o + w):
-                        acc += gains[g, a, c] * P_s[k + 1, c, b]
+                        acc += gains[g, a, c] * P_s[nxt, c, b]
                     T[a, b] = acc
             for a in range(o, o + w):
                 for b in range(a, o + w):
@@ -144,30 +156,44 @@ def cov_pass(P_last, index, gains, terms, starts, sizes, period, P_s):  # pragma
                         acc += T[a, c] * gains[g, b, c]
                     P_s[k, a, b] = acc
                     P_s[k, b, a] = acc
-        if period > 0 and k + period < N - 1 and index[k + period] == g:
+        for m in range(1, CYCLE_MAX + 1):
+            stride = m * period
+            if period == 0 or k + stride >= N - 1:
+                break
+            if index[k + stride] != g:
+                continue
             repeating = True
+            q = src[k + stride]
             for a in range(n):
                 for b in range(n):
-                    if P_s[k, a, b] != P_s[k + period, a, b]:
+                    if P_s[k, a, b] != P_s[q, a, b]:
                         repeating = False
+                        break
+                if not repeating:
+                    break
+            if repeating:
+                break
     return copied
 
 
 @njit(cache=True, nogil=True)
-def distinct_steps(P, period, index):  # pragma: no cover
+def distinct_steps(P, src, period, index):  # pragma: no cover
     """``index[k]`` numbers the distinct ``P[k]`` (``k < N-1``) along chains ``k, k - period``:
     a step whose ``P`` equals bitwise the one ``period`` before reuses its number (``C_k``
-    depends on ``P[k]`` alone). Returns the number of distinct entries; ``index`` also
-    tells the first step of each."""
+    depends on ``P[k]`` alone). Step ``k``'s covariance is row ``src[k]`` of ``P``
+    (:meth:`~inscore.kalman.sequence.CovarianceSequence.stored`: the filter's repeated rows
+    need not be written). Returns the number of distinct entries; ``index`` also tells the
+    first step of each."""
     n_k = index.shape[0]
     n = P.shape[1]
     count = 0
     for k in range(n_k):
         same = period > 0 and k >= period
         if same:
+            i, j = src[k], src[k - period]
             for a in range(n):
                 for b in range(n):
-                    if P[k, a, b] != P[k - period, a, b]:
+                    if P[i, a, b] != P[j, a, b]:
                         same = False
                         break
                 if not same:

@@ -30,8 +30,9 @@ Cost: ``C_k`` and ``P^s`` depend on the model only, like the filter's covariance
 they are computed once per model (and the epochs) and cached. ``C_k`` depends only on
 ``P[k]``, which repeats bitwise in the filter's steady state (every aiding period, or
 every second one), so ``C`` is stored as a small table of distinct gains and an index per
-step, and ``P_s`` is copied, not recomputed, once it repeats too. The per-run work is one
-compiled backward pass over the means.
+step, and ``P_s`` is neither recomputed nor written once it repeats too (those rows are
+written when the whole ``P_s`` is first read; its diagonal is read without them). The
+per-run work is one compiled backward pass over the means.
 
 References
 ----------
@@ -43,7 +44,8 @@ Cambridge 2013, sec. 8.2.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -55,20 +57,74 @@ from .rts_kernels import cov_pass, distinct_steps, gains_table, mean_pass, mean_
 __all__ = ["Smoothed", "smooth"]
 
 
-@dataclass(frozen=True, eq=False)
 class _Backward:
-    """The data-independent part of a smoother pass (read-only arrays)."""
+    """The data-independent part of a smoother pass, shared by every run of a model
+    (read-only arrays). ``P_s`` is completed when first read: the steps of a long steady
+    state repeat a row computed ``period`` later, and are written only then (as the filter's
+    :class:`~inscore.kalman.sequence.CovarianceSequence`)."""
 
-    index: np.ndarray
-    """(N-1,) int32: row of ``gains`` (and ``terms``) used at step ``k``."""
-    gains: np.ndarray
-    """(U, n, n) the distinct smoother gains ``C``."""
-    P_s: np.ndarray
-    """(N, n, n) smoothed covariances."""
-    starts: np.ndarray
-    """(B,) first state of each diagonal block that holds every non-zero gain."""
-    sizes: np.ndarray
-    """(B,) the blocks' sizes."""
+    def __init__(self, index: np.ndarray, gains: np.ndarray, P_s: np.ndarray, src: np.ndarray,
+                 starts: np.ndarray, sizes: np.ndarray):
+        self.index = index
+        """(N-1,) int32: row of ``gains`` (and ``terms``) used at step ``k``."""
+        self.gains = gains
+        """(U, n, n) the distinct smoother gains ``C``."""
+        self.starts = starts
+        """(B,) first state of each diagonal block that holds every non-zero gain."""
+        self.sizes = sizes
+        """(B,) the blocks' sizes."""
+        self._P_s = P_s
+        self._src = src  # P_s[k] == P_s[src[k]]; rows with src[k] != k are not written yet
+        self._complete = bool(np.all(src == np.arange(src.shape[0])))
+        self._variance: np.ndarray | None = None
+        self._sigma: np.ndarray | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def P_s(self) -> np.ndarray:
+        """(N, n, n) smoothed covariances (completed on first read; thread-safe)."""
+        if not self._complete:
+            with self._lock:
+                if not self._complete:
+                    P_s, src = self._P_s, self._src
+                    todo = np.flatnonzero(src != np.arange(src.shape[0]))
+                    frozen = not P_s.flags.writeable
+                    P_s.flags.writeable = True  # P_s owns its memory
+                    P_s[todo] = P_s[src[todo]]  # every src row is a computed one
+                    P_s.flags.writeable = not frozen
+                    self._complete = True
+        return self._P_s
+
+    def variance(self) -> np.ndarray:
+        """(N, n) the diagonal of ``P_s`` (read-only, once), without completing ``P_s``."""
+        with self._lock:
+            if self._variance is None:
+                src = self._src
+                own = np.flatnonzero(src == np.arange(src.shape[0]))  # the computed rows
+                full = np.empty(self._P_s.shape[:2])
+                full[own] = np.einsum("kii->ki", self._P_s[own])
+                d = np.take(full, src, axis=0)  # whole rows: faster than gathering the strided diagonal
+                d.flags.writeable = False
+                self._variance = d
+            return self._variance
+
+    def sigma(self) -> np.ndarray:
+        """(N, n) ``sqrt(diag P_s)`` (read-only, once)."""
+        if self._sigma is None:
+            s = np.sqrt(self.variance())
+            s.flags.writeable = False
+            self._sigma = s
+        return self._sigma
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held (``P_s`` counted whole, as once it is read)."""
+        return self._P_s.nbytes + self.gains.nbytes + self.index.nbytes + self._src.nbytes
+
+    def freeze(self) -> None:
+        """Make the arrays read-only (the cached parts are shared)."""
+        for arr in (self.index, self.gains, self._P_s, self._src):
+            arr.flags.writeable = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,22 +137,33 @@ class Smoothed:
     """(N,) times (s)."""
     x_s: np.ndarray
     """(N, 5) smoothed states ``[x, v, b1, theta, b2]`` (all the data)."""
-    P_s: np.ndarray
-    """(N, 5, 5) their covariances (read-only, shared by every run of the model)."""
     gain_index: np.ndarray
     """(N-1,) row of :attr:`gain_table` that is ``C[k]`` (read-only)."""
     gain_table: np.ndarray
     """(U, 5, 5) the distinct smoother gains (``U`` is small in the steady state)."""
+    _backward: _Backward = field(repr=False)
+
+    @property
+    def P_s(self) -> np.ndarray:
+        """(N, 5, 5) the covariances of :attr:`x_s` (read-only, shared by every run of the
+        model; written in full when first read)."""
+        return self._backward.P_s
+
+    @property
+    def variance(self) -> np.ndarray:
+        """(N, 5) ``diag P_s``, the smoothed variances (read-only, shared; it does not write
+        the whole ``P_s``: 40 bytes a step instead of 200)."""
+        return self._backward.variance()
 
     @cached_property
     def C(self) -> np.ndarray:
         """(N-1, 5, 5) the smoother gains ``C_k = P_k Phi' Pbar_{k+1}^-1`` (made on first use)."""
         return self.gain_table[self.gain_index]
 
-    @cached_property
+    @property
     def sigma_s(self) -> np.ndarray:
-        """(N, 5) one-sigma of each smoothed state, ``sqrt(diag P_s)`` (computed once)."""
-        return np.sqrt(np.einsum("kii->ki", self.P_s))
+        """(N, 5) one-sigma of each smoothed state, ``sqrt(diag P_s)`` (read-only, shared)."""
+        return self._backward.sigma()
 
     def arrays(self) -> dict[str, np.ndarray]:
         """``{"x_s": (N, 5), "P_s": (N, 5, 5)}``: the keys an NPZ export adds (``inscore run --smooth``)."""
@@ -112,10 +179,10 @@ class Smoothed:
 
 
 # --------------------------------------------------------------------------- covariance part
-def _distinct_rows(P: np.ndarray, period: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(index, roots)``: ``C[k] = C(P[roots[index[k]]])`` for every ``k < N - 1``."""
-    index = np.empty(P.shape[0] - 1, dtype=np.int32)
-    count = distinct_steps(P, period, index)
+def _distinct_rows(P: np.ndarray, src: np.ndarray, period: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(index, roots)``: ``C[k] = C(P[src[roots[index[k]]]])`` for every ``k < N - 1``."""
+    index = np.empty(src.shape[0] - 1, dtype=np.int32)
+    count = distinct_steps(P, src, period, index)
     first = np.full(count, -1, dtype=np.int64)
     is_new = np.empty(index.shape[0], dtype=bool)
     is_new[0] = True
@@ -141,28 +208,31 @@ def _blocks(gains, terms, P_last) -> tuple[np.ndarray, np.ndarray]:
     return arr[:, 0].copy(), arr[:, 1].copy()
 
 
-def _backward(model, P: np.ndarray, aid_index: np.ndarray) -> _Backward:
-    N, n = P.shape[0], P.shape[1]
-    P = np.asarray(P, dtype=float)
+def _backward(model, P: np.ndarray, src: np.ndarray, aid_index: np.ndarray) -> _Backward:
+    """The covariance part from the filter's covariances ``P[src[k]]`` (step ``k``)."""
+    N, n = src.shape[0], P.shape[1]
     if N < 2:
-        P_s = P.copy()
+        P_s = np.array(P[src], dtype=float)
         return _Backward(index=np.zeros(0, np.int32), gains=np.zeros((0, n, n)), P_s=P_s,
-                         starts=np.zeros(1, np.int64), sizes=np.full(1, n, np.int64))
+                         src=np.arange(N), starts=np.zeros(1, np.int64), sizes=np.full(1, n, np.int64))
     gaps = np.diff(aid_index)
     period = int(np.bincount(gaps).argmax()) if gaps.size else 0
-    index, roots = _distinct_rows(P, period)
+    index, roots = _distinct_rows(P, src, period)
     if period and roots.shape[0] > N // 4:  # the Riccati recursion may end in a 2-cycle of last bits
-        index2, roots2 = _distinct_rows(P, 2 * period)
+        index2, roots2 = _distinct_rows(P, src, 2 * period)
         if roots2.shape[0] < roots.shape[0]:
             index, roots, period = index2, roots2, 2 * period
     gains = np.empty((roots.shape[0], n, n))
     terms = np.empty_like(gains)
-    gains_table(P, roots, np.ascontiguousarray(model.Phi, dtype=float),
-           np.ascontiguousarray(model.process_cov, dtype=float), gains, terms)
-    starts, sizes = _blocks(gains, terms, P[N - 1])
-    P_s = np.empty_like(P)
-    cov_pass(np.ascontiguousarray(P[N - 1]), index, gains, terms, starts, sizes, period, P_s)
-    return _Backward(index=index, gains=gains, P_s=P_s, starts=starts, sizes=sizes)
+    gains_table(np.ascontiguousarray(P[src[roots]], dtype=float), np.arange(roots.shape[0]),
+                np.ascontiguousarray(model.Phi, dtype=float),
+                np.ascontiguousarray(model.process_cov, dtype=float), gains, terms)
+    P_last = np.ascontiguousarray(P[src[N - 1]], dtype=float)
+    starts, sizes = _blocks(gains, terms, P_last)
+    P_s = np.empty((N, n, n))  # rows a steady state repeats stay untouched (see cov_pass)
+    src_s = np.empty(N, dtype=np.int64)
+    cov_pass(P_last, index, gains, terms, starts, sizes, period, P_s, src_s)
+    return _Backward(index=index, gains=gains, P_s=P_s, src=src_s, starts=starts, sizes=sizes)
 
 
 _CACHE = ByteLRU(max_bytes=512 * 2**20, max_entries=16)
@@ -183,10 +253,15 @@ def _backward_cached(model, estimate, aid_index: np.ndarray) -> _Backward:
     hit = _CACHE.get(key)
     if hit is not None:
         return hit
-    back = _backward(model, estimate.P, aid_index)  # P only when it is not cached
-    for arr in (back.index, back.gains, back.P_s):
-        arr.flags.writeable = False
-    _CACHE.put(key, back, back.P_s.nbytes + back.gains.nbytes + back.index.nbytes)
+    seq = getattr(estimate, "covariance", None)
+    if hasattr(seq, "stored"):  # the filter's rows as stored: its repeats are not written out
+        P, src = seq.stored()
+    else:
+        P = np.ascontiguousarray(estimate.P, dtype=float)
+        src = np.arange(P.shape[0])
+    back = _backward(model, P, src, aid_index)
+    back.freeze()
+    _CACHE.put(key, back, back.nbytes)
     return back
 
 
@@ -249,8 +324,8 @@ def smooth(estimate, u: np.ndarray | None = None) -> Smoothed:
                    u, explicit, x_s)
     else:
         x_s[:] = x_hat
-    return Smoothed(mode=estimate.mode, t=estimate.t, x_s=x_s, P_s=back.P_s,
-                    gain_index=back.index, gain_table=back.gains)
+    return Smoothed(mode=estimate.mode, t=estimate.t, x_s=x_s, gain_index=back.index,
+                    gain_table=back.gains, _backward=back)
 
 
 def clear_cache() -> None:

@@ -196,3 +196,31 @@ def test_block_mean_pass_with_the_filters_gains_equals_the_general_pass(disc):
     slow = inscore.smooth(NoSequence())
     np.testing.assert_allclose(fast.x_s, slow.x_s, rtol=1e-12, atol=1e-13 * np.max(np.abs(slow.x_s)))
     assert not np.array_equal(fast.x_s, est.x_hat)
+
+
+def test_the_steady_state_rows_are_read_without_being_written_and_equal_the_full_pass():
+    """A cold smoother reads the filter's covariances as stored (its steady-state copies not
+    written out) and leaves its own steady-state rows of ``P_s`` unwritten until ``P_s`` is
+    read; the variances, ``P_s`` and ``x_s`` are bitwise those of the pass over the complete
+    ``P``. 60 s with an outage: steady states before, between and after."""
+    from inscore.kalman import sequence
+    from inscore.smoother import clear_cache
+
+    sim = inscore.simulate(inscore.Scenario(duration=60.0, outages=((20.0, 25.0),)), seed=3)
+    clear_cache()
+    sequence.clear_cache()
+    est = inscore.run_filter(sim)
+    assert not est.covariance.complete  # the filter's steady state is stored once
+    lazy = inscore.smooth(est)
+    variance = lazy.variance
+    assert not est.covariance.complete  # ... and the smoother did not write it out
+    assert np.array_equal(lazy.sigma_s, np.sqrt(variance))
+    P_s = lazy.P_s  # now written in full
+    assert np.array_equal(variance, np.einsum("kii->ki", P_s))
+
+    clear_cache()
+    _ = est.P  # the complete P: every step's row is its own
+    full = inscore.smooth(est)
+    assert full.P_s is not P_s
+    assert np.array_equal(full.P_s, P_s) and np.array_equal(full.x_s, lazy.x_s)
+    assert np.array_equal(full.variance, variance)

@@ -76,6 +76,14 @@ class CovarianceSequence:
             src[inside] = k0 - gap + (src[inside] - k0) % gap
         return src
 
+    def stored(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(P_rows, src)`` without completing ``P``: the array that holds the rows written
+        so far, and for every step ``k`` the row of it that holds ``P[k]``
+        (``P[k] == P_rows[src[k]]`` bitwise). Rows of ``P_rows`` that ``src`` never names may
+        be unwritten: read it only through ``src`` (the smoother's covariance part does)."""
+        with self._lock:
+            return self._P, self.source_rows(np.arange(self._P.shape[0]))
+
     def rows(self, index) -> np.ndarray:
         """``P[index]`` (a new array; ``index``: anything that indexes the rows, a slice
         included), without completing ``P``: e.g. NEES on a subsample."""
