@@ -156,9 +156,20 @@ def cov_pass(P_last, index, gains, terms, starts, sizes, period, P_s, src):  # p
                         acc += T[a, c] * gains[g, b, c]
                     P_s[k, a, b] = acc
                     P_s[k, b, a] = acc
+        if period == 0 or k + period >= N - 1:
+            continue
+        # Look for a cycle only once P_s is within rounding of its value a period later.
+        q = src[k + period]
+        big, diff = 0.0, 0.0
+        for a in range(n):
+            for b in range(n):
+                big = max(big, abs(P_s[k, a, b]))
+                diff = max(diff, abs(P_s[k, a, b] - P_s[q, a, b]))
+        if diff > 1e-12 * big:
+            continue
         for m in range(1, CYCLE_MAX + 1):
             stride = m * period
-            if period == 0 or k + stride >= N - 1:
+            if k + stride >= N - 1:
                 break
             if index[k + stride] != g:
                 continue
