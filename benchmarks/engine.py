@@ -248,17 +248,6 @@ def main(argv=None) -> int:
               f"pass: {t_sm / t_fw:.2f}x warm, {t_sm * ins / steps:.2f}x the cold filter; target <= 2x)")
         if steps == 1_000_000:
             smoother_ratio = t_sm / t_fw
-            cold = []  # a new model each time (a slider move): both covariance parts computed
-            for T1 in (0.55, 0.65, 0.75, 0.85, 0.95):
-                sim_m = inscore.simulate(inscore.Scenario(duration=sc.duration, T1=T1), seed=0)
-                t0 = time.perf_counter()
-                est_m = inscore.run_filter(sim_m)
-                t1 = time.perf_counter()
-                inscore.smooth(est_m).sigma_s  # noqa: B018  (what the overlay's bands read)
-                cold.append((t1 - t0, time.perf_counter() - t1))
-            f_c, s_c = (float(np.median(c)) for c in zip(*cold, strict=True))
-            print(f"  new model each time (cold): run_filter {f_c * 1e3:.0f} ms, smooth + sigma_s "
-                  f"{s_c * 1e3:.0f} ms ({s_c / f_c:.1f}x; medians of 5 models)")
         t_reads = []
         for _ in range(3):  # the median of three (memory traffic is what a busy machine slows most)
             inscore.kalman.clear_cache()

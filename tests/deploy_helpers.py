@@ -165,7 +165,8 @@ class ServerProcess:
             self._log.close()
             self._log = None
             self._kept_log = self.log()  # kept for the test's messages; the file goes
-            self.log_path.unlink(missing_ok=True)
+            if not os.environ.get("INSCORE_KEEP_TEST_LOGS"):  # set it to keep the files (debugging)
+                self.log_path.unlink(missing_ok=True)
 
     def log(self) -> str:
         """What the server printed so far (after :meth:`stop`: all it printed)."""
