@@ -127,6 +127,17 @@ def hide_tracebacks_from_clients() -> None:
 _BUSY_METHODS = ("_add_busy_event", "_remove_busy_event", "_cleanup_busy_counter", "_update_busy_counter")
 
 
+def _busy_state_class() -> type:
+    """``type(panel.state)``, checked to have every method of :data:`_BUSY_METHODS`."""
+    from panel.io.state import state
+
+    cls = type(state)
+    missing = [m for m in _BUSY_METHODS if not callable(getattr(cls, m, None))]
+    if missing:
+        raise InternalsChanged(f"panel.io.state._state.{missing[0]} is gone")
+    return cls
+
+
 def serialize_busy_events() -> None:
     """Make Panel's server-wide busy bookkeeping safe for its callback threads.
 
@@ -142,12 +153,7 @@ def serialize_busy_events() -> None:
     """
     import threading
 
-    from panel.io.state import state
-
-    cls = type(state)
-    missing = [m for m in _BUSY_METHODS if not callable(getattr(cls, m, None))]
-    if missing:
-        raise InternalsChanged(f"panel.io.state._state.{missing[0]} is gone")
+    cls = _busy_state_class()
     lock = getattr(cls, "_inscore_busy_lock", None) or threading.RLock()
     cls._inscore_busy_lock = lock
 
@@ -319,11 +325,7 @@ def check() -> None:
             raise InternalsChanged(f"{cls.__module__}.{cls.__name__}.__init__ no longer sets {attr}")
     if not callable(getattr(ServerConnection, "error", None)):
         raise InternalsChanged("bokeh.server.connection.ServerConnection.error is gone")
-    from panel.io.state import state
-
-    for name in _BUSY_METHODS:
-        if not callable(getattr(type(state), name, None)):
-            raise InternalsChanged(f"panel.io.state._state.{name} is gone")
+    _busy_state_class()
     from bokeh.server import contexts
     from panel.io.application import Application
 

@@ -60,8 +60,8 @@ __all__ = ["Smoothed", "smooth"]
 class _Backward:
     """The data-independent part of a smoother pass, shared by every run of a model
     (read-only arrays). ``P_s`` is completed when first read: the steps of a long steady
-    state repeat a row computed ``period`` later, and are written only then (as the filter's
-    :class:`~inscore.kalman.sequence.CovarianceSequence`)."""
+    state repeat a row computed some aiding periods later (``cov_pass``), and are written
+    only then (as the filter's :class:`~inscore.kalman.sequence.CovarianceSequence`)."""
 
     def __init__(self, index: np.ndarray, gains: np.ndarray, P_s: np.ndarray, src: np.ndarray,
                  starts: np.ndarray, sizes: np.ndarray):
