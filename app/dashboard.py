@@ -76,7 +76,10 @@ class Dashboard(LinkState, TabHost, _Parameters):
         self._base = inscore.Scenario()       # fields without a control (kept from load())
         self._tuning_base = inscore.Tuning()  # the same for the tuning
         self._more_outages: tuple = ()        # outage windows after the first (load(), URL)
-        self._syncing = False
+        # The thread that is putting the controls in line with the values (their echo is not a
+        # change from the page); per thread: Panel may process the page's next change in another
+        # callback thread meanwhile, and that one must not be dropped.
+        self._syncing: int | None = None
         self._adopting = False  # parameters set from a link: the caller runs once (adopt)
         self._linked = False
         self._url_ready = not served  # served: the URL is written once the page has loaded
@@ -135,15 +138,15 @@ class Dashboard(LinkState, TabHost, _Parameters):
 
     def _sync_controls(self, names) -> None:
         with self._lock:
-            self._syncing = True
+            outer, self._syncing = self._syncing, threading.get_ident()
             try:
                 self.controls.param.update(self._wire(names))
             finally:
-                self._syncing = False
+                self._syncing = outer
 
     def _on_control(self, *events) -> None:
         """Values from the page: validate each, set the good ones, put the refused ones back."""
-        if self._syncing:
+        if self._syncing == threading.get_ident():  # our own echo
             return
         good, bad = {}, []
         for e in events:

@@ -520,3 +520,28 @@ def test_errors_table_has_the_smoothed_rmse_column():
     assert "smoothed RMSE (RTS)" in html
     sm = inscore.rmse(r.sim.x_true, inscore.smooth(r.est).x_s)
     assert f"{sm[0]:.3g}" in html
+
+
+def test_a_change_in_another_thread_while_the_controls_sync_is_not_lost():
+    """Under CPU contention Panel processes a session's next change in a second callback
+    thread while the first is still putting the controls in line with its values. The second
+    change must not be taken for the first's own echo (a class-load run lost one change of
+    300 that way: no run, stale plots). Thread A moves q1, which sets the sensor grade to
+    "custom" on the controls, and is held there; meanwhile T1 comes from the page."""
+    d = Dashboard()
+    in_sync, release = threading.Event(), threading.Event()
+
+    def hold_the_sync(event):
+        if event.new == "custom":
+            in_sync.set()
+            release.wait(10)
+
+    d.controls.param.watch(hold_the_sync, ["sensor"])
+    first = threading.Thread(target=d.set, args=("q1", 0.02))
+    first.start()
+    assert in_sync.wait(10)
+    threading.Timer(0.5, release.set).start()  # the second change waits for the lock, not forever
+    d.set("T1", 1.5)
+    first.join(10)
+    assert (d.q1, d.sensor, d.T1) == (0.02, "custom", 1.5)
+    assert d.last.values["T1"] == 1.5  # ... and it ran
