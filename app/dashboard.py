@@ -80,7 +80,7 @@ class Dashboard(LinkState, TabHost, _Parameters):
         # change from the page); per thread: Panel may process the page's next change in another
         # callback thread meanwhile, and that one must not be dropped.
         self._syncing: int | None = None
-        self._adopting = False  # parameters set from a link: the caller runs once (adopt)
+        self._adopting: int | None = None  # the thread setting a link's values: it runs once (adopt)
         self._linked = False
         self._url_ready = not served  # served: the URL is written once the page has loaded
         self.last: RunResult | None = None    # last good run (on screen)
@@ -171,7 +171,7 @@ class Dashboard(LinkState, TabHost, _Parameters):
         self.controls.send(name, value)
 
     def _on_params(self, *events) -> None:
-        if self._adopting:
+        if self._adopting == threading.get_ident():
             return
         self._request()  # first: the run starts; the controls and URL follow with its drawing
         self._sync_controls([e.name for e in events])

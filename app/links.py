@@ -7,6 +7,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
+import threading
 
 from .grades import with_grades
 from .internals import take_request_location
@@ -40,11 +41,11 @@ class LinkState:
     @contextlib.contextmanager
     def _quiet_params(self):
         """Parameter changes that do not start a run by themselves (the caller runs once)."""
-        self._adopting = True
+        outer, self._adopting = self._adopting, threading.get_ident()  # per thread, as _syncing
         try:
             yield
         finally:
-            self._adopting = False
+            self._adopting = outer
 
     def adopt(self, request=None) -> None:
         """This page was built ahead (:mod:`app.pool`) on an empty URL query and now goes to
