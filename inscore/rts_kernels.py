@@ -115,11 +115,11 @@ def cov_pass(P_last, index, gains, terms, starts, sizes, period, P_s, src):  # p
     diagonal blocks ``starts[b]:starts[b] + sizes[b]`` (everything else is zero).
 
     Once ``P_s[k]`` equals ``P_s[k + M]`` bitwise for a stride ``M`` of one to
-    :data:`CYCLE_MAX` aiding periods (the backward recursion's steady state; in its last bits it
-    may cycle: 1e6 steps at h = 1 ms repeat every 3, 21 or 42 periods for T1 = 0.5, 0.6 and
-    0.8 s), every earlier step whose gain
-    repeats the one ``M`` later repeats its ``P_s`` too (the same arithmetic on the same
-    numbers, by induction): it is not recomputed and not even written. ``src[k]`` is the row
+    :data:`CYCLE_MAX` aiding periods (the backward recursion's steady state; in its last bits
+    it may cycle: 1e6 steps at h = 1 ms repeat every 3, 21 or 42 periods for T1 = 0.5, 0.6
+    and 0.8 s), every earlier step whose gain repeats the one ``M`` later repeats its ``P_s``
+    too (the same arithmetic on the same numbers, by induction): it is not recomputed and not
+    even written. ``src[k]`` is the row
     of ``P_s`` that holds step ``k``'s value (``k`` itself where it was computed), so the 200
     bytes a step of a long steady state touch no fresh memory until someone reads the whole
     ``P_s``. Returns the number of such steps."""
