@@ -22,8 +22,9 @@ from __future__ import annotations
 import logging
 from typing import Any
 
-__all__ = ["CHECKED_AGAINST", "InternalsChanged", "check", "hide_tracebacks_from_clients", "http_server",
-           "install_document_factory", "patch_css_as_the_page_will", "placeholder_session",
+__all__ = ["CHECKED_AGAINST", "InternalsChanged", "check", "connected_from_the_pull",
+           "hide_tracebacks_from_clients", "http_server", "install_document_factory",
+           "patch_css_as_the_page_will", "placeholder_session",
            "serialize_busy_events", "serve_json_once", "session_websockets", "set_nodelay",
            "set_session_prefix", "take_request_location"]
 
@@ -170,6 +171,48 @@ def serialize_busy_events() -> None:
         original = getattr(cls, name)
         if not getattr(original, "_inscore_locked", False):
             setattr(cls, name, locked(original))
+
+
+def connected_from_the_pull() -> None:
+    """Send every change made after a page has pulled its document, even before Panel has
+    processed that page's ``document_ready``.
+
+    Panel counts a session as connected (``panel.io.state._connected[doc]``) only once it has
+    processed the page's ``document_ready`` (``state._on_load``), which with ``--num-threads``
+    runs in its thread pool, behind whatever else is queued there. A ``hold()`` that ends
+    before then drops the held model changes, on the premise that the whole document will be
+    serialized when the session connects. But the browser has already pulled it: a student's
+    first change, made while ``document_ready`` waited in a busy pool, was computed and drawn
+    and never sent (the time-outs of ``tests/test_deploy_memory.py`` in CI; here
+    a stress of 60 pages with a CPU hog lost 3 first changes; a page that never says
+    ``document_ready`` lost every one: ``tests/test_deploy_load.py``).
+    Internal: re-wraps ``bokeh.server.session.ServerSession._handle_pull`` (its
+    ``__wrapped__`` under Bokeh's ``_needs_document_lock``) so that, inside the document's lock
+    and before the document is serialized, Panel's ``state._connected[doc]`` is set: from then
+    on a change is sent as a patch (at worst one the page's pulled state already holds).
+    Idempotent.
+    """
+    from bokeh.server import session as bokeh_session
+    from panel.io.state import state
+
+    cls = bokeh_session.ServerSession
+    current = getattr(cls, "_handle_pull", None)
+    if getattr(current, "_inscore_connected", False):
+        return
+    inner = getattr(current, "__wrapped__", None)
+    lock = getattr(bokeh_session, "_needs_document_lock", None)
+    connected = getattr(type(state), "_connected", None)
+    if inner is None or lock is None or connected is None:
+        raise InternalsChanged("bokeh ServerSession._handle_pull.__wrapped__ / _needs_document_lock or "
+                               "panel state._connected are gone")
+
+    def _handle_pull(self, message, connection):
+        state._connected[self.document] = True
+        return inner(self, message, connection)
+
+    wrapped = lock(_handle_pull)
+    wrapped._inscore_connected = True
+    cls._handle_pull = wrapped
 
 
 # ---------------------------------------------------------------- prepared pages (app.pool)
@@ -325,6 +368,15 @@ def check() -> None:
             raise InternalsChanged(f"{cls.__module__}.{cls.__name__}.__init__ no longer sets {attr}")
     if not callable(getattr(ServerConnection, "error", None)):
         raise InternalsChanged("bokeh.server.connection.ServerConnection.error is gone")
+    from bokeh.server import session as bokeh_session
+    from panel.io.state import state
+
+    pull = getattr(ServerSession, "_handle_pull", None)
+    needs_lock = getattr(bokeh_session, "_needs_document_lock", None)
+    if getattr(pull, "__wrapped__", None) is None or not callable(needs_lock):
+        raise InternalsChanged("bokeh ServerSession._handle_pull.__wrapped__ / _needs_document_lock are gone")
+    if not hasattr(type(state), "_connected"):
+        raise InternalsChanged("panel.io.state._state._connected is gone")
     _busy_state_class()
     from bokeh.server import contexts
     from panel.io.application import Application

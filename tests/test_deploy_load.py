@@ -17,6 +17,7 @@ import time
 
 import pytest
 from deploy_helpers import (
+    BokehClient,
     LivenessProbe,
     ServerProcess,
     StudentLog,
@@ -57,6 +58,28 @@ def test_thirty_pages_at_the_same_instant(server):
     assert live, "/liveness was not asked during the burst"
     assert not probe.failures, probe.failures[:3]  # ... and it answered every time
     assert server.alive()
+
+
+def test_a_change_before_document_ready_is_processed_gets_its_data(server):
+    """A page's change gets its data as soon as the page has pulled the document.
+
+    Panel processes a page's ``document_ready`` in its thread pool; until then it took the
+    session for unconnected and dropped the patches of a run drawn meanwhile (a first change
+    in a busy pool: 1 in 20-60 under load, and the memory test's time-outs). A client that
+    never says ``document_ready`` makes that window permanent, so without
+    ``app.internals.connected_from_the_pull`` every one of these times out. Four pages: both
+    workers of the default server.
+    """
+    async def one(k: int) -> float:
+        async with BokehClient(server.url, timeout=60) as c:
+            await c.pull(ready=False)
+            return await c.change_and_wait_data("r1 (m^2 s)", -3.5 - 0.1 * k, timeout=20)
+
+    async def pages():
+        return await asyncio.gather(*(one(k) for k in range(4)))
+
+    times = run(pages(), timeout=180)
+    assert len(times) == 4 and all(t < 20 for t in times), times
 
 
 def test_thirty_students_at_once(server):

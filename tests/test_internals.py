@@ -87,6 +87,24 @@ def test_no_traceback_reaches_a_client():
     assert msg.header["reqid"] == request.header["msgid"]
 
 
+def test_a_pulled_document_counts_as_connected_for_panel():
+    import asyncio
+
+    from bokeh.server.session import ServerSession
+    from panel.io.state import state
+
+    session, _sock, conn = _connection()
+    request = conn.protocol.create("PULL-DOC-REQ")
+    internals.connected_from_the_pull()
+    wrapper = ServerSession._handle_pull
+    internals.connected_from_the_pull()  # idempotent: one wrapper
+    assert ServerSession._handle_pull is wrapper
+    assert not state._connected.get(session.document)
+    reply = asyncio.run(session._handle_pull(request, conn))
+    assert reply.msgtype == "PULL-DOC-REPLY"  # Bokeh's own reply, inside its document lock
+    assert state._connected.get(session.document) is True  # Panel now sends later changes
+
+
 def test_document_factory_is_installed_and_removed():
     from bokeh.document import Document
     from bokeh.server import contexts
