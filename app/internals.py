@@ -24,7 +24,7 @@ from typing import Any
 
 __all__ = ["CHECKED_AGAINST", "InternalsChanged", "check", "connected_from_the_pull",
            "hide_tracebacks_from_clients", "http_server", "install_document_factory",
-           "patch_css_as_the_page_will", "placeholder_session",
+           "patch_css_as_the_page_will", "placeholder_session", "send_stranded_patches",
            "serialize_busy_events", "serve_json_once", "session_websockets", "set_nodelay",
            "set_session_prefix", "take_request_location"]
 
@@ -215,6 +215,46 @@ def connected_from_the_pull() -> None:
     cls._handle_pull = wrapped
 
 
+#: Patches :func:`send_stranded_patches` found waiting with no writer left, in this process.
+STRANDED_SENT = [0]
+
+
+def send_stranded_patches() -> None:
+    """Never leave a page's patch unsent when two of Panel's socket writers overlap.
+
+    When a socket is busy, Panel queues a session's patch (``panel.io.document._WRITE_MSGS``),
+    marks the document blocked (``_WRITE_BLOCK``) and starts a writer task
+    (``_dispatch_msgs``), which returns at once if the document is not blocked. A writer that
+    finishes deletes the block. A patch queued while an earlier writer was still awaiting its
+    writes starts a second writer; if the first deletes the block before the second runs, the
+    second returns and the patch waits in the queue until the session's *next* change sends it.
+    A student saw the slider move and no new plot (the class-load test under a parallel test
+    run: 1 to 2 of 300 changes; a 30-student stress beside two CPU hogs: 5 of 900).
+    Internal: wraps ``panel.io.document._dispatch_msgs`` (looked up by name at each call) so
+    that a writer finding queued patches and no block restores the block and writes them;
+    :data:`STRANDED_SENT` counts those. Idempotent.
+    """
+    from panel.io import document as panel_document
+
+    current = getattr(panel_document, "_dispatch_msgs", None)
+    if getattr(current, "_inscore_stranded", False):
+        return
+    block = getattr(panel_document, "_WRITE_BLOCK", None)
+    queued = getattr(panel_document, "_WRITE_MSGS", None)
+    if not callable(current) or block is None or queued is None:
+        raise InternalsChanged("panel.io.document._dispatch_msgs / _WRITE_BLOCK / _WRITE_MSGS are gone")
+
+    async def _dispatch_msgs(doc):
+        if doc not in block and queued.get(doc):
+            block[doc] = True
+            STRANDED_SENT[0] += 1
+        await current(doc)
+
+    _dispatch_msgs._inscore_stranded = True
+    _dispatch_msgs.__wrapped__ = current
+    panel_document._dispatch_msgs = _dispatch_msgs
+
+
 # ---------------------------------------------------------------- prepared pages (app.pool)
 def install_document_factory(factory) -> None:
     """Make Bokeh's server take each new session's document from ``factory()``.
@@ -377,6 +417,11 @@ def check() -> None:
         raise InternalsChanged("bokeh ServerSession._handle_pull.__wrapped__ / _needs_document_lock are gone")
     if not hasattr(type(state), "_connected"):
         raise InternalsChanged("panel.io.state._state._connected is gone")
+    from panel.io import document as panel_document
+
+    for attr in ("_dispatch_msgs", "_WRITE_BLOCK", "_WRITE_MSGS", "schedule_write_events"):
+        if not hasattr(panel_document, attr):
+            raise InternalsChanged(f"panel.io.document.{attr} is gone")
     _busy_state_class()
     from bokeh.server import contexts
     from panel.io.application import Application

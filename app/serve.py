@@ -304,11 +304,17 @@ def main(argv: list[str] | None = None) -> int:
 
     import panel as pn
 
-    from app.internals import connected_from_the_pull, hide_tracebacks_from_clients, serialize_busy_events
+    from app.internals import (
+        connected_from_the_pull,
+        hide_tracebacks_from_clients,
+        send_stranded_patches,
+        serialize_busy_events,
+    )
 
     hide_tracebacks_from_clients()
     serialize_busy_events()  # Panel's busy bookkeeping races between its callback threads
     connected_from_the_pull()  # a change made before Panel has seen document_ready is sent
+    send_stranded_patches()  # a patch queued while another of Panel's writers ends is sent
 
     pn.config.autoreload = False
     pn.config.nthreads = s.num_threads

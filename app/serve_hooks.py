@@ -14,7 +14,8 @@ __all__ = ["install_fault_hook", "metrics_handler", "metrics_snapshot"]
 
 def metrics_snapshot(server=None) -> dict:
     """Counts for the memory tests: open sessions, live Bokeh documents, resident memory, pid,
-    and the prepared pages (:func:`app.pool.stats`).
+    the prepared pages (:func:`app.pool.stats`), and ``stranded_patches_sent``
+    (:data:`app.internals.STRANDED_SENT`: patches Panel had left unsent, sent).
 
     ``documents`` counts every :class:`bokeh.document.Document` still alive in the process
     after a garbage collection, but the prepared pages waiting for a session, so it catches
@@ -35,8 +36,10 @@ def metrics_snapshot(server=None) -> dict:
     except ImportError:  # psutil is a test extra; fall back on /proc
         with open("/proc/self/statm") as f:
             rss = int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    from app.internals import STRANDED_SENT
+
     return {"sessions": sessions, "documents": documents, "rss_bytes": rss, "pid": os.getpid(),
-            "prepared": prepared}
+            "prepared": prepared, "stranded_patches_sent": STRANDED_SENT[0]}
 
 
 

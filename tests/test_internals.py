@@ -105,6 +105,74 @@ def test_a_pulled_document_counts_as_connected_for_panel():
     assert state._connected.get(session.document) is True  # Panel now sends later changes
 
 
+class _QueueSocket:
+    """A socket for Panel's queued writer (its handler records each message)."""
+
+
+class _QueueConnection:
+    """A connection whose protocol makes a message of the events."""
+
+    def __init__(self):
+        self.protocol = SimpleNamespace(create=lambda kind, events: (kind, *events))
+        self._socket = _QueueSocket()
+
+
+def _strand(fixed: bool) -> list:
+    """Panel's queued writer, in the order that strands a patch: writer A is awaiting the flush
+    of patch 1; the flush completes, and in the same loop turn patch 2 is queued (writer B
+    starts after A's wake-up). A then deletes the block; B must still write patch 2."""
+    import asyncio
+
+    from bokeh.document import Document
+    from panel.io import document as pd
+
+    written, held = [], []
+
+    def handler(conn, msg=None):
+        written.append(msg)
+        fut = asyncio.get_running_loop().create_future()
+        if len(written) == 1:
+            held.append(fut)  # patch 1's flush: completed by the test
+        else:
+            fut.set_result(None)
+        return [fut]
+
+    doc = Document()
+    conn = _QueueConnection()
+    saved = pd._dispatch_msgs
+    if not fixed:
+        pd._dispatch_msgs = getattr(saved, "__wrapped__", saved)  # Panel's own writer
+    pd.extra_socket_handlers[_QueueSocket] = handler
+
+    async def scenario():
+        pd.schedule_write_events(doc, [conn], ["patch 1"])
+        await asyncio.sleep(0.01)          # writer A has written patch 1 and awaits its flush
+        held[0].set_result(None)           # the flush completes: A's wake-up is queued ...
+        pd.schedule_write_events(doc, [conn], ["patch 2"])  # ... then writer B's start
+        await asyncio.sleep(0.05)
+
+    try:
+        asyncio.run(scenario())
+    finally:
+        pd._dispatch_msgs = saved
+        del pd.extra_socket_handlers[_QueueSocket]
+        pd._WRITE_MSGS.pop(doc, None)
+        pd._WRITE_BLOCK.pop(doc, None)
+    return written
+
+
+def test_a_patch_queued_while_another_writer_ends_is_sent():
+    internals.send_stranded_patches()
+    internals.send_stranded_patches()  # idempotent: one wrapper
+    from panel.io import document as pd
+
+    assert not getattr(pd._dispatch_msgs.__wrapped__, "_inscore_stranded", False)
+    assert _strand(fixed=False) == [("PATCH-DOC", "patch 1")]  # Panel's own: patch 2 waits
+    before = internals.STRANDED_SENT[0]
+    assert _strand(fixed=True) == [("PATCH-DOC", "patch 1"), ("PATCH-DOC", "patch 2")]
+    assert internals.STRANDED_SENT[0] == before + 1
+
+
 def test_document_factory_is_installed_and_removed():
     from bokeh.document import Document
     from bokeh.server import contexts
