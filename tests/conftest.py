@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import fcntl
+import os
+import shutil
+import tempfile
 import warnings
+from pathlib import Path
 
 import pytest
 
@@ -15,3 +20,57 @@ def _engine_warnings_are_errors():
     with warnings.catch_warnings():
         warnings.simplefilter("error", inscore.InscoreWarning)
         yield
+
+
+def pytest_collection_modifyitems(config, items):
+    """One pytest-xdist group per test module, and one for all browser tests: a module's tests
+    share its server (a module-scoped fixture), and the browser tests share one dashboard and
+    chromium per worker, so splitting them would start those again on the other worker.
+    xdist's own order of the groups (most tests first) is kept: running the longest first was
+    measured slower here (547 s against 520 s: the heavy groups then overlap and slow each
+    other down on two cores)."""
+    for item in items:
+        path = Path(str(item.path))
+        group = "browser" if "browser" in path.parent.parts else path.stem
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
+def pytest_configure(config):
+    """The controller (or a run without xdist) makes the directory of the ``alone`` locks; the
+    workers it starts inherit it."""
+    if not hasattr(config, "workerinput") and "INSCORE_TEST_LOCKS" not in os.environ:
+        config._inscore_locks = tempfile.mkdtemp(prefix="inscore-test-locks-")
+        os.environ["INSCORE_TEST_LOCKS"] = config._inscore_locks
+
+
+def pytest_unconfigure(config):
+    """Nothing is left in the temporary directory."""
+    d = getattr(config, "_inscore_locks", None)
+    if d is not None:
+        shutil.rmtree(d, ignore_errors=True)
+        os.environ.pop("INSCORE_TEST_LOCKS", None)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """A test marked ``alone`` has the machine to itself: under pytest-xdist every other test
+    holds a shared lock for its whole protocol (its module's server start and stop included),
+    and an ``alone`` test takes it exclusively, so the other worker waits between two of its
+    tests. Writer-preferring: an ``alone`` test first closes the gate that other tests pass
+    through, so a busy worker cannot starve it. Without xdist the locks are uncontended."""
+    alone = item.get_closest_marker("alone") is not None
+    d = Path(os.environ["INSCORE_TEST_LOCKS"])
+    with open(d / "gate", "a+") as gate, open(d / "lock", "a+") as lock:
+        if alone:
+            fcntl.flock(gate, fcntl.LOCK_EX)
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        else:
+            fcntl.flock(gate, fcntl.LOCK_SH)
+            fcntl.flock(lock, fcntl.LOCK_SH)
+            fcntl.flock(gate, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+            if alone:
+                fcntl.flock(gate, fcntl.LOCK_UN)

@@ -128,6 +128,7 @@ async def _slow_student(url: str, stop: asyncio.Event, log: StudentLog, runs: li
         await c.close()
 
 
+@pytest.mark.alone  # a p95 ratio: the other test worker's load would be counted as the slow student's
 def test_a_slow_student_does_not_slow_the_others(server):
     async def loaded():
         log, slow_log, runs = StudentLog(), StudentLog(), []
