@@ -27,8 +27,8 @@ def pytest_collection_modifyitems(config, items):
     share its server (a module-scoped fixture), and the browser tests share one dashboard and
     chromium per worker, so splitting them would start those again on the other worker.
     xdist's own order of the groups (most tests first) is kept: running the longest first was
-    measured slower here (547 s against 520 s: the heavy groups then overlap and slow each
-    other down on two cores)."""
+    no faster here (547 s, against 520 and 550 s in xdist's order: on two cores the heavy
+    groups then overlap and slow each other down)."""
     for item in items:
         path = Path(str(item.path))
         group = "browser" if "browser" in path.parent.parts else path.stem

@@ -3,7 +3,7 @@
 At every size: no horizontal scrolling, every tab header inside the screen's width (they wrap
 into rows, no sideways strip; on a touch screen each at least 24 px high), every tab draws its
 figures with data, and each figure is readable (on a tablet or phone: full width, one per row).
-Screenshots (JPEG) of every tab at every size go to ``artifacts/`` (look at them). The page may reach
+Screenshots of every tab at every size go to ``artifacts/`` (look at them). The page may reach
 nothing but the server.
 """
 
@@ -88,9 +88,7 @@ def test_every_tab_fits_the_screen_and_is_filled(browser, server_url, artifacts,
         for i, title in enumerate(tab_titles(page)):
             plots = open_tab(page, title)  # (a tab of equations: once they are typeset)
             math = typeset(page) if title in MATH_TABS else 0
-            # JPEG: a full page of a tall phone layout took ~0.5 s to encode as PNG (30 a run)
-            page.pg.screenshot(path=str(artifacts / f"viewport_{device}_{w}x{h}_tab{i}.jpg"), full_page=True,
-                               type="jpeg", quality=80)
+            page.pg.screenshot(path=str(artifacts / f"viewport_{device}_{w}x{h}_tab{i}.png"), full_page=True)
             scroll = page.pg.evaluate("() => document.documentElement.scrollWidth")
             if scroll > inner:
                 problems.append(f"{title}: the page is {scroll} px wide on a {inner} px viewport")
