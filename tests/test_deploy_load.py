@@ -65,7 +65,7 @@ def test_a_change_before_document_ready_is_processed_gets_its_data(server):
 
     Panel processes a page's ``document_ready`` in its thread pool; until then it took the
     session for unconnected and dropped the patches of a run drawn meanwhile (a first change
-    in a busy pool: 1 in 20-60 under load, and the memory test's time-outs). A client that
+    in a busy pool: 3 of 60 in a stress beside a CPU hog, and the memory test's CI time-out). A client that
     never says ``document_ready`` makes that window permanent, so without
     ``app.internals.connected_from_the_pull`` every one of these times out. Four pages: both
     workers of the default server.
