@@ -55,6 +55,17 @@ CONTROL_PREFIX = "ctl:"
 ALERT_WORDS = ("is not allowed", "could not be used", "The run failed", "not usable", "needs more memory")
 
 
+#: Flags of a test server for a test of one worker's behaviour (origin checks, compression,
+#: bad input, the engine fault, the healthcheck): one process, so no router, and no pages
+#: built ahead. A default server (one worker per core behind the router, 2 pages built ahead
+#: each) costs ~9.5 core-s to start and sit 8 s idle on a 2-core machine, this one ~4 (2026-12-17).
+#: The router's own paths (websocket routing by the token, page slots, a worker's exit when the
+#: router dies) and the pool are tested on default servers: test_deploy_procs, test_deploy_load,
+#: test_deploy_memory, the signed and password servers of test_deploy_security, the restart test
+#: of test_deploy_faults, the browser tests' server and test_pool.
+ONE_PROCESS = ("--num-procs", "1", "--prepared-pages", "0")
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that nothing listens on right now."""
     with socket.socket() as s:

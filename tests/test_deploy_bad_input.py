@@ -12,14 +12,14 @@ import html
 import json
 
 import pytest
-from deploy_helpers import BokehClient, ProtocolError, ServerProcess, json_number, run
+from deploy_helpers import ONE_PROCESS, BokehClient, ProtocolError, ServerProcess, json_number, run
 
 LAB_STEPS = "10,001 steps"  # the status line of the lab scenario (duration 100 s, h 0.01 s)
 
 
 @pytest.fixture(scope="module")
 def server():
-    with ServerProcess() as s:
+    with ServerProcess(*ONE_PROCESS) as s:  # a session's messages reach only its worker
         yield s
 
 

@@ -8,7 +8,7 @@ import gzip
 import re
 
 import pytest
-from deploy_helpers import BokehClient, ServerProcess, http_get, run
+from deploy_helpers import ONE_PROCESS, BokehClient, ServerProcess, http_get, run
 
 pytestmark = pytest.mark.slow
 
@@ -28,7 +28,7 @@ def _static_js(page: bytes) -> str:
 
 @pytest.fixture(scope="module")
 def server():
-    with ServerProcess() as s:
+    with ServerProcess(*ONE_PROCESS) as s:  # the worker compresses; the router passes sockets on
         yield s
 
 

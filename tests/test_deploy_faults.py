@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from deploy_helpers import ROOT, BokehClient, ServerProcess, free_port, run
+from deploy_helpers import ONE_PROCESS, ROOT, BokehClient, ServerProcess, free_port, run
 
 from app.serve import DISCONNECT_MESSAGE
 
@@ -27,7 +27,7 @@ ARTIFACTS = ROOT / "artifacts"
 
 def test_engine_fault_shows_the_alert_and_the_session_goes_on(tmp_path):
     fault = tmp_path / "engine-fault"
-    with ServerProcess(env={"INSCORE_FAULT_FILE": str(fault)}) as s:
+    with ServerProcess(*ONE_PROCESS, env={"INSCORE_FAULT_FILE": str(fault)}) as s:
         async def go():
             async with BokehClient(s.url) as c:
                 await c.pull()
@@ -65,7 +65,7 @@ def _browser():
 @pytest.mark.parametrize("how", ["restart", "kill"])
 def test_server_restart_mid_session_says_connection_lost(how):
     port = free_port()
-    s = ServerProcess(port=port, metrics=False).start()
+    s = ServerProcess(port=port, metrics=False).start()  # default: the router's death ends its workers
     pw, browser = _browser()
     s2 = None
     try:
@@ -79,7 +79,7 @@ def test_server_restart_mid_session_says_connection_lost(how):
             s.proc.wait(10)
         s.stop()
         banner.wait_for(state="visible", timeout=15_000)
-        s2 = ServerProcess(port=port, metrics=False).start()  # the server is back
+        s2 = ServerProcess(*ONE_PROCESS, port=port, metrics=False).start()  # a server is back
         time.sleep(3)
         assert banner.is_visible()  # still says so: no silent freeze, no fake recovery
         text = banner.inner_text()

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from deploy_helpers import INSCORE, ROOT, ServerProcess, free_port
+from deploy_helpers import INSCORE, ONE_PROCESS, ROOT, ServerProcess, free_port
 
 from app import serve
 
@@ -119,7 +119,7 @@ def test_healthcheck_command_checks_liveness():
     argv = [str(INSCORE), "dashboard", "--healthcheck", "--port", str(port)]
     down = subprocess.run(argv, capture_output=True, text=True, timeout=30)
     assert down.returncode == 1 and "liveness" in down.stderr
-    with ServerProcess(port=port, metrics=False):
+    with ServerProcess(*ONE_PROCESS, port=port, metrics=False):  # (.ci/run checks the default server)
         up = subprocess.run(argv, capture_output=True, text=True, timeout=30)
     assert up.returncode == 0, up.stderr
 

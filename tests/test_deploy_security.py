@@ -10,7 +10,7 @@ import json
 
 import pytest
 import websockets
-from deploy_helpers import BokehClient, ServerProcess, http_get, login_cookies, run
+from deploy_helpers import ONE_PROCESS, BokehClient, ServerProcess, http_get, login_cookies, run
 
 SECRET = "s3cret-for-tests-only-0123456789abcdef"
 
@@ -22,7 +22,7 @@ def _ws_status(exc: BaseException) -> int | None:
 
 @pytest.fixture(scope="module")
 def open_server():
-    with ServerProcess() as s:
+    with ServerProcess(*ONE_PROCESS) as s:  # the origin check is the worker's
         yield s
 
 
