@@ -1,18 +1,25 @@
 """Helpers of the accessibility and viewport tests: a browser context that lets a page reach
-only the dashboard's server (127.0.0.1), and what the page shows, read from the browser.
+only the dashboard's server (127.0.0.1), what the page shows, read from the browser, and
+axe-core (the accessibility engine).
 
 Every request or websocket to another host is aborted and recorded in :attr:`Offline.blocked`;
 a test asserts that list is empty: a class's page must fetch nothing from outside the server.
+
+axe-core is the npm package ``scripts/install.sh --test`` puts in ``.venv/node``; a test reads
+it from disk (:func:`axe_source`) and injects it into the page, so nothing is fetched from the
+network.
 """
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from urllib.parse import urlsplit
 
-from conftest import Page
+from conftest import ROOT, Page
 
-__all__ = ["DEEP_JS", "MATH_TABS", "PLOTS_JS", "Offline", "is_local", "open_tab", "tab_titles", "typeset"]
+__all__ = ["DEEP_JS", "FAILING", "FIGURE_LABELS_JS", "MATH_TABS", "PLOTS_JS", "RUN_AXE_JS", "Offline",
+           "axe_problems", "axe_source", "is_local", "open_tab", "tab_titles", "typeset"]
 
 #: Tabs of typeset equations rather than figures: filled once MathJax has typeset them.
 MATH_TABS = ("Model", "One step")
@@ -145,3 +152,49 @@ def typeset(page: Page) -> int:
     """How many equations MathJax has typeset in the page since the last :func:`open_tab` began
     (0 while it is still at work on them)."""
     return page.pg.evaluate(_MATH_JS)
+
+
+AXE = ROOT / ".venv" / "node" / "node_modules" / "axe-core" / "axe.min.js"
+#: The impacts that fail a test (axe's scale: minor, moderate, serious, critical).
+FAILING = ("serious", "critical")
+
+#: JavaScript: axe-core's violations on the page (after :func:`axe_source` is injected).
+RUN_AXE_JS = """async () => {
+  const r = await axe.run(document, {resultTypes: ['violations']});
+  return r.violations.map(v => ({id: v.id, impact: v.impact, help: v.help,
+    nodes: v.nodes.map(n => n.target.flat().slice(-1)[0])}));
+}"""
+
+#: JavaScript: the aria-label of every element shown with role "figure" (a figure's text alternative).
+FIGURE_LABELS_JS = "() => {" + DEEP_JS + """
+  const out = [];
+  for (const el of deep(document))
+    if (el.getAttribute('role') === 'figure' && el.getBoundingClientRect().width > 0)
+      out.push(el.getAttribute('aria-label') || '');
+  return out; }"""
+
+
+def axe_source() -> str:
+    """The text of axe-core's browser build (installed by ``scripts/install.sh --test``)."""
+    assert Path(AXE).is_file(), f"{AXE} is missing: `bash scripts/install.sh --test` installs it (npm)"
+    return AXE.read_text()
+
+
+def axe_problems(page: Page, title: str, plots: list[dict]) -> list[str]:
+    """axe-core's serious and critical violations on the tab shown now (every violation is
+    printed), and its figures without a text alternative (``role="figure"`` with an
+    ``aria-label`` of more than 40 characters for each dashboard figure ``fig_*`` drawn).
+    :func:`axe_source` must be injected into the page first."""
+    violations = page.pg.evaluate(RUN_AXE_JS)
+    print(f"axe on tab {title!r}:")
+    out = []
+    for v in violations:
+        n = len(v["nodes"])
+        print(f"  {v['impact']:9s} {v['id']}: {v['help']} ({n} nodes, e.g. {v['nodes'][:3]})")
+        if v["impact"] in FAILING:
+            out.append(f"{title}: axe {v['impact']} {v['id']} on {n} nodes, e.g. {v['nodes'][:3]}")
+    labels = page.pg.evaluate(FIGURE_LABELS_JS)
+    shown = [p["name"] for p in plots if p["name"].startswith("fig_")]
+    if len(labels) != len(shown) or not all(len(text) > 40 for text in labels):
+        out.append(f"{title}: figures without a text alternative: drawn {shown}, labels {labels}")
+    return out

@@ -1,79 +1,19 @@
 """Accessibility (WCAG 2.1 AA) of the served dashboard, checked by axe-core in chromium.
 
-axe-core is the npm package ``scripts/install.sh --test`` puts in ``.venv/node``; the test reads
-it from disk and injects it into the page, so nothing is fetched from the network (and the
-page itself may reach nothing but the server: :class:`offline.Offline`).
+The dashboard's own check runs where its tabs are opened anyway: the laptop case of
+``test_viewports.py::test_every_tab_fits_the_screen_and_is_filled`` runs axe-core on every tab
+at 1440x900 (serious and critical violations fail it, and every figure needs its text
+alternative), and ``test_smooth_overlay_browser.py`` on the overlay's tabs on a laptop and a
+phone. This module checks the two tools those tests rely on: the guard that keeps the page
+offline (:class:`offline.Offline`) and axe-core itself (:func:`offline.axe_problems`).
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
-from conftest import ROOT
-from offline import DEEP_JS, Offline, open_tab, tab_titles
+from offline import Offline, axe_problems, axe_source
 
 pytestmark = pytest.mark.browser
-
-AXE = ROOT / ".venv" / "node" / "node_modules" / "axe-core" / "axe.min.js"
-#: The impacts that fail the test (axe's scale: minor, moderate, serious, critical).
-FAILING = ("serious", "critical")
-
-#: JavaScript: axe-core's violations on the page (after :func:`axe_source` is injected).
-RUN_AXE_JS = """async () => {
-  const r = await axe.run(document, {resultTypes: ['violations']});
-  return r.violations.map(v => ({id: v.id, impact: v.impact, help: v.help,
-    nodes: v.nodes.map(n => n.target.flat().slice(-1)[0])}));
-}"""
-
-
-#: JavaScript: the aria-label of every element shown with role "figure" (a figure's text alternative).
-FIGURE_LABELS_JS = "() => {" + DEEP_JS + """
-  const out = [];
-  for (const el of deep(document))
-    if (el.getAttribute('role') === 'figure' && el.getBoundingClientRect().width > 0)
-      out.push(el.getAttribute('aria-label') || '');
-  return out; }"""
-
-
-def axe_source() -> str:
-    """The text of axe-core's browser build (installed by ``scripts/install.sh --test``)."""
-    assert Path(AXE).is_file(), f"{AXE} is missing: `bash scripts/install.sh --test` installs it (npm)"
-    return AXE.read_text()
-
-
-def test_no_serious_or_critical_axe_violation_on_any_tab_and_nothing_fetched_from_outside(
-        browser, server_url):
-    net = Offline(browser, viewport={"width": 1440, "height": 900})
-    try:
-        page = net.open(server_url)
-        page.pg.add_script_tag(content=axe_source())
-        assert page.pg.evaluate("() => typeof axe.run") == "function"
-        titles = tab_titles(page)
-        assert len(titles) >= 6, titles  # five figure tabs and Explore
-        found: dict[str, list[dict]] = {}
-        unlabelled = []
-        for title in titles:
-            plots = open_tab(page, title)
-            found[title] = page.pg.evaluate(RUN_AXE_JS)
-            labels = page.pg.evaluate(FIGURE_LABELS_JS)
-            shown = [p["name"] for p in plots if p["name"].startswith("fig_")]
-            if len(labels) != len(shown) or not all(len(text) > 40 for text in labels):
-                unlabelled.append((title, shown, labels))
-        bad = {}
-        for title, violations in found.items():
-            print(f"axe on tab {title!r}:")
-            for v in violations:
-                n = len(v["nodes"])
-                print(f"  {v['impact']:9s} {v['id']}: {v['help']} ({n} nodes, e.g. {v['nodes'][:3]})")
-            bad[title] = [(v["id"], v["impact"], len(v["nodes"]))
-                          for v in violations if v["impact"] in FAILING]
-        assert net.blocked == [], f"requests to other hosts: {net.blocked}"
-        assert page.errors == []
-        assert unlabelled == [], f"figures without a text alternative: {unlabelled}"
-        assert all(not b for b in bad.values()), f"serious/critical axe violations per tab: {bad}"
-    finally:
-        net.close()
 
 
 def test_the_guard_aborts_and_records_requests_to_other_hosts(browser):
@@ -89,5 +29,40 @@ def test_the_guard_aborts_and_records_requests_to_other_hosts(browser):
           return [fetched, closed]; }""")
         assert outcome == ["aborted", "closed"]
         assert net.blocked == ["http://198.51.100.7/x.js", "ws://198.51.100.7/ws"]
+    finally:
+        net.close()
+
+
+class _Bare:
+    """A page with no dashboard, for :func:`axe_problems` (which reads ``.pg``)."""
+
+    def __init__(self, pg):
+        self.pg = pg
+
+
+def test_axe_reports_the_faults_the_dashboard_had_and_passes_their_fixes(browser):
+    """The three rule breaches axe found on the first dashboard (a slider without a name, a
+    button without text, an input without a label) and an unlabelled figure fail the check;
+    the same elements with names pass it."""
+    net = Offline(browser)
+    try:
+        pg = net.new_page()
+        bad = ('<main><h1>t</h1><div role="slider" tabindex="0" aria-valuenow="1"></div>'
+               '<button></button><input type="range"><div role="figure"></div></main>')
+        good = ('<main><h1>t</h1><div role="slider" tabindex="0" aria-valuenow="1" aria-label="T1"></div>'
+                '<button>Run</button><label>h <input type="range"></label>'
+                '<div role="figure" aria-label="Position: the true x as a solid black line, 0 to 5 m"></div>'
+                '</main>')
+        found = {}
+        for name, html in (("bad", bad), ("good", good)):
+            pg.set_content(f'<!doctype html><html lang="en"><head><title>t</title></head>'
+                           f'<body>{html}</body></html>')
+            pg.add_script_tag(content=axe_source())
+            found[name] = axe_problems(_Bare(pg), name, [{"name": "fig_x"}])
+        text = " ".join(found["bad"])
+        for rule in ("aria-input-field-name", "button-name", "label", "text alternative"):
+            assert rule in text, (rule, found["bad"])
+        assert found["good"] == []
+        assert net.blocked == []
     finally:
         net.close()

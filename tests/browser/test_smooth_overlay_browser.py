@@ -5,8 +5,7 @@ and a phone, accessible (axe-core), with nothing fetched from outside the server
 from __future__ import annotations
 
 import pytest
-from offline import Offline, open_tab
-from test_a11y import FAILING, FIGURE_LABELS_JS, RUN_AXE_JS, axe_source
+from offline import FAILING, FIGURE_LABELS_JS, RUN_AXE_JS, Offline, axe_source, open_tab
 
 pytestmark = pytest.mark.browser
 

@@ -4,18 +4,33 @@ At every size: no horizontal scrolling, every tab header inside the screen's wid
 into rows, no sideways strip; on a touch screen each at least 24 px high), every tab draws its
 figures with data, and each figure is readable (on a tablet or phone: full width, one per row).
 Screenshots of every tab at every size go to ``artifacts/`` (look at them). The page may reach
-nothing but the server.
+nothing but the server. On the laptop (1440x900), every tab is also checked by axe-core
+(WCAG 2.1 AA: no serious or critical violation, and every figure has its text alternative;
+:func:`offline.axe_problems`): one walk through the tabs serves both checks.
 """
 
 from __future__ import annotations
 
 import pytest
-from offline import DEEP_JS, MATH_TABS, PLOTS_JS, Offline, is_local, open_tab, tab_titles, typeset
+from offline import (
+    DEEP_JS,
+    MATH_TABS,
+    PLOTS_JS,
+    Offline,
+    axe_problems,
+    axe_source,
+    is_local,
+    open_tab,
+    tab_titles,
+    typeset,
+)
 
 pytestmark = pytest.mark.browser
 
 #: name: (width, height, a touch device with a mobile viewport).
 VIEWPORTS = {"laptop": (1440, 900, False), "tablet": (768, 1024, True), "phone": (390, 844, True)}
+#: The size at which every tab is also checked by axe-core.
+AXE_DEVICE = "laptop"
 #: Narrowest readable figure on a wide screen (px); on a tablet or phone a figure is full width.
 MIN_FIGURE = 300
 FULL_WIDTH = 0.85
@@ -79,13 +94,19 @@ def test_every_tab_fits_the_screen_and_is_filled(browser, server_url, artifacts,
     net = Offline(browser, viewport={"width": w, "height": h}, is_mobile=mobile, has_touch=mobile)
     try:
         page = net.open(server_url)
+        axe = device == AXE_DEVICE
+        if axe:
+            page.pg.add_script_tag(content=axe_source())
+            assert page.pg.evaluate("() => typeof axe.run") == "function"
         problems = []
         inner = page.pg.evaluate("() => innerWidth")
         if inner != w:  # a phone lays a page without <meta name=viewport> out 980 px wide
             problems.append(f"the layout viewport is {inner} px wide on a {w} px screen "
                             "(no <meta name='viewport' content='width=device-width'>)")
         problems += _header_problems(_tab_boxes(page), inner, touch=mobile)
-        for i, title in enumerate(tab_titles(page)):
+        titles = tab_titles(page)
+        assert len(titles) >= 6, titles  # five figure tabs and Explore
+        for i, title in enumerate(titles):
             plots = open_tab(page, title)  # (a tab of equations: once they are typeset)
             math = typeset(page) if title in MATH_TABS else 0
             page.pg.screenshot(path=str(artifacts / f"viewport_{device}_{w}x{h}_tab{i}.png"), full_page=True)
@@ -93,6 +114,8 @@ def test_every_tab_fits_the_screen_and_is_filled(browser, server_url, artifacts,
             if scroll > inner:
                 problems.append(f"{title}: the page is {scroll} px wide on a {inner} px viewport")
             problems += _problems(title, plots, w, wide=not mobile, math=math)
+            if axe:
+                problems += axe_problems(page, title, plots)
         print("\n".join([f"{device} {w}x{h}:", *problems]))
         assert net.blocked == [], f"requests to other hosts: {net.blocked}"
         assert problems == []
