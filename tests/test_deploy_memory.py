@@ -2,7 +2,7 @@
 (some move a slider, some only load the page and never connect); then each worker's count of
 sessions and of live Bokeh documents (``/inscore-metrics`` on the worker's private port, a
 ``gc`` count of ``bokeh.document.Document`` objects) and its resident memory come back to
-within a bound *per session* of the start. About 1.5 minutes on a quiet 2-core machine (the
+within a bound *per session* of the start. About 1 minute on a quiet 2-core machine (the
 pages cost ~1.1 s of CPU each, built two at a time); its time limits allow for a loaded one.
 
 The bound is per session (see ``RSS_*``), so the test is as sharp as it was with 200
@@ -46,7 +46,7 @@ RSS_FIXED_HALF = 12 * MIB
 RSS_PER_SESSION_HALF = 0.16 * MIB
 CACHE_MODELS = 20  # distinct slider values per worker in the warm-up (the cache keeps 16)
 DOC_BOUND = 2  # live documents above the start, per worker
-PREPARED = 4  # pages built ahead per worker (app.pool): taken by the sessions, built again
+PREPARED = 2  # pages built ahead per worker (app.pool): taken by the sessions, built again
 
 
 async def _session(url: str, k: int) -> None:
@@ -67,19 +67,24 @@ async def _sessions(url: str, n: int, start: int) -> None:
 
 
 async def _warm_up(server: ServerProcess, pids: set[int]) -> None:
-    """A session on each worker moves a slider through ``CACHE_MODELS`` values."""
+    """A session on each worker moves a slider through ``CACHE_MODELS`` values (the workers'
+    sessions at the same time)."""
     warmed: set[int] = set()
-    for _ in range(4 * len(pids)):
-        if warmed == pids:
-            return
+
+    async def one() -> None:
         async with BokehClient(server.url, timeout=60) as c:
             await c.pull()
             pid = connection_holder(server, c)
             if pid in warmed:
-                continue
+                return
+            warmed.add(pid)
             for i in range(CACHE_MODELS):
                 await c.change_and_wait_data("r1 (m^2 s)", -1.5 - 0.05 * i, timeout=30)
-            warmed.add(pid)
+
+    for _ in range(4):  # pages are dealt to the workers in turn: one round is enough
+        if warmed == pids:
+            return
+        await asyncio.gather(*(one() for _ in range(len(pids) - len(warmed))))
     assert warmed == pids, (warmed, pids)
 
 
