@@ -202,7 +202,9 @@ def distinct_steps(P, src, period, index):  # pragma: no cover
         same = period > 0 and k >= period
         if same:
             i, j = src[k], src[k - period]
-            for a in range(n):
+            # i == j: the filter stored one row for both steps (its own repeat), so they are
+            # equal without reading P (a long steady state reads no memory here)
+            for a in range(n if i != j else 0):
                 for b in range(n):
                     if P[i, a, b] != P[j, a, b]:
                         same = False

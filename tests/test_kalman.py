@@ -104,6 +104,9 @@ def test_variance_and_rows_equal_the_full_recursion_without_completing_P(outages
     seq = est.covariance
     full = kal.compute_sequence(est.model, sim.t.shape[0], sim.aid_index, shortcut=False).P
     assert seq.source_rows(np.arange(full.shape[0])).max() < full.shape[0]
+    rows, src = seq.stored()  # what the smoother reads: the same map, P's rows as written
+    assert np.array_equal(src, seq.source_rows(np.arange(full.shape[0])))
+    assert np.array_equal(rows[src], full)
     assert np.array_equal(est.variance, np.einsum("kii->ki", full)) and not est.variance.flags.writeable
     for index in (slice(0, None, 7), slice(3, None, 100), np.array([0, 5999, 4000, 17])):
         assert np.array_equal(seq.rows(index), full[index])

@@ -82,7 +82,11 @@ class CovarianceSequence:
         (``P[k] == P_rows[src[k]]`` bitwise). Rows of ``P_rows`` that ``src`` never names may
         be unwritten: read it only through ``src`` (the smoother's covariance part does)."""
         with self._lock:
-            return self._P, self.source_rows(np.arange(self._P.shape[0]))
+            src = np.arange(self._P.shape[0])
+            # source_rows on every row, as broadcast copies: a repeated run names the gap
+            # written rows before it over and over (1e6 steps: ~1 ms, the masks took ~15)
+            _fill_repeats(src, self._repeats)
+            return self._P, src
 
     def rows(self, index) -> np.ndarray:
         """``P[index]`` (a new array; ``index``: anything that indexes the rows, a slice
