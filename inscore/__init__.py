@@ -51,7 +51,7 @@ def warm_up() -> None:
     sim = simulate(sc)
     for mode in MODES:
         est = run_filter(sim, mode=mode)
-    run_filter(sim).x_ins  # noqa: B018  (the free INS of a direct run: its own specialisation)
+    run_filter(sim).x_ins  # noqa: B018  (the free INS of a direct run)
     nees(sim.x_true, est.x_hat, est.P)
     run_monte_carlo(sc, runs=2)
     smooth(est)

@@ -39,6 +39,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 from scipy.linalg import expm
 
+from .arrays import readonly
 from .errors import InscoreValueError
 
 __all__ = ["Model", "build_model", "continuous_model", "euler", "exact", "gauss_markov"]
@@ -120,6 +121,9 @@ class Model:
 
     ``x[k+1] = Phi x[k] + Delta u[k] + Gamma w[k]``, ``cov w = Qd``;
     ``y[k] = H x[k] + v[k]``, ``cov v = Rd``; prior ``N(x0, P0)``.
+
+    The arrays are stored C-contiguous, float and read-only (:func:`inscore.arrays.readonly`:
+    a view of an array passed in, so no copy is made of one that already is).
     """
 
     Phi: np.ndarray
@@ -141,6 +145,11 @@ class Model:
     h: float
     """Step (s)."""
 
+    def __post_init__(self):
+        # one array type for the compiled kernels (inscore.arrays): C-contiguous, read-only
+        for name in _MODEL_ARRAYS:
+            object.__setattr__(self, name, readonly(getattr(self, name)))
+
     @cached_property
     def process_cov(self) -> np.ndarray:
         """``Gamma Qd Gamma'`` (5, 5), computed once (read-only)."""
@@ -150,7 +159,10 @@ class Model:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The matrices by name (the NPZ export's model keys)."""
-        return {k: getattr(self, k) for k in ("Phi", "Delta", "Gamma", "H", "Qd", "Rd", "x0", "P0")}
+        return {k: getattr(self, k) for k in _MODEL_ARRAYS}
+
+
+_MODEL_ARRAYS = ("Phi", "Delta", "Gamma", "H", "Qd", "Rd", "x0", "P0")
 
 
 def build_model(scenario, tuning=None) -> Model:
@@ -172,8 +184,6 @@ def _build_model(scenario, tuning) -> Model:
     disc = euler if scenario.discretization == "euler" else exact
     Phi, Delta, Gamma, Qd = disc(cm["A"], cm["B"], cm["E"], np.diag(par["q"]), scenario.h)
     Rd = np.diag(par["r"] / scenario.aid_interval)
-    model = Model(Phi=Phi, Delta=Delta, Gamma=Gamma, H=cm["H"], Qd=Qd, Rd=Rd,
-                  x0=par["x0"], P0=np.diag(par["P0"]), h=scenario.h)
-    for arr in model.arrays().values():  # shared between callers
-        arr.flags.writeable = False
-    return model
+    # (the model's arrays are read-only: shared between callers)
+    return Model(Phi=Phi, Delta=Delta, Gamma=Gamma, H=cm["H"], Qd=Qd, Rd=Rd,
+                 x0=par["x0"], P0=np.diag(par["P0"]), h=scenario.h)

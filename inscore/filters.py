@@ -25,6 +25,7 @@ from functools import cached_property
 
 import numpy as np
 
+from .arrays import readonly
 from .discretize import Model, build_model
 from .errors import InscoreValueError
 from .kalman import (
@@ -110,29 +111,31 @@ class Estimate:
         return np.sqrt(self.variance)
 
 
-_NO_EPOCHS = np.zeros(0, dtype=np.int64)
+_NO_EPOCHS = readonly(np.zeros(0, dtype=np.int64), np.int64)
+_NO_GAINS = readonly(np.zeros((0, 5, 2)))  # (the kernels' inputs are read-only: inscore.arrays)
+_NO_Y = readonly(np.zeros((0, 2)))
 
 
 def _ins_start(model: Model) -> np.ndarray:
     """The free INS's start: the prior mean with the bias states 0."""
     z0 = np.array(model.x0, dtype=float)
     z0[[2, 4]] = 0.0
-    return z0
+    return readonly(z0)
 
 
 def free_ins(model: Model, u: np.ndarray) -> np.ndarray:
     """The free-running INS: ``z[k+1] = Phi z[k] + Delta u[k]`` from the prior mean with
     the bias states zero (raw IMU integrated, no aiding). Returns ``(N, 5)``."""
-    u = np.ascontiguousarray(u, dtype=float)
+    u = readonly(u)
     N = u.shape[0]
     z0 = _ins_start(model)
     out = np.empty((N, 5))
     if is_block_model(model):  # the direct loop with no aiding epoch is the free INS
-        direct_block(model.Phi, model.Delta, np.zeros((0, 5, 2)), z0, z0, u, np.zeros((0, 2)),
+        direct_block(model.Phi, model.Delta, _NO_GAINS, z0, z0, u, _NO_Y,
                      _NO_EPOCHS, out, out[:0], np.zeros((0, 2)), False)
     else:
-        state_loop(model.Phi, model.Delta, model.H, np.zeros((0, 5, 2)), z0, u,
-                   np.zeros((0, 2)), np.zeros(N, dtype=np.bool_), out, np.zeros((0, 2)))
+        state_loop(model.Phi, model.Delta, model.H, _NO_GAINS, z0, u,
+                   _NO_Y, readonly(np.zeros(N, dtype=np.bool_), np.bool_), out, np.zeros((0, 2)))
     return out
 
 
@@ -176,14 +179,14 @@ def run_filter(simulation: Simulation, mode: str = "direct", tuning: Tuning | No
     sc = simulation.scenario
     model = build_model(sc, tuning) if model is None else model
     N = simulation.t.shape[0]
-    aid = np.ascontiguousarray(simulation.aid_index, dtype=np.int64)
+    aid = readonly(simulation.aid_index, np.int64)
     seq = covariance_sequence(model, N, aid)
-    u = np.ascontiguousarray(simulation.u)
-    y = np.ascontiguousarray(simulation.y)
+    u = readonly(simulation.u)
+    y = readonly(simulation.y)
     M = aid.shape[0]
     innov = _buffer(out, "innovation", (M, 2))
     x_hat = _buffer(out, "x_hat", (N, 5))
-    x0 = np.asarray(model.x0, dtype=float)
+    x0 = model.x0
     block = is_block_model(model)
     ins = None
     if mode == "direct" and block:
@@ -197,16 +200,17 @@ def run_filter(simulation: Simulation, mode: str = "direct", tuning: Tuning | No
     elif mode == "indirect-feedforward":  # error-state filter on y - H z, no input
         ins = free_ins(model, u)
         e0 = x0 - ins[0]
-        dy = np.ascontiguousarray(y - ins[aid] @ model.H.T)
+        dy = readonly(y - ins[aid] @ model.H.T)
         mask = np.zeros(N, dtype=np.bool_)
         mask[aid] = True
-        state_loop(model.Phi, np.zeros_like(model.Delta), model.H, seq.K, e0, u, dy, mask, x_hat, innov)
+        state_loop(model.Phi, readonly(np.zeros_like(model.Delta)), model.H, seq.K, readonly(e0), u, dy,
+                   readonly(mask, np.bool_), x_hat, innov)
         x_hat += ins
     else:  # any other model: the generic loops
         mask = np.zeros(N, dtype=np.bool_)
         mask[aid] = True
         loop = state_loop if mode == "direct" else feedback_loop
-        loop(model.Phi, model.Delta, model.H, seq.K, x0, u, y, mask, x_hat, innov)
+        loop(model.Phi, model.Delta, model.H, seq.K, x0, u, y, readonly(mask, np.bool_), x_hat, innov)
     est = Estimate(mode=mode, scenario=sc, tuning=tuning, model=model, t=simulation.t,
                    x_hat=x_hat, covariance=seq, aid_index=aid, innovation=innov, S=seq.S,
                    nis=_nis(innov, seq.S), u=u)

@@ -18,6 +18,8 @@ import numpy as np
 from numba import njit
 from scipy import stats
 
+from .arrays import readonly
+
 __all__ = ["Summary", "chi2_bounds", "fraction_inside", "nees", "nis", "quadratic_form", "rmse",
            "summarize"]
 
@@ -89,7 +91,7 @@ def nees(x_true: np.ndarray, x_hat: np.ndarray, P: np.ndarray) -> np.ndarray:
     P = np.asarray(P, dtype=float)
     if e.ndim == 2 and e.shape[1] == 5 and P.shape == (e.shape[0], 5, 5):
         out = np.empty(e.shape[0])
-        if _nees_blocks(np.ascontiguousarray(e), np.ascontiguousarray(P), out) and np.all(
+        if _nees_blocks(readonly(e), readonly(P), out) and np.all(
                 np.isfinite(out)):
             return out
     return quadratic_form(e, P)
@@ -116,7 +118,7 @@ def nis(innovation: np.ndarray, S: np.ndarray) -> np.ndarray:
         return np.zeros(0)
     if S.shape[-2:] == (2, 2) and S.ndim == 3 and nu.shape == (S.shape[0], 2):
         out = np.empty(nu.shape[0])
-        _nis_2x2(np.ascontiguousarray(nu, dtype=float), np.ascontiguousarray(S, dtype=float), out)
+        _nis_2x2(readonly(nu), readonly(S), out)
         return out
     return quadratic_form(nu, S)
 

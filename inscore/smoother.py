@@ -50,6 +50,7 @@ from functools import cached_property
 
 import numpy as np
 
+from .arrays import readonly
 from .errors import InscoreValueError
 from .lru import ByteLRU
 from .rts_kernels import cov_pass, distinct_steps, gains_table, mean_pass, mean_pass_blocks
@@ -224,9 +225,8 @@ def _backward(model, P: np.ndarray, src: np.ndarray, aid_index: np.ndarray) -> _
             index, roots, period = index2, roots2, 2 * period
     gains = np.empty((roots.shape[0], n, n))
     terms = np.empty_like(gains)
-    gains_table(np.ascontiguousarray(P[src[roots]], dtype=float), np.arange(roots.shape[0]),
-                np.ascontiguousarray(model.Phi, dtype=float),
-                np.ascontiguousarray(model.process_cov, dtype=float), gains, terms)
+    gains_table(readonly(P[src[roots]]), readonly(np.arange(roots.shape[0]), np.int64), model.Phi,
+                readonly(model.process_cov), gains, terms)
     P_last = np.ascontiguousarray(P[src[N - 1]], dtype=float)
     starts, sizes = _blocks(gains, terms, P_last)
     P_s = np.empty((N, n, n))  # rows a steady state repeats stay untouched (see cov_pass)
@@ -293,35 +293,32 @@ def smooth(estimate, u: np.ndarray | None = None) -> Smoothed:
         ``x_s (N, 5)``, ``P_s (N, 5, 5)``, ``sigma_s (N, 5)``, the gains ``C (N-1, 5, 5)``.
     """
     model = estimate.model
-    x_hat = np.ascontiguousarray(estimate.x_hat, dtype=float)
+    x_hat = readonly(estimate.x_hat)  # (the kernels' inputs: one type, inscore.arrays)
     N, n = x_hat.shape
     m = model.H.shape[0]
-    aid = np.ascontiguousarray(estimate.aid_index, dtype=np.int64)
+    aid = readonly(estimate.aid_index, np.int64)
     back = _backward_cached(model, estimate, aid)
     explicit = u is not None
     if explicit:
-        u = np.ascontiguousarray(u, dtype=float)
+        u = readonly(u)
         if u.shape != (N, model.Delta.shape[1]):
             raise InscoreValueError(
                 f"u has shape {u.shape}: it must be ({N}, {model.Delta.shape[1]}), one input per "
                 "sample of the estimate.", "u")
-        S, innov = np.zeros((0, m, m)), np.zeros((0, m))
+        S, innov = readonly(np.zeros((0, m, m))), readonly(np.zeros((0, m)))
     else:
-        u = np.zeros((0, model.Delta.shape[1]))
-        S = np.ascontiguousarray(estimate.S, dtype=float)
-        innov = np.ascontiguousarray(estimate.innovation, dtype=float)
+        u = readonly(np.zeros((0, model.Delta.shape[1])))
+        S = readonly(estimate.S)
+        innov = readonly(estimate.innovation)
     x_s = np.empty_like(x_hat)
     K = getattr(getattr(estimate, "covariance", None), "K", None)
     blocks = (not explicit and K is not None and K.shape == (aid.shape[0], 5, 2)
               and back.starts.tolist() == [0, 3] and back.sizes.tolist() == [3, 2])
     if N > 1 and blocks:  # the lab's blocks, the filter's own gains (no P read)
-        mean_pass_blocks(x_hat, back.index, back.gains, np.ascontiguousarray(K), innov, aid, x_s)
+        mean_pass_blocks(x_hat, back.index, back.gains, readonly(K), innov, aid, x_s)
     elif N > 1:
-        mean_pass(x_hat, back.index, back.gains, back.starts, back.sizes, estimate.P, S, innov, aid,
-                   np.ascontiguousarray(model.Phi, dtype=float),
-                   np.ascontiguousarray(model.Delta, dtype=float),
-                   np.ascontiguousarray(model.process_cov), np.ascontiguousarray(model.H, dtype=float),
-                   u, explicit, x_s)
+        mean_pass(x_hat, back.index, back.gains, back.starts, back.sizes, readonly(estimate.P), S, innov,
+                  aid, model.Phi, model.Delta, readonly(model.process_cov), model.H, u, explicit, x_s)
     else:
         x_s[:] = x_hat
     return Smoothed(mode=estimate.mode, t=estimate.t, x_s=x_s, gain_index=back.index,

@@ -284,3 +284,47 @@ def test_feedforward_in_one_pass_is_the_three_passes_bit_for_bit(disc):
                      dy, sim.aid_index, e, e[:0], nu, False)
     assert np.array_equal(est.x_hat, e + ins) and np.array_equal(est.innovation, nu)
     assert np.array_equal(est.x_ins, ins)
+
+
+_ONE_VERSION = r"""
+import json, numpy as np, inscore
+from inscore import kalman, metrics, rts_kernels, simulate as simmod
+for disc in ("euler", "exact"):
+    for outages in ((), ((2.0, 3.0),)):
+        sc = inscore.Scenario(duration=6, discretization=disc, outages=outages)
+        sim = inscore.simulate(sc, seed=1)
+        for mode in inscore.MODES:
+            est = inscore.run_filter(sim, mode=mode, tuning=inscore.Tuning(r_scale=1.5))
+            est.x_ins, est.nis
+            inscore.nees(sim.x_true, est.x_hat, est.P)
+            inscore.nees(sim.x_true[::3], est.x_hat[::3], est.covariance.rows(slice(0, None, 3)))
+            inscore.smooth(est)
+            inscore.smooth(est, u=sim.u)
+        inscore.run_monte_carlo(sc, runs=2)
+kernels = {"kalman." + n: getattr(kalman, n) for n in ("direct_block", "feedback_block", "feedforward_block",
+                                                     "cov_blocks", "mc_direct_block")}
+kernels.update({"metrics._nees_blocks": metrics._nees_blocks, "metrics._nis_2x2": metrics._nis_2x2})
+rts = ("gains_table", "cov_pass", "distinct_steps", "mean_pass", "mean_pass_blocks")
+kernels.update({"rts_kernels." + n: getattr(rts_kernels, n) for n in rts})
+print(json.dumps({k: [str(s) for s in f.signatures] for k, f in kernels.items()}))
+"""
+
+
+def test_every_engine_path_runs_one_compiled_version_of_each_kernel():
+    """numba compiles a kernel once per argument type, and an array's type includes its layout
+    and writability. The engine passes its kernels' inputs C-contiguous and read-only
+    (inscore.arrays.readonly; Model stores its arrays so): Euler and exact, with and without an
+    outage, every mode, NEES on all and on a subsample, both smoother passes and Monte Carlo run
+    one version of each, the one ``warm_up`` compiles (the exact model's strided matrices, a
+    writable copy of them and writable covariances were each a version of their own, compiled
+    on a server's first request). A fresh interpreter, so only these calls count."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _ONE_VERSION], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    sigs = json.loads(out.stdout.strip().splitlines()[-1])
+    assert all(len(v) >= 1 for v in sigs.values()), sigs  # each kernel was used
+    many = {k: v for k, v in sigs.items() if len(v) > 1}
+    assert many == {}, many

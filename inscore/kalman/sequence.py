@@ -14,6 +14,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from ..arrays import readonly
 from .kernels import cov_blocks
 from .reference import reference_sequence
 
@@ -193,7 +194,7 @@ def compute_sequence(model, N: int, aid_index, shortcut: bool = True) -> Covaria
     for tests that compare the two bitwise. The cached function calls this one by its
     module-global name, so a test may wrap it to count computations.
     """
-    aid_index = np.asarray(aid_index, dtype=np.int64)
+    aid_index = readonly(aid_index, np.int64)  # (one type for the kernel: inscore.arrays)
     M = aid_index.shape[0]
     if not is_block_model(model):
         ref = reference_sequence(model, N, aid_index)
@@ -202,8 +203,7 @@ def compute_sequence(model, N: int, aid_index, shortcut: bool = True) -> Covaria
     K_out = np.zeros((M, 5, 2))
     S_out = np.zeros((M, 2, 2))
     runs = np.empty((max(M, 1), 4), dtype=np.int64)
-    nruns = cov_blocks(np.ascontiguousarray(model.Phi), np.ascontiguousarray(model.process_cov),
-                        np.ascontiguousarray(model.Rd), np.ascontiguousarray(model.P0, dtype=float),
+    nruns = cov_blocks(model.Phi, readonly(model.process_cov), model.Rd, model.P0,
                         aid_index, N, P_out, K_out, S_out, shortcut, runs)
     repeats = []
     for k0, k1, j0, _j1 in runs[:nruns]:  # K and S are complete; P's copies when P is first read
