@@ -60,10 +60,14 @@ ALERT_WORDS = ("is not allowed", "could not be used", "The run failed", "not usa
 #: built ahead. A default server (one worker per core behind the router, 2 pages built ahead
 #: each) costs ~9.5 core-s to start and sit 8 s idle on a 2-core machine, this one ~4 (2026-12-17).
 #: The router's own paths (websocket routing by the token, page slots, a worker's exit when the
-#: router dies) and the pool are tested on default servers: test_deploy_procs, test_deploy_load,
+#: router dies) are tested on servers of the default processes: test_deploy_procs, test_deploy_load,
 #: test_deploy_memory, the signed and password servers of test_deploy_security, the restart test
-#: of test_deploy_faults, the browser tests' server and test_pool.
-ONE_PROCESS = ("--num-procs", "1", "--prepared-pages", "0")
+#: of test_deploy_faults and the browser tests' server; those that do not test the pool either
+#: pass :data:`NO_PAGES_AHEAD` (a page built ahead costs ~1 core-s whether or not a session
+#: takes it). The pool is tested by test_pool, test_deploy_load, test_deploy_memory and the
+#: browser tests.
+NO_PAGES_AHEAD = ("--prepared-pages", "0")
+ONE_PROCESS = ("--num-procs", "1", *NO_PAGES_AHEAD)
 
 
 def free_port() -> int:

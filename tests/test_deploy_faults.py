@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from deploy_helpers import ONE_PROCESS, ROOT, BokehClient, ServerProcess, free_port, run
+from deploy_helpers import NO_PAGES_AHEAD, ONE_PROCESS, ROOT, BokehClient, ServerProcess, free_port, run
 
 from app.serve import DISCONNECT_MESSAGE
 
@@ -65,7 +65,8 @@ def _browser():
 @pytest.mark.parametrize("how", ["restart", "kill"])
 def test_server_restart_mid_session_says_connection_lost(how):
     port = free_port()
-    s = ServerProcess(port=port, metrics=False).start()  # default: the router's death ends its workers
+    # the default processes: a SIGKILL of the router must end the worker that holds the page
+    s = ServerProcess(*NO_PAGES_AHEAD, port=port, metrics=False).start()
     pw, browser = _browser()
     s2 = None
     try:

@@ -19,6 +19,7 @@ from pathlib import Path
 import psutil
 import pytest
 from deploy_helpers import (
+    NO_PAGES_AHEAD,
     BokehClient,
     ServerProcess,
     connection_holder,
@@ -54,7 +55,7 @@ def leftover_activity_files() -> set[str]:
 
 def test_sessions_open_and_compute_on_both_processes():
     before = leftover_activity_files()
-    with ServerProcess("--num-procs", "2", "--unused-session-lifetime", "600000") as s:
+    with ServerProcess("--num-procs", "2", "--unused-session-lifetime", "600000", *NO_PAGES_AHEAD) as s:
         workers = worker_processes(s)
         assert len(workers) == 2, workers
         assert s.proc.pid not in [pid for pid, _ in workers]

@@ -10,7 +10,15 @@ import json
 
 import pytest
 import websockets
-from deploy_helpers import ONE_PROCESS, BokehClient, ServerProcess, http_get, login_cookies, run
+from deploy_helpers import (
+    NO_PAGES_AHEAD,
+    ONE_PROCESS,
+    BokehClient,
+    ServerProcess,
+    http_get,
+    login_cookies,
+    run,
+)
 
 SECRET = "s3cret-for-tests-only-0123456789abcdef"
 
@@ -28,7 +36,7 @@ def open_server():
 
 @pytest.fixture(scope="module")
 def signed_server():
-    with ServerProcess(env={"BOKEH_SECRET_KEY": SECRET}) as s:
+    with ServerProcess(*NO_PAGES_AHEAD, env={"BOKEH_SECRET_KEY": SECRET}) as s:  # the router reads tokens
         yield s
 
 
@@ -104,7 +112,8 @@ def test_signed_server_refuses_a_forged_session_id_in_the_url(signed_server):
 
 
 def test_password_protects_the_page_but_not_liveness():
-    with ServerProcess(env={"INSCORE_PASSWORD": "lab2-class", "BOKEH_SECRET_KEY": SECRET}) as s:
+    password = {"INSCORE_PASSWORD": "lab2-class", "BOKEH_SECRET_KEY": SECRET}
+    with ServerProcess(*NO_PAGES_AHEAD, env=password) as s:  # the router's page slots see the login
         status, body = http_get(s.url)
         assert b'"token"' not in body  # the login page, no session
         assert b"password" in body.lower()
