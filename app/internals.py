@@ -15,6 +15,10 @@ Where a public API exists it is used instead, and not listed here:
 - a session's server object: ``BokehSessionContext.session`` (was ``session_context._session``);
 - TCP_NODELAY: ``WebSocketHandler.set_nodelay`` once the handler is found (below), and
   ``socket.setsockopt`` on every connection the multi-process router hands over.
+
+BokehJS internals the page patches in the browser are in ``app/internals.js`` (its text goes in
+every dashboard page through :func:`bokehjs_patches`, and :func:`check` finds each name in the
+installed ``bokeh.js``).
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import logging
 from typing import Any
 
 __all__ = ["CHECKED_AGAINST", "InternalsChanged", "check", "connected_from_the_pull",
-           "hide_tracebacks_from_clients", "http_server", "install_document_factory",
+           "bokehjs_patches", "hide_tracebacks_from_clients", "http_server", "install_document_factory",
            "patch_css_as_the_page_will", "placeholder_session", "send_stranded_patches",
            "serialize_busy_events", "serve_json_once", "session_websockets", "set_nodelay",
            "set_session_prefix", "take_request_location"]
@@ -393,6 +397,22 @@ def serve_json_once(doc, serialized, used=None) -> None:
     doc.to_json = to_json
 
 
+#: What ``app/internals.js`` uses of BokehJS, as written in the installed ``bokeh.js``.
+BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet", "_update(css) {",
+                 "/* models/annotations/legend.js */", "class LegendView ", "_render_items() {",
+                 "get _should_rerender_items() {", "_toggle_inactive({ el, item }) {",
+                 "/* styles/legend.css.js */", "exports.hidden = ")
+
+
+def bokehjs_patches() -> str:
+    """A ``<script>`` of ``app/internals.js``: the page's patches of BokehJS (a repaint that forces
+    no style recalculation per annotation, a legend not rebuilt for new data). It must come
+    after ``bokeh.min.js`` and before a document is drawn (the page template's postamble)."""
+    from pathlib import Path
+
+    return "<script>\n" + Path(__file__).with_name("internals.js").read_text() + "</script>"
+
+
 def check() -> None:
     """Raise :class:`InternalsChanged` if an internal above is missing from the installed
     libraries (checked on the classes' constructors, without starting a server)."""
@@ -433,3 +453,11 @@ def check() -> None:
         raise InternalsChanged("bokeh.server.contexts._RequestProxy / BokehSessionContext._request are gone")
     if not callable(getattr(Application, "_set_session_prefix", None)):
         raise InternalsChanged("panel.io.application.Application._set_session_prefix is gone")
+    from pathlib import Path
+
+    import bokeh
+
+    source = (Path(bokeh.__file__).parent / "server" / "static" / "js" / "bokeh.js").read_text()
+    for name in BOKEHJS_NAMES:
+        if name not in source:
+            raise InternalsChanged(f"bokeh.js no longer has {name!r} (app/internals.js patches it)")

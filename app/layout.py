@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import panel as pn
 
+from .internals import bokehjs_patches
 from .lazymath import load_when_opened
 from .texts import INTRO
 from .views.common import markdown
@@ -60,7 +61,9 @@ _HEADER = ("<h1 style='margin:4px 0;font-size:1.35em'>inscore: INS + Kalman filt
 #:   (:func:`app.views.common.equation`). Bokeh renders into shadow roots, which a
 #:   MutationObserver on the document does not see, hence the scan every 1.5 s;
 #: - the tab headers' keys: Bokeh's headers take focus (Tab) but open only on a click, so Enter
-#:   or Space opens the focused header and Left/Right move to the next one (WAI-ARIA tabs keys).
+#:   or Space opens the focused header and Left/Right move to the next one (WAI-ARIA tabs keys);
+#: - after ``bokeh.min.js``, the page's BokehJS patches (:func:`app.internals.bokehjs_patches`):
+#:   a lab slider move repainted in ~60 ms less on this 2-core machine (chromium's profile).
 PAGE_TEMPLATE = """{% block preamble %}{{ super() }}
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <script>
@@ -101,6 +104,9 @@ document.addEventListener("keydown", function (e) {
   e.preventDefault();
 });
 </script>
+{% endblock %}
+{% block postamble %}{{ super() }}
+{% raw %}""" + bokehjs_patches() + """{% endraw %}
 {% endblock %}"""
 
 

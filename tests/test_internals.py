@@ -278,3 +278,14 @@ def test_busy_bookkeeping_is_safe_across_callback_threads():
     assert not getattr(type(state)._add_busy_event.__wrapped__, "_inscore_locked", False)
     errors, left = hammer()
     assert errors == [] and left == [] and state.busy is False, (errors[:2], left[:2])
+
+
+def test_the_page_template_carries_the_bokehjs_patches_after_bokeh():
+    """``app/internals.js`` goes in the dashboard page's postamble: after ``bokeh.min.js`` (the
+    resources block), before the document is drawn (the body's script)."""
+    from app.layout import PAGE_TEMPLATE
+
+    script = internals.bokehjs_patches()
+    assert script.startswith("<script>") and "LegendView" in script and "InlineStyleSheet" in script
+    assert script in PAGE_TEMPLATE
+    assert PAGE_TEMPLATE.index("{% block postamble %}") < PAGE_TEMPLATE.index(script)
