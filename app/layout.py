@@ -59,7 +59,9 @@ _HEADER = ("<h1 style='margin:4px 0;font-size:1.35em'>inscore: INS + Kalman filt
 #: - a script that hides MathJax's SVG output (``role="img"`` without a name) from screen
 #:   readers: each equation's text alternative is the visually hidden text beside it
 #:   (:func:`app.views.common.equation`). Bokeh renders into shadow roots, which a
-#:   MutationObserver on the document does not see, hence the scan every 1.5 s;
+#:   MutationObserver on the document does not see, hence the scan every 1.5 s, once a tab of
+#:   equations has loaded MathJax (:mod:`app.lazymath`; a scan of the whole page took ~10 ms of
+#:   the browser's main thread, which a slider move that met it waited for);
 #: - the tab headers' keys: Bokeh's headers take focus (Tab) but open only on a click, so Enter
 #:   or Space opens the focused header and Left/Right move to the next one (WAI-ARIA tabs keys);
 #: - after ``bokeh.min.js``, the page's BokehJS patches (:func:`app.internals.bokehjs_patches`):
@@ -75,6 +77,7 @@ PAGE_TEMPLATE = """{% block preamble %}{{ super() }}
     }
   }
   setInterval(function () {
+    if (!window.inscoreMathJax) return;  // no equation drawn before a tab of them loads MathJax
     for (const el of deep(document)) {
       if (el.tagName !== "MJX-CONTAINER") continue;
       for (const svg of el.querySelectorAll("svg[role=img]:not([aria-hidden])"))
