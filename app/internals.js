@@ -7,11 +7,13 @@
   window.inscorePatched = [];
   const missing = (what) => console.error(`inscore: BokehJS internal ${what} is gone; ` +
                                           "update app/internals.js for this Bokeh version");
-  let dom, legend, legend_css;
+  let dom, legend, legend_css, plot, layout_dom;
   try {
     dom = Bokeh.require("core/dom");
     legend = Bokeh.require("models/annotations/legend");
     legend_css = Bokeh.require("styles/legend.css");
+    plot = Bokeh.require("models/plots/plot_canvas");
+    layout_dom = Bokeh.require("models/layouts/layout_dom");
   } catch (e) {
     missing(`module (${e})`);
     return;
@@ -58,4 +60,45 @@
     };
     window.inscorePatched.push("LegendView._render_items");
   } else missing("models/annotations/legend LegendView._render_items / _should_rerender_items");
+  // 3. A plot lays out the whole page when only its inside changed. LayoutDOMView.compute_layout
+  //    and invalidate_layout go up to the root and measure and lay out every view of the page:
+  //    PlotView calls them when its renderers or side panels change (the smoother overlay or an
+  //    outage box switched on: renderers added to every figure of the tab; a legend or an axis
+  //    that grew: at paint, _invalidate_layout_if_needed). A plot whose box the page's CSS fixes
+  //    (a set height, and a set width or stretch_width, as every figure here) cannot change the
+  //    page by what is inside it, so it now lays out only itself, as the root does for the whole
+  //    page (measure_layout, update_bbox, _compute_layout, after_layout). The first layout of a
+  //    page, and plots of any other sizing, go through Bokeh's own path. First switch-on of the
+  //    overlay: the five figures' relayouts of the whole page took ~1 s of a ~1.6 s wait.
+  const PlotView = plot.PlotView, LayoutDOMView = layout_dom.LayoutDOMView;
+  const pv = PlotView && PlotView.prototype, lv = LayoutDOMView && LayoutDOMView.prototype;
+  const parts = ["measure_layout", "update_bbox", "_compute_layout", "after_layout", "update_layout",
+                 "invalidate_layout", "compute_layout"];
+  if (pv && lv && typeof pv._invalidate_layout_if_needed === "function"
+      && parts.every((name) => typeof pv[name] === "function")) {
+    const fixed_box = (view) => {
+      const {height, width, sizing_mode} = view.model;
+      return view.parent instanceof LayoutDOMView && view.root._layout_computed && height != null
+        && (sizing_mode === "stretch_width" || ((sizing_mode == null || sizing_mode === "fixed") && width != null));
+    };
+    const own_layout = function () {
+      this.measure_layout();
+      this.update_bbox();
+      this._compute_layout();
+      this.after_layout();
+      this._layout_computed = true;
+    };
+    const invalidate = pv.invalidate_layout, if_needed = pv._invalidate_layout_if_needed;
+    pv.invalidate_layout = function () {
+      if (!fixed_box(this)) return invalidate.call(this);
+      this.update_layout();
+      own_layout.call(this);
+    };
+    pv._invalidate_layout_if_needed = function () {
+      if (!fixed_box(this)) return if_needed.call(this);
+      this.compute_layout = own_layout;  // for this call only: the plot's own, not the page's
+      try { return if_needed.call(this); } finally { delete this.compute_layout; }
+    };
+    window.inscorePatched.push("PlotView.invalidate_layout");
+  } else missing("models/plots/plot_canvas PlotView._invalidate_layout_if_needed / LayoutDOMView layout steps");
 })();

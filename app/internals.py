@@ -401,12 +401,16 @@ def serve_json_once(doc, serialized, used=None) -> None:
 BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet", "_update(css) {",
                  "/* models/annotations/legend.js */", "class LegendView ", "_render_items() {",
                  "get _should_rerender_items() {", "_toggle_inactive({ el, item }) {",
-                 "/* styles/legend.css.js */", "exports.hidden = ")
+                 "/* styles/legend.css.js */", "exports.hidden = ",
+                 "/* models/plots/plot_canvas.js */", "class PlotView ", "_invalidate_layout_if_needed() {",
+                 "/* models/layouts/layout_dom.js */", "class LayoutDOMView ", "_compute_layout() {",
+                 "measure_layout() {", "update_bbox() {", "after_layout() {", "invalidate_layout() {")
 
 
 def bokehjs_patches() -> str:
     """A ``<script>`` of ``app/internals.js``: the page's patches of BokehJS (a repaint that forces
-    no style recalculation per annotation, a legend not rebuilt for new data). It must come
+    no style recalculation per annotation, a legend not rebuilt for new data, a figure whose
+    inside changed laid out alone instead of the whole page). It must come
     after ``bokeh.min.js`` and before a document is drawn (the page template's postamble)."""
     from pathlib import Path
 

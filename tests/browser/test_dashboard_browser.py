@@ -170,7 +170,8 @@ def test_the_page_patches_of_bokehjs_keep_the_legends_working(page):
     place (Bokeh 3.9 rebuilt them all at every data change) and click-to-hide still works, across
     new data too."""
     assert page.pg.evaluate("() => window.inscorePatched") == ["InlineStyleSheet._update",
-                                                               "LegendView._render_items"]
+                                                               "LegendView._render_items",
+                                                               "PlotView.invalidate_layout"]
     before = page.pg.evaluate(LEGEND_JS, "keep")
     assert before["labels"] == ["estimate +-2 sigma", "true", "estimate"]
     assert before["inactive"] == [False] * 3 and before["visible"] == [True] * 3

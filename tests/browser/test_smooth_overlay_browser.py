@@ -23,6 +23,24 @@ _OVERLAY_JS = """() => { const out = {};
   return out; }"""
 
 
+#: JavaScript: {plot name: [plot box, frame box]} of every drawn plot, as laid out now, then (with
+#: ``full``) after Bokeh lays out the whole page again from its roots.
+_BOXES_JS = """(full) => {
+  const PlotView = Bokeh.require("models/plots/plot_canvas").PlotView;
+  if (full) for (const root of Bokeh.index.roots)
+    if (typeof root.invalidate_layout === "function") root.invalidate_layout();
+  const out = {};
+  const walk = (view) => {
+    if (view instanceof PlotView && view.el.isConnected) {
+      const b = (x) => [x.x, x.y, x.width, x.height].map((v) => Math.round(v * 10) / 10);
+      out[view.model.name] = [b(view.bbox), b(view.frame.bbox)];
+    }
+    for (const child of (typeof view.children === "function" ? view.children() : [])) walk(child);
+  };
+  for (const root of Bokeh.index.roots) walk(root);
+  return out; }"""
+
+
 def _wait_overlay(page, keys, visible=True, tries=75) -> dict:
     for _ in range(tries):
         got = page.pg.evaluate(_OVERLAY_JS)
@@ -72,9 +90,17 @@ def test_a_page_without_the_switch_has_no_overlay_models(browser, server_url):
         open_tab(page, "INS drift and outages")
         assert page.pg.evaluate(_OVERLAY_JS) == {}
         assert not page.control(CHECKBOX).is_checked()
+        before = page.pg.evaluate(_BOXES_JS, False)
         page.control(CHECKBOX).check()
         _wait_overlay(page, OVERLAY_TABS["INS drift and outages"])
         page.pg.wait_for_function("() => location.search.includes('smooth=true')")
+        page.pg.wait_for_timeout(300)  # the figures' repaint after the new renderers
+        # Each figure laid itself out (app/internals.js): as Bokeh's layout of the whole page
+        # does, in the same box, its frame lower under a legend of more rows.
+        mine, full = page.pg.evaluate(_BOXES_JS, False), page.pg.evaluate(_BOXES_JS, True)
+        assert mine == full and set(mine) == {"fig_ins_x", "fig_ins_theta"}, (mine, full)
+        for name, (box, frame) in mine.items():
+            assert box == before[name][0] and frame[1] > before[name][1][1] and frame[3] > 50, name
         assert net.blocked == [] and page.errors == []
     finally:
         net.close()
