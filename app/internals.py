@@ -24,13 +24,14 @@ installed ``bokeh.js``).
 from __future__ import annotations
 
 import logging
+import weakref
 from typing import Any
 
-__all__ = ["CHECKED_AGAINST", "InternalsChanged", "check", "connected_from_the_pull",
-           "bokehjs_patches", "hide_tracebacks_from_clients", "http_server", "install_document_factory",
+__all__ = ["CHECKED_AGAINST", "InternalsChanged", "bokehjs_patches", "check", "connected_from_the_pull",
+           "hide_tracebacks_from_clients", "http_server", "install_document_factory",
            "patch_css_as_the_page_will", "placeholder_session", "send_stranded_patches",
            "serialize_busy_events", "serve_json_once", "session_websockets", "set_nodelay",
-           "set_session_prefix", "take_request_location"]
+           "set_session_prefix", "skip_repeated_css_patch", "take_request_location"]
 
 log = logging.getLogger(__name__)
 
@@ -356,6 +357,42 @@ def patch_css_as_the_page_will(doc) -> None:
         dist_url = f"{state.rel_path}/{LOCAL_DIST}" if state.rel_path else LOCAL_DIST
     for root in doc.roots:
         patch_model_css(root, dist_url=dist_url)
+    _CSS_PATCHED[doc] = dist_url
+
+
+#: Documents prepared ahead whose stylesheets point at this ``dist_url`` and which have not
+#: changed since (:func:`serve_json_once` drops a document at its first change or pull).
+_CSS_PATCHED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def skip_repeated_css_patch() -> None:
+    """Make Panel's page handler skip the stylesheet patch of a page prepared ahead
+    (:func:`patch_css_as_the_page_will`) that has not changed since and asks for the same URL.
+
+    Internal: the module global ``panel.io.server.patch_model_css``, which
+    ``server_html_page_for_session`` calls for each root in every page's GET. The patch walks
+    every model of the page to find its stylesheets (``Model.select``); done again on a page
+    whose stylesheets it already set, it changes nothing but costs ~40 ms of the event loop
+    a page on this 2-core machine (py-spy over a burst of 30 pages: 0.8-1.2 s per process, the
+    largest part of a prepared page's GET). Any other page, or a changed one, is patched as
+    before. Idempotent.
+    """
+    from panel.io import server
+
+    original = getattr(server, "patch_model_css", None)
+    if not callable(original):
+        raise InternalsChanged("panel.io.server.patch_model_css is gone")
+    if getattr(original, "inscore_skips_repeats", False):
+        return
+
+    def patch_model_css(root, dist_url) -> None:
+        doc = root.document
+        if doc is not None and _CSS_PATCHED.get(doc) == dist_url:
+            return
+        original(root, dist_url=dist_url)
+
+    patch_model_css.inscore_skips_repeats = True
+    server.patch_model_css = patch_model_css
 
 
 def serve_json_once(doc, serialized, used=None) -> None:
@@ -382,6 +419,7 @@ def serve_json_once(doc, serialized, used=None) -> None:
     def trigger_on_change(event) -> None:
         if isinstance(event, DocumentPatchedEvent) and not isinstance(event, MessageSentEvent):
             cache.clear()  # the document's state changed (a message to send does not change it)
+            _CSS_PATCHED.pop(doc, None)  # and may hold stylesheets not yet patched
         original(event)
 
     def to_json(*, deferred: bool = True):
@@ -389,6 +427,7 @@ def serve_json_once(doc, serialized, used=None) -> None:
         cache.clear()
         if used is not None:
             used(out is not None)
+        _CSS_PATCHED.pop(doc, None)
         doc.__dict__.pop("to_json", None)  # once: later pulls (a reconnect) serialize afresh
         callbacks.__dict__.pop("trigger_on_change", None)
         return out if out is not None else Document.to_json(doc, deferred=deferred)
@@ -455,6 +494,11 @@ def check() -> None:
     if not hasattr(contexts, "_RequestProxy") or "self._request" not in inspect.getsource(
             contexts.BokehSessionContext.__init__):
         raise InternalsChanged("bokeh.server.contexts._RequestProxy / BokehSessionContext._request are gone")
+    from panel.io import server as panel_server
+
+    if not callable(getattr(panel_server, "patch_model_css", None)) or "patch_model_css(root" not in \
+            inspect.getsource(panel_server.server_html_page_for_session):
+        raise InternalsChanged("panel.io.server.server_html_page_for_session no longer calls patch_model_css")
     if not callable(getattr(Application, "_set_session_prefix", None)):
         raise InternalsChanged("panel.io.application.Application._set_session_prefix is gone")
     from pathlib import Path

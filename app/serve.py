@@ -309,12 +309,14 @@ def main(argv: list[str] | None = None) -> int:
         hide_tracebacks_from_clients,
         send_stranded_patches,
         serialize_busy_events,
+        skip_repeated_css_patch,
     )
 
     hide_tracebacks_from_clients()
     serialize_busy_events()  # Panel's busy bookkeeping races between its callback threads
     connected_from_the_pull()  # a change made before Panel has seen document_ready is sent
     send_stranded_patches()  # a patch queued while another of Panel's writers ends is sent
+    skip_repeated_css_patch()  # a page prepared ahead has its stylesheets patched already
 
     pn.config.autoreload = False
     pn.config.nthreads = s.num_threads

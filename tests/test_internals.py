@@ -289,3 +289,54 @@ def test_the_page_template_carries_the_bokehjs_patches_after_bokeh():
     assert script.startswith("<script>") and "LegendView" in script and "InlineStyleSheet" in script
     assert script in PAGE_TEMPLATE
     assert PAGE_TEMPLATE.index("{% block postamble %}") < PAGE_TEMPLATE.index(script)
+
+
+def test_the_page_handler_skips_the_stylesheet_patch_of_an_unchanged_prepared_page(monkeypatch):
+    """``skip_repeated_css_patch``: Panel's GET patches no stylesheet of a page prepared ahead
+    (already patched) that has not changed, patches one that changed since or asks for another
+    URL, and every other page as before."""
+    import panel as pn
+    from bokeh.document import Document
+    from bokeh.models import ImportedStyleSheet
+    from panel.io import server
+    from panel.io.resources import LOCAL_DIST
+
+    walked = []
+    original = server.patch_model_css
+    monkeypatch.setattr(server, "patch_model_css", lambda root, dist_url: (walked.append(root.document),
+                                                                          original(root, dist_url=dist_url)))
+    internals.skip_repeated_css_patch()
+    internals.skip_repeated_css_patch()  # idempotent: one wrapper
+    assert server.patch_model_css.inscore_skips_repeats
+
+    def page(prepared: bool) -> Document:
+        doc = Document()
+        doc.column = pn.Column(pn.widgets.TextInput(name="a"))
+        doc.column.server_doc(doc)
+        if prepared:
+            internals.patch_css_as_the_page_will(doc)
+            internals.serve_json_once(doc, doc.to_json())
+        walked.clear()
+        return doc
+
+    def sheets(doc) -> set[str]:
+        return {s.url for r in doc.roots for s in r.select({"type": ImportedStyleSheet})}
+
+    doc = page(prepared=True)
+    before = sheets(doc)
+    assert before and all(u.startswith(LOCAL_DIST) for u in before)
+    for root in doc.roots:
+        server.patch_model_css(root, dist_url=LOCAL_DIST)
+    assert walked == [] and sheets(doc) == before          # unchanged, same URL: skipped
+    for root in doc.roots:
+        server.patch_model_css(root, dist_url="/course/" + LOCAL_DIST)
+    assert walked and all(u.startswith("/course/") for u in sheets(doc))  # another URL: patched
+    doc = page(prepared=True)
+    doc.column.append(pn.widgets.TextInput(name="b"))      # changed since
+    for root in doc.roots:
+        server.patch_model_css(root, dist_url=LOCAL_DIST)
+    assert walked                                           # patched again
+    doc = page(prepared=False)                              # a page built in its request
+    for root in doc.roots:
+        server.patch_model_css(root, dist_url=LOCAL_DIST)
+    assert walked
