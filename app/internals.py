@@ -341,6 +341,11 @@ def take_request_location(location, request) -> None:
         location.param.update(values)
 
 
+#: Documents prepared ahead whose stylesheets point at this ``dist_url`` and which have not
+#: changed since (:func:`serve_json_once` drops a document at its first change or pull).
+_CSS_PATCHED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def patch_css_as_the_page_will(doc) -> None:
     """Do now, on a page built ahead, what Panel's page handler does to every document when it
     writes the page: point each stylesheet's URL at this server's ``static/extensions/panel``
@@ -358,11 +363,6 @@ def patch_css_as_the_page_will(doc) -> None:
     for root in doc.roots:
         patch_model_css(root, dist_url=dist_url)
     _CSS_PATCHED[doc] = dist_url
-
-
-#: Documents prepared ahead whose stylesheets point at this ``dist_url`` and which have not
-#: changed since (:func:`serve_json_once` drops a document at its first change or pull).
-_CSS_PATCHED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def skip_repeated_css_patch() -> None:

@@ -65,7 +65,7 @@ _HEADER = ("<h1 style='margin:4px 0;font-size:1.35em'>inscore: INS + Kalman filt
 #: - the tab headers' keys: Bokeh's headers take focus (Tab) but open only on a click, so Enter
 #:   or Space opens the focused header and Left/Right move to the next one (WAI-ARIA tabs keys);
 #: - after ``bokeh.min.js``, the page's BokehJS patches (:func:`app.internals.bokehjs_patches`):
-#:   a lab slider move repainted in ~60 ms less on this 2-core machine (chromium's profile).
+#:   a lab slider move painted ~50 ms sooner on this 2-core machine (`dashboard_latency.py`).
 PAGE_TEMPLATE = """{% block preamble %}{{ super() }}
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <script>
