@@ -311,7 +311,7 @@ def test_the_page_handler_skips_the_stylesheet_patch_of_an_unchanged_prepared_pa
 
     def page(prepared: bool) -> Document:
         doc = Document()
-        doc.column = pn.Column(pn.widgets.TextInput(name="a"))
+        doc.column = pn.Column(pn.widgets.TextInput(label="a"))
         doc.column.server_doc(doc)
         if prepared:
             internals.patch_css_as_the_page_will(doc)
@@ -332,7 +332,7 @@ def test_the_page_handler_skips_the_stylesheet_patch_of_an_unchanged_prepared_pa
         server.patch_model_css(root, dist_url="/course/" + LOCAL_DIST)
     assert walked and all(u.startswith("/course/") for u in sheets(doc))  # another URL: patched
     doc = page(prepared=True)
-    doc.column.append(pn.widgets.TextInput(name="b"))      # changed since
+    doc.column.append(pn.widgets.TextInput(label="b"))      # changed since
     for root in doc.roots:
         server.patch_model_css(root, dist_url=LOCAL_DIST)
     assert walked                                           # patched again
