@@ -94,10 +94,14 @@ def test_a_page_without_the_switch_has_no_overlay_models(browser, server_url):
         page.control(CHECKBOX).check()
         _wait_overlay(page, OVERLAY_TABS["INS drift and outages"])
         page.pg.wait_for_function("() => location.search.includes('smooth=true')")
-        page.pg.wait_for_timeout(300)  # the figures' repaint after the new renderers
         # Each figure laid itself out (app/internals.js): as Bokeh's layout of the whole page
-        # does, in the same box, its frame lower under a legend of more rows.
-        mine, full = page.pg.evaluate(_BOXES_JS, False), page.pg.evaluate(_BOXES_JS, True)
+        # does, in the same box, its frame lower under a legend of more rows (once repainted).
+        for _ in range(50):
+            mine = page.pg.evaluate(_BOXES_JS, False)
+            if all(name in mine and mine[name][1][1] > b[1][1] for name, b in before.items()):
+                break
+            page.pg.wait_for_timeout(200)
+        full = page.pg.evaluate(_BOXES_JS, True)
         assert mine == full and set(mine) == {"fig_ins_x", "fig_ins_theta"}, (mine, full)
         for name, (box, frame) in mine.items():
             assert box == before[name][0] and frame[1] > before[name][1][1] and frame[3] > 50, name
