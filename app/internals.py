@@ -443,7 +443,8 @@ BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet
                  "/* styles/legend.css.js */", "exports.hidden = ",
                  "/* models/plots/plot_canvas.js */", "class PlotView ", "_invalidate_layout_if_needed() {",
                  "/* models/layouts/layout_dom.js */", "class LayoutDOMView ", "_compute_layout() {",
-                 "measure_layout() {", "update_bbox() {", "after_layout() {", "invalidate_layout() {")
+                 "measure_layout() {", "update_bbox() {", "after_layout() {", "invalidate_layout() {",
+                 "this._layout_computed = true;")
 
 
 def bokehjs_patches() -> str:
