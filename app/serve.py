@@ -309,7 +309,9 @@ def main(argv: list[str] | None = None) -> int:
         hide_tracebacks_from_clients,
         send_stranded_patches,
         serialize_busy_events,
+        serialize_set_values_only,
         skip_repeated_css_patch,
+        visit_set_references_only,
     )
 
     hide_tracebacks_from_clients()
@@ -317,6 +319,8 @@ def main(argv: list[str] | None = None) -> int:
     connected_from_the_pull()  # a change made before Panel has seen document_ready is sent
     send_stranded_patches()  # a patch queued while another of Panel's writers ends is sent
     skip_repeated_css_patch()  # a page prepared ahead has its stylesheets patched already
+    serialize_set_values_only()  # a model's left-out defaults are not made to be dropped
+    visit_set_references_only()  # nor its unset scalar ones to find no model in them
 
     pn.config.autoreload = False
     pn.config.nthreads = s.num_threads

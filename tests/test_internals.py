@@ -340,3 +340,87 @@ def test_the_page_handler_skips_the_stylesheet_patch_of_an_unchanged_prepared_pa
     for root in doc.roots:
         server.patch_model_css(root, dist_url=LOCAL_DIST)
     assert walked
+
+
+def _page_models() -> list:
+    """Every Bokeh model of a dashboard page in a document: the first tab's, then those of a
+    tab of figures, of equations and of widgets (Explore) as each is shown, with the smoother
+    overlay on (its renderers and legend entries made)."""
+    from bokeh.document import Document
+    from panel.io.state import set_curdoc
+
+    from app.dashboard import Dashboard
+
+    doc, seen = Document(), {}
+    with set_curdoc(doc):
+        d = Dashboard()
+        d.__panel__().server_doc(doc)
+        titles = [v.title for v in d.views]
+        for title in (titles[0], titles[1], "Model", "Explore"):
+            d.open_tab(title)
+            seen.update({m.id: m for m in doc.models})
+        d.open_tab(titles[0])
+        d.set("smooth", True)
+        seen.update({m.id: m for m in doc.models})
+    return list(seen.values())
+
+
+def _same(a, b) -> bool:
+    import numpy as np
+
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return type(a) is type(b) and a.dtype == b.dtype and np.array_equal(a, b)
+    if isinstance(a, dict) and isinstance(b, dict):
+        return list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return type(a) is type(b) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return a is b or (type(a) is type(b) and a == b)
+
+
+def test_serializing_set_values_only_gives_bokehs_result_for_every_model_of_a_page():
+    """``serialize_set_values_only``: every model of a dashboard page serializes to the same
+    properties, in the same order, with the same values, as with Bokeh's own method; a
+    required property left unset still raises; ``include_defaults=True`` is Bokeh's."""
+    from bokeh.core.has_props import HasProps
+    from bokeh.core.property.descriptors import UnsetValueError
+    from bokeh.models import Slider
+
+    internals.serialize_set_values_only()
+    internals.serialize_set_values_only()  # idempotent: one wrapper
+    patched = HasProps.query_properties_with_values
+    assert patched.inscore_set_values_only
+    original = patched.__wrapped__
+    assert not getattr(original, "inscore_set_values_only", False)
+
+    def serialized(prop) -> bool:
+        return prop.serialized
+
+    models = _page_models()
+    assert len({type(m) for m in models}) > 40, "too few kinds of model to compare"
+    for m in models:  # the patched first: Bokeh's may fill in defaults as it reads them
+        fast = patched(m, serialized, include_defaults=False)
+        assert _same(fast, original(m, serialized, include_defaults=False)), type(m).__name__
+    m = models[0]
+    assert _same(patched(m, serialized), original(m, serialized))
+    slider = Slider(start=0, end=1)  # ``value`` is required and unset
+    for query in (patched, original):
+        with pytest.raises(UnsetValueError):
+            query(slider, serialized, include_defaults=False)
+    assert "value" not in patched(slider, serialized, include_defaults=False, include_undefined=True)
+
+
+def test_the_reference_walk_finds_bokehs_models_in_bokehs_order(monkeypatch):
+    """``visit_set_references_only``: from every model of a dashboard page, Bokeh's walk of the
+    references (``collect_models``) finds the same models in the same order as with Bokeh's
+    own visit of each property."""
+    from bokeh.model import util
+
+    internals.visit_set_references_only()
+    internals.visit_set_references_only()  # idempotent: one wrapper
+    patched = util.visit_immediate_value_references
+    assert patched.inscore_set_references_only
+    models = _page_models()
+    fast = [[x.id for x in util.collect_models(m)] for m in models]
+    monkeypatch.setattr(util, "visit_immediate_value_references", patched.__wrapped__)
+    assert fast == [[x.id for x in util.collect_models(m)] for m in models]
+    assert max(len(ids) for ids in fast) > 100  # (a walk through a whole tab)
