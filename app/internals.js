@@ -7,9 +7,10 @@
   window.inscorePatched = [];
   const missing = (what) => console.error(`inscore: BokehJS internal ${what} is gone; ` +
                                           "update app/internals.js for this Bokeh version");
-  let dom, legend, legend_css, plot, layout_dom;
+  let dom, legend, legend_css, plot, layout_dom, visual;
   try {
     dom = Bokeh.require("core/dom");
+    visual = Bokeh.require("core/visuals/visual");
     legend = Bokeh.require("models/annotations/legend");
     legend_css = Bokeh.require("styles/legend.css");
     plot = Bokeh.require("models/plots/plot_canvas");
@@ -101,4 +102,17 @@
     };
     window.inscorePatched.push("PlotView.invalidate_layout");
   } else missing("models/plots/plot_canvas PlotView._invalidate_layout_if_needed / LayoutDOMView layout steps");
+  // 4. Every visual (a line's, a fill's, a text's colour, alpha, width, font...) reads the CSS
+  //    variable --bk-<prefix><name> (getComputedStyle(el).getPropertyValue) each time it is drawn
+  //    or measured, so that a stylesheet could set it; "" means not set, and the model's value is
+  //    used. No stylesheet of these pages sets one (Bokeh, Panel and app/ define no --bk- variable:
+  //    tests/test_internals.py), and each read forces a style recalculation whenever the page's
+  //    styles changed since the last: while a tab's figures are laid out and drawn, ~180 ms of a
+  //    tab switch's CPU (profile of 8 switches), and part of every repaint. It now answers "" at
+  //    once: the model's value, as before.
+  const Visuals = visual.VisualProperties;
+  if (Visuals && typeof Visuals.prototype._get_css_value === "function") {
+    Visuals.prototype._get_css_value = function () { return ""; };
+    window.inscorePatched.push("VisualProperties._get_css_value");
+  } else missing("core/visuals/visual VisualProperties._get_css_value");
 })();

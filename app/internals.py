@@ -564,7 +564,9 @@ BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet
                  "/* models/plots/plot_canvas.js */", "class PlotView ", "_invalidate_layout_if_needed() {",
                  "/* models/layouts/layout_dom.js */", "class LayoutDOMView ", "_compute_layout() {",
                  "measure_layout() {", "update_bbox() {", "after_layout() {", "invalidate_layout() {",
-                 "this._layout_computed = true;")
+                 "this._layout_computed = true;",
+                 "/* core/visuals/visual.js */", "class VisualProperties {", "_get_css_value(name) {",
+                 "return style.getPropertyValue(`${this.css_prefix}${name}`);")
 
 
 def bokehjs_patches() -> str:

@@ -11,7 +11,10 @@ scenario and a 1e6-step scenario (duration 1000 s, h = 1 ms):
 
 The sidebar skips Panel's 50 ms change debounce (it sends once per release). Targets (2 cores, server and
 browser sharing them): lab p50 <= 150 ms, p95 <= 300 ms; 1e6 steps p95 <= 500 ms; first
-render <= 3 s. Options: ``--moves N`` (default 20); ``--smooth``: the same with the RTS smoother
+render <= 3 s. Options: ``--moves N`` (default 20); ``--tabs ROUNDS``: also the latency of opening
+a tab of figures again (its content built on the first visit; Panel's dynamic tabs send it again);
+``--repo DIR``: serve another checkout, for before/after in one session; ``--smooth``: the same
+with the RTS smoother
 overlay on (``?smooth=1``: the smoother runs for every move and its series are sent with the
 estimates'), and the latency of switching the overlay on (the first time: its figure models are
 made; then shown again in place) and off, until the page has painted it.
@@ -114,6 +117,59 @@ def toggles(browser, url: str, times: int) -> None:
     page.close()
 
 
+#: Open tab ``i`` (the Tabs model's ``active``); resolve when a dashboard figure (``fig_*``) that
+#: had no view on the page before has one, with data in every renderer, two animation frames
+#: later: [ms to the data, ms to painted]; null for a tab without such figures (equations, Explore).
+TAB_JS = """async (i) => {
+  const doc = Bokeh.documents[0];
+  const root = Object.values(Bokeh.index)[0];
+  const all = () => [...doc._all_models.values()];
+  const tabs = all().find(m => m.tabs !== undefined && m.active !== undefined);
+  const drawn = () => all().filter(m => m.name && m.name.startsWith('fig_') && m.renderers).filter(m => {
+    const v = root.owner.find_one(m); return v != null && v.el.isConnected; });
+  const before = new Set(drawn().map(m => m.id));
+  const t0 = performance.now();
+  tabs.active = i;
+  const shown = () => {
+    const figs = drawn().filter(m => !before.has(m.id));
+    return figs.length > 0
+      && figs.every(f => f.renderers.every(r => !r.data_source || r.data_source.get_length() > 0));
+  };
+  return await new Promise((resolve) => {
+    const poll = () => {
+      if (performance.now() - t0 > 15000) { resolve(null); return; }
+      if (!shown()) { setTimeout(poll, 2); return; }
+      const t1 = performance.now();
+      requestAnimationFrame(() => requestAnimationFrame(() => resolve([t1 - t0, performance.now() - t0])));
+    };
+    poll();
+  });
+}"""
+
+
+def tab_switches(browser, url: str, rounds: int) -> None:
+    """Print the latency of opening each tab of figures again (its content built before: what a
+    student waits for going back and forth), p50 and p95 over ``rounds`` rounds of every tab."""
+    page = browser.new_page(viewport={"width": 1500, "height": 1000})
+    page.goto(url)
+    page.evaluate(READY_JS)
+    n = page.evaluate("() => [...Bokeh.documents[0]._all_models.values()].find(m => m.tabs !== undefined "
+                      "&& m.active !== undefined).tabs.length")
+    order = [*range(1, n), 0]
+    figures = [i for i in order if page.evaluate(TAB_JS, i) is not None]  # first visits: built
+    rows = []
+    for _ in range(rounds):
+        for i in figures:
+            page.wait_for_timeout(100)
+            r = page.evaluate(TAB_JS, i)
+            if r is not None:
+                rows.append(r)
+    page.close()
+    paint = np.array([r[1] for r in rows])
+    print(f"a tab of figures opened again ({len(figures)} tabs x {rounds}): painted p50 "
+          f"{np.percentile(paint, 50):6.0f} ms p95 {np.percentile(paint, 95):6.0f} ms", flush=True)
+
+
 def free_port() -> int:
     """A TCP port free on 127.0.0.1."""
     with socket.socket() as s:
@@ -121,10 +177,16 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(port: int) -> subprocess.Popen:
-    """``inscore dashboard --port PORT``, once it answers."""
+def start_server(port: int, repo: Path | None = None) -> subprocess.Popen:
+    """``inscore dashboard --port PORT``, once it answers; with ``repo``, that checkout's
+    ``app`` and ``inscore`` (``python -m app.serve``, the directory first on ``PYTHONPATH``)."""
     exe = Path(sys.executable).parent / "inscore"
-    proc = subprocess.Popen([str(exe), "dashboard", "--port", str(port)], cwd=ROOT,
+    cmd, env = [str(exe), "dashboard"], None
+    if repo is not None:
+        cmd = [sys.executable, "-m", "app.serve"]
+        path = os.pathsep.join(filter(None, [str(repo), os.environ.get("PYTHONPATH")]))
+        env = {**os.environ, "PYTHONPATH": path}
+    proc = subprocess.Popen([*cmd, "--port", str(port)], cwd=repo or ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 60
     while time.time() < deadline:
@@ -168,11 +230,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--moves", type=int, default=20)
     ap.add_argument("--smooth", action="store_true", help="also with the smoother overlay on")
+    ap.add_argument("--tabs", type=int, default=0, metavar="ROUNDS",
+                    help="also open every tab of figures again ROUNDS times (tab switch latency)")
+    ap.add_argument("--repo", type=Path, default=None,
+                    help="serve another checkout (e.g. a git worktree of an older commit) for before/after")
     ns = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
     port = free_port()
-    proc = start_server(port)
+    proc = start_server(port, ns.repo)
     base = f"http://localhost:{port}/"
     try:
         with sync_playwright() as p:
@@ -184,6 +250,8 @@ def main(argv=None) -> int:
                 measure(browser, base + "?smooth=1", ns.moves, "lab, smoother overlay on")
                 measure(browser, base + "?smooth=1&duration=1000&h=0.001", ns.moves, "1e6 steps, smoother on")
                 toggles(browser, base, max(3, ns.moves // 2))
+            if ns.tabs:
+                tab_switches(browser, base, ns.tabs)
             browser.close()
     finally:
         os.killpg(proc.pid, signal.SIGTERM)

@@ -424,3 +424,26 @@ def test_the_reference_walk_finds_bokehs_models_in_bokehs_order(monkeypatch):
     monkeypatch.setattr(util, "visit_immediate_value_references", patched.__wrapped__)
     assert fast == [[x.id for x in util.collect_models(m)] for m in models]
     assert max(len(ids) for ids in fast) > 100  # (a walk through a whole tab)
+
+
+def test_no_stylesheet_of_the_page_sets_a_bokeh_visual_css_variable():
+    """``app/internals.js`` (4) answers every visual's CSS variable (``--bk-<prefix><name>``, e.g.
+    ``--bk-major-label-text-color``) with "not set" without asking the browser: that is right only
+    while no stylesheet the page can load defines a ``--bk-`` variable: Bokeh's and Panel's static
+    files and everything in ``app/``."""
+    import re
+    from pathlib import Path
+
+    import bokeh
+    import panel
+
+    import app
+
+    defines = re.compile(rb"--bk-[\w-]+\s*:")
+    roots = [Path(bokeh.__file__).parent / "server" / "static", Path(panel.__file__).parent / "dist",
+             Path(app.__file__).parent]
+    kinds = (".css", ".js", ".py", ".html")
+    files = [f for r in roots for f in r.rglob("*") if f.is_file() and f.suffix in kinds]
+    assert len(files) > 50
+    assert [str(f) for f in files if defines.search(f.read_bytes())] == []
+    assert defines.search(b"<style>:host { --bk-major-label-text-color: red; }</style>")  # (it finds one)

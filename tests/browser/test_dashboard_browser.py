@@ -166,12 +166,13 @@ LEGEND_JS = """(act) => {
 
 
 def test_the_page_patches_of_bokehjs_keep_the_legends_working(page):
-    """``app/internals.js``: both patches are made; a new run's data leaves a legend's entries in
+    """``app/internals.js``: every patch is made; a new run's data leaves a legend's entries in
     place (Bokeh 3.9 rebuilt them all at every data change) and click-to-hide still works, across
     new data too."""
     assert page.pg.evaluate("() => window.inscorePatched") == ["InlineStyleSheet._update",
                                                                "LegendView._render_items",
-                                                               "PlotView.invalidate_layout"]
+                                                               "PlotView.invalidate_layout",
+                                                               "VisualProperties._get_css_value"]
     before = page.pg.evaluate(LEGEND_JS, "keep")
     assert before["labels"] == ["estimate +-2 sigma", "true", "estimate"]
     assert before["inactive"] == [False] * 3 and before["visible"] == [True] * 3
