@@ -1,4 +1,4 @@
-"""Every private internal of Bokeh, Panel and Tornado that the server uses (app/internals.py)
+"""Every private internal of Bokeh, Panel and Tornado that the server uses (app/internals/)
 still exists and still does its job on the installed versions; an upgrade that removes one
 fails here, by name, instead of silently in a class. About 2 s."""
 
@@ -15,7 +15,7 @@ from app import internals
 def test_installed_versions_are_the_checked_ones():
     for lib, checked in internals.CHECKED_AGAINST.items():
         assert version(lib) == checked, (
-            f"{lib} {version(lib)} is installed but app/internals.py was checked against {checked}: "
+            f"{lib} {version(lib)} is installed but app/internals/ was checked against {checked}: "
             "read the new source for every internal listed there, then update CHECKED_AGAINST")
 
 
@@ -281,7 +281,7 @@ def test_busy_bookkeeping_is_safe_across_callback_threads():
 
 
 def test_the_page_template_carries_the_bokehjs_patches_after_bokeh():
-    """``app/internals.js`` goes in the dashboard page's postamble: after ``bokeh.min.js`` (the
+    """``app/internals/bokehjs.js`` goes in the dashboard page's postamble: after ``bokeh.min.js`` (the
     resources block), before the document is drawn (the body's script)."""
     from app.layout import PAGE_TEMPLATE
 
@@ -427,7 +427,7 @@ def test_the_reference_walk_finds_bokehs_models_in_bokehs_order(monkeypatch):
 
 
 def test_no_stylesheet_of_the_page_sets_a_bokeh_visual_css_variable():
-    """``app/internals.js`` (4) answers every visual's CSS variable (``--bk-<prefix><name>``, e.g.
+    """``app/internals/bokehjs.js`` (4) answers every visual's CSS variable (``--bk-<prefix><name>``, e.g.
     ``--bk-major-label-text-color``) with "not set" without asking the browser: that is right only
     while no stylesheet the page can load defines a ``--bk-`` variable: Bokeh's and Panel's static
     files and everything in ``app/``."""

@@ -166,7 +166,7 @@ LEGEND_JS = """(act) => {
 
 
 def test_the_page_patches_of_bokehjs_keep_the_legends_working(page):
-    """``app/internals.js``: every patch is made; a new run's data leaves a legend's entries in
+    """``app/internals/bokehjs.js``: every patch is made; a new run's data leaves a legend's entries in
     place (Bokeh 3.9 rebuilt them all at every data change) and click-to-hide still works, across
     new data too."""
     assert page.pg.evaluate("() => window.inscorePatched") == ["InlineStyleSheet._update",

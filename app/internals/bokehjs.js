@@ -1,4 +1,4 @@
-// BokehJS internals the page patches (see app/internals.py, ``BOKEHJS_PATCHES``), loaded in the
+// BokehJS internals the page patches (see app/internals/bokehjs.py, ``BOKEHJS_NAMES``), loaded in the
 // page's <head> after bokeh.min.js and before any document is drawn. Checked against BokehJS
 // 3.9.2. Each patch keeps Bokeh's behaviour and skips work whose result is already on the page.
 // If an internal is gone the patch is not made and console.error names it (the browser tests
@@ -6,7 +6,7 @@
 (function () {
   window.inscorePatched = [];
   const missing = (what) => console.error(`inscore: BokehJS internal ${what} is gone; ` +
-                                          "update app/internals.js for this Bokeh version");
+                                          "update app/internals/bokehjs.js for this Bokeh version");
   let dom, legend, legend_css, plot, layout_dom, visual;
   try {
     dom = Bokeh.require("core/dom");

@@ -1,0 +1,44 @@
+"""BokehJS: the page's patches of it (``bokehjs.js`` here, in every dashboard page) and the
+names they use, found in the installed ``bokeh.js``. Part of :mod:`app.internals`."""
+
+from __future__ import annotations
+
+from .base import InternalsChanged
+
+__all__ = ["BOKEHJS_NAMES", "bokehjs_patches", "check"]
+
+
+#: What ``app/internals/bokehjs.js`` uses of BokehJS, as written in the installed ``bokeh.js``.
+BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet", "_update(css) {",
+                 "/* models/annotations/legend.js */", "class LegendView ", "_render_items() {",
+                 "get _should_rerender_items() {", "_toggle_inactive({ el, item }) {",
+                 "/* styles/legend.css.js */", "exports.hidden = ",
+                 "/* models/plots/plot_canvas.js */", "class PlotView ", "_invalidate_layout_if_needed() {",
+                 "/* models/layouts/layout_dom.js */", "class LayoutDOMView ", "_compute_layout() {",
+                 "measure_layout() {", "update_bbox() {", "after_layout() {", "invalidate_layout() {",
+                 "this._layout_computed = true;",
+                 "/* core/visuals/visual.js */", "class VisualProperties {", "_get_css_value(name) {",
+                 "return style.getPropertyValue(`${this.css_prefix}${name}`);")
+
+
+def bokehjs_patches() -> str:
+    """A ``<script>`` of ``app/internals/bokehjs.js``: the page's patches of BokehJS (a repaint that forces
+    no style recalculation per annotation, a legend not rebuilt for new data, a figure whose
+    inside changed laid out alone instead of the whole page). It must come
+    after ``bokeh.min.js`` and before a document is drawn (the page template's postamble)."""
+    from pathlib import Path
+
+    return "<script>\n" + Path(__file__).with_name("bokehjs.js").read_text() + "</script>"
+
+
+def check() -> None:
+    """Raise :class:`InternalsChanged` if a name of :data:`BOKEHJS_NAMES` is not in the installed
+    ``bokeh.js``."""
+    from pathlib import Path
+
+    import bokeh
+
+    source = (Path(bokeh.__file__).parent / "server" / "static" / "js" / "bokeh.js").read_text()
+    for name in BOKEHJS_NAMES:
+        if name not in source:
+            raise InternalsChanged(f"bokeh.js no longer has {name!r} (app/internals/bokehjs.js patches it)")

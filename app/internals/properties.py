@@ -1,0 +1,147 @@
+"""Bokeh's property system: serializing a model and walking its references without making the
+default of every property left unset. Part of :mod:`app.internals`."""
+
+from __future__ import annotations
+
+from .base import InternalsChanged
+
+__all__ = ["QUERY_NAMES", "check", "serialize_set_values_only", "visit_set_references_only"]
+
+
+def serialize_set_values_only() -> None:
+    """Make Bokeh serialize a model without computing the default of every property it leaves
+    out.
+
+    ``HasProps.query_properties_with_values(include_defaults=False)``, which serializes every
+    model a pull or a patch sends, gets the value of *every* property and only then drops those
+    neither set nor an unstable default: Bokeh's comment there says it gets the value first only
+    because "there's currently no reliable way of checking if a property is unset". Each such
+    default is made afresh, copied and validated, for nothing. It was ~70 % of a tab switch's
+    server time (py-spy, a 5-figure tab shown again) and of a page's pull (``doc.to_json()`` of
+    the lab page: ~200 -> ~55 ms in-process). The replacement keeps the same result (same keys,
+    same values, in the same order; ``tests/test_internals.py`` compares both on every model
+    of a page) and the one thing the early read was for: a required property (no default) left
+    unset still raises ``UnsetValueError``.
+    Internal: replaces the method on ``bokeh.core.has_props.HasProps``; reads ``_property_values``,
+    ``_unstable_default_values`` and ``Property._default``. ``include_defaults=True`` calls
+    go to Bokeh's own. Idempotent.
+    """
+    from bokeh.core.has_props import HasProps
+    from bokeh.core.property.singletons import Undefined
+    from bokeh.core.property.wrappers import PropertyValueContainer
+
+    original = HasProps.__dict__.get("query_properties_with_values")
+    if original is None:
+        raise InternalsChanged("bokeh.core.has_props.HasProps.query_properties_with_values is gone")
+    if getattr(original, "inscore_set_values_only", False):
+        return
+
+    def query_properties_with_values(self, query, *, include_defaults: bool = True,
+                                     include_undefined: bool = False) -> dict:
+        if include_defaults:
+            return original(self, query, include_defaults=True, include_undefined=include_undefined)
+        selected = set(self._property_values) | set(self._unstable_default_values)
+        themed = self.themed_values()
+        themed_keys = set(themed) if themed is not None else set()
+        selected |= themed_keys
+        result = {}
+        for key in self.properties(_with_props=True):
+            descriptor = self.lookup(key)
+            if not query(descriptor):
+                continue
+            if key not in selected:  # a default left out: read only a required one (it raises)
+                if not include_undefined and descriptor.property._default is Undefined:
+                    descriptor.get_value(self)
+                continue
+            value = descriptor.get_value(self)
+            if key not in themed_keys and isinstance(value, PropertyValueContainer) \
+                    and key in self._unstable_default_values:
+                continue
+            result[key] = value
+        return result
+
+    query_properties_with_values.inscore_set_values_only = True
+    query_properties_with_values.__wrapped__ = original
+    query_properties_with_values.__doc__ = original.__doc__
+    HasProps.query_properties_with_values = query_properties_with_values
+
+
+def visit_set_references_only() -> None:
+    """Make Bokeh's walk of a model's references skip the properties that are unset and whose
+    default is a scalar (``None``, a number, a string): a value that refers to no model.
+
+    ``bokeh.model.util.visit_immediate_value_references`` reads every property that may hold a
+    model (``getattr``), and an unset one has its default made afresh, copied and validated,
+    only to be found to be ``None``. Bokeh walks the references at every ``Model.references()``:
+    each document recompute, Panel's search for models with callbacks on every layout change
+    (``Model.select``), a new page's build. With serialization it was most of what was left of
+    a tab switch's server time. The replacement visits the same models in the same order
+    (``tests/test_internals.py`` compares ``references()`` and ``collect_models`` on every
+    model of a page with Bokeh's walk). Internal: replaces that module global, which
+    ``collect_filtered_models`` and ``visit_value_and_its_immediate_references`` call; reads
+    ``_property_values``, ``properties_with_refs()``, ``_overridden_defaults()`` and
+    ``Property._default``. Idempotent.
+    """
+    import functools
+
+    from bokeh.core.has_props import HasProps
+    from bokeh.model import util
+
+    original = getattr(util, "visit_immediate_value_references", None)
+    visit_value = getattr(util, "visit_value_and_its_immediate_references", None)
+    if not callable(original) or not callable(visit_value):
+        raise InternalsChanged("bokeh.model.util.visit_immediate_value_references is gone")
+    if getattr(original, "inscore_set_references_only", False):
+        return
+    scalars = (type(None), bool, int, float, str)
+
+    @functools.cache
+    def plan(cls) -> tuple:
+        """(name, whether unset means a scalar default) of each property of ``cls`` that may
+        refer to a model, in Bokeh's order."""
+        overridden = cls._overridden_defaults()
+        return tuple((name, type(prop._default) in scalars and name not in overridden)
+                     for name, prop in cls.properties_with_refs().items())
+
+    def visit_immediate_value_references(value, visitor) -> None:
+        if not isinstance(value, HasProps):
+            visit_value(value, visitor)
+            return
+        set_values, themed = value._property_values, value.themed_values()
+        for name, scalar in plan(type(value)):
+            if scalar and name not in set_values and (themed is None or name not in themed):
+                continue  # the class's scalar default: no model there
+            visit_value(getattr(value, name), visitor)
+
+    visit_immediate_value_references.inscore_set_references_only = True
+    visit_immediate_value_references.__wrapped__ = original
+    visit_immediate_value_references.__doc__ = original.__doc__
+    util.visit_immediate_value_references = visit_immediate_value_references
+
+
+#: What :func:`serialize_set_values_only` repeats of Bokeh's ``query_properties_with_values``.
+QUERY_NAMES = ("selected_keys = set(self._property_values.keys()) | "
+               "set(self._unstable_default_values.keys())", "themed_keys = set(themed_values.keys())",
+               "value = descriptor.get_value(self)",
+               "if key not in selected_keys:",
+               "if isinstance(value, PropertyValueContainer) and key in self._unstable_default_values:")
+
+
+def check() -> None:
+    """Raise :class:`InternalsChanged` if Bokeh's methods this module replaces no longer read what
+    the replacements repeat (their source, Bokeh's own once replaced)."""
+    import inspect
+
+    from bokeh.core.has_props import HasProps
+    from bokeh.model import util
+
+    query = HasProps.query_properties_with_values
+    query = getattr(query, "__wrapped__", query)  # (Bokeh's own, once serialize_set_values_only ran)
+    for text in QUERY_NAMES:
+        if text not in inspect.getsource(query):
+            raise InternalsChanged(f"HasProps.query_properties_with_values no longer has {text!r}")
+    visit = util.visit_immediate_value_references
+    visit = getattr(visit, "__wrapped__", visit)
+    if "for attr in value.properties_with_refs():" not in inspect.getsource(visit):
+        raise InternalsChanged("bokeh.model.util.visit_immediate_value_references no longer reads "
+                               "properties_with_refs()")

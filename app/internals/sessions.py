@@ -1,0 +1,259 @@
+"""Bokeh's server sessions and Panel's patch path: the HTTP server, a session's websockets,
+tracebacks kept from clients, and three fixes of changes a page could lose (Panel's busy
+bookkeeping, a change before ``document_ready``, a patch left queued). Part of
+:mod:`app.internals`."""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from .base import InternalsChanged
+
+__all__ = ["REFUSED_TEXT", "STRANDED_SENT", "check", "connected_from_the_pull",
+           "hide_tracebacks_from_clients", "http_server", "send_stranded_patches",
+           "serialize_busy_events", "session_websockets", "set_nodelay"]
+
+log = logging.getLogger(__name__)
+
+#: The sentence a client gets instead of Bokeh's ERROR text and traceback.
+REFUSED_TEXT = "The server refused this change: the value is not valid for this control."
+
+
+def http_server(server) -> Any:
+    """The ``tornado.httpserver.HTTPServer`` of a Bokeh ``Server``.
+
+    Internal: ``bokeh.server.server.BaseServer._http`` (set in ``BaseServer.__init__``).
+    The multi-process router (:mod:`app.router`) hands accepted connections to it with the
+    public ``HTTPServer.handle_stream``.
+    """
+    from tornado.httpserver import HTTPServer
+
+    http = getattr(server, "_http", None)
+    if not isinstance(http, HTTPServer):
+        raise InternalsChanged("bokeh.server.server.BaseServer._http is no longer the HTTPServer")
+    return http
+
+
+def session_websockets(session) -> list:
+    """The Tornado ``WebSocketHandler`` of each connection subscribed to a Bokeh ``ServerSession``.
+
+    Internals: ``ServerSession._subscribed_connections`` (a set of ``ServerConnection``) and
+    ``ServerConnection._socket`` (its ``bokeh.server.views.ws.WSHandler``).
+    """
+    conns = getattr(session, "_subscribed_connections", None)
+    if conns is None:
+        raise InternalsChanged("bokeh.server.session.ServerSession._subscribed_connections is gone")
+    out = []
+    for conn in list(conns):
+        sock = getattr(conn, "_socket", None)
+        if sock is None:
+            raise InternalsChanged("bokeh.server.connection.ServerConnection._socket is gone")
+        out.append(sock)
+    return out
+
+
+def set_nodelay(doc) -> bool:
+    """Switch off Nagle's algorithm on the websocket(s) of ``doc``'s session.
+
+    Bokeh sends a patch as many small frames (header, metadata, content, one per buffer);
+    with Nagle on, the last frames can wait for the browser's delayed ACK (~40 ms); Tornado
+    documents ``WebSocketHandler.set_nodelay(True)`` as the cure. Returns whether a
+    connection was found; a failure is logged and ignored (the page only loses those ms).
+    """
+    try:
+        session = doc.session_context.session  # public: BokehSessionContext.session
+        sockets = session_websockets(session)
+        for ws in sockets:
+            ws.set_nodelay(True)
+        return bool(sockets)
+    except Exception:
+        log.debug("internals: could not set TCP_NODELAY", exc_info=True)
+        return False
+
+
+def hide_tracebacks_from_clients() -> None:
+    """Keep Python tracebacks in the server log, out of the browser.
+
+    Bokeh answers a websocket message it cannot apply (e.g. a slider value of the wrong type)
+    with an ERROR message whose content carries the server's traceback; it has no setting to
+    turn that off. Internal: wraps ``bokeh.server.connection.ServerConnection.error`` (a
+    public method of a class Bokeh documents as internal) so the content is one sentence.
+    Idempotent.
+    """
+    from bokeh.server.connection import ServerConnection
+
+    original = getattr(ServerConnection, "error", None)
+    if original is None:
+        raise InternalsChanged("bokeh.server.connection.ServerConnection.error is gone")
+    if getattr(original, "_inscore_safe", False):
+        return
+
+    def error(self, message, text):
+        msg = original(self, message, text)
+        msg.content = {"text": REFUSED_TEXT, "traceback": None}
+        return msg
+
+    error._inscore_safe = True
+    error.__wrapped__ = original
+    ServerConnection.error = error
+
+
+_BUSY_METHODS = ("_add_busy_event", "_remove_busy_event", "_cleanup_busy_counter", "_update_busy_counter")
+
+
+def _busy_state_class() -> type:
+    """``type(panel.state)``, checked to have every method of :data:`_BUSY_METHODS`."""
+    from panel.io.state import state
+
+    cls = type(state)
+    missing = [m for m in _BUSY_METHODS if not callable(getattr(cls, m, None))]
+    if missing:
+        raise InternalsChanged(f"panel.io.state._state.{missing[0]} is gone")
+    return cls
+
+
+def serialize_busy_events() -> None:
+    """Make Panel's server-wide busy bookkeeping safe for its callback threads.
+
+    With ``--num-threads``, Panel processes each session's change in a thread pool, and every
+    change adds and removes an entry of ``state._busy_counter`` and sets the read-only
+    ``state.busy`` inside ``param.edit_readonly(state)``. Those steps are not atomic: two
+    sessions' changes at once lose entries (``state.busy`` then stays True for the entries'
+    30 s time-out) or one thread's ``edit_readonly`` ends while the other writes, which raises
+    "Read-only parameter 'busy' cannot be modified" and drops that student's change (the
+    class-load test saw it once or twice per 300 changes with Panel's debounce off).
+    Internal: wraps the ``panel.io.state._state`` methods in :data:`_BUSY_METHODS` with one
+    re-entrant lock (the counter's watcher runs inside the add). Idempotent.
+    """
+    import threading
+
+    cls = _busy_state_class()
+    lock = getattr(cls, "_inscore_busy_lock", None) or threading.RLock()
+    cls._inscore_busy_lock = lock
+
+    def locked(original):
+        def method(self, *args, **kwargs):
+            with lock:
+                return original(self, *args, **kwargs)
+        method._inscore_locked = True
+        method.__wrapped__ = original
+        method.__name__ = original.__name__
+        return method
+
+    for name in _BUSY_METHODS:
+        original = getattr(cls, name)
+        if not getattr(original, "_inscore_locked", False):
+            setattr(cls, name, locked(original))
+
+
+def connected_from_the_pull() -> None:
+    """Send every change made after a page has pulled its document, even before Panel has
+    processed that page's ``document_ready``.
+
+    Panel counts a session as connected (``panel.io.state._connected[doc]``) only once it has
+    processed the page's ``document_ready`` (``state._on_load``), which with ``--num-threads``
+    runs in its thread pool, behind whatever else is queued there. A ``hold()`` that ends
+    before then drops the held model changes, on the premise that the whole document will be
+    serialized when the session connects. But the browser has already pulled it: a student's
+    first change, made while ``document_ready`` waited in a busy pool, was computed and drawn
+    and never sent (the time-outs of ``tests/test_deploy_memory.py`` in CI; here
+    a stress of 60 pages with a CPU hog lost 3 first changes; a page that never says
+    ``document_ready`` lost every one: ``tests/test_deploy_load.py``).
+    Internal: re-wraps ``bokeh.server.session.ServerSession._handle_pull`` (its
+    ``__wrapped__`` under Bokeh's ``_needs_document_lock``) so that, inside the document's lock
+    and before the document is serialized, Panel's ``state._connected[doc]`` is set: from then
+    on a change is sent as a patch (at worst one the page's pulled state already holds).
+    Idempotent.
+    """
+    from bokeh.server import session as bokeh_session
+    from panel.io.state import state
+
+    cls = bokeh_session.ServerSession
+    current = getattr(cls, "_handle_pull", None)
+    if getattr(current, "_inscore_connected", False):
+        return
+    inner = getattr(current, "__wrapped__", None)
+    lock = getattr(bokeh_session, "_needs_document_lock", None)
+    connected = getattr(type(state), "_connected", None)
+    if inner is None or lock is None or connected is None:
+        raise InternalsChanged("bokeh ServerSession._handle_pull.__wrapped__ / _needs_document_lock or "
+                               "panel state._connected are gone")
+
+    def _handle_pull(self, message, connection):
+        state._connected[self.document] = True
+        return inner(self, message, connection)
+
+    wrapped = lock(_handle_pull)
+    wrapped._inscore_connected = True
+    cls._handle_pull = wrapped
+
+
+#: Patches :func:`send_stranded_patches` found waiting with no writer left, in this process.
+STRANDED_SENT = [0]
+
+
+def send_stranded_patches() -> None:
+    """Never leave a page's patch unsent when two of Panel's socket writers overlap.
+
+    When a socket is busy, Panel queues a session's patch (``panel.io.document._WRITE_MSGS``),
+    marks the document blocked (``_WRITE_BLOCK``) and starts a writer task
+    (``_dispatch_msgs``), which returns at once if the document is not blocked. A writer that
+    finishes deletes the block. A patch queued while an earlier writer was still awaiting its
+    writes starts a second writer; if the first deletes the block before the second runs, the
+    second returns and the patch waits in the queue until the session's *next* change sends it.
+    A student saw the slider move and no new plot (the class-load test under a parallel test
+    run: 1 to 2 of 300 changes; a 30-student stress beside two CPU hogs: 5 of 900).
+    Internal: wraps ``panel.io.document._dispatch_msgs`` (looked up by name at each call) so
+    that a writer finding queued patches and no block restores the block and writes them;
+    :data:`STRANDED_SENT` counts those. Idempotent.
+    """
+    from panel.io import document as panel_document
+
+    current = getattr(panel_document, "_dispatch_msgs", None)
+    if getattr(current, "_inscore_stranded", False):
+        return
+    block = getattr(panel_document, "_WRITE_BLOCK", None)
+    queued = getattr(panel_document, "_WRITE_MSGS", None)
+    if not callable(current) or block is None or queued is None:
+        raise InternalsChanged("panel.io.document._dispatch_msgs / _WRITE_BLOCK / _WRITE_MSGS are gone")
+
+    async def _dispatch_msgs(doc):
+        if doc not in block and queued.get(doc):
+            block[doc] = True
+            STRANDED_SENT[0] += 1
+        await current(doc)
+
+    _dispatch_msgs._inscore_stranded = True
+    _dispatch_msgs.__wrapped__ = current
+    panel_document._dispatch_msgs = _dispatch_msgs
+
+
+def check() -> None:
+    """Raise :class:`InternalsChanged` if an internal of this module is gone (checked on the
+    classes' constructors and sources, without starting a server)."""
+    import inspect
+
+    from bokeh.server import session as bokeh_session
+    from bokeh.server.connection import ServerConnection
+    from bokeh.server.server import BaseServer
+    from bokeh.server.session import ServerSession
+    from panel.io import document as panel_document
+    from panel.io.state import state
+
+    for cls, attr in ((BaseServer, "_http"), (ServerSession, "_subscribed_connections"),
+                      (ServerConnection, "_socket")):
+        if f"self.{attr} =" not in inspect.getsource(cls.__init__):
+            raise InternalsChanged(f"{cls.__module__}.{cls.__name__}.__init__ no longer sets {attr}")
+    if not callable(getattr(ServerConnection, "error", None)):
+        raise InternalsChanged("bokeh.server.connection.ServerConnection.error is gone")
+    pull = getattr(ServerSession, "_handle_pull", None)
+    needs_lock = getattr(bokeh_session, "_needs_document_lock", None)
+    if getattr(pull, "__wrapped__", None) is None or not callable(needs_lock):
+        raise InternalsChanged("bokeh ServerSession._handle_pull.__wrapped__ / _needs_document_lock are gone")
+    if not hasattr(type(state), "_connected"):
+        raise InternalsChanged("panel.io.state._state._connected is gone")
+    for attr in ("_dispatch_msgs", "_WRITE_BLOCK", "_WRITE_MSGS", "schedule_write_events"):
+        if not hasattr(panel_document, attr):
+            raise InternalsChanged(f"panel.io.document.{attr} is gone")
+    _busy_state_class()
