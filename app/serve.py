@@ -307,6 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     from app.internals import (
         connected_from_the_pull,
         hide_tracebacks_from_clients,
+        remember_class_answers,
         send_stranded_patches,
         serialize_busy_events,
         serialize_set_values_only,
@@ -321,6 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     skip_repeated_css_patch()  # a page prepared ahead has its stylesheets patched already
     serialize_set_values_only()  # a model's left-out defaults are not made to be dropped
     visit_set_references_only()  # nor its unset scalar ones to find no model in them
+    remember_class_answers()  # a new model's per-class bookkeeping is worked out once per class
 
     pn.config.autoreload = False
     pn.config.nthreads = s.num_threads

@@ -447,3 +447,62 @@ def test_no_stylesheet_of_the_page_sets_a_bokeh_visual_css_variable():
     assert len(files) > 50
     assert [str(f) for f in files if defines.search(f.read_bytes())] == []
     assert defines.search(b"<style>:host { --bk-major-label-text-color: red; }</style>")  # (it finds one)
+
+
+def _per_class_models():
+    from bokeh.core.has_props import HasProps
+    from bokeh.core.properties import Int, Nullable, Override
+
+    class InscoreStableDefault(HasProps):
+        xs = Nullable(Int, default=None)
+
+    class InscoreUnstableOverride(InscoreStableDefault):
+        xs = Override(default=lambda: 1)
+
+    return InscoreStableDefault, InscoreUnstableOverride
+
+
+_StableDefault, _UnstableOverride = _per_class_models()
+
+
+def test_the_per_class_answers_are_bokehs_for_every_model_and_property_of_a_page():
+    """``remember_class_answers``: for every model of a dashboard page and each of its properties,
+    ``has_unstable_default`` answers as Bokeh's own (asked twice: the remembered answer too);
+    each class's ``_overridden_defaults()`` is Bokeh's merge; ``themed_values()`` is the theme's
+    dict on a model with a theme and ``None`` without one, or once the theme is taken off."""
+    from bokeh.core.has_props import HasProps
+    from bokeh.core.property.descriptors import PropertyDescriptor
+    from bokeh.models import Line
+
+    internals.remember_class_answers()
+    internals.remember_class_answers()  # idempotent: one wrapper each
+    unstable = PropertyDescriptor.has_unstable_default
+    assert unstable.inscore_per_class and not getattr(unstable.__wrapped__, "inscore_per_class", False)
+    overridden = HasProps._overridden_defaults.__func__
+    models = _page_models()
+    asked = 0
+    for m in models:
+        for name in m.properties(_with_props=True):
+            d = m.lookup(name)
+            if type(d).has_unstable_default is not unstable:  # (an alias's own method)
+                continue
+            assert d.has_unstable_default(m) == unstable.__wrapped__(d, m) == d.has_unstable_default(m), \
+                (type(m).__name__, name)
+            asked += 1
+    assert asked > 5000
+    for cls in {type(m) for m in models}:
+        assert cls._overridden_defaults() == overridden.__wrapped__(cls), cls.__name__
+    assert any(type(m)._overridden_defaults() for m in models)  # (some classes override defaults)
+    base, sub = _StableDefault(), _UnstableOverride()  # one descriptor, two classes' answers
+    d = base.lookup("xs")
+    assert sub.lookup("xs") is d
+    assert (d.has_unstable_default(base), d.has_unstable_default(sub)) == (False, True)
+    assert (d.has_unstable_default(base), d.has_unstable_default(sub)) == (False, True)
+    line = Line()
+    assert line.themed_values() is None is HasProps.themed_values.__wrapped__(line)
+    theme = {"line_color": "red"}
+    line.apply_theme(theme)
+    assert line.themed_values() is theme is HasProps.themed_values.__wrapped__(line)
+    assert line.line_color == "red"
+    line.apply_theme({})
+    assert line.themed_values() is None and line.line_color == "black"

@@ -1,11 +1,13 @@
 """Bokeh's property system: serializing a model and walking its references without making the
-default of every property left unset. Part of :mod:`app.internals`."""
+default of every property left unset, and three per-class answers it works out again for every
+new model. Part of :mod:`app.internals`."""
 
 from __future__ import annotations
 
 from .base import InternalsChanged
 
-__all__ = ["QUERY_NAMES", "check", "serialize_set_values_only", "visit_set_references_only"]
+__all__ = ["QUERY_NAMES", "check", "remember_class_answers", "serialize_set_values_only",
+           "visit_set_references_only"]
 
 
 def serialize_set_values_only() -> None:
@@ -119,6 +121,66 @@ def visit_set_references_only() -> None:
     util.visit_immediate_value_references = visit_immediate_value_references
 
 
+def remember_class_answers() -> None:
+    """Make Bokeh remember, per class, three answers it works out afresh for every property of
+    every new model, though they depend on the class alone.
+
+    - ``PropertyDescriptor.has_unstable_default(obj)``: the property's kind and
+      ``type(obj).__overridden_defaults__`` (set once, when the metaclass makes the class); asked
+      for every property of every model in ``HasProps.__init__``;
+    - ``HasProps._overridden_defaults()``: the merge of ``__overridden_defaults__`` over the
+      class's MRO, made at every default read (``Property.themed_default``, its only caller,
+      which only reads it);
+    - ``HasProps.themed_values()``: ``getattr(self, "__themed_values__", None)``, which for a
+      model with no theme (every model here: the document's theme is empty) goes through
+      ``HasProps.__getattr__`` and an ``AttributeError``; ``apply_theme`` stores it in the
+      instance's ``__dict__``, where it is now read.
+
+    A new page's build (in-process, the lab page) took about half as long. Same answers:
+    ``tests/test_internals.py`` compares each with Bokeh's on every model and property of a page.
+    Internal: replaces the two methods and the classmethod on ``PropertyDescriptor`` and
+    ``HasProps``; reads ``__overridden_defaults__`` and ``__themed_values__``. Idempotent.
+    """
+    from bokeh.core.has_props import HasProps
+    from bokeh.core.property.descriptors import PropertyDescriptor
+
+    unstable = PropertyDescriptor.__dict__.get("has_unstable_default")
+    overridden = HasProps.__dict__.get("_overridden_defaults")
+    themed = HasProps.__dict__.get("themed_values")
+    if unstable is None or not isinstance(overridden, classmethod) or themed is None:
+        raise InternalsChanged("bokeh PropertyDescriptor.has_unstable_default / "
+                               "HasProps._overridden_defaults / HasProps.themed_values are gone")
+    if getattr(unstable, "inscore_per_class", False):
+        return
+    unstable_of: dict = {}
+    overridden_of: dict = {}
+
+    def has_unstable_default(self, obj) -> bool:
+        key = (self, type(obj))
+        answer = unstable_of.get(key)
+        if answer is None:
+            answer = unstable_of[key] = unstable(self, obj)
+        return answer
+
+    def _overridden_defaults(cls) -> dict:
+        answer = overridden_of.get(cls)
+        if answer is None:
+            answer = overridden_of[cls] = overridden.__func__(cls)
+        return answer
+
+    def themed_values(self):
+        return self.__dict__.get("__themed_values__")
+
+    for new, old in ((has_unstable_default, unstable), (_overridden_defaults, overridden.__func__),
+                     (themed_values, themed)):
+        new.inscore_per_class = True
+        new.__wrapped__ = old
+        new.__doc__ = old.__doc__
+    PropertyDescriptor.has_unstable_default = has_unstable_default
+    HasProps._overridden_defaults = classmethod(_overridden_defaults)
+    HasProps.themed_values = themed_values
+
+
 #: What :func:`serialize_set_values_only` repeats of Bokeh's ``query_properties_with_values``.
 QUERY_NAMES = ("selected_keys = set(self._property_values.keys()) | "
                "set(self._unstable_default_values.keys())", "themed_keys = set(themed_values.keys())",
@@ -145,3 +207,14 @@ def check() -> None:
     if "for attr in value.properties_with_refs():" not in inspect.getsource(visit):
         raise InternalsChanged("bokeh.model.util.visit_immediate_value_references no longer reads "
                                "properties_with_refs()")
+    from bokeh.core.property.descriptors import PropertyDescriptor
+
+    sources = {PropertyDescriptor.has_unstable_default: "obj.__overridden_defaults__.get(self.name, None)",
+               HasProps.themed_values: "getattr(self, '__themed_values__', None)",
+               HasProps._overridden_defaults: 'getattr(c, "__overridden_defaults__", {})',
+               HasProps.apply_theme: "setattr(self, '__themed_values__', property_values)"}
+    for method, text in sources.items():
+        method = getattr(method, "__func__", method)
+        method = getattr(method, "__wrapped__", method)  # (Bokeh's own, once replaced)
+        if text not in inspect.getsource(method):
+            raise InternalsChanged(f"bokeh {method.__qualname__} no longer has {text!r}")
