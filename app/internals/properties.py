@@ -136,7 +136,8 @@ def remember_class_answers() -> None:
       ``HasProps.__getattr__`` and an ``AttributeError``; ``apply_theme`` stores it in the
       instance's ``__dict__``, where it is now read.
 
-    A new page's build (in-process, the lab page) took about half as long. Same answers:
+    A new page's build (in-process, the lab page) took a quarter less: median 567 / 571 ->
+    435 / 419 ms on the 2-core machine of 2026-12-17. Same answers:
     ``tests/test_internals.py`` compares each with Bokeh's on every model and property of a page.
     Internal: replaces the two methods and the classmethod on ``PropertyDescriptor`` and
     ``HasProps``; reads ``__overridden_defaults__`` and ``__themed_values__``. Idempotent.
