@@ -72,9 +72,23 @@ READY_JS = """() => new Promise((resolve) => {
 })"""
 
 
+#: JavaScript (a statement): ``untilPainted(t0, done, limit)`` polls ``done()`` every ms and resolves
+#: [ms from ``t0`` to done, ms to painted (two animation frames later)], or null after ``limit`` ms.
+UNTIL_PAINTED_JS = """const untilPainted = (t0, done, limit) => new Promise((resolve) => {
+  const poll = () => {
+    if (performance.now() - t0 > limit) { resolve(null); return; }
+    if (!done()) { setTimeout(poll, 1); return; }
+    const t1 = performance.now();
+    requestAnimationFrame(() => requestAnimationFrame(() => resolve([t1 - t0, performance.now() - t0])));
+  };
+  poll();
+});"""
+
+
 #: Set the sidebar's ``smooth``; resolve after the overlay's position source has data (or, off,
 #: its renderer is hidden) and two animation frames: [ms to the change, ms to painted].
 TOGGLE_JS = """async (on) => {
+""" + UNTIL_PAINTED_JS + """
   const doc = Bokeh.documents[0];
   const side = [...doc._all_models.values()].find(m => m.properties && m.properties.spec !== undefined
                                                  && m.properties.smooth);
@@ -84,14 +98,7 @@ TOGGLE_JS = """async (on) => {
     return false; };
   const t0 = performance.now();
   side.smooth = on;
-  return await new Promise((resolve) => {
-    const poll = () => {
-      if (!done()) { setTimeout(poll, 1); return; }
-      const t1 = performance.now();
-      requestAnimationFrame(() => requestAnimationFrame(() => resolve([t1 - t0, performance.now() - t0])));
-    };
-    poll();
-  });
+  return await untilPainted(t0, done, Infinity);
 }"""
 
 
@@ -121,6 +128,7 @@ def toggles(browser, url: str, times: int) -> None:
 #: had no view on the page before has one, with data in every renderer, two animation frames
 #: later: [ms to the data, ms to painted]; null for a tab without such figures (equations, Explore).
 TAB_JS = """async (i) => {
+""" + UNTIL_PAINTED_JS + """
   const doc = Bokeh.documents[0];
   const root = Object.values(Bokeh.index)[0];
   const all = () => [...doc._all_models.values()];
@@ -135,15 +143,7 @@ TAB_JS = """async (i) => {
     return figs.length > 0
       && figs.every(f => f.renderers.every(r => !r.data_source || r.data_source.get_length() > 0));
   };
-  return await new Promise((resolve) => {
-    const poll = () => {
-      if (performance.now() - t0 > 15000) { resolve(null); return; }
-      if (!shown()) { setTimeout(poll, 2); return; }
-      const t1 = performance.now();
-      requestAnimationFrame(() => requestAnimationFrame(() => resolve([t1 - t0, performance.now() - t0])));
-    };
-    poll();
-  });
+  return await untilPainted(t0, shown, 15000);
 }"""
 
 

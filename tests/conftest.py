@@ -51,6 +51,29 @@ def pytest_unconfigure(config):
         os.environ.pop("INSCORE_TEST_LOCKS", None)
 
 
+#: An ``alone`` test starts once the machine's CPU is this idle over a 1 s window (a fraction of
+#: all cores), or after ``QUIET_WAIT_S``.
+QUIET_BUSY = 0.25
+QUIET_WAIT_S = 60.0
+
+
+def _wait_for_a_quiet_machine(item) -> None:
+    """Wait (bounded) until no other process keeps the cores busy: with the lock held no other
+    test runs, but servers that tests have left idle still build their prepared pages (about
+    half a core-second a page), and a slow-student ratio measured beside them came out 4.6
+    (limit 2) in one CI run, against 1.1-1.2 alone. The wait is reported in the test's output."""
+    import time
+
+    import psutil
+
+    t0 = time.monotonic()
+    while psutil.cpu_percent(interval=1.0) >= 100 * QUIET_BUSY:
+        if time.monotonic() - t0 > QUIET_WAIT_S:
+            print(f"\n{item.name}: the machine was still busy after {QUIET_WAIT_S:.0f} s; running anyway")
+            return
+    item.user_properties.append(("quiet_wait_s", round(time.monotonic() - t0, 1)))
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     """A test marked ``alone`` has the machine to itself: under pytest-xdist every other test
@@ -64,6 +87,7 @@ def pytest_runtest_protocol(item, nextitem):
         if alone:
             fcntl.flock(gate, fcntl.LOCK_EX)
             fcntl.flock(lock, fcntl.LOCK_EX)
+            _wait_for_a_quiet_machine(item)
         else:
             fcntl.flock(gate, fcntl.LOCK_SH)
             fcntl.flock(lock, fcntl.LOCK_SH)

@@ -45,6 +45,64 @@ def server():
         yield s
 
 
+async def _students(url: str, n: int, changes: int, seed: int, log: StudentLog) -> None:
+    clients = [await open_student(url, log) for _ in range(n)]
+    try:
+        await asyncio.gather(*(move_sliders(c, random.Random(seed + i), changes, (0.5, 1.5), log)
+                               for i, c in enumerate(clients)))
+    finally:
+        await asyncio.gather(*(c.close() for c in clients))
+
+
+async def _slow_student(url: str, stop: asyncio.Event, log: StudentLog, runs: list[float]) -> None:
+    """One session on a 1e6-step scenario (h = 1e-4 s, 100 s), re-run with a new seed over and over."""
+    c = await open_student(url, log)
+    try:
+        await c.change_and_wait_data("h (s)", -4.0, timeout=60)  # log10(1e-4): 1,000,001 steps
+        seed = 0
+        while not stop.is_set() and len(runs) < 200:
+            seed += 1
+            runs.append(await c.change_and_wait_data("seed", seed, timeout=60))
+        status = [t for t in c.texts_since(0) if "1,000,001 steps" in t]
+        assert status, "the slow student's run is not the 1e6-step scenario"
+    finally:
+        await c.close()
+
+
+# First in the module, on the server at rest: after the thirty-page and thirty-student tests the
+# server has ~60 closed sessions to discard and pages to build again, and a run of the whole
+# module with this test last measured a p95 ratio of 7.7 (1.1-1.2 on a server at rest).
+@pytest.mark.alone  # a p95 ratio: the other test worker's load would be counted as the slow student's
+def test_a_slow_student_does_not_slow_the_others(server):
+    async def loaded():
+        log, slow_log, runs = StudentLog(), StudentLog(), []
+        stop = asyncio.Event()
+        slow = asyncio.create_task(_slow_student(server.url, stop, slow_log, runs))
+        while not runs and not slow.done():  # the big runs are going
+            await asyncio.sleep(0.2)
+        try:
+            await _students(server.url, 5, 12, seed=200, log=log)
+        finally:
+            stop.set()
+            await slow
+        return log, slow_log, runs
+
+    base = StudentLog()
+    run(_students(server.url, 5, 12, seed=100, log=base), timeout=120)
+    log, slow_log, runs = run(loaded(), timeout=240)
+    p_base, p_load = percentile(base.latencies, 95), percentile(log.latencies, 95)
+    print("\nslow student: one session re-running a 1,000,001-step scenario while 5 others move sliders")
+    print(figures("  unloaded change-to-data (5 students)", base.latencies))
+    print(figures("  loaded change-to-data (5 students)", log.latencies))
+    print(figures("  the slow student's runs (1e6 steps)", runs))
+    print(f"  p95 loaded / unloaded = {p_load / p_base:.2f} (limit 2)")
+    errors = base.errors + log.errors + slow_log.errors
+    assert not errors, errors
+    assert len(runs) >= 3  # the slow student really kept the server busy
+    assert p_load <= 2 * p_base
+    assert server.alive()
+
+
 def test_thirty_pages_at_the_same_instant(server):
     with LivenessProbe(server.url, interval=0.2) as probe:
         burst = run(open_burst(server.url, BURST, timeout=PAGE_LIMIT), timeout=PAGE_LIMIT + 60)
@@ -101,59 +159,4 @@ def test_thirty_students_at_once(server):
     assert live_load, "/liveness was not answered while the 30 moved sliders"
     # The latency targets (change-to-data p95 <= 500 ms, /liveness p95 <= 200 ms) are the
     # benchmark's to judge (python benchmarks/deploy_load.py --check), not a timed unit test's.
-    assert server.alive()
-
-
-async def _students(url: str, n: int, changes: int, seed: int, log: StudentLog) -> None:
-    clients = [await open_student(url, log) for _ in range(n)]
-    try:
-        await asyncio.gather(*(move_sliders(c, random.Random(seed + i), changes, (0.5, 1.5), log)
-                               for i, c in enumerate(clients)))
-    finally:
-        await asyncio.gather(*(c.close() for c in clients))
-
-
-async def _slow_student(url: str, stop: asyncio.Event, log: StudentLog, runs: list[float]) -> None:
-    """One session on a 1e6-step scenario (h = 1e-4 s, 100 s), re-run with a new seed over and over."""
-    c = await open_student(url, log)
-    try:
-        await c.change_and_wait_data("h (s)", -4.0, timeout=60)  # log10(1e-4): 1,000,001 steps
-        seed = 0
-        while not stop.is_set() and len(runs) < 200:
-            seed += 1
-            runs.append(await c.change_and_wait_data("seed", seed, timeout=60))
-        status = [t for t in c.texts_since(0) if "1,000,001 steps" in t]
-        assert status, "the slow student's run is not the 1e6-step scenario"
-    finally:
-        await c.close()
-
-
-@pytest.mark.alone  # a p95 ratio: the other test worker's load would be counted as the slow student's
-def test_a_slow_student_does_not_slow_the_others(server):
-    async def loaded():
-        log, slow_log, runs = StudentLog(), StudentLog(), []
-        stop = asyncio.Event()
-        slow = asyncio.create_task(_slow_student(server.url, stop, slow_log, runs))
-        while not runs and not slow.done():  # the big runs are going
-            await asyncio.sleep(0.2)
-        try:
-            await _students(server.url, 5, 12, seed=200, log=log)
-        finally:
-            stop.set()
-            await slow
-        return log, slow_log, runs
-
-    base = StudentLog()
-    run(_students(server.url, 5, 12, seed=100, log=base), timeout=120)
-    log, slow_log, runs = run(loaded(), timeout=240)
-    p_base, p_load = percentile(base.latencies, 95), percentile(log.latencies, 95)
-    print("\nslow student: one session re-running a 1,000,001-step scenario while 5 others move sliders")
-    print(figures("  unloaded change-to-data (5 students)", base.latencies))
-    print(figures("  loaded change-to-data (5 students)", log.latencies))
-    print(figures("  the slow student's runs (1e6 steps)", runs))
-    print(f"  p95 loaded / unloaded = {p_load / p_base:.2f} (limit 2)")
-    errors = base.errors + log.errors + slow_log.errors
-    assert not errors, errors
-    assert len(runs) >= 3  # the slow student really kept the server busy
-    assert p_load <= 2 * p_base
     assert server.alive()
