@@ -59,9 +59,9 @@ QUIET_WAIT_S = 60.0
 
 def _wait_for_a_quiet_machine(item) -> None:
     """Wait (bounded) until no other process keeps the cores busy: with the lock held no other
-    test runs, but servers that tests have left idle still build their prepared pages (about
-    half a core-second a page), and a slow-student ratio measured beside them came out 4.6
-    (limit 2) in one CI run, against 1.1-1.2 alone. The wait is reported in the test's output."""
+    test runs, but servers that tests have left idle may still build their prepared pages
+    (about half a core-second a page), which a timing ratio would count. The wait is recorded
+    as the test's user property ``quiet_wait_s``; giving up after ``QUIET_WAIT_S`` is printed."""
     import time
 
     import psutil
