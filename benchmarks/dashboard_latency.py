@@ -14,10 +14,9 @@ browser sharing them): lab p50 <= 150 ms, p95 <= 300 ms; 1e6 steps p95 <= 500 ms
 render <= 3 s. Options: ``--moves N`` (default 20); ``--tabs ROUNDS``: also the latency of opening
 a tab of figures again (its content built on the first visit; Panel's dynamic tabs send it again);
 ``--repo DIR``: serve another checkout, for before/after in one session; ``--smooth``: the same
-with the RTS smoother
-overlay on (``?smooth=1``: the smoother runs for every move and its series are sent with the
-estimates'), and the latency of switching the overlay on (the first time: its figure models are
-made; then shown again in place) and off, until the page has painted it.
+with the RTS smoother overlay on (``?smooth=1``: the smoother runs for every move and its series
+are sent with the estimates'), and the latency of switching the overlay on (the first time: its
+figure models are made; then shown again in place) and off, until the page has painted it.
 """
 
 from __future__ import annotations

@@ -342,10 +342,12 @@ def test_the_page_handler_skips_the_stylesheet_patch_of_an_unchanged_prepared_pa
     assert walked
 
 
-def _page_models() -> list:
+@pytest.fixture(scope="module")
+def page_models() -> list:
     """Every Bokeh model of a dashboard page in a document: the first tab's, then those of a
     tab of figures, of equations and of widgets (Explore) as each is shown, with the smoother
-    overlay on (its renderers and legend entries made)."""
+    overlay on (its renderers and legend entries made). Built once for the module's tests: each
+    compares a replacement with Bokeh's own on the same models."""
     from bokeh.document import Document
     from panel.io.state import set_curdoc
 
@@ -377,7 +379,7 @@ def _same(a, b) -> bool:
     return a is b or (type(a) is type(b) and a == b)
 
 
-def test_serializing_set_values_only_gives_bokehs_result_for_every_model_of_a_page():
+def test_serializing_set_values_only_gives_bokehs_result_for_every_model_of_a_page(page_models):
     """``serialize_set_values_only``: every model of a dashboard page serializes to the same
     properties, in the same order, with the same values, as with Bokeh's own method; a
     required property left unset still raises; ``include_defaults=True`` is Bokeh's."""
@@ -395,7 +397,7 @@ def test_serializing_set_values_only_gives_bokehs_result_for_every_model_of_a_pa
     def serialized(prop) -> bool:
         return prop.serialized
 
-    models = _page_models()
+    models = page_models
     assert len({type(m) for m in models}) > 40, "too few kinds of model to compare"
     for m in models:  # the patched first: Bokeh's may fill in defaults as it reads them
         fast = patched(m, serialized, include_defaults=False)
@@ -409,7 +411,7 @@ def test_serializing_set_values_only_gives_bokehs_result_for_every_model_of_a_pa
     assert "value" not in patched(slider, serialized, include_defaults=False, include_undefined=True)
 
 
-def test_the_reference_walk_finds_bokehs_models_in_bokehs_order(monkeypatch):
+def test_the_reference_walk_finds_bokehs_models_in_bokehs_order(monkeypatch, page_models):
     """``visit_set_references_only``: from every model of a dashboard page, Bokeh's walk of the
     references (``collect_models``) finds the same models in the same order as with Bokeh's
     own visit of each property."""
@@ -419,7 +421,7 @@ def test_the_reference_walk_finds_bokehs_models_in_bokehs_order(monkeypatch):
     internals.visit_set_references_only()  # idempotent: one wrapper
     patched = util.visit_immediate_value_references
     assert patched.inscore_set_references_only
-    models = _page_models()
+    models = page_models
     fast = [[x.id for x in util.collect_models(m)] for m in models]
     monkeypatch.setattr(util, "visit_immediate_value_references", patched.__wrapped__)
     assert fast == [[x.id for x in util.collect_models(m)] for m in models]
@@ -465,7 +467,7 @@ def _per_class_models():
 _StableDefault, _UnstableOverride = _per_class_models()
 
 
-def test_the_per_class_answers_are_bokehs_for_every_model_and_property_of_a_page():
+def test_the_per_class_answers_are_bokehs_for_every_model_and_property_of_a_page(page_models):
     """``remember_class_answers``: for every model of a dashboard page and each of its properties,
     ``has_unstable_default`` answers as Bokeh's own (asked twice: the remembered answer too);
     each class's ``_overridden_defaults()`` is Bokeh's merge; ``themed_values()`` is the theme's
@@ -479,7 +481,7 @@ def test_the_per_class_answers_are_bokehs_for_every_model_and_property_of_a_page
     unstable = PropertyDescriptor.has_unstable_default
     assert unstable.inscore_per_class and not getattr(unstable.__wrapped__, "inscore_per_class", False)
     overridden = HasProps._overridden_defaults.__func__
-    models = _page_models()
+    models = page_models
     asked = 0
     for m in models:
         for name in m.properties(_with_props=True):

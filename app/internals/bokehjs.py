@@ -22,10 +22,11 @@ BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet
 
 
 def bokehjs_patches() -> str:
-    """A ``<script>`` of ``app/internals/bokehjs.js``: the page's patches of BokehJS (a repaint that forces
-    no style recalculation per annotation, a legend not rebuilt for new data, a figure whose
-    inside changed laid out alone instead of the whole page). It must come
-    after ``bokeh.min.js`` and before a document is drawn (the page template's postamble)."""
+    """A ``<script>`` of ``app/internals/bokehjs.js``: the page's patches of BokehJS (a repaint
+    that forces no style recalculation per annotation, a legend not rebuilt for new data, a
+    figure whose inside changed laid out alone instead of the whole page, visuals that do not
+    ask the browser for CSS variables nothing sets). It must come after ``bokeh.min.js`` and
+    before a document is drawn (the page template's postamble)."""
     from pathlib import Path
 
     return "<script>\n" + Path(__file__).with_name("bokehjs.js").read_text() + "</script>"
