@@ -40,8 +40,10 @@ only, so they never show in ``ps``.
 ``/liveness`` answers ``{"/liveness": true}`` without a login (for the Docker
 HEALTHCHECK). ``--metrics`` adds ``/inscore-metrics``: JSON with the number of open
 sessions, of live Bokeh documents in memory, the resident memory and the pid of the process
-that answered, for the deployment tests; it is off by default (it needs no login). With
-several processes each request is answered by one worker.
+that answered, for the deployment tests; it is off by default (it needs no login).
+``/inscore-metrics?documents=0`` leaves out the count of documents, whose garbage collection
+holds the event loop (~0.8 s with the prepared pages): the snapshot to poll. With several
+processes each request is answered by one worker.
 
 The server never runs in development (autoreload) mode.
 """

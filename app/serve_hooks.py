@@ -12,22 +12,29 @@ import sys
 __all__ = ["install_fault_hook", "metrics_handler", "metrics_snapshot"]
 
 
-def metrics_snapshot(server=None) -> dict:
+def metrics_snapshot(server=None, documents: bool = True) -> dict:
     """Counts for the memory tests: open sessions, live Bokeh documents, resident memory, pid,
     the prepared pages (:func:`app.pool.stats`), and ``stranded_patches_sent``
     (:data:`app.internals.STRANDED_SENT`: patches Panel had left unsent, sent).
 
     ``documents`` counts every :class:`bokeh.document.Document` still alive in the process
     after a garbage collection, but the prepared pages waiting for a session, so it catches
-    documents that a closed session left behind.
+    documents that a closed session left behind. That count is the costly part: it waits for
+    a prepared page under way, then a full garbage collection and a walk of every object hold
+    the event loop (~0.8 s with 20 prepared pages here, a stall that the open sessions'
+    changes then measured as their own). ``documents=False`` leaves it out (no ``documents``
+    key): the cheap snapshot, for polling.
     """
     from bokeh.document import Document
 
     pool = sys.modules.get("app.pool")
-    with pool.no_building() if pool is not None else contextlib.nullcontext():
-        gc.collect()
+    if documents:
+        with pool.no_building() if pool is not None else contextlib.nullcontext():
+            gc.collect()
+            prepared = pool.stats() if pool is not None else {}
+            count = sum(1 for o in gc.get_objects() if isinstance(o, Document)) - prepared.get("ready", 0)
+    else:
         prepared = pool.stats() if pool is not None else {}
-        documents = sum(1 for o in gc.get_objects() if isinstance(o, Document)) - prepared.get("ready", 0)
     sessions = len(server.get_sessions()) if server is not None else 0
     try:
         import psutil
@@ -38,20 +45,26 @@ def metrics_snapshot(server=None) -> dict:
             rss = int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
     from app.internals import STRANDED_SENT
 
-    return {"sessions": sessions, "documents": documents, "rss_bytes": rss, "pid": os.getpid(),
-            "prepared": prepared, "stranded_patches_sent": STRANDED_SENT[0]}
+    out = {"sessions": sessions, "rss_bytes": rss, "pid": os.getpid(), "prepared": prepared,
+           "stranded_patches_sent": STRANDED_SENT[0]}
+    if documents:
+        out["documents"] = count
+    return out
 
 
 
 def metrics_handler(server_ref: list):
-    """The Tornado handler of ``/inscore-metrics`` (``server_ref[0]`` is the Bokeh server)."""
+    """The Tornado handler of ``/inscore-metrics`` (``server_ref[0]`` is the Bokeh server);
+    ``?documents=0`` answers the cheap snapshot (:func:`metrics_snapshot`), any other value
+    or none the full one."""
     from tornado.web import RequestHandler
 
     class MetricsHandler(RequestHandler):
         def get(self):
+            documents = self.get_argument("documents", "1") != "0"
             self.set_header("Content-Type", "application/json")
             self.set_header("Cache-Control", "no-store")
-            self.write(json.dumps(metrics_snapshot(server_ref[0] if server_ref else None)))
+            self.write(json.dumps(metrics_snapshot(server_ref[0] if server_ref else None, documents)))
 
     return MetricsHandler
 

@@ -17,7 +17,7 @@ its default settings plus ``ARGS`` (``--args``), then:
    pull the document, ``document_ready``; 30 s time-out each, as a browser tab);
 3. prints the server's CPU per new page (psutil: the server process and its workers), the
    burst's time-to-document p50/p95/max, errors and time-outs, ``/liveness`` latency during
-   the burst and the open sessions' change-to-data during it;
+   the burst and the open sessions' change-to-data of the changes under way during it;
 4. prints the bytes of a first visit (the page and every JS/CSS file it and its document
    name) with and without ``Accept-Encoding: gzip``.
 
@@ -59,11 +59,14 @@ TARGET_P95_S, TARGET_LIVENESS_S, TARGET_CHANGE_S = 5.0, 1.0, 0.5
 
 
 def _prepared(server: ServerProcess) -> list[dict]:
-    """Each server process's prepared pages (``app.pool.stats``; none for an older checkout)."""
+    """Each server process's prepared pages (``app.pool.stats``; none for an older checkout).
+    The cheap snapshot: the full one's garbage collection would stall the server's event loop
+    (~0.8 s), which the open sessions' changes measured as theirs (an older checkout ignores
+    the query and answers the full one)."""
     ports = [port for _, port in worker_processes(server)] or [server.port]
     out = []
     for port in ports:
-        status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics")
+        status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics?documents=0")
         if status == 200 and "prepared" in (m := json.loads(body)):
             out.append(m["prepared"])
     return out
@@ -103,7 +106,6 @@ async def _measure(server: ServerProcess, pages: int, n_open: int, timeout: floa
     await _at_rest(server)  # the teacher started the server before the class came in
     movers = [asyncio.create_task(keep_moving(c, random.Random(7 + i))) for i, c in enumerate(opened)]
     await asyncio.sleep(1.0)
-    n_before = len(open_log.latencies)
     pool0 = await asyncio.to_thread(_prepared, server)
     cpu0 = server_cpu_seconds(pid)
     with LivenessProbe(url, interval=0.1, max_s=120) as probe:
@@ -119,7 +121,9 @@ async def _measure(server: ServerProcess, pages: int, n_open: int, timeout: floa
     gz, sizes = await asyncio.to_thread(first_visit_bytes, url, True, doc)
     return {"cpu_per_page": (cpu1 - cpu0) / pages, "cpu_alone": cpu_alone, "burst": burst,
             "liveness": probe.between(burst.t0, burst.t1), "liveness_failures": probe.failures,
-            "change": open_log.latencies[n_before:], "open_errors": open_log.errors,
+            "change": [lat for t, lat in zip(open_log.started, open_log.latencies, strict=True)
+                       if t < burst.t1 and t + lat > burst.t0],  # the changes under way during it
+            "open_errors": open_log.errors,
             "bytes_plain": plain, "bytes_gzip": gz, "files": len(sizes), "doc_bytes": len(doc),
             "prepared": {k: sum(p.get(k, 0) for p in pool1) - sum(p.get(k, 0) for p in pool0)
                          for k in ("taken", "missed", "json_reused")}

@@ -194,9 +194,10 @@ class ServerProcess:
         """Whether the process still runs."""
         return self.proc is not None and self.proc.poll() is None
 
-    def read_metrics(self) -> dict:
-        """``/inscore-metrics``: sessions, documents, rss_bytes."""
-        status, body = http_get(self.url + "inscore-metrics")
+    def read_metrics(self, documents: bool = True) -> dict:
+        """``/inscore-metrics``: sessions, documents (unless not ``documents``: the cheap
+        snapshot, to poll), rss_bytes, prepared pages."""
+        status, body = http_get(self.url + "inscore-metrics" + ("" if documents else "?documents=0"))
         assert status == 200, (status, body[:200])
         return json.loads(body)
 
@@ -622,6 +623,7 @@ class StudentLog:
     """What the simulated students measured."""
 
     latencies: list[float] = field(default_factory=list)
+    started: list[float] = field(default_factory=list)  # perf_counter at each change's start (as latencies)
     errors: list[str] = field(default_factory=list)
     connect: list[float] = field(default_factory=list)
     t_sliders: float = 0.0  # perf_counter when every student was connected and began to move
@@ -649,8 +651,10 @@ async def move_sliders(c: BokehClient, rng: random.Random, changes: int, think: 
         while value == current:
             value = round(rng.uniform(lo, hi), 2)
         n = len(c.messages)
+        t0 = time.perf_counter()
         try:
             log.latencies.append(await c.change_and_wait_data(title, value, timeout=timeout))
+            log.started.append(t0)
         except (TimeoutError, ProtocolError) as e:
             log.errors.append(f"{title}={value}: {e!r}")
             continue

@@ -88,10 +88,13 @@ async def _warm_up(server: ServerProcess, pids: set[int]) -> None:
     assert warmed == pids, (warmed, pids)
 
 
-def _metrics(workers) -> dict[int, dict]:
+def _metrics(workers, documents: bool = True) -> dict[int, dict]:
+    """Each worker's ``/inscore-metrics``; ``documents=False``: the cheap snapshot, to poll (the
+    full one's garbage collection holds the worker's loop and its page builder ~0.8 s)."""
     out = {}
     for pid, port in workers:
-        status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics")
+        query = "" if documents else "?documents=0"
+        status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics{query}")
         assert status == 200, status
         out[pid] = json.loads(body)
     return out
@@ -101,11 +104,11 @@ def _settle(workers, timeout: float = 300.0) -> dict[int, dict]:
     """Wait (bounded) until every worker has discarded every session and has its prepared
     pages ready again (so every snapshot holds the same number); their metrics then."""
     deadline = time.monotonic() + timeout
-    m = _metrics(workers)
+    m = _metrics(workers, documents=False)
     while any(x["sessions"] > 0 or x["prepared"]["ready"] < PREPARED for x in m.values()) \
             and time.monotonic() < deadline:
         time.sleep(0.5)
-        m = _metrics(workers)
+        m = _metrics(workers, documents=False)
     assert all(x["prepared"]["ready"] == PREPARED for x in m.values()), m
     time.sleep(1.0)  # one more cleanup pass
     return _metrics(workers)

@@ -80,7 +80,7 @@ def test_sessions_open_and_compute_on_both_processes():
                     c.check_no_traceback()
                 counts = {}
                 for pid, port in workers:
-                    status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics")
+                    status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics?documents=0")
                     assert status == 200
                     m = json.loads(body)
                     assert m["pid"] == pid

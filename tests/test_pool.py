@@ -160,15 +160,52 @@ def _page(url: str, query: str = "") -> dict:
     return run(go())
 
 
+
+def test_the_metrics_to_poll_leave_out_the_garbage_collection(monkeypatch):
+    """``/inscore-metrics?documents=0`` answers without a garbage collection and without
+    waiting for a page under way: the full snapshot's held a worker's loop ~0.8 s, and the
+    benchmark's and the tests' polls of the prepared pages paid it every time."""
+    import gc
+    import json
+
+    from tornado.httpclient import AsyncHTTPClient
+    from tornado.httpserver import HTTPServer
+    from tornado.testing import bind_unused_port
+    from tornado.web import Application
+
+    from app.serve_hooks import metrics_handler
+
+    collected = []
+    monkeypatch.setattr(gc, "collect", lambda *a: collected.append(1) or 0)
+
+    async def go():
+        sock, port = bind_unused_port()
+        server = HTTPServer(Application([("/m", metrics_handler([]))]))
+        server.add_sockets([sock])
+        try:
+            out = []
+            for query in ("?documents=0", "", "?documents=1"):
+                r = await AsyncHTTPClient().fetch(f"http://127.0.0.1:{port}/m{query}")
+                out.append((json.loads(r.body), len(collected)))
+            return out
+        finally:
+            server.stop()
+
+    (cheap, n0), (full, n1), (full1, n2) = run(go())
+    assert "documents" not in cheap and n0 == 0  # no collection for the cheap one
+    assert isinstance(full["documents"], int) and n1 == 1 and "documents" in full1 and n2 == 2
+    assert cheap.keys() | {"documents"} == full.keys() and cheap["pid"] == full["pid"]
+
 @pytest.mark.slow
 def test_a_prepared_page_is_the_page_built_in_its_request():
     links = ["", "h=0.02&T1=5&outage=true&outage_window=10,20", "h=abc&mode=compare"]
     with ServerProcess("--num-procs", "1", "--prepared-pages", "0") as plain:
         want = [_page(plain.url, q) for q in links]
     with ServerProcess("--num-procs", "1", "--prepared-pages", "3") as srv:
-        _wait(lambda: srv.read_metrics()["prepared"]["ready"] == 3, 240, "three prepared pages")
+        _wait(lambda: srv.read_metrics(documents=False)["prepared"]["ready"] == 3, 240,
+              "three prepared pages")
         got = [_page(srv.url, q) for q in links]
-        prepared = srv.read_metrics()["prepared"]
+        prepared = srv.read_metrics(documents=False)["prepared"]
     assert prepared["taken"] == 3 and prepared["missed"] == 0, prepared
     # the bare link's pull is the JSON taken ahead; the links with a query changed the page
     assert prepared["json_reused"] == 1 and prepared["json_fresh"] == 2, prepared
