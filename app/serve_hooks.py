@@ -32,7 +32,9 @@ def metrics_snapshot(server=None, documents: bool = True) -> dict:
         with pool.no_building() if pool is not None else contextlib.nullcontext():
             gc.collect()
             prepared = pool.stats() if pool is not None else {}
-            count = sum(1 for o in gc.get_objects() if isinstance(o, Document)) - prepared.get("ready", 0)
+            # type(), not isinstance(): a dead weakref proxy among the objects raises on isinstance
+            live = sum(1 for o in gc.get_objects() if issubclass(type(o), Document))
+            count = live - prepared.get("ready", 0)
     else:
         prepared = pool.stats() if pool is not None else {}
     sessions = len(server.get_sessions()) if server is not None else 0

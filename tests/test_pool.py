@@ -167,6 +167,7 @@ def test_the_metrics_to_poll_leave_out_the_garbage_collection(monkeypatch):
     benchmark's and the tests' polls of the prepared pages paid it every time."""
     import gc
     import json
+    import weakref
 
     from tornado.httpclient import AsyncHTTPClient
     from tornado.httpserver import HTTPServer
@@ -177,6 +178,13 @@ def test_the_metrics_to_poll_leave_out_the_garbage_collection(monkeypatch):
 
     collected = []
     monkeypatch.setattr(gc, "collect", lambda *a: collected.append(1) or 0)
+
+    class Gone:
+        pass
+
+    gone = Gone()
+    dead = weakref.proxy(gone)  # a dead proxy among the objects the full count walks (CI met one)
+    del gone
 
     async def go():
         sock, port = bind_unused_port()
@@ -195,6 +203,7 @@ def test_the_metrics_to_poll_leave_out_the_garbage_collection(monkeypatch):
     assert "documents" not in cheap and n0 == 0  # no collection for the cheap one
     assert isinstance(full["documents"], int) and n1 == 1 and "documents" in full1 and n2 == 2
     assert cheap.keys() | {"documents"} == full.keys() and cheap["pid"] == full["pid"]
+    assert type(dead) is weakref.ProxyType  # alive as a proxy, dead as a referent, all along
 
 @pytest.mark.slow
 def test_a_prepared_page_is_the_page_built_in_its_request():
