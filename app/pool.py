@@ -195,8 +195,9 @@ class PreparedApplication(Application):
             self.pool.start()
 
     def on_server_unloaded(self, server_context) -> None:
-        """Bokeh: the server stops; so does the builder."""
-        self.pool.stop()
+        """Bokeh: the server stops; so does the builder (not waited for: the serve command's
+        process exits next, and a page half built is dropped with it)."""
+        self.pool.stop(timeout=0.0)
         super().on_server_unloaded(server_context)
 
     def document(self) -> Document:

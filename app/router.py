@@ -142,6 +142,13 @@ class Router:
         self.next = 0
         self.restarts: collections.deque[float] = collections.deque()
         self.stopping = False
+        # A signal wakes the select at once (``run`` makes this the signal wakeup fd): the
+        # handler only sets ``stopping``, and an interrupted select is retried (PEP 475), so
+        # the router noticed a SIGTERM only at the select's next time-out, up to 1 s later.
+        self.wake, self._wake_w = socket.socketpair()
+        for end in (self.wake, self._wake_w):
+            end.setblocking(False)
+        self.sel.register(self.wake, selectors.EVENT_READ, ("wake", None))
 
     # -- workers ----------------------------------------------------------------------------
     def _spawn(self, index: int) -> _Worker:
@@ -200,6 +207,9 @@ class Router:
             if time.monotonic() > deadline:
                 raise SystemExit(f"inscore dashboard: the workers did not start in {timeout:.0f} s")
             for key, _ in self.sel.select(0.5):
+                if key.data[0] == "wake":
+                    self._drain_wake()
+                    continue
                 w = key.data[1]
                 if not self._drain(w):
                     code = w.proc.wait()
@@ -323,6 +333,14 @@ class Router:
             self.pending[conn] = time.monotonic() + self.peek_timeout
             self.sel.register(conn, selectors.EVENT_READ, ("peek", None))
 
+    def _drain_wake(self) -> None:
+        """Read the signal wakeup bytes (the handler has set whatever it sets)."""
+        try:
+            while self.wake.recv(4096):
+                pass
+        except (BlockingIOError, InterruptedError):
+            pass
+
     def serve_forever(self) -> None:
         """Route connections until SIGTERM/SIGINT (which set :attr:`stopping`)."""
         while not self.stopping:
@@ -340,6 +358,8 @@ class Router:
                         self._lost(data)
                 elif kind == "peek":
                     self._peek(key.fileobj)
+                elif kind == "wake":
+                    self._drain_wake()
             if self.held:
                 self._release_held()
         self.listener.close()
@@ -354,6 +374,7 @@ def run(address: str, port: int, n: int, worker_argv: list[str], announce, prefi
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
+    signal.set_wakeup_fd(router._wake_w.fileno(), warn_on_full_buffer=False)
     # The activity file is unlinked at once and lives only as an open descriptor that the
     # workers inherit (``/dev/fd/N``): nothing is left in /dev/shm, even after a SIGKILL.
     shm = "/dev/shm" if os.path.isdir("/dev/shm") else None

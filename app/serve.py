@@ -58,6 +58,7 @@ import secrets
 import signal
 import sys
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 from app.banner import DISCONNECT_MESSAGE, session_app
 from app.serve_hooks import install_fault_hook, metrics_handler, metrics_snapshot
@@ -301,8 +302,8 @@ def main(argv: list[str] | None = None) -> int:
     if s.num_procs > 1 and s.worker_fd is None:
         from app import router
 
-        return router.run(s.address, s.port, s.num_procs, [*argv, "--num-procs", "1"],
-                          lambda port: _announce(s, port), prefix=s.prefix)
+        _exit_without_teardown(router.run(s.address, s.port, s.num_procs, [*argv, "--num-procs", "1"],
+                                          lambda port: _announce(s, port), prefix=s.prefix))
 
     import panel as pn
 
@@ -374,7 +375,26 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         server.stop()
-    return 0
+    _exit_without_teardown(0)
+
+
+def _exit_without_teardown(code: int) -> NoReturn:
+    """Exit a stopped server now: run the ``atexit`` functions, flush the logs and the standard
+    streams, then ``os._exit`` without the interpreter's teardown of every module and object
+    (numba's, Bokeh's and Panel's included), which took ~1.1 s per process here after the
+    server had stopped (0.12-0.19 s with this; the tests start and stop some twenty servers,
+    and ``docker stop`` waits for it)."""
+    import atexit
+    import logging
+
+    atexit._run_exitfuncs()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed or broken stream: nothing more to say there
+            pass
+    os._exit(code)
 
 
 def _announce(s: Settings, port: int) -> None:
