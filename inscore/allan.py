@@ -32,15 +32,13 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
-import allantools
 import numpy as np
-from scipy.optimize import minimize_scalar
-from scipy.signal import lfilter
 
 from . import InscoreValueError, Scenario, gauss_markov
 
 __all__ = ["GM_PEAK_RATIO", "GM_PEAK_TAU", "AllanCurve", "AllanResult", "adev_closed_form",
            "allan_deviation", "allan_of_series", "bias_instability_region", "block_length", "gm_bracket",
+           "gm_peak",
            "edf_overlapping",
            "read_white_noise", "still_errors", "taus_for"]
 
@@ -81,17 +79,22 @@ def adev_closed_form(tau, q_white: float, q_bias: float = 0.0, T: float = 1.0) -
     return np.sqrt(avar)
 
 
-@lru_cache(maxsize=1)
-def _gm_peak() -> tuple[float, float]:
+def gm_peak() -> tuple[float, float]:
+    """Where a Gauss-Markov bias's ADEV peaks, computed: ``(tau / T, ADEV / sigma)`` at the
+    maximum of ``gm_bracket(x) / x^2`` (bounded search, ``xatol`` 1e-9). :data:`GM_PEAK_TAU`
+    and :data:`GM_PEAK_RATIO` are its values, written out (``tests/test_allan.py`` checks
+    them): computing them at import took scipy.optimize's ~0.2 s import into every start."""
+    from scipy.optimize import minimize_scalar
+
     res = minimize_scalar(lambda x: -gm_bracket(np.array([x]))[0] / x ** 2, bounds=(0.1, 10),
                           method="bounded", options={"xatol": 1e-9})
     return float(res.x), math.sqrt(-float(res.fun))
 
 
-#: ``tau / T`` at which a Gauss-Markov bias's ADEV peaks (about 1.89).
-GM_PEAK_TAU = _gm_peak()[0]
-#: That peak's ADEV over the bias sigma (about 0.62).
-GM_PEAK_RATIO = _gm_peak()[1]
+#: ``tau / T`` at which a Gauss-Markov bias's ADEV peaks (about 1.89): ``gm_peak()[0]``.
+GM_PEAK_TAU = 1.892617803694574
+#: That peak's ADEV over the bias sigma (about 0.62): ``gm_peak()[1]``.
+GM_PEAK_RATIO = 0.6173642831444414
 
 
 def still_errors(scenario: Scenario | None = None, seed=0, duration: float | None = None
@@ -133,6 +136,8 @@ def still_errors(scenario: Scenario | None = None, seed=0, duration: float | Non
         e = np.empty(n)
         e[0] = b0
         e[1:] = math.sqrt(var) * g_bias.standard_normal(n - 1)
+        from scipy.signal import lfilter  # imported here: start-up time (inscore/__init__.py)
+
         bias = lfilter([1.0], [1.0, -phi], e)
         out.append(bias + math.sqrt(qw / s.h) * g_white.standard_normal(n))
     return out[0], out[1]
@@ -180,6 +185,8 @@ def edf_overlapping(n: int, m: np.ndarray, slope: np.ndarray) -> np.ndarray:
 @lru_cache(maxsize=4096)
 def _edf(alpha: int, m: int, n: int) -> float:
     """Greenhall's edf, cached: it is a Python loop, and a dashboard asks the same again."""
+    import allantools  # imported here: start-up time (inscore/__init__.py)
+
     return float(allantools.edf_greenhall(alpha=alpha, d=2, m=m, N=n, overlapping=True,
                                           modified=False))
 
@@ -241,6 +248,7 @@ def _oadev_levels(y: np.ndarray, tau0: float, m: np.ndarray) -> np.ndarray:
     ``m >= 32`` on the series block-averaged by ``b = 2^k`` (``m / b >= 16``), which keeps the
     estimate (successive overlapping terms are nearly equal) and costs ``N / b``: the sum over
     octaves is a few ``N`` instead of ``N`` per ``tau``."""
+    import allantools  # imported here: start-up time (inscore/__init__.py)
     out = np.empty(len(m))
     b = _level(m)
     yb, cur = y, 1

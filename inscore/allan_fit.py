@@ -31,7 +31,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import cholesky, solve_triangular
-from scipy.optimize import least_squares, nnls
 
 from .allan import AllanCurve, adev_closed_form, allan_of_series, gm_bracket
 from .recording import check_length
@@ -128,6 +127,8 @@ def fit_allan(curve: AllanCurve, sensor: str, tau_max: float | None = None,
     -------
     SensorFit
     """
+    from scipy.optimize import least_squares, nnls  # imported here: start-up time (inscore/__init__.py)
+
     keep = np.ones(len(curve.tau), bool) if tau_max is None else curve.tau <= tau_max * (1 + 1e-9)
     tau, avar, edf = curve.tau[keep], curve.adev[keep] ** 2, curve.edf[keep]
     y, s = np.log(avar), np.sqrt(2.0 / edf)

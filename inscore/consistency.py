@@ -24,7 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from .errors import InscoreValueError
 
@@ -109,6 +108,8 @@ def whiteness(innovation: np.ndarray, S: np.ndarray, max_lag: int = 50,
     bound = 1.96 / np.sqrt(M)
     outside = np.sum(np.abs(acf[1:]) > bound, axis=0)
     q = M * (M + 2) * np.sum(acf[1:] ** 2 / (M - lags[1:, None]), axis=0)
+    from scipy import stats  # imported here: start-up time (inscore/__init__.py)
+
     return Whiteness(lags=lags, acf=acf, bound=float(bound), outside=outside, q_stat=q,
                      p_value=stats.chi2.sf(q, L), alpha=alpha)
 

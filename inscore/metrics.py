@@ -16,7 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy import stats
 
 from .arrays import readonly
 
@@ -126,6 +125,8 @@ def nis(innovation: np.ndarray, S: np.ndarray) -> np.ndarray:
 def chi2_bounds(dof: int, runs: int = 1, confidence: float = 0.95) -> tuple[float, float]:
     """Two-sided ``confidence`` band of the ``runs``-run average of a chi-square(``dof``)
     statistic: ``chi2.ppf([a/2, 1 - a/2], runs * dof) / runs``."""
+    from scipy import stats  # imported here: start-up time (inscore/__init__.py)
+
     alpha = 1.0 - confidence
     lo, hi = stats.chi2.ppf([alpha / 2, 1 - alpha / 2], runs * dof) / runs
     return float(lo), float(hi)

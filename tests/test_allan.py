@@ -12,6 +12,7 @@ from inscore.allan import (
     adev_closed_form,
     allan_deviation,
     bias_instability_region,
+    gm_peak,
     read_white_noise,
     still_errors,
     taus_for,
@@ -46,6 +47,7 @@ def test_closed_form_limits_and_peak():
     sigma = math.sqrt(qb * T / 2)
     assert adev_closed_form(GM_PEAK_TAU * T, 0.0, qb, T) == pytest.approx(GM_PEAK_RATIO * sigma)
     assert 1.85 < GM_PEAK_TAU < 1.95 and 0.60 < GM_PEAK_RATIO < 0.63
+    assert (GM_PEAK_TAU, GM_PEAK_RATIO) == gm_peak()  # the written-out values are the computed ones
 
 
 def test_taus_hold_one_second():
