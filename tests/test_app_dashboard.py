@@ -304,9 +304,14 @@ def test_url_query_round_trip_and_bad_link_values():
 def test_every_field_is_a_url_key():
     q = Dashboard().query()
     assert set(FIELDS) <= set(q)
-    for name in FIELDS:
-        d = at_url(f"?{name}={q[name]}")
-        assert d.read_url() == [], name
+    # One page with every key (a page per key took ~20 s). Every key is read: each one's
+    # value is taken, and a value it refuses is named by its label (an unknown key is ignored).
+    assert at_url("?" + "&".join(f"{name}={q[name]}" for name in FIELDS)).read_url() == []
+    refused = at_url("?" + "&".join(f"{name}=bogus" for name in FIELDS)).read_url()
+    assert len(refused) == len(FIELDS), refused
+    for name, f in FIELDS.items():
+        label = f.label.removesuffix(f" ({f.unit})") if f.unit else f.label
+        assert any(m.startswith(f"{label} ") for m in refused), (name, refused)
 
 
 def test_profile_controls_are_shown_where_they_matter_and_change_the_truth(dash):
