@@ -799,6 +799,22 @@ def first_visit_bytes(url: str, gzip: bool, doc_json: str = "") -> tuple[int, di
     return sum(sizes.values()), sizes
 
 
+def stop_as_docker_does(server: ServerProcess) -> int:
+    """``docker stop``: SIGTERM, then (not sent here) SIGKILL after its 10 s grace period. Returns
+    the exit code, and asserts that the server exited within the grace period and that none of
+    its workers (``app.router``) is left."""
+    import psutil
+
+    workers = [pid for pid, _ in worker_processes(server)]
+    server.proc.send_signal(signal.SIGTERM)
+    try:
+        code = server.proc.wait(10)
+    except subprocess.TimeoutExpired:
+        raise AssertionError("the server did not exit within docker stop's 10 s after SIGTERM") from None
+    assert [pid for pid in workers if psutil.pid_exists(pid)] == [], "workers left after SIGTERM"
+    return code
+
+
 def worker_processes(server: ServerProcess) -> list[tuple[int, int]]:
     """(pid, private loopback port) of each worker of a ``--num-procs N`` server (``app.router``)."""
     import psutil

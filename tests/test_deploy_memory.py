@@ -2,7 +2,8 @@
 (some move a slider, some only load the page and never connect); then each worker's count of
 sessions and of live Bokeh documents (``/inscore-metrics`` on the worker's private port, a
 ``gc`` count of ``bokeh.document.Document`` objects) and its resident memory come back to
-within a bound *per session* of the start. About 1 minute on a quiet 2-core machine (the
+within a bound *per session* of the start; at the end a ``docker stop`` (SIGTERM) ends the
+router and both workers with exit code 0 within its grace period. About 1 minute on a quiet 2-core machine (the
 pages cost ~1.1 s of CPU each, built two at a time); its time limits allow for a loaded one.
 
 The bound is per session (see ``RSS_*``), so the test is as sharp as it was with 200
@@ -26,7 +27,15 @@ import json
 import time
 
 import pytest
-from deploy_helpers import BokehClient, ServerProcess, connection_holder, http_get, run, worker_processes
+from deploy_helpers import (
+    BokehClient,
+    ServerProcess,
+    connection_holder,
+    http_get,
+    run,
+    stop_as_docker_does,
+    worker_processes,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -150,3 +159,7 @@ def test_a_hundred_sessions_leave_nothing_behind():
         print(f"  prepared pages taken by the {SESSIONS} sessions: {taken}")
         assert taken > 0  # the pool's documents were served and freed like the others
         assert s.alive()
+        # The end of the day: docker stop. The router and both workers (each with its page
+        # builder) exit 0 within the grace period, and what they printed is kept.
+        assert stop_as_docker_does(s) == 0, s.log()[-2000:]
+        assert "inscore dashboard: open http://" in s.log()
