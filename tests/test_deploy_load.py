@@ -46,9 +46,11 @@ def server():
 
 
 async def _students(url: str, n: int, changes: int, seed: int, log: StudentLog) -> None:
+    # Think time 0.3-0.9 s (was 0.5-1.5 s: the slow-student test, which has the machine to
+    # itself, took 37 s instead of 27 s here, with p95 ratios 1.23 against 0.89 / 1.26).
     clients = [await open_student(url, log) for _ in range(n)]
     try:
-        await asyncio.gather(*(move_sliders(c, random.Random(seed + i), changes, (0.5, 1.5), log)
+        await asyncio.gather(*(move_sliders(c, random.Random(seed + i), changes, (0.3, 0.9), log)
                                for i, c in enumerate(clients)))
     finally:
         await asyncio.gather(*(c.close() for c in clients))

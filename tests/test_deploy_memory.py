@@ -3,8 +3,9 @@
 sessions and of live Bokeh documents (``/inscore-metrics`` on the worker's private port, a
 ``gc`` count of ``bokeh.document.Document`` objects) and its resident memory come back to
 within a bound *per session* of the start; at the end a ``docker stop`` (SIGTERM) ends the
-router and both workers with exit code 0 within its grace period. About 1 minute on a quiet 2-core machine (the
-pages cost ~1.1 s of CPU each, built two at a time); its time limits allow for a loaded one.
+router and both workers with exit code 0 within its grace period. About 1 minute on a quiet
+2-core machine (the pages cost ~1.1 s of CPU each, built two at a time); its time limits
+allow for a loaded one.
 
 The bound is per session (see ``RSS_*``), so the test is as sharp as it was with 200
 sessions on one process, while the two processes build the pages in parallel: a leaked
