@@ -129,6 +129,8 @@ def still_errors(scenario: Scenario | None = None, seed=0, duration: float | Non
     init, w1, w2, w3, w4, _v1, _v2 = (np.random.Generator(np.random.PCG64(c)) for c in ss.spawn(7))
     p0 = np.asarray(s.P0_diag())
     x0 = np.asarray(s.x0) + np.sqrt(p0) * init.standard_normal(5)
+    from scipy.signal import lfilter  # imported here: start-up time (inscore/__init__.py)
+
     out = []
     for b0, T, qb, qw, g_bias, g_white in ((x0[2], s.T1, s.q2, s.q1, w2, w1),
                                            (x0[4], s.T2, s.q4, s.q3, w4, w3)):
@@ -136,8 +138,6 @@ def still_errors(scenario: Scenario | None = None, seed=0, duration: float | Non
         e = np.empty(n)
         e[0] = b0
         e[1:] = math.sqrt(var) * g_bias.standard_normal(n - 1)
-        from scipy.signal import lfilter  # imported here: start-up time (inscore/__init__.py)
-
         bias = lfilter([1.0], [1.0, -phi], e)
         out.append(bias + math.sqrt(qw / s.h) * g_white.standard_normal(n))
     return out[0], out[1]
