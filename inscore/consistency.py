@@ -108,10 +108,10 @@ def whiteness(innovation: np.ndarray, S: np.ndarray, max_lag: int = 50,
     bound = 1.96 / np.sqrt(M)
     outside = np.sum(np.abs(acf[1:]) > bound, axis=0)
     q = M * (M + 2) * np.sum(acf[1:] ** 2 / (M - lags[1:, None]), axis=0)
-    from scipy import stats  # imported here: start-up time (inscore/__init__.py)
+    from scipy.special import chdtrc  # chi2.sf(q, L), as scipy.stats computes it (chi2_gen._sf)
 
     return Whiteness(lags=lags, acf=acf, bound=float(bound), outside=outside, q_stat=q,
-                     p_value=stats.chi2.sf(q, L), alpha=alpha)
+                     p_value=chdtrc(L, q), alpha=alpha)
 
 
 def monte_carlo_series(mc) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:

@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from .arrays import readonly
+from .errors import InscoreValueError
 
 __all__ = ["Summary", "chi2_bounds", "fraction_inside", "nees", "nis", "quadratic_form", "rmse",
            "summarize"]
@@ -124,11 +125,22 @@ def nis(innovation: np.ndarray, S: np.ndarray) -> np.ndarray:
 
 def chi2_bounds(dof: int, runs: int = 1, confidence: float = 0.95) -> tuple[float, float]:
     """Two-sided ``confidence`` band of the ``runs``-run average of a chi-square(``dof``)
-    statistic: ``chi2.ppf([a/2, 1 - a/2], runs * dof) / runs``."""
-    from scipy import stats  # imported here: start-up time (inscore/__init__.py)
+    statistic: ``chi2.ppf([a/2, 1 - a/2], runs * dof) / runs``.
+
+    Computed as scipy.stats computes ``chi2.ppf(p, k)`` (its ``chi2_gen._ppf``:
+    ``2 * gammaincinv(k / 2, p)``, the same bits), from scipy.special: every dashboard page
+    draws these bounds, and importing scipy.stats for them cost each server process ~0.7 s
+    of its start (scipy.special ~0.2 s, scipy.stats ~0.9 s on top of numpy; 2026-12-17)."""
+    if not 0.0 < confidence < 1.0:
+        raise InscoreValueError(f"confidence = {confidence!r} is not allowed: it must be between 0 and 1.",
+                                "confidence")
+    k = runs * dof
+    if not k > 0:
+        raise InscoreValueError(f"runs * dof = {runs!r} * {dof!r} is not allowed: it must be > 0.", "dof")
+    from scipy.special import gammaincinv
 
     alpha = 1.0 - confidence
-    lo, hi = stats.chi2.ppf([alpha / 2, 1 - alpha / 2], runs * dof) / runs
+    lo, hi = 2.0 * gammaincinv(k / 2, np.array([alpha / 2, 1 - alpha / 2])) / runs
     return float(lo), float(hi)
 
 

@@ -112,6 +112,9 @@ def test_whiteness_fires_when_mistuned(tuning):
     assert not w.white
     assert w.verdict.startswith("Coloured")
     assert np.min(w.p_value) < 1e-4 and np.max(w.outside) >= 3
+    from scipy import stats
+
+    assert w.p_value.tolist() == stats.chi2.sf(w.q_stat, w.lags[-1]).tolist()  # scipy.special's, same bits
 
 
 def test_whiteness_bad_input():

@@ -153,12 +153,13 @@ def test_the_engine_imports_nothing_from_app():
 def test_the_engine_leaves_the_slow_scipy_parts_until_they_are_used():
     """``import inscore`` (every command, ``--help`` too) leaves out what ~0.9 s of its start
     went to: scipy.stats, scipy.signal, scipy.optimize and allantools (inscore/__init__.py);
-    the functions that use them still work."""
+    the functions that use them still work, and the chi-square bounds every page draws come
+    from scipy.special (a server process's start)."""
     slow = ("scipy.stats", "scipy.signal", "scipy.optimize", "allantools")
     code = ("import sys, inscore, inscore.cli; slow = " + repr(slow) + "; "
             "assert not [m for m in slow if m in sys.modules], [m for m in slow if m in sys.modules]; "
-            "assert inscore.chi2_bounds(5, 10)[0] > 0 and inscore.allan.gm_peak()[0] > 1; "
-            "assert 'scipy.stats' in sys.modules and 'scipy.optimize' in sys.modules")
+            "assert inscore.chi2_bounds(5, 10)[0] > 0 and 'scipy.stats' not in sys.modules; "
+            "assert inscore.allan.gm_peak()[0] > 1 and 'scipy.optimize' in sys.modules")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
 

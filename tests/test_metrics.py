@@ -19,6 +19,22 @@ def test_chi2_bounds_single_and_averaged():
     assert lo < lo50 < 5 < hi50 < hi
 
 
+@pytest.mark.parametrize("dof, runs, confidence", [(1, 1, 0.95), (5, 1, 0.95), (5, 50, 0.95), (2, 200, 0.99),
+                                                   (10, 1000, 0.5)])
+def test_chi2_bounds_are_scipy_stats_to_the_last_bit(dof, runs, confidence):
+    """chi2_bounds leaves scipy.stats out (a server process's start) and gives its numbers."""
+    a = 1 - confidence
+    assert inscore.chi2_bounds(dof, runs, confidence) == tuple(
+        float(b) for b in stats.chi2.ppf([a / 2, 1 - a / 2], runs * dof) / runs)
+
+
+@pytest.mark.parametrize("kw, name", [({"confidence": 1.0}, "confidence"),
+                                      ({"confidence": 0.0}, "confidence"), ({"runs": 0}, "dof")])
+def test_chi2_bounds_refuse_a_bad_argument_by_name(kw, name):
+    with pytest.raises(ValueError, match=name):
+        inscore.chi2_bounds(5, **kw)
+
+
 def test_nees_nis_rmse_fraction():
     P = np.array([np.diag([1.0, 4.0]), np.diag([2.0, 2.0])])
     e = np.array([[1.0, 2.0], [2.0, 0.0]])
