@@ -25,8 +25,6 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
-import panel as pn
-
 from .router import ACTIVITY_FILE_ENV
 
 __all__ = ["LatestWins", "compute_threads", "configure", "last_activity", "note_activity", "pool_size",
@@ -85,7 +83,11 @@ def compute_threads(nthreads: int | None = None) -> int:
     """Threads for engine work: the core count, limited by ``nthreads`` (default
     ``pn.config.nthreads``, the serve command's ``--num-threads``; 0 or None: no limit)."""
     cores = os.cpu_count() or 1
-    n = pn.config.nthreads if nthreads is None else nthreads
+    if nthreads is None:
+        import panel as pn  # here, not at the top: the activity clock below needs no Panel (~1.2 s)
+
+        nthreads = pn.config.nthreads
+    n = nthreads
     return max(1, min(cores, n)) if n else cores
 
 
