@@ -245,8 +245,9 @@ def main(argv=None) -> int:
             measure(browser, base, 2, "(warm-up)")
             lab = measure(browser, base, ns.moves, "lab (10,001 steps)")
             big = measure(browser, base + "?duration=1000&h=0.001", ns.moves, "1e6 steps (1,000,001)")
+            sm = None
             if ns.smooth:
-                measure(browser, base + "?smooth=1", ns.moves, "lab, smoother overlay on")
+                sm = measure(browser, base + "?smooth=1", ns.moves, "lab, smoother overlay on")
                 measure(browser, base + "?smooth=1&duration=1000&h=0.001", ns.moves, "1e6 steps, smoother on")
                 toggles(browser, base, max(3, ns.moves // 2))
             if ns.tabs:
@@ -261,6 +262,10 @@ def main(argv=None) -> int:
           f"1e6 p95 <= 500 ms: {big['paint_p95']:.0f} ms {ok(big['paint_p95'] <= 500)}; "
           f"first render <= 3 s: {lab['load_s']:.2f} s {ok(lab['load_s'] <= 3)} "
           f"(1e6: {big['load_s']:.2f} s)")
+    if sm is not None:  # issue 10: the new views keep the lab's targets
+        print(f"targets, smoother overlay on: lab p50 <= 150 ms: {sm['paint_p50']:.0f} ms "
+              f"{ok(sm['paint_p50'] <= 150)}; lab p95 <= 300 ms: {sm['paint_p95']:.0f} ms "
+              f"{ok(sm['paint_p95'] <= 300)}")
     return 0
 
 
