@@ -46,11 +46,12 @@ def server():
 
 
 async def _students(url: str, n: int, changes: int, seed: int, log: StudentLog) -> None:
-    # Think time 0.3-0.9 s (was 0.5-1.5 s: the slow-student test, which has the machine to
-    # itself, took 37 s instead of 27 s here, with p95 ratios 1.23 against 0.89 / 1.26).
+    # Think time 0.15-0.45 s (was 0.5-1.5 s, then 0.3-0.9 s: the slow-student test, which has
+    # the machine to itself while the other worker waits, took 37 s, then 25 s, now 17 s here;
+    # p95 ratios 1.23, then 0.89 / 1.26 / 0.75, now 1.33 / 0.81, with twice the changes a second).
     clients = [await open_student(url, log) for _ in range(n)]
     try:
-        await asyncio.gather(*(move_sliders(c, random.Random(seed + i), changes, (0.3, 0.9), log)
+        await asyncio.gather(*(move_sliders(c, random.Random(seed + i), changes, (0.15, 0.45), log)
                                for i, c in enumerate(clients)))
     finally:
         await asyncio.gather(*(c.close() for c in clients))
