@@ -87,8 +87,7 @@ def compute_threads(nthreads: int | None = None) -> int:
         import panel as pn  # here, not at the top: the activity clock below needs no Panel (~1.2 s)
 
         nthreads = pn.config.nthreads
-    n = nthreads
-    return max(1, min(cores, n)) if n else cores
+    return max(1, min(cores, nthreads)) if nthreads else cores
 
 
 def configure(nthreads: int | None = None) -> int:
