@@ -32,6 +32,7 @@ import urllib.request
 from pathlib import Path
 
 import numpy as np
+from machine import speed_line
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -236,6 +237,7 @@ def main(argv=None) -> int:
     ns = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
+    print(speed_line(), flush=True)  # (the benchmarks' machine.py: compare figures of the same hour)
     port = free_port()
     proc = start_server(port, ns.repo)
     base = f"http://localhost:{port}/"

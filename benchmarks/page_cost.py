@@ -54,6 +54,7 @@ from deploy_helpers import (
     server_cpu_seconds,
     worker_processes,
 )
+from machine import speed_line
 
 TARGET_P95_S, TARGET_LIVENESS_S, TARGET_CHANGE_S = 5.0, 1.0, 0.5
 
@@ -177,6 +178,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error("pages 1..200, open 0..20, timeout 1..300")
     runs = [(repo, extra) for repo in (a.repo or [None])
             for extra in ((["--prepared-pages", "0"], []) if a.both else ([],))]
+    print(speed_line(), flush=True)  # (machine.py: compare figures of the same hour)
     lines: list[str] = []
     last = None
     for repo, extra in runs:
