@@ -60,8 +60,7 @@ log = logging.getLogger(__name__)
 #: room for the router's uneven split (about 4.4 MB of memory a page).
 DEFAULT_SIZE = 20
 
-#: Seconds without a new page and without a student's run before the builder starts
-#: (``--prepared-pages-quiet``, in ms; app.serve.DEFAULT_PREPARED_QUIET_MS). Measured
+#: Seconds without a new page and without a student's run before the builder starts. Measured
 #: here (benchmarks/deploy_load.py, 30 students moving sliders every 1-4 s, quiet machine):
 #: change-to-data p95 441 ms without prepared pages, 779 ms with 1 s (builds in the class's
 #: short pauses), 389 ms with 5 s.
@@ -231,11 +230,9 @@ class PreparedApplication(Application):
             dash.adopt(doc.session_context.request)
 
 
-def dashboard_applications(app, serve_kwargs: dict, size: int = DEFAULT_SIZE,
-                           quiet_s: float = QUIET_S) -> dict:
+def dashboard_applications(app, serve_kwargs: dict, size: int = DEFAULT_SIZE) -> dict:
     """``{"/": application}`` for :func:`panel.serve`: the function ``app`` as Panel's own
-    ``serve`` builds it, keeping ``size`` prepared pages, built after ``quiet_s`` seconds
-    without a new page or a run (``--prepared-pages-quiet``).
+    ``serve`` builds it, keeping ``size`` prepared pages.
 
     Like ``panel.serve`` (``get_server``), no ``server_id`` is given to Panel's handler: with
     one, Panel appends every session's document to a per-server list it never shortens (each
@@ -244,4 +241,4 @@ def dashboard_applications(app, serve_kwargs: dict, size: int = DEFAULT_SIZE,
     from panel.io.application import build_applications
 
     base = build_applications({"/": app}, title=serve_kwargs.get("title"))["/"]
-    return {"/": PreparedApplication(*base.handlers, size=size, quiet_s=quiet_s)}
+    return {"/": PreparedApplication(*base.handlers, size=size)}

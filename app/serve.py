@@ -21,7 +21,6 @@ flag                                environment variable                      de
 ``--websocket-max-message-size``    ``INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE``    262144 bytes
 ``--prefix``                        ``INSCORE_PREFIX``                        (none)
 ``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                20 (per process; app.pool)
-``--prepared-pages-quiet``          ``INSCORE_PREPARED_PAGES_QUIET``          5000 ms (app.pool.QUIET_S)
 ``--metrics``                       ``INSCORE_METRICS=1``                     off
 ``--healthcheck``                                                             (do not serve: check /liveness)
 ``--no-compression``                ``INSCORE_COMPRESSION=0``                 on (gzip, permessage-deflate)
@@ -72,7 +71,6 @@ DEFAULT_ADDRESS = "127.0.0.1"
 DEFAULT_NUM_THREADS = 4
 DEFAULT_NUM_PROCS = 0  # one per core
 DEFAULT_PREPARED_PAGES = 20  # app.pool.DEFAULT_SIZE (not imported: it loads Panel)
-DEFAULT_PREPARED_QUIET_MS = 5000  # app.pool.QUIET_S, in ms (measured there)
 #: permessage-deflate level of websocket messages. Measured on the JSON of five Bokeh figures
 #: (57 kB, this 2-core machine under load): level 1 -> 4.5 kB in 1.9 ms, level 6 -> 3.1 kB in
 #: 6.7 ms; level 1 keeps most of the saving for a quarter of the server's CPU.
@@ -104,9 +102,6 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
     "prepared-pages": ("INSCORE_PREPARED_PAGES", int, DEFAULT_PREPARED_PAGES,
                        "pages built ahead while idle, per process, for a class opening the link at once "
                        "(0: build each page in its request)"),
-    "prepared-pages-quiet": ("INSCORE_PREPARED_PAGES_QUIET", int, DEFAULT_PREPARED_QUIET_MS,
-                             "how long the server is idle (no new page, no run) before it builds "
-                             "prepared pages, ms"),
 }
 
 
@@ -125,7 +120,6 @@ class Settings(argparse.Namespace):
     websocket_max_message_size: int
     prefix: str
     prepared_pages: int
-    prepared_pages_quiet: int
     metrics: bool
     healthcheck: bool
     secret_key: str | None
@@ -206,7 +200,6 @@ def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> 
     _check_range("num-threads", ns.num_threads, 0, 64)
     _check_range("num-procs", ns.num_procs, 0, 64)
     _check_range("prepared-pages", ns.prepared_pages, 0, 200)
-    _check_range("prepared-pages-quiet", ns.prepared_pages_quiet, 0, 600_000)
     if ns.num_procs == 0:
         ns.num_procs = core_count()
     _check_range("check-unused-sessions", ns.check_unused_sessions, 100, 3_600_000)
@@ -364,8 +357,7 @@ def main(argv: list[str] | None = None) -> int:
         chan = None
     from app.pool import dashboard_applications
 
-    server = pn.serve(dashboard_applications(app, kw, s.prepared_pages,
-                                              s.prepared_pages_quiet / 1000), **kw)
+    server = pn.serve(dashboard_applications(app, kw, s.prepared_pages), **kw)
     server_ref.append(server)
     # SIGTERM (docker stop) and SIGINT (Ctrl-C): stop the loop, exit 0 (asyncio's own signal
     # handling; Tornado's add_callback_from_signal is deprecated since 6.4).

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from deploy_helpers import INSCORE, ONE_PROCESS, ROOT, ServerProcess, free_port, stop_as_docker_does
 
-from app import pool, serve
+from app import serve
 
 MIN_BOKEH = (3, 8, 2)  # CVE-2026-21883: websocket Origin check
 
@@ -170,10 +170,6 @@ def test_environment_sets_and_flags_override():
     assert kw["basic_auth"] == "lab2" and kw["cookie_secret"]
     s2 = serve.resolve_settings(["--port", "7001", "--num-threads", "2"], env=env)
     assert s2.port == 7001 and s2.num_threads == 2
-    # The prepared pages' quiet time: app.pool's measured default, in ms, set by either.
-    assert serve.resolve_settings([], env={}).prepared_pages_quiet == 1000 * pool.QUIET_S
-    assert serve.resolve_settings([], env={"INSCORE_PREPARED_PAGES_QUIET": "800"}).prepared_pages_quiet == 800
-    assert serve.resolve_settings(["--prepared-pages-quiet", "0"], env=env).prepared_pages_quiet == 0
     # The default origin follows the port.
     assert serve.resolve_settings(["--port", "7002"], env={}).allow_websocket_origin[0] == "localhost:7002"
 
@@ -183,7 +179,6 @@ def test_environment_sets_and_flags_override():
     ([], {"INSCORE_NUM_THREADS": "many"}, ["INSCORE_NUM_THREADS", "whole number"]),
     ([], {"BOKEH_SECRET_KEY": "short"}, ["BOKEH_SECRET_KEY", "at least 32"]),
     (["--websocket-max-message-size", "10"], {}, ["websocket-max-message-size", "between"]),
-    (["--prepared-pages-quiet", "-1"], {}, ["prepared-pages-quiet", "between 0 and 600000"]),
 ])
 def test_bad_settings_name_the_setting_and_range(argv, env, words):
     with pytest.raises(serve.SettingsError) as e:

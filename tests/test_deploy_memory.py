@@ -57,9 +57,6 @@ RSS_PER_SESSION_HALF = 0.16 * MIB
 CACHE_MODELS = 20  # distinct slider values per worker in the warm-up (the cache keeps 16)
 DOC_BOUND = 2  # live documents above the start, per worker
 PREPARED = 2  # pages built ahead per worker (app.pool): taken by the sessions, built again
-#: The server's idle time before it builds them again (``--prepared-pages-quiet``, ms): each of
-#: the four snapshots waits for them, ~5 s of it the default's quiet time (test_pool tests that).
-PREPARED_QUIET_MS = 500
 
 
 async def _session(url: str, k: int) -> None:
@@ -129,8 +126,7 @@ def _settle(workers, timeout: float = 300.0) -> dict[int, dict]:
 
 def test_a_hundred_sessions_leave_nothing_behind():
     with ServerProcess("--num-procs", "2", "--unused-session-lifetime", str(LIFETIME_MS),
-                       "--check-unused-sessions", "500", "--prepared-pages", str(PREPARED),
-                       "--prepared-pages-quiet", str(PREPARED_QUIET_MS)) as s:
+                       "--check-unused-sessions", "500", "--prepared-pages", str(PREPARED)) as s:
         workers = worker_processes(s)
         pids = {pid for pid, _ in workers}
         assert len(pids) == 2
