@@ -20,9 +20,11 @@ Typical use::
 
 Start-up time: ``import inscore`` takes numpy, scipy.linalg and numba, which a run needs.
 scipy.stats, scipy.signal, scipy.optimize and allantools are imported inside the functions
-that use them (chi-square bands, the whiteness test, the Allan tools and fits): at import
-they cost ~0.9 s here, which every ``inscore`` command, even ``--help``, and every dashboard
-process paid (``inscore --help`` 1.7-1.9 s before, 0.8-0.9 s after, this machine).
+that use them (the Allan tools and fits): at import they cost ~0.9 s here, which every
+``inscore`` command, even ``--help``, and every dashboard process paid (``inscore --help``
+1.7-1.9 s before, 0.8-0.9 s after, this machine). The chi-square bands and the whiteness
+test's p-value come from scipy.special, with scipy.stats' own formulas: every dashboard page
+draws them.
 """
 
 from .discretize import Model, build_model, continuous_model, euler, exact, gauss_markov

@@ -129,8 +129,9 @@ def chi2_bounds(dof: int, runs: int = 1, confidence: float = 0.95) -> tuple[floa
 
     Computed as scipy.stats computes ``chi2.ppf(p, k)`` (its ``chi2_gen._ppf``:
     ``2 * gammaincinv(k / 2, p)``, the same bits), from scipy.special: every dashboard page
-    draws these bounds, and importing scipy.stats for them cost each server process ~0.7 s
-    of its start (scipy.special ~0.2 s, scipy.stats ~0.9 s on top of numpy; 2026-12-17)."""
+    draws these bounds, and importing scipy.stats for them cost each server process 0.3-0.6 s
+    of its start (to /liveness, alternated; scipy.special imports in ~0.2 s, scipy.stats in
+    ~0.9 s on top of numpy; 2026-12-17)."""
     if not 0.0 < confidence < 1.0:
         raise InscoreValueError(f"confidence = {confidence!r} is not allowed: it must be between 0 and 1.",
                                 "confidence")

@@ -127,7 +127,6 @@ def test_healthcheck_command_checks_liveness():
     assert code == 0 and "inscore dashboard: open http://" in log, log[-2000:]
 
 
-
 def _version(text: str) -> tuple[int, ...]:
     return tuple(int(p) for p in re.findall(r"\d+", text)[:3])
 
