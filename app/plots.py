@@ -94,7 +94,7 @@ from .downsample import BAND_BINS, LINE_POINTS, band, empty_columns, line, line_
 from .figspecs import GUIDE, OKABE_ITO, OUTAGE, TEXT, Spec, specs
 
 __all__ = ["BAND_BINS", "LINE_POINTS", "OKABE_ITO", "TEXT", "Figures", "band", "empty_columns", "line",
-           "line_indices", "specs"]
+           "changed_columns", "line_indices", "same_array", "specs"]
 
 #: Kept for app/dashboard.py until it calls :func:`empty_columns` (issue 9: no private name
 #: across modules); remove with that call.
@@ -136,6 +136,24 @@ class Sources(Mapping):
 
     def __len__(self) -> int:
         return len(self.kinds)
+
+
+def same_array(old, new) -> bool:
+    """True when ``old`` and ``new`` are arrays of the same shape, dtype and values (NaN equals NaN)."""
+    if old is new:
+        return True
+    return (isinstance(old, np.ndarray) and isinstance(new, np.ndarray) and old.shape == new.shape
+            and old.dtype == new.dtype and np.array_equal(old, new, equal_nan=new.dtype.kind in "fc"))
+
+
+def changed_columns(old: Mapping, new: Mapping) -> dict | None:
+    """The columns of ``new`` that differ from ``old`` (:func:`same_array`): ``{}`` when a
+    source holding ``old`` would show nothing new, ``None`` when the whole data must be set
+    (other column names, or every column differs)."""
+    if old.keys() != new.keys():
+        return None
+    diff = {k: v for k, v in new.items() if not same_array(old[k], v)}
+    return None if len(diff) == len(new) else diff
 
 
 @contextlib.contextmanager
@@ -322,12 +340,30 @@ class Figures:
         ``outages`` is given (a sequence of ``(start, end)`` in s; empty: none), shade every
         outage window in every figure; the figures' text alternatives follow.
 
+        Only what changed is sent (:func:`changed_columns`): a source whose columns equal the
+        new ones is left alone, and of the others only the columns that differ are set. Most
+        slider moves leave series as they were (a T1 move changes neither the true x, v,
+        theta, b2 nor the angle channel's estimates; a band's bin times never change), and
+        the browser would receive, decode and redraw them for nothing. Each array costs two
+        websocket frames, and each frame a few hundred microseconds of the server's and
+        chromium's time on this 2-core machine (2026-12-17, a slow hour: a lab move's 79
+        frames arrived over ~45 ms).
+
         Call inside ``pn.io.hold`` / a document hold so the browser gets one message.
         """
+        changed = set()
         for key, cols in data.items():
             src = self.sources.get(key)
-            if src is not None:
+            if src is None:
+                continue
+            new = changed_columns(src.data, cols)
+            if new is None:
                 src.data = cols
+            elif new:  # only these columns go to the browser (one ColumnDataChanged event)
+                src.data.update(new)
+            else:
+                continue
+            changed.add(key)
         with self._lock, contextlib.ExitStack() as frozen:  # a figure made meanwhile gets these windows
             if outages is not None:
                 self._windows = tuple((float(a), float(b)) for a, b in outages)
@@ -337,7 +373,6 @@ class Figures:
                 frozen.enter_context(_frozen(short))
                 for key, fig in self.figures.items():
                     self._place_boxes(key, fig)
-            changed = set(data)
             for key, fig in self.figures.items():
                 sp = self._by_key[key]
                 if outages is not None or any(g.source in changed for g in sp.drawn(key in self.overlay_on)):

@@ -134,3 +134,41 @@ def test_sources_list_every_key_and_are_made_once(figs):
     assert src is figs.sources["band_x"] and src.name == "src_band_x" and set(src.data) == {"t", "lo", "hi"}
     assert figs.sources.get("no such key") is None
     assert set(figs.empty("x")) == {"t", "y"} and set(plots.empty_columns("band")) == {"t", "lo", "hi"}
+
+
+def test_an_update_sends_only_the_sources_and_columns_that_changed(figs):
+    """A source whose columns equal the new ones gets no event; of the others, only the columns
+    that differ travel (one ColumnDataChanged naming them); other names or every column new:
+    the whole data is set. NaN counts as equal to NaN (a diverged estimate stays diverged)."""
+    from bokeh.document.events import ColumnDataChangedEvent
+
+    doc = Document()
+    doc.add_root(Column(children=[figs.figure(k) for k in FIRST_TAB]))
+    t = np.linspace(0.0, 100.0, 1001)
+    first = {"x": plots.line(t, 2 * t), "band_x": plots.band(t, 2 * t, np.full(t.size, 0.25)),
+             "est_x": plots.line(t, np.where(t > 50, np.nan, t))}
+    figs.update(first)
+    events = []  # the sources' events (a figure's text alternative follows its data)
+    doc.on_change(lambda e: events.append(e) if getattr(e, "model", None) in figs.sources.values() else None)
+    again = {k: {c: v.copy() for c, v in cols.items()} for k, cols in first.items()}  # equal, not the same
+    figs.update(again)
+    assert events == []
+    wider = plots.band(t, 2 * t, np.full(t.size, 1.0))
+    assert np.array_equal(wider["t"], first["band_x"]["t"])  # a band's bin times never change
+    figs.update({**again, "band_x": wider})
+    [e] = events
+    assert isinstance(e, ColumnDataChangedEvent) and e.model is figs.sources["band_x"]
+    assert set(e.cols) == {"lo", "hi"}
+    assert all(np.array_equal(figs.sources["band_x"].data[c], wider[c]) for c in wider)
+    events.clear()
+    figs.update({"x": plots.line(t, 3 * t + 1)})  # the same times: y alone
+    [e] = events
+    assert e.model is figs.sources["x"] and e.cols == ["y"]
+    events.clear()
+    figs.update({"x": plots.line(t / 2, t)})  # every column new: the data is set
+    [e] = events
+    assert e.model is figs.sources["x"] and e.attr == "data" and e.cols is None
+    assert plots.changed_columns({"t": t}, {"t": t, "y": t}) is None  # other names
+    assert plots.changed_columns({"t": [1.0]}, {"t": [1.0]}) is None  # not arrays: set again
+    assert plots.same_array(np.array([1.0, np.nan]), np.array([1.0, np.nan]))
+    assert not plots.same_array(np.zeros(2, np.float32), np.zeros(2))

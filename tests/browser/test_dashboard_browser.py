@@ -193,3 +193,42 @@ def test_the_page_patches_of_bokehjs_keep_the_legends_working(page):
     page.pg.wait_for_function(f"() => !({LEGEND_JS})('check').inactive[2]")
     assert page.pg.evaluate(LEGEND_JS, "check")["visible"] == [True] * 3
     assert page.errors == []
+
+
+#: JavaScript: {source name: {column: [values]}} of every dashboard source in the page.
+DATA_JS = """() => {
+  const out = {};
+  for (const m of Bokeh.documents[0]._all_models.values())
+    if (m.name && m.name.startsWith('src_'))
+      out[m.name.slice(4)] = Object.fromEntries(Object.entries(m.data).map(([k, v]) => [k, Array.from(v)]));
+  return out;
+}"""
+
+
+def test_a_page_moved_there_shows_the_same_data_as_a_page_opened_there(open_page):
+    """Only what changed is sent (``app.plots.Figures.update``: unchanged sources are left
+    alone, and of the others only the columns that differ go): after moves that change some
+    series and leave others, every source equals that of a new page at the final URL."""
+    import numpy as np
+
+    a = open_page("?smooth=1")
+    s = a.wait_sources(lambda s: s.get("smooth_x", [0])[0] > 0)
+    a.press("T1 (s)", "ArrowRight")       # the x channel only: theta, b2 and their estimates stay
+    s = a.wait_change("est_b1", s)
+    assert s["est_theta"] == a.sources()["est_theta"]
+    a.press("q3 (rad^2/s)", "ArrowLeft")  # the angle channel's estimates only
+    s = a.wait_change("est_theta", s)
+    a.press("duration (s)", "ArrowLeft")  # every series: new time axis
+    s = a.wait_change("x", s)
+    a.pg.wait_for_function("() => location.search.includes('duration=99')")
+    moved = a.pg.evaluate(DATA_JS)
+    b = open_page(a.pg.evaluate("() => location.search"))
+    b.wait_sources(lambda s: s.get("smooth_x", [0])[0] > 0)
+    fresh = b.pg.evaluate(DATA_JS)
+    filled = {k for k, cols in fresh.items() if cols.get("t")}
+    assert {"x", "est_x", "band_x", "smooth_x", "est_theta", "b2"} <= filled
+    for k in filled:
+        assert moved[k].keys() == fresh[k].keys(), k
+        for c, v in fresh[k].items():
+            np.testing.assert_array_equal(moved[k][c], v, err_msg=f"source {k}, column {c}")
+    assert a.errors == [] and b.errors == []
