@@ -33,6 +33,8 @@ import param
 from inscore import InscoreValueError
 from inscore.fields import FIELDS, GROUPS, MODE_CHOICES, PROFILE_USES, Field
 
+from .internals import not_busy
+
 __all__ = ["DASHBOARD_MODES", "GROUP_TITLES", "WIDGET_NAMES", "Sidebar", "choices", "coerce", "control_spec",
            "control_state",
            "from_field", "side_labels"]
@@ -154,6 +156,13 @@ class Sidebar(_Base):
     #: bursts; this component already sends one value per release (``controls.js``), so the
     #: wait was only latency: 50 ms of every move's change-to-painted.
     _debounce = 0
+    #: Panel counts every change from the browser as "busy" (``state._add_busy_event``: a
+    #: server-wide counter under a lock, a clean-up timer and ``state.busy``'s watchers, set
+    #: and reset) for its loading indicators, which no page here shows. Measured on this
+    #: 2-core machine, 2026-12-17 (a one-process server, lab moves, alternated): Panel's
+    #: processing of a change in its callback thread, up to the dashboard's watcher, took
+    #: p50 4.1-4.3 ms with it and 2.4-2.8 ms without (end to end within the runs' spread).
+    _busy__ignore = not_busy(_Base.param)
 
     def __init__(self, on_reset=None, **params):
         params.setdefault("spec", control_spec())

@@ -280,6 +280,28 @@ def test_busy_bookkeeping_is_safe_across_callback_threads():
     assert errors == [] and left == [] and state.busy is False, (errors[:2], left[:2])
 
 
+def test_the_sidebars_changes_stay_out_of_panels_busy_bookkeeping(monkeypatch):
+    """``not_busy``: a change of any sidebar control is processed without a busy event (the
+    dashboard's watcher still gets it), while a component without it still makes one (so
+    the bookkeeping this skips is real on the installed Panel)."""
+    import panel as pn
+    from panel.io.state import state
+
+    from app.controls import Sidebar
+
+    added = []
+    monkeypatch.setattr(type(state), "_add_busy_event", lambda self, eid: added.append(eid))
+    monkeypatch.setattr(type(state), "_remove_busy_event", lambda self, eid: None)
+    side = Sidebar()
+    assert set(Sidebar._busy__ignore) == set(Sidebar.param) and "T1" in Sidebar._busy__ignore
+    seen = []
+    side.param.watch(lambda e: seen.append(e.new), "T1")
+    side._process_events({"T1": 0.7})
+    assert seen == [0.7] and added == []
+    pn.widgets.FloatSlider(start=0, end=2)._process_events({"value": 1.0})
+    assert len(added) == 1
+
+
 def test_the_page_template_carries_the_bokehjs_patches_after_bokeh():
     """``app/internals/bokehjs.js`` goes in the dashboard page's postamble: after ``bokeh.min.js`` (the
     resources block), before the document is drawn (the body's script)."""

@@ -52,6 +52,7 @@ from .sessions import (
     connected_from_the_pull,
     hide_tracebacks_from_clients,
     http_server,
+    not_busy,
     send_stranded_patches,
     serialize_busy_events,
     session_websockets,
@@ -61,7 +62,7 @@ from .sessions import (
 __all__ = ["BOKEHJS_NAMES", "CHECKED_AGAINST", "QUERY_NAMES", "REFUSED_TEXT", "STRANDED_SENT",
            "InternalsChanged", "bokehjs_patches", "check", "connected_from_the_pull",
            "hide_tracebacks_from_clients", "http_server", "install_document_factory",
-           "patch_css_as_the_page_will", "placeholder_session", "remember_class_answers",
+           "not_busy", "patch_css_as_the_page_will", "placeholder_session", "remember_class_answers",
            "send_stranded_patches", "serialize_busy_events", "serialize_set_values_only", "serve_json_once",
            "session_websockets", "set_nodelay", "set_session_prefix", "skip_repeated_css_patch",
            "take_request_location", "visit_set_references_only"]

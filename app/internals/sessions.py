@@ -1,7 +1,7 @@
 """Bokeh's server sessions and Panel's patch path: the HTTP server, a session's websockets,
-tracebacks kept from clients, and three fixes of changes a page could lose (Panel's busy
-bookkeeping, a change before ``document_ready``, a patch left queued). Part of
-:mod:`app.internals`."""
+tracebacks kept from clients, three fixes of changes a page could lose (Panel's busy
+bookkeeping, a change before ``document_ready``, a patch left queued), and the sidebar's
+changes kept out of that bookkeeping. Part of :mod:`app.internals`."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from typing import Any
 from .base import InternalsChanged
 
 __all__ = ["REFUSED_TEXT", "STRANDED_SENT", "check", "connected_from_the_pull",
-           "hide_tracebacks_from_clients", "http_server", "send_stranded_patches",
+           "hide_tracebacks_from_clients", "http_server", "not_busy", "send_stranded_patches",
            "serialize_busy_events", "session_websockets", "set_nodelay"]
 
 log = logging.getLogger(__name__)
@@ -147,6 +147,28 @@ def serialize_busy_events() -> None:
             setattr(cls, name, locked(original))
 
 
+def not_busy(names) -> list[str]:
+    """The value of a Panel component's ``_busy__ignore`` that keeps changes of ``names`` out
+    of Panel's busy bookkeeping (for its loading indicators: a server-wide counter under the
+    lock of :func:`serialize_busy_events`, a clean-up timer and ``state.busy``'s watchers).
+
+    Internal: ``panel.reactive.Reactive._busy__ignore`` (a class attribute that
+    ``Reactive._process_events`` reads).
+    """
+    _busy_ignore_attr()
+    return list(names)
+
+
+def _busy_ignore_attr() -> None:
+    import inspect
+
+    from panel.reactive import Reactive
+
+    if not isinstance(getattr(Reactive, "_busy__ignore", None), list) \
+            or "self._busy__ignore" not in inspect.getsource(Reactive._process_events):
+        raise InternalsChanged("panel.reactive.Reactive._busy__ignore is gone")
+
+
 def connected_from_the_pull() -> None:
     """Send every change made after a page has pulled its document, even before Panel has
     processed that page's ``document_ready``.
@@ -257,3 +279,4 @@ def check() -> None:
         if not hasattr(panel_document, attr):
             raise InternalsChanged(f"panel.io.document.{attr} is gone")
     _busy_state_class()
+    _busy_ignore_attr()
