@@ -7,7 +7,8 @@ scenario and a 1e6-step scenario (duration 1000 s, h = 1 ms):
 * 20 slider moves (T1, released: the sidebar component's ``T1`` set on its model, what the
   page's range input does on release): change-to-new-data (the ``ColumnDataSource`` of the
   position estimate receives new data in the browser) and change-to-painted (two animation
-  frames later), p50 and p95.
+  frames later), p50 and p95. (A run sends only the sources that changed: a move of the angle
+  channel alone -- q3, q4, T2 -- leaves the position estimate as it was, so T1 is the move timed.)
 
 The sidebar skips Panel's 50 ms change debounce (it sends once per release). Targets (2 cores, server and
 browser sharing them): lab p50 <= 150 ms, p95 <= 300 ms; 1e6 steps p95 <= 500 ms; first
