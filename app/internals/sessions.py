@@ -153,19 +153,21 @@ def not_busy(names) -> list[str]:
     lock of :func:`serialize_busy_events`, a clean-up timer and ``state.busy``'s watchers).
 
     Internal: ``panel.reactive.Reactive._busy__ignore`` (a class attribute that
-    ``Reactive._process_events`` reads).
+    ``Reactive._process_events`` reads). Only the attribute is checked here, at the import of
+    a component that uses it; :func:`check` reads the method's source too (~7 ms, kept out of
+    every server's start).
     """
-    _busy_ignore_attr()
+    _busy_ignore_attr(read_source=False)
     return list(names)
 
 
-def _busy_ignore_attr() -> None:
+def _busy_ignore_attr(read_source: bool = True) -> None:
     import inspect
 
     from panel.reactive import Reactive
 
-    if not isinstance(getattr(Reactive, "_busy__ignore", None), list) \
-            or "self._busy__ignore" not in inspect.getsource(Reactive._process_events):
+    if not isinstance(getattr(Reactive, "_busy__ignore", None), list) or (
+            read_source and "self._busy__ignore" not in inspect.getsource(Reactive._process_events)):
         raise InternalsChanged("panel.reactive.Reactive._busy__ignore is gone")
 
 
