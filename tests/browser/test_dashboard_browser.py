@@ -155,6 +155,7 @@ LEGEND_JS = """(act) => {
   };
   let legend = null;
   for (const root of Bokeh.index.roots) if ((legend = find(root))) break;
+  if (legend === null || legend.entries.length === 0) return null;  // views come after the data
   if (act === "keep") window.inscoreLegendEls = legend.entries.map((e) => e.el);
   const box = legend.entries[2].el.getBoundingClientRect();
   return {labels: legend.entries.map((e) => e.label),
@@ -173,7 +174,7 @@ def test_the_page_patches_of_bokehjs_keep_the_legends_working(page):
                                                                "LegendView._render_items",
                                                                "PlotView.invalidate_layout",
                                                                "VisualProperties._get_css_value"]
-    before = page.pg.evaluate(LEGEND_JS, "keep")
+    before = page.pg.wait_for_function(f"() => ({LEGEND_JS})('keep')").json_value()
     assert before["labels"] == ["estimate +-2 sigma", "true", "estimate"]
     assert before["inactive"] == [False] * 3 and before["visible"] == [True] * 3
     s = page.sources()
