@@ -17,7 +17,10 @@ a tab of figures again (its content built on the first visit; Panel's dynamic ta
 ``--repo DIR``: serve another checkout, for before/after in one session; ``--smooth``: the same
 with the RTS smoother overlay on (``?smooth=1``: the smoother runs for every move and its series
 are sent with the estimates'), and the latency of switching the overlay on (the first time: its
-figure models are made; then shown again in place) and off, until the page has painted it.
+figure models are made; then shown again in place) and off, until the page has painted it;
+``--each-tab``: the T1 move with each tab open in turn (Explore aside: a move draws nothing
+there), done when the move's patch is applied (a tab of equations is typeset then), with the
+targets of the new views (issue 10: the lab's p50 <= 150 ms, p95 <= 300 ms for the tab open).
 """
 
 from __future__ import annotations
@@ -171,6 +174,72 @@ def tab_switches(browser, url: str, rounds: int) -> None:
           f"{np.percentile(paint, 50):6.0f} ms p95 {np.percentile(paint, 95):6.0f} ms", flush=True)
 
 
+#: Move slider ``name`` to ``value`` on whatever tab is open; resolve at the first patch applied that
+#: changes a model other than the sidebar (its own echo), two animation frames later:
+#: [ms to that patch applied, ms to painted]. (A tab of equations typesets while the patch is applied.)
+PATCH_MOVE_JS = """async ([name, value]) => {
+  const doc = Bokeh.documents[0];
+  const side = [...doc._all_models.values()].find(m => m.properties && m.properties.spec !== undefined
+                                                 && m.properties[name]);
+  const apply = doc.apply_json_patch;
+  let t0 = 0;
+  const result = new Promise((resolve) => {
+    doc.apply_json_patch = function (patch, buffers) {
+      const out = apply.call(this, patch, buffers);
+      const other = patch.events.some((e) => e.model == null || doc._all_models.get(e.model.id) !== side);
+      if (other) {
+        const t1 = performance.now();
+        doc.apply_json_patch = apply;
+        requestAnimationFrame(() => requestAnimationFrame(() => resolve([t1 - t0, performance.now() - t0])));
+      }
+      return out;
+    };
+  });
+  t0 = performance.now();
+  side[name] = value;
+  return await result;
+}"""
+
+#: JavaScript (an expression): the dashboard's Tabs model.
+TABS_MODEL = ("[...Bokeh.documents[0]._all_models.values()]"
+              ".find(m => m.tabs !== undefined && m.active !== undefined)")
+#: Tabs whose content a T1 move does not change (no run is drawn there).
+STILL_TABS = ("Explore",)
+#: The tabs of issue 10's new views, which keep the lab's change-to-painted targets when open.
+NEW_VIEWS = ("Model", "One step", "Gain and covariance", "Innovations", "Consistency", "Smoother")
+
+
+def each_tab(browser, url: str, moves: int) -> dict:
+    """Print the T1 move's latency with each tab open (a new page per tab, the tab opened and
+    drawn, one move unmeasured); ``{title: (painted p50, painted p95)}``."""
+    page = browser.new_page(viewport={"width": 1500, "height": 1000})
+    page.goto(url)
+    page.evaluate(READY_JS)
+    titles = page.evaluate(f"() => {TABS_MODEL}.tabs.map(t => t.title)")
+    page.close()
+    out = {}
+    for i, title in enumerate(titles):
+        if title in STILL_TABS:
+            continue
+        page = browser.new_page(viewport={"width": 1500, "height": 1000})
+        page.goto(url)
+        page.evaluate(READY_JS)
+        page.evaluate(f"(i) => {{ {TABS_MODEL}.active = i; }}", i)
+        page.wait_for_timeout(3000)  # its content built and drawn (MathJax loaded for equations)
+        page.evaluate(PATCH_MOVE_JS, ["T1", 0.35])
+        rows = []
+        for v in np.linspace(0.3, 3.0, moves):
+            page.wait_for_timeout(100)
+            rows.append(page.evaluate(PATCH_MOVE_JS, ["T1", round(float(v), 4)]))
+        page.close()
+        r = np.array(rows)
+        out[title] = (np.percentile(r[:, 1], 50), np.percentile(r[:, 1], 95))
+        print(f"tab {title[:30]:<30} T1 move: patch applied p50 {np.percentile(r[:, 0], 50):6.0f} ms p95 "
+              f"{np.percentile(r[:, 0], 95):6.0f} ms | change-to-painted p50 {out[title][0]:6.0f} ms "
+              f"p95 {out[title][1]:6.0f} ms", flush=True)
+    return out
+
+
 def free_port() -> int:
     """A TCP port free on 127.0.0.1."""
     with socket.socket() as s:
@@ -233,6 +302,8 @@ def main(argv=None) -> int:
     ap.add_argument("--smooth", action="store_true", help="also with the smoother overlay on")
     ap.add_argument("--tabs", type=int, default=0, metavar="ROUNDS",
                     help="also open every tab of figures again ROUNDS times (tab switch latency)")
+    ap.add_argument("--each-tab", action="store_true",
+                    help="also the T1 move's latency with each tab open (the new views' targets)")
     ap.add_argument("--repo", type=Path, default=None,
                     help="serve another checkout (e.g. a git worktree of an older commit) for before/after")
     ns = ap.parse_args(argv)
@@ -255,6 +326,7 @@ def main(argv=None) -> int:
                 toggles(browser, base, max(3, ns.moves // 2))
             if ns.tabs:
                 tab_switches(browser, base, ns.tabs)
+            tabs = each_tab(browser, base, ns.moves) if ns.each_tab else {}
             browser.close()
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
@@ -269,6 +341,11 @@ def main(argv=None) -> int:
         print(f"targets, smoother overlay on: lab p50 <= 150 ms: {sm['paint_p50']:.0f} ms "
               f"{ok(sm['paint_p50'] <= 150)}; lab p95 <= 300 ms: {sm['paint_p95']:.0f} ms "
               f"{ok(sm['paint_p95'] <= 300)}")
+    for title in NEW_VIEWS:
+        if title in tabs:
+            p50, p95 = tabs[title]
+            print(f"targets, {title} tab open: p50 <= 150 ms: {p50:.0f} ms {ok(p50 <= 150)}; "
+                  f"p95 <= 300 ms: {p95:.0f} ms {ok(p95 <= 300)}")
     return 0
 
 

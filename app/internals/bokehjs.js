@@ -7,9 +7,10 @@
   window.inscorePatched = [];
   const missing = (what) => console.error(`inscore: BokehJS internal ${what} is gone; ` +
                                           "update app/internals/bokehjs.js for this Bokeh version");
-  let dom, legend, legend_css, plot, layout_dom, visual;
+  let dom, legend, legend_css, plot, layout_dom, visual, widget;
   try {
     dom = Bokeh.require("core/dom");
+    widget = Bokeh.require("models/widgets/widget");
     visual = Bokeh.require("core/visuals/visual");
     legend = Bokeh.require("models/annotations/legend");
     legend_css = Bokeh.require("styles/legend.css");
@@ -115,4 +116,40 @@
     Visuals.prototype._get_css_value = function () { return ""; };
     window.inscorePatched.push("VisualProperties._get_css_value");
   } else missing("core/visuals/visual VisualProperties._get_css_value");
+  // 5. A Div (or another widget) whose text holds TeX converts every $$...$$ of it to SVG again
+  //    each time the text changes (MathJax's tex2svg, which also builds a new TeX parser with all
+  //    its packages each call: ~8-25 ms an equation here), though a slider move changes only some
+  //    equations of a tab: a T1 move on the Model tab re-typeset all 20 of its four Divs, ~200 ms
+  //    of the browser's main thread before it could paint. The SVG markup of each equation is now
+  //    kept (the 400 last used, by TeX and display mode) and put in again for the same TeX; an
+  //    equation not seen before goes to MathJax as in Bokeh's process_tex, whose loop this is.
+  const Widget = widget.WidgetView, wp = Widget && Widget.prototype;
+  if (wp && typeof wp.process_tex === "function") {
+    const process_tex = wp.process_tex, kept = new Map(), KEEP = 400;
+    const svg = (mj, math, display) => {
+      const key = (display ? "D" : "I") + math;
+      let html = kept.get(key);
+      if (html === undefined) {
+        html = mj.tex2svg(math, {display}).outerHTML;
+        if (kept.size >= KEEP) kept.delete(kept.keys().next().value);  // the least recently used
+      } else kept.delete(key);
+      kept.set(key, html);
+      return html;
+    };
+    wp.process_tex = function (text) {
+      const mj = this.provider.MathJax;
+      if (mj == null || typeof mj.find_tex !== "function" || typeof mj.tex2svg !== "function")
+        return process_tex.call(this, text);
+      const out = [];
+      let last = 0;
+      for (const part of mj.find_tex(text)) {
+        out.push(text.slice(last, part.start.n), svg(mj, part.math, part.display));
+        last = part.end.n;
+      }
+      if (last < text.length) out.push(text.slice(last));
+      return out.join("");
+    };
+    wp.process_tex.inscoreOriginal = process_tex;
+    window.inscorePatched.push("WidgetView.process_tex");
+  } else missing("models/widgets/widget WidgetView.process_tex");
 })();

@@ -8,7 +8,8 @@ from .base import InternalsChanged
 __all__ = ["BOKEHJS_NAMES", "bokehjs_patches", "check"]
 
 
-#: What ``app/internals/bokehjs.js`` uses of BokehJS, as written in the installed ``bokeh.js``.
+#: What ``app/internals/bokehjs.js`` uses of BokehJS, as written in the installed ``bokeh.js`` (and
+#: ``bokeh-widgets.js``, for the widgets' TeX).
 BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet", "_update(css) {",
                  "/* models/annotations/legend.js */", "class LegendView ", "_render_items() {",
                  "get _should_rerender_items() {", "_toggle_inactive({ el, item }) {",
@@ -18,15 +19,19 @@ BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet
                  "measure_layout() {", "update_bbox() {", "after_layout() {", "invalidate_layout() {",
                  "this._layout_computed = true;",
                  "/* core/visuals/visual.js */", "class VisualProperties {", "_get_css_value(name) {",
-                 "return style.getPropertyValue(`${this.css_prefix}${name}`);")
+                 "return style.getPropertyValue(`${this.css_prefix}${name}`);",
+                 # (in bokeh-widgets.js)
+                 "/* models/widgets/widget.js */", "class WidgetView ", "process_tex(text) {",
+                 "const tex_parts = this.provider.MathJax.find_tex(text);",
+                 "this.provider.MathJax.tex2svg(part.math, { display: part.display }).outerHTML")
 
 
 def bokehjs_patches() -> str:
     """A ``<script>`` of ``app/internals/bokehjs.js``: the page's patches of BokehJS (a repaint
     that forces no style recalculation per annotation, a legend not rebuilt for new data, a
     figure whose inside changed laid out alone instead of the whole page, visuals that do not
-    ask the browser for CSS variables nothing sets). It must come after ``bokeh.min.js`` and
-    before a document is drawn (the page template's postamble)."""
+    ask the browser for CSS variables nothing sets, an equation's SVG kept for its TeX). It must
+    come after ``bokeh.min.js`` and before a document is drawn (the page template's postamble)."""
     from pathlib import Path
 
     return "<script>\n" + Path(__file__).with_name("bokehjs.js").read_text() + "</script>"
@@ -34,12 +39,14 @@ def bokehjs_patches() -> str:
 
 def check() -> None:
     """Raise :class:`InternalsChanged` if a name of :data:`BOKEHJS_NAMES` is not in the installed
-    ``bokeh.js``."""
+    ``bokeh.js`` or ``bokeh-widgets.js``."""
     from pathlib import Path
 
     import bokeh
 
-    source = (Path(bokeh.__file__).parent / "server" / "static" / "js" / "bokeh.js").read_text()
+    js = Path(bokeh.__file__).parent / "server" / "static" / "js"
+    source = (js / "bokeh.js").read_text() + (js / "bokeh-widgets.js").read_text()
     for name in BOKEHJS_NAMES:
         if name not in source:
-            raise InternalsChanged(f"bokeh.js no longer has {name!r} (app/internals/bokehjs.js patches it)")
+            raise InternalsChanged(f"bokeh.js / bokeh-widgets.js no longer has {name!r} "
+                                   "(app/internals/bokehjs.js patches it)")

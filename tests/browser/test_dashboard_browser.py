@@ -173,7 +173,8 @@ def test_the_page_patches_of_bokehjs_keep_the_legends_working(page):
     assert page.pg.evaluate("() => window.inscorePatched") == ["InlineStyleSheet._update",
                                                                "LegendView._render_items",
                                                                "PlotView.invalidate_layout",
-                                                               "VisualProperties._get_css_value"]
+                                                               "VisualProperties._get_css_value",
+                                                               "WidgetView.process_tex"]
     before = page.pg.wait_for_function(f"() => ({LEGEND_JS})('keep')").json_value()
     assert before["labels"] == ["estimate +-2 sigma", "true", "estimate"]
     assert before["inactive"] == [False] * 3 and before["visible"] == [True] * 3
@@ -233,3 +234,48 @@ def test_a_page_moved_there_shows_the_same_data_as_a_page_opened_there(open_page
         for c, v in fresh[k].items():
             np.testing.assert_array_equal(moved[k][c], v, err_msg=f"source {k}, column {c}")
     assert a.errors == [] and b.errors == []
+
+
+#: JavaScript: for each view of a Div with TeX, [equations in its text, its markup from the page's
+#: process_tex equals Bokeh's own (MathJax's per-conversion ids aside)]; and the tex2svg calls
+#: counted since ``count`` was set up.
+TEX_JS = """(count) => {
+  const mj = Bokeh.require("models/text/providers").default_provider.MathJax;
+  if (count === "start") {
+    const tex2svg = mj.tex2svg;
+    window.inscoreTexCalls = 0;
+    mj.tex2svg = function (...args) { window.inscoreTexCalls++; return tex2svg.apply(this, args); };
+    return null;
+  }
+  const views = [];
+  const walk = (v) => {
+    if (v.model && v.model.type === "Div" && mj.find_tex(v.model.text).length > 0) views.push(v);
+    if (typeof v.children === "function") for (const c of v.children()) walk(c);
+  };
+  for (const root of Bokeh.index.roots) walk(root);
+  const calls = window.inscoreTexCalls;
+  const ids = (html) => html.replace(/MJX-\\d+-/g, "MJX-");
+  const out = views.map((v) => [mj.find_tex(v.model.text).length,
+    ids(v.process_tex(v.model.text)) === ids(v.process_tex.inscoreOriginal.call(v, v.model.text))]);
+  return {views: out, calls};
+}"""
+
+
+def test_a_move_typesets_only_the_equations_it_changed(page):
+    """``app/internals/bokehjs.js`` keeps each equation's SVG: a T1 move on the Model tab sends
+    all its Divs' text again, and MathJax converts only the equations whose TeX changed (fewer
+    than the tab holds), while every Div's markup is what Bokeh's own process_tex makes of its
+    text (a kept SVG never stands for another equation)."""
+    from offline import open_tab
+
+    open_tab(page, "Model")  # (once MathJax has typeset its equations)
+    before = page.pg.evaluate(TEX_JS, "check")
+    page.pg.evaluate(TEX_JS, "start")
+    page.press("T1 (s)", "ArrowRight")
+    page.pg.wait_for_function("() => window.inscoreTexCalls > 0")  # (a patch is applied in one task)
+    after = page.pg.evaluate(TEX_JS, "check")
+    equations = sum(n for n, _ in after["views"])
+    assert len(after["views"]) >= 4 and equations >= 15, after
+    assert all(same for _, same in before["views"] + after["views"]), (before, after)
+    assert 0 < after["calls"] < equations, f"{after['calls']} conversions for {equations} equations"
+    assert page.errors == []
