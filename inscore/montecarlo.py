@@ -23,13 +23,12 @@ __all__ = ["MonteCarloResult", "run_monte_carlo"]
 
 #: Memory a chunk of runs may take: the runs are simulated and filtered this many at a time.
 _CHUNK_BYTES = 256 * 2**20
-#: float64 values per step and run that a chunk holds in its stacked arrays and their per-run
-#: sources: ``x_true`` (5 states) and ``u`` (2 readings) once in each Simulation's cached
-#: arrays and once more in the ``np.stack`` copies, 2 x (5 + 2) = 14. It is a budget, not the
-#: peak: each Simulation also keeps its ten one-column arrays (t, x, v, theta, a, omega, b1,
-#: b2, a_m, omega_m) until the chunk is done, so a chunk peaks at about 24 x 8 x N bytes per
-#: run, ~1.7 x _CHUNK_BYTES (the indirect modes' estimates add 7 more per step and run).
-_FLOATS_PER_RUN_STEP = 14
+#: float64 values per step and run that a chunk holds: the stacked ``x_true`` (5 states) and
+#: ``u`` (2 readings), filled straight from each Simulation's one-column arrays, and those ten
+#: arrays (t, x, v, theta, a, omega, b1, b2, a_m, omega_m), kept until the chunk is done:
+#: 5 + 2 + 10 = 17. (The indirect modes' path also makes each Simulation's ``x_true`` and ``u``
+#: and the estimates: about 7 + 7 more per step and run.)
+_FLOATS_PER_RUN_STEP = 17
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,9 +124,14 @@ def run_monte_carlo(scenario: Scenario | None = None, runs: int = 50, seed=0,
     while done < runs:
         r = min(chunk, runs - done)
         sims = [simulate(sc, seed=children[done + i]) for i in range(r)]
-        x_true = np.stack([s.x_true for s in sims])
+        x_true = np.empty((r, N, 5))
+        for i, s in enumerate(sims):  # the states' columns straight into the stack (no per-run copy)
+            for j, col in enumerate((s.x, s.v, s.b1, s.theta, s.b2)):
+                x_true[i, :, j] = col
         if mode == "direct" and block:  # recursion and sums in one compiled pass
-            u = np.stack([s.u for s in sims])
+            u = np.empty((r, N, 2))
+            for i, s in enumerate(sims):
+                u[i, :, 0], u[i, :, 1] = s.a_m, s.omega_m
             y = np.stack([s.y for s in sims]) if M else np.zeros((r, 0, 2))
             mc_direct_block(model.Phi, model.Delta, seq.K, x0, u, y, aid, x_true, Pinv, Sinv,
                              nees_sum, se_sum, nis_sum)

@@ -27,8 +27,11 @@ STATE_COLORS = (OKABE_ITO["blue"], OKABE_ITO["orange"], OKABE_ITO["green"], OKAB
 #: State labels with units.
 STATE_LABELS = ("x (m)", "v (m/s)", "b1 (m/s²)", "θ (rad)", "b2 (rad/s)")
 
-#: Points per line sent to the browser.
-POINTS = 1500
+#: Points per line sent to the browser (min-max: the first, lowest and highest sample of each of
+#: POINTS/2 bins, so a 1170 px figure gets a bin every ~4 px and loses no extreme). Chromium
+#: rasterizes a noisy series' zig-zag at its compositor commit: the Consistency tab's three figures
+#: repainted in 54-75 ms with 600 points against 85-94 ms with 1500 (alternated, in-page).
+POINTS = 600
 
 
 def decimate(n: int, y: np.ndarray | None = None, points: int = POINTS) -> np.ndarray:
