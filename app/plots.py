@@ -94,7 +94,7 @@ from .downsample import BAND_BINS, LINE_POINTS, band, empty_columns, line, line_
 from .figspecs import GUIDE, OKABE_ITO, OUTAGE, TEXT, Spec, specs
 
 __all__ = ["BAND_BINS", "LINE_POINTS", "OKABE_ITO", "TEXT", "Figures", "band", "empty_columns", "line",
-           "changed_columns", "line_indices", "same_array", "specs"]
+           "changed_columns", "line_indices", "same_array", "set_data", "specs"]
 
 #: Kept for app/dashboard.py until it calls :func:`empty_columns` (issue 9: no private name
 #: across modules); remove with that call.
@@ -160,6 +160,21 @@ def changed_columns(old: Mapping, new: Mapping) -> dict | None:
         return None
     diff = {k: v for k, v in new.items() if not same_array(old[k], v)}
     return None if len(diff) == len(new) else diff
+
+
+def set_data(src, cols: Mapping) -> bool:
+    """Give the ``ColumnDataSource`` ``src`` the columns ``cols``, sending only what changed
+    (:func:`changed_columns`): nothing when they equal its own, else only the differing columns
+    (one ``ColumnDataChanged`` naming them), or the whole data when the names differ or every
+    column is new. True when something was set."""
+    new = changed_columns(src.data, cols)
+    if new is None:
+        src.data = cols
+    elif new:
+        src.data.update(new)
+    else:
+        return False
+    return True
 
 
 @contextlib.contextmanager
@@ -357,19 +372,8 @@ class Figures:
 
         Call inside ``pn.io.hold`` / a document hold so the browser gets one message.
         """
-        changed = set()
-        for key, cols in data.items():
-            src = self.sources.get(key)
-            if src is None:
-                continue
-            new = changed_columns(src.data, cols)
-            if new is None:
-                src.data = cols
-            elif new:  # only these columns go to the browser (one ColumnDataChanged event)
-                src.data.update(new)
-            else:
-                continue
-            changed.add(key)
+        changed = {key for key, cols in data.items()
+                   if (src := self.sources.get(key)) is not None and set_data(src, cols)}
         with self._lock, contextlib.ExitStack() as frozen:  # a figure made meanwhile gets these windows
             if outages is not None:
                 self._windows = tuple((float(a), float(b)) for a, b in outages)

@@ -180,3 +180,24 @@ def test_smoother_view(run):
     band_s, band_f = view.src["eband_s"].data, view.src["eband_f"].data
     mid = (band_s["t"] > 9) & (band_s["t"] < 10)
     assert np.all(band_s["hi"][mid] < band_f["hi"][mid])
+
+
+def test_a_view_sends_only_the_sources_that_changed(run):
+    """``app.plots.set_data`` in the views' ``show``: the same payload again sends nothing, and a
+    T1 move (the position channel only: the model's channels are decoupled) leaves the angle
+    channel's gains and sigmas of the gain tab as they were."""
+    from bokeh.document import Document
+
+    view = GainView()
+    doc = Document()
+    doc.add_root(view.build(Ctx()).get_root(doc))
+    view.show(view.prepare(run))
+    sources = {id(s): k for k, s in view.src.items()}
+    sent = []
+    doc.on_change(lambda e: sent.append(sources[id(e.model)]) if id(getattr(e, "model", None)) in sources
+                  else None)
+    view.show(view.prepare(run))
+    assert sent == []
+    view.show(view.prepare(make_run(T1=2.0)))
+    parts = ("K", "Kss", "prior", "post", "ss_prior", "ss_post")
+    assert set(sent) == {f"{p}{i}" for i in (0, 1, 2) for p in parts}

@@ -12,6 +12,7 @@ import numpy as np
 import inscore
 
 from ..inputs import RangeInput
+from ..plots import set_data
 from . import TabView
 from .common import OKABE_ITO, STATE_COLORS, STATE_LABELS, break_gaps, decimate, figure_for, markdown
 
@@ -141,7 +142,7 @@ class ConsistencyView(TabView):
 
     def show(self, payload: dict) -> None:
         for key, data in payload["cols"].items():
-            self.src[key].data = data
+            set_data(self.src[key], data)  # only what changed goes to the browser
         i = payload["state"]
         self._rmse_line.glyph.line_color = STATE_COLORS[i]
         self._rmse_fig.yaxis.axis_label = payload["unit"]

@@ -8,6 +8,7 @@ import numpy as np
 
 import inscore
 
+from ..plots import set_data
 from . import TabView
 from .common import OKABE_ITO, STATE_COLORS, STATE_LABELS, break_gaps, decimate, figure_for, markdown
 
@@ -98,7 +99,7 @@ class GainView(TabView):
 
     def show(self, payload: dict) -> None:
         for key, data in payload["cols"].items():
-            self.src[key].data = data
+            set_data(self.src[key], data)  # only what changed goes to the browser
         self.settle.object = payload["settle"]
 
 

@@ -10,6 +10,7 @@ import inscore
 
 from ..figspecs import SMOOTH_COLOR as SMOOTH
 from ..figspecs import SMOOTHED
+from ..plots import set_data
 from . import TabView
 from .common import (
     OKABE_ITO,
@@ -121,7 +122,7 @@ class SmootherView(TabView):
 
     def show(self, payload: dict) -> None:
         for key, data in payload["cols"].items():
-            self.src[key].data = data
+            set_data(self.src[key], data)  # only what changed goes to the browser
         lab = STATE_LABELS[payload["state"]]
         self.figs[0].title.text = f"Filter and smoother estimates of {lab} with ±2σ"
         self.figs[1].title.text = f"Errors in {lab} (estimate minus truth) with ±2σ"
