@@ -109,7 +109,12 @@ def run_monte_carlo(scenario: Scenario | None = None, runs: int = 50, seed=0,
     aid = idx[keep]
     M = aid.shape[0]
     seq = covariance_sequence(model, N, aid)
-    Pinv = np.ascontiguousarray(_inv_stack(np.asarray(seq.P)))
+    # P^-1 of the rows the Riccati recursion wrote, spread to every step by the row that holds
+    # its P (the same numbers as inverting all of P; the lab's 10,001 steps hold 1,391 distinct
+    # rows once the recursion sits at its fixed point), and P itself is not completed
+    rows, src = seq.stored()
+    distinct, which = np.unique(src, return_inverse=True)
+    Pinv = np.ascontiguousarray(_inv_stack(rows[distinct])[which])
     Sinv = _inv_stack(np.asarray(seq.S)) if M else np.zeros((0, 2, 2))
     block = is_block_model(model)
     children = (seed if isinstance(seed, np.random.SeedSequence)
@@ -152,4 +157,4 @@ def run_monte_carlo(scenario: Scenario | None = None, runs: int = 50, seed=0,
         scenario=sc, tuning=tuning, mode=mode, runs=runs, seed=seed, t=t, t_aid=t[aid],
         nees=nees_sum / runs, nis=nis_sum / runs,
         nees_bounds=chi2_bounds(5, runs), nis_bounds=chi2_bounds(2, runs),
-        rmse_t=np.sqrt(se_sum / runs), sigma_t=np.sqrt(np.einsum("kii->ki", seq.P)))
+        rmse_t=np.sqrt(se_sum / runs), sigma_t=np.sqrt(seq.diagonal()))

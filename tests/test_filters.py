@@ -160,6 +160,23 @@ def test_monte_carlo_modes_agree_and_reuse_the_gain_sequence(monkeypatch):
     assert np.all(a.rmse_t[-1] ** 2 * 8 >= (sim.x_true[-1] - e.x_hat[-1]) ** 2 - 1e-12)
 
 
+def test_monte_carlo_nees_and_sigma_are_those_of_each_runs_own_filter():
+    """The Monte Carlo's P^-1 comes from the rows the recursion wrote (``stored()``) and its sigma
+    from ``diagonal()``: the same as each run's own filter gives with its complete ``P``, with an
+    outage and the fixed point of the recursion inside the run."""
+    sc = inscore.Scenario(duration=12, outages=((4.0, 6.0),))
+    runs = 3
+    mc = inscore.run_monte_carlo(sc, runs=runs, seed=5)
+    nees = np.zeros(sc.n_steps)
+    for child in np.random.SeedSequence(5).spawn(runs):
+        sim = inscore.simulate(sc, seed=child)
+        est = inscore.run_filter(sim)
+        err = sim.x_true - est.x_hat
+        nees += np.einsum("ni,nij,nj->n", err, np.linalg.inv(est.P), err)
+    np.testing.assert_allclose(mc.nees, nees / runs, rtol=1e-9)
+    np.testing.assert_array_equal(mc.sigma_t, np.sqrt(np.einsum("kii->ki", est.P)))
+
+
 def test_bad_mode_is_refused():
     sim = inscore.simulate(inscore.Scenario(duration=1))
     with pytest.raises(inscore.InscoreValueError, match="mode = 'kalman'.*direct"):
