@@ -54,11 +54,25 @@ def _numbers(tex: str) -> np.ndarray:
     return np.array([float(x) for x in re.findall(r"-?\d+(?:\.\d+)?(?:e-?\d+)?", tex)])
 
 
-def _block(tex: str, label: str) -> str:
-    """The bmatrix that follows ``label =`` in ``tex``."""
-    start = tex.index(label + " = ")
-    end = tex.index(r"\end{bmatrix}", start)
-    return tex[start + len(label) + 3:end]
+_GRID = re.compile(r'<span class="mx" style="grid-template-columns:repeat\((\d+),auto\)">'
+                   r"((?:<span>[^<]*(?:<sup>[^<]*</sup>)?</span>)*)</span>")
+
+
+def _grids(html: str) -> list[np.ndarray]:
+    """Every matrix grid of ``html`` as numbers, in its shape (the page shows
+    ``a · 10<sup>b</sup>`` and the minus sign U+2212)."""
+    out = []
+    for m in _GRID.finditer(html):
+        cells = re.findall(r"<span>(.*?)</span>", m[2].replace("<sup>", "e").replace("</sup>", ""))
+        values = [float(c.replace("\u2212", "-").replace("\u2009·\u200910e", "e")) for c in cells]
+        out.append(np.array(values).reshape(-1, int(m[1])))
+    return out
+
+
+def _block(html: str, label: str) -> np.ndarray:
+    """The matrix that follows ``label =`` in an equation's HTML, as numbers (flat)."""
+    start = html.index(label + " = ")
+    return _grids(html[start:])[0].ravel()
 
 
 def test_every_view_is_a_tabview():
@@ -74,15 +88,15 @@ def test_model_view_shows_build_model(run):
     ex = inscore.build_model(run.scenario.replace(discretization="exact"), run.tuning)
     assert view.euler.text == payload["euler"] and view.exact.text == payload["exact"]
     for tex, m in ((view.euler.text, eu), (view.exact.text, ex)):
-        np.testing.assert_allclose(_numbers(_block(tex, r"\Phi")), m.Phi.ravel(), rtol=1e-3, atol=0)
-        np.testing.assert_allclose(_numbers(_block(tex, "Q_d")), m.Qd.ravel(), rtol=1e-3, atol=0)
-        np.testing.assert_allclose(_numbers(_block(tex, "R_d")), m.Rd.ravel(), rtol=1e-3)
-    dPhi = _numbers(_block(view.diff.text, r"\Phi_{exact} - \Phi_{Euler}"))
+        np.testing.assert_allclose(_block(tex, r"\Phi"), m.Phi.ravel(), rtol=1e-3, atol=0)
+        np.testing.assert_allclose(_block(tex, "Q_d"), m.Qd.ravel(), rtol=1e-3, atol=0)
+        np.testing.assert_allclose(_block(tex, "R_d"), m.Rd.ravel(), rtol=1e-3)
+    dPhi = _block(view.diff.text, r"\Phi_{exact} - \Phi_{Euler}")
     diff = ex.Phi - eu.Phi  # rounding residue (below 1e-12 of the largest entry) is shown as 0
     np.testing.assert_allclose(dPhi, diff.ravel(), rtol=1e-2, atol=1e-12 * np.max(np.abs(diff)))
     A = inscore.continuous_model(run.scenario.T1, run.scenario.T2)["A"]
-    np.testing.assert_allclose(_numbers(_block(view.continuous.text, "A")), A.ravel(), rtol=1e-3)
-    assert "(11a)" in view.euler.text and "(13)" in view.euler.text and "$$" in view.euler.text
+    np.testing.assert_allclose(_block(view.continuous.text, "A"), A.ravel(), rtol=1e-3)
+    assert "(11a)" in view.euler.text and "(13)" in view.euler.text and r"\(" in view.euler.text
     # Euler refused (h >= 2 T): the view says why and still shows exact
     bad = run.scenario.replace(discretization="exact", T2=0.004)
     p = view.prepare(Run(bad, run.tuning, "direct", run.sim, run.est))
@@ -102,11 +116,12 @@ def test_step_view_equals_run_filter(run):
     np.testing.assert_allclose(st.x_post, run.est.x_hat[k], rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(st.P_post, run.est.P[k], rtol=1e-10, atol=1e-15)
     assert view.slider.value == 57 and f"k = {k}" in view.where.object
-    shown = _numbers(view.divs["cov"].text.split("=")[-1].split(r"\qquad")[0])
-    np.testing.assert_allclose(shown, run.est.P[k].ravel(), rtol=1e-3, atol=0)
+    np.testing.assert_allclose(_grids(view.divs["cov"].text)[-1], run.est.P[k], rtol=1e-3, atol=0)
     K = inscore.covariance_sequence(run.est.model, run.est.P.shape[0], run.est.aid_index).K[57]
-    np.testing.assert_allclose(_numbers(view.divs["gain"].text.split("=")[-1].split(r"\qquad")[0]),
-                               K.ravel(), rtol=1e-3)
+    np.testing.assert_allclose(_grids(view.divs["gain"].text)[-1], K, rtol=1e-3)
+    # the text a screen reader reads (the visually hidden alternative) holds the same numbers
+    alt = view.divs["gain"].text.split("=")[-1]
+    np.testing.assert_allclose(_numbers(alt), K.ravel(), rtol=1e-3)
     view.epoch = 10**6  # clipped to the last epoch
     assert view.prepare(run)["j"] == M - 1
 
@@ -201,3 +216,30 @@ def test_a_view_sends_only_the_sources_that_changed(run):
     view.show(view.prepare(make_run(T1=2.0)))
     parts = ("K", "Kss", "prior", "post", "ss_prior", "ss_post")
     assert set(sent) == {f"{p}{i}" for i in (0, 1, 2) for p in parts}
+
+
+def test_an_equation_shows_its_matrices_as_grids_and_its_symbols_as_tex():
+    """``equation``: each matrix of numbers becomes a grid of the same numbers (rows and
+    columns kept, ``a·10^b`` written as such), the TeX between them is left to MathJax inline,
+    and TeX whose parts are not whole around a matrix goes to MathJax as one equation."""
+    from app.views.common import equation, equation_html, matrix_tex
+
+    A = np.array([[1.0, -4.967e-5, 0.0], [2.5e-9, 0.16, -0.01]])
+    b = np.array([[0.5], [-3.0]])
+    tex = rf"\Phi = {matrix_tex(A)}, \quad \mathbf y = {matrix_tex(b)}"
+    html = equation_html(tex)
+    grids = _grids(html)
+    assert [g.shape for g in grids] == [(2, 3), (2, 1)]
+    np.testing.assert_allclose(grids[0], A, rtol=1e-3)
+    np.testing.assert_allclose(grids[1], b)
+    assert html.startswith(r"\(\Phi = \)") and r"\(, \quad \mathbf y = \)" in html
+    assert "bmatrix" not in html and "$$" not in html
+    assert "−4.967\u2009·\u200910<sup>−5</sup>" in html  # as typeset: minus sign, raised exponent
+    # the visible part is hidden from screen readers, which read the text alternative
+    full = equation(tex)
+    assert '<span class="eq" aria-hidden="true">' + html + "</span>" in full
+    assert "Phi = [1 , -4.967e-5 , 0 ; 2.5e-9 , 0.16 , -0.01]" in full
+    # braces open across a matrix: MathJax gets the whole equation
+    whole = rf"\left( {matrix_tex(A)} \right)"
+    assert equation_html(whole) == f"$$ {whole} $$"
+    assert equation_html(r"\dot x = A x") == r"$$ \dot x = A x $$"  # no matrix, display math

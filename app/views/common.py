@@ -2,8 +2,9 @@
 decimation to a few thousand points, and matrices as LaTeX.
 
 Math is rendered by the MathJax that Bokeh bundles (``bokeh-mathjax``, served by the
-dashboard's own server): a :class:`bokeh.models.Div` whose text holds ``$$...$$`` is
-typeset in the browser, no external host involved.
+dashboard's own server): a :class:`bokeh.models.Div` whose text holds ``$$...$$`` or
+``\\(...\\)`` is typeset in the browser, no external host involved. The matrices of numbers
+in an equation are HTML grids beside the typeset symbols (:func:`equation_html`).
 """
 
 from __future__ import annotations
@@ -12,9 +13,9 @@ import re
 
 import numpy as np
 
-__all__ = ["CODE_CSS", "OKABE_ITO", "STATE_COLORS", "STATE_LABELS", "break_gaps", "decimate",
-           "envelope", "equation", "figure_for", "line_cols", "markdown", "matrix_tex",
-           "outage_cols", "tex_alt", "vector_tex"]
+__all__ = ["CODE_CSS", "MATRIX_CSS", "OKABE_ITO", "STATE_COLORS", "STATE_LABELS", "break_gaps",
+           "decimate", "envelope", "equation", "equation_html", "figure_for", "line_cols",
+           "markdown", "matrix_html", "matrix_tex", "outage_cols", "tex_alt", "vector_tex"]
 
 #: Okabe & Ito's colour-blind-safe palette.
 OKABE_ITO = {
@@ -166,9 +167,82 @@ def tex_alt(tex: str) -> str:
     return re.sub(r"\s+", " ", t).strip()
 
 
+#: The stylesheet of a Div that shows :func:`equation` s: a matrix of numbers is a grid with
+#: square brackets drawn by its borders, centred on the math axis like MathJax's ``bmatrix``.
+MATRIX_CSS = """
+.mx { display: inline-grid; position: relative; vertical-align: middle; margin: 0.2em 0.3em;
+      padding: 0.1em 0.5em; column-gap: 1em; row-gap: 0.1em; text-align: center;
+      white-space: nowrap; font-family: "Latin Modern Roman", "CMU Serif", "Times New Roman",
+      "Liberation Serif", "DejaVu Serif", serif; font-size: 115%; line-height: 1.3; }
+.mx::before, .mx::after { content: ""; position: absolute; top: 0; bottom: 0; width: 0.3em;
+      border: 0.08em solid currentColor; }
+.mx::before { left: 0; border-right: none; }
+.mx::after { right: 0; border-left: none; }
+.mx sup { font-size: 70%; line-height: 0; }
+.eq { white-space: nowrap; }
+"""
+
+#: A ``bmatrix`` as :func:`matrix_tex` writes it (no nesting).
+_BMATRIX = re.compile(r"\\begin\{bmatrix\}(.*?)\\end\{bmatrix\}", re.S)
+#: A cell written as ``a\cdot 10^{b}``.
+_SCI = re.compile(r"(-?[0-9.]+)\\cdot 10\^\{(-?[0-9]+)\}")
+
+
+def _cell_html(cell: str) -> str:
+    cell = _SCI.sub("\\1\u2009·\u200910<sup>\\2</sup>", cell.strip())
+    return cell.replace("-", "\u2212")  # the minus sign, as typeset
+
+
+def matrix_html(body: str) -> str:
+    """The HTML grid (class ``mx``, :data:`MATRIX_CSS`) of a ``bmatrix`` body written by
+    :func:`matrix_tex`: rows split at ``\\\\``, cells at ``&``."""
+    rows = [row.split("&") for row in body.split("\\\\")]
+    cols = max(len(row) for row in rows)
+    cells = "".join(f"<span>{_cell_html(c)}</span>" for row in rows for c in row)
+    return f'<span class="mx" style="grid-template-columns:repeat({cols},auto)">{cells}</span>'
+
+
+def _balanced(tex: str) -> bool:
+    depth = 0
+    for ch in tex:
+        depth += {"{": 1, "}": -1}.get(ch, 0)
+        if depth < 0:
+            return False
+    return depth == 0 and r"\left" not in tex and r"\right" not in tex
+
+
+def equation_html(tex: str) -> str:
+    """The visible HTML of an equation: each ``bmatrix`` of numbers as an HTML grid
+    (:func:`matrix_html`) and the TeX between them as inline math for MathJax (``\\(...\\)``).
+
+    The numbers change with every slider move and the symbols do not: a browser converts an
+    equation's TeX to SVG in ~6-25 ms and a grid of numbers costs it nothing, while the symbols'
+    SVG is kept (``app/internals/bokehjs.js``). TeX whose parts between the matrices are not
+    whole (braces open across a matrix, ``\\left``/``\\right``) is left to MathJax whole
+    (``$$...$$``).
+    """
+    parts, last = [], 0
+    for m in _BMATRIX.finditer(tex):
+        parts += [tex[last:m.start()], m[1]]
+        last = m.end()
+    parts.append(tex[last:])
+    texts = parts[0::2]
+    if len(parts) == 1 or not all(_balanced(t) for t in texts):
+        return f"$$ {tex} $$"
+    out = []
+    for i, part in enumerate(parts):
+        if i % 2:
+            out.append(matrix_html(part))
+        elif part.strip():
+            out.append(rf"\({part}\)")
+    return "".join(out)
+
+
 def equation(tex: str, style: str = "") -> str:
-    """HTML of one displayed equation: ``$$tex$$`` for MathJax to typeset, and beside it the
-    :func:`tex_alt` text, visually hidden, as the equation's text alternative (the page marks
-    MathJax's SVG ``aria-hidden``, see ``app.dashboard.PAGE_TEMPLATE``)."""
+    """HTML of one displayed equation (:func:`equation_html`: matrices of numbers as grids, the
+    symbols for MathJax to typeset), and beside it the :func:`tex_alt` text, visually hidden, as
+    the equation's text alternative: the visible part is ``aria-hidden`` (and the page marks
+    MathJax's SVG so too, see ``app.layout``). Show it in a Div with :data:`MATRIX_CSS`."""
     attr = f' style="{style}"' if style else ""
-    return f'<div{attr}>$$ {tex} $$<span style="{_SR_ONLY}">{tex_alt(tex)}</span></div>'
+    return (f'<div{attr}><span class="eq" aria-hidden="true">{equation_html(tex)}</span>'
+            f'<span style="{_SR_ONLY}">{tex_alt(tex)}</span></div>')

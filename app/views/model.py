@@ -12,7 +12,7 @@ import numpy as np
 import inscore
 
 from . import TabView
-from .common import equation, markdown, matrix_tex
+from .common import MATRIX_CSS, equation, markdown, matrix_tex
 
 __all__ = ["ModelView"]
 
@@ -64,10 +64,11 @@ class ModelView(TabView):
 
         self.ctx = ctx
         style = {"overflow-x": "auto", "font-size": "95%"}
-        self.continuous = Div(text="", styles=style, sizing_mode="stretch_width")
-        self.euler = Div(text="", styles=style, sizing_mode="stretch_width")
-        self.exact = Div(text="", styles=style, sizing_mode="stretch_width")
-        self.diff = Div(text="", styles=style, sizing_mode="stretch_width")
+        kw = {"styles": style, "stylesheets": [MATRIX_CSS], "sizing_mode": "stretch_width"}
+        self.continuous = Div(text="", **kw)
+        self.euler = Div(text="", **kw)
+        self.exact = Div(text="", **kw)
+        self.diff = Div(text="", **kw)
         self.header = markdown("", sizing_mode="stretch_width")
         return pn.Column(
             self.header,

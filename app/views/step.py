@@ -10,7 +10,7 @@ import inscore
 
 from ..inputs import RangeInput
 from . import TabView
-from .common import equation, markdown, matrix_tex, vector_tex
+from .common import MATRIX_CSS, equation, markdown, matrix_tex, vector_tex
 
 __all__ = ["StepView"]
 
@@ -69,7 +69,7 @@ class StepView(TabView):
         self.slider.param.watch(self._on_slider, "value")
         self.where = markdown("", sizing_mode="stretch_width")
         style = {"overflow-x": "auto"}
-        self.divs = {k: Div(text="", styles=style, sizing_mode="stretch_width")
+        self.divs = {k: Div(text="", styles=style, stylesheets=[MATRIX_CSS], sizing_mode="stretch_width")
                      for k in ("prior", "gain", "update", "cov", "next")}
         return pn.Column(self.slider,
                          self.where, *(pn.pane.Bokeh(d) for d in self.divs.values()),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 pytestmark = pytest.mark.browser
@@ -253,29 +255,55 @@ TEX_JS = """(count) => {
     if (typeof v.children === "function") for (const c of v.children()) walk(c);
   };
   for (const root of Bokeh.index.roots) walk(root);
+  const text = views.map((v) => v.model.text).join("|");
+  if (count === "text") return text;  // (without converting anything)
   const calls = window.inscoreTexCalls;
   const ids = (html) => html.replace(/MJX-\\d+-/g, "MJX-");
   const out = views.map((v) => [mj.find_tex(v.model.text).length,
     ids(v.process_tex(v.model.text)) === ids(v.process_tex.inscoreOriginal.call(v, v.model.text))]);
-  return {views: out, calls};
+  return {views: out, calls, text};
 }"""
 
 
+#: What the page shows of its Divs (their rendered text).
+SHOWN_JS = """() => { const out = [];
+  const walk = (v) => { if (v.model && v.model.type === "Div") out.push(v.el.shadowRoot.textContent);
+                        if (typeof v.children === "function") for (const c of v.children()) walk(c); };
+  for (const root of Bokeh.index.roots) walk(root);
+  return out.join("|"); }"""
+
+
 def test_a_move_typesets_only_the_equations_it_changed(page):
-    """``app/internals/bokehjs.js`` keeps each equation's SVG: a T1 move on the Model tab sends
-    all its Divs' text again, and MathJax converts only the equations whose TeX changed (fewer
-    than the tab holds), while every Div's markup is what Bokeh's own process_tex makes of its
-    text (a kept SVG never stands for another equation)."""
+    """A slider move re-typesets no matrix of numbers and only the TeX that changed.
+
+    The matrices are HTML grids beside the typeset symbols (``app.views.common.equation``), and
+    ``app/internals/bokehjs.js`` keeps each equation's SVG: a T1 move on the Model tab sends its
+    Divs' text again and MathJax converts nothing (only numbers changed), a move of the One step
+    tab's epoch converts only the symbols that name the epoch (``x̄(k)``: fewer than the tab
+    holds). Every Div's markup stays what Bokeh's own process_tex makes of its text (a kept SVG
+    never stands for another equation) and shows the new numbers."""
     from offline import open_tab
 
     open_tab(page, "Model")  # (once MathJax has typeset its equations)
-    before = page.pg.evaluate(TEX_JS, "check")
+    before, shown = page.pg.evaluate(TEX_JS, "check"), page.pg.evaluate(SHOWN_JS)
     page.pg.evaluate(TEX_JS, "start")
     page.press("T1 (s)", "ArrowRight")
-    page.pg.wait_for_function("() => window.inscoreTexCalls > 0")  # (a patch is applied in one task)
+    page.pg.wait_for_function(f"() => ({TEX_JS})('text') !== {json.dumps(before['text'])}")
     after = page.pg.evaluate(TEX_JS, "check")
     equations = sum(n for n, _ in after["views"])
     assert len(after["views"]) >= 4 and equations >= 15, after
     assert all(same for _, same in before["views"] + after["views"]), (before, after)
+    assert after["calls"] == 0, f"{after['calls']} conversions for a move that changed only numbers"
+    assert page.pg.evaluate(SHOWN_JS) != shown  # the grids show the new numbers
+
+    open_tab(page, "One step")
+    before = page.pg.evaluate(TEX_JS, "check")
+    page.pg.evaluate(TEX_JS, "start")
+    page.press("Aiding epoch j", "ArrowRight")
+    page.pg.wait_for_function("() => window.inscoreTexCalls > 0")
+    after = page.pg.evaluate(TEX_JS, "check")
+    equations = sum(n for n, _ in after["views"])
+    assert len(after["views"]) >= 5 and equations >= 10, after
+    assert all(same for _, same in after["views"]), after
     assert 0 < after["calls"] < equations, f"{after['calls']} conversions for {equations} equations"
     assert page.errors == []
