@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from .discretize import gauss_markov
+from .lru import ByteLRU
 from .profiles import profile_values
 from .scenario import Scenario
 
@@ -42,6 +43,57 @@ def seed_streams(seed) -> dict[str, np.random.Generator]:
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     return {name: np.random.Generator(np.random.PCG64(child))
             for name, child in zip(_SOURCES, ss.spawn(len(_SOURCES)), strict=True)}
+
+
+@dataclass(frozen=True)
+class _Draws:
+    """The standard normal draws of one seed (read-only): ``init`` (5), ``w2``, ``w4`` (N-1),
+    ``w1``, ``w3`` (N), ``v1``, ``v2`` (one per aiding epoch, outages included)."""
+
+    init: np.ndarray
+    w1: np.ndarray
+    w2: np.ndarray
+    w3: np.ndarray
+    w4: np.ndarray
+    v1: np.ndarray
+    v2: np.ndarray
+
+
+#: Draws by seed and length. They depend on neither the noise variances nor T1, T2 (each
+#: source's standard normals are scaled afterwards), so a slider move on the Consistency tab's
+#: 50 runs draws nothing again (the draws were ~half of their simulation: 2 M normals, ~25 ms
+#: here). The lab's run keeps 0.34 MB, 50 runs 17 MB; a 1e6-step run 32 MB.
+_DRAWS = ByteLRU(max_bytes=256 * 2**20, max_entries=512)
+
+
+def _seed_key(ss: np.random.SeedSequence):
+    e = ss.entropy
+    entropy = e if isinstance(e, int) else tuple(np.asarray(e).ravel().tolist())
+    return entropy, tuple(ss.spawn_key), ss.pool_size, ss.n_children_spawned
+
+
+def _draws(seed, N: int, n_aid: int) -> _Draws:
+    """The draws of ``seed`` for ``N`` samples and ``n_aid`` aiding epochs: the numbers of
+    :func:`seed_streams`, kept (:data:`_DRAWS`) unless the seed is ``None`` (fresh entropy).
+    A :class:`numpy.random.SeedSequence` given by the caller is spawned from as without the
+    cache (its ``n_children_spawned`` advances), so the caller's next spawn is the same."""
+    given = isinstance(seed, np.random.SeedSequence)
+    ss = seed if given else np.random.SeedSequence(seed)
+    key = (_seed_key(ss), N, n_aid) if seed is not None else None
+    hit = _DRAWS.get(key) if key is not None else None
+    if hit is not None:
+        if given:
+            ss.spawn(len(_SOURCES))
+        return hit
+    rng = seed_streams(ss)
+    n = {"init": 5, "w1": N, "w2": N - 1, "w3": N, "w4": N - 1, "v1": n_aid, "v2": n_aid}
+    arrays = {name: rng[name].standard_normal(n[name]) for name in _SOURCES}
+    for a in arrays.values():
+        a.flags.writeable = False
+    out = _Draws(**arrays)
+    if key is not None:
+        _DRAWS.put(key, out, sum(a.nbytes for a in arrays.values()))
+    return out
 
 
 def aiding_epochs(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -63,13 +115,17 @@ def _truth_inputs_cached(profile, amplitude, rate_amplitude, frequency, step_tim
     t = np.arange(N) * h
     a, omega = profile_values(t, _ProfileArgs(profile, amplitude, rate_amplitude, frequency,
                                               step_time))
-    for arr in (t, a, omega):
+    # the cumulative sums of h a and h omega (lab eq. 4), the same for every seed: a run adds
+    # its initial v and theta to them
+    sum_a, sum_omega = np.cumsum(h * a[:-1]), np.cumsum(h * omega[:-1])
+    for arr in (t, a, omega, sum_a, sum_omega):
         arr.flags.writeable = False
-    return t, a, omega
+    return t, a, omega, sum_a, sum_omega
 
 
 def _truth_inputs(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
-    """``t, a, omega``: the same for every seed, so cached (read-only) up to 2e6 samples."""
+    """``t, a, omega`` and the cumulative sums of ``h a[:-1]`` and ``h omega[:-1]``: the same
+    for every seed, so cached (read-only) up to 2e6 samples."""
     args = (profile, amplitude, rate_amplitude, frequency, step_time, N, h)
     if N <= 2_000_000:
         return _truth_inputs_cached(*args)
@@ -189,24 +245,25 @@ def simulate(scenario: Scenario | None = None, seed=0) -> Simulation:
     """
     s = Scenario() if scenario is None else scenario
     N, h = s.n_steps, s.h
-    rng = seed_streams(seed)
-    t, a, omega = _truth_inputs(s.profile, s.amplitude, s.rate_amplitude, s.frequency,
-                                s.step_time, N, h)
+    idx, keep = aiding_epochs(s)
+    d = _draws(seed, N, idx.shape[0])
+    t, a, omega, sum_a, sum_omega = _truth_inputs(s.profile, s.amplitude, s.rate_amplitude,
+                                                  s.frequency, s.step_time, N, h)
 
     p0 = np.asarray(s.P0_diag())
-    x0 = np.asarray(s.x0) + np.sqrt(p0) * rng["init"].standard_normal(5)
+    x0 = np.asarray(s.x0) + np.sqrt(p0) * d.init
 
     # Gauss-Markov biases (lab eq. 6-7)
     phi1, var1 = gauss_markov(s.T1, s.q2, h, s.discretization)
     phi2, var2 = gauss_markov(s.T2, s.q4, h, s.discretization)
-    b1 = gauss_markov_series(x0[2], phi1, var1, rng["w2"].standard_normal(N - 1))
-    b2 = gauss_markov_series(x0[4], phi2, var2, rng["w4"].standard_normal(N - 1))
+    b1 = gauss_markov_series(x0[2], phi1, var1, d.w2)
+    b2 = gauss_markov_series(x0[4], phi2, var2, d.w4)
 
-    # Truth (lab eq. 4): cumulative sums of the forward-Euler recursion
+    # Truth (lab eq. 4): cumulative sums of the forward-Euler recursion (those of a and omega
+    # cached: the same numbers as summing them here)
     v = np.empty(N)
     v[0] = x0[1]
-    np.cumsum(h * a[:-1], out=v[1:])
-    v[1:] += x0[1]
+    np.add(sum_a, x0[1], out=v[1:])
     incr = h * v[:-1]
     if s.discretization == "exact":
         incr = incr + 0.5 * h * h * a[:-1]
@@ -216,18 +273,14 @@ def simulate(scenario: Scenario | None = None, seed=0) -> Simulation:
     x[1:] += x0[0]
     theta = np.empty(N)
     theta[0] = x0[3]
-    np.cumsum(h * omega[:-1], out=theta[1:])
-    theta[1:] += x0[3]
+    np.add(sum_omega, x0[3], out=theta[1:])
 
     # IMU (Task 3): white noise of sample variance q / h
-    a_m = a + b1 + np.sqrt(s.q1 / h) * rng["w1"].standard_normal(N)
-    omega_m = omega + b2 + np.sqrt(s.q3 / h) * rng["w3"].standard_normal(N)
+    a_m = a + b1 + np.sqrt(s.q1 / h) * d.w1
+    omega_m = omega + b2 + np.sqrt(s.q3 / h) * d.w3
 
     # Aiding: drawn for every epoch, then the outages removed (no reshuffling)
-    idx, keep = aiding_epochs(s)
-    n1 = rng["v1"].standard_normal(idx.shape[0])
-    n2 = rng["v2"].standard_normal(idx.shape[0])
-    y_all = np.column_stack([x[idx] + np.sqrt(s.r1 / s.aid_interval) * n1,
-                             theta[idx] + np.sqrt(s.r2 / s.aid_interval) * n2])
+    y_all = np.column_stack([x[idx] + np.sqrt(s.r1 / s.aid_interval) * d.v1,
+                             theta[idx] + np.sqrt(s.r2 / s.aid_interval) * d.v2])
     return Simulation(scenario=s, t=t, x=x, v=v, theta=theta, a=a, omega=omega, b1=b1, b2=b2,
                       a_m=a_m, omega_m=omega_m, aid_index=idx[keep], y=y_all[keep], seed=seed)

@@ -26,6 +26,42 @@ def test_same_seed_same_numbers_and_other_seed_others():
         assert not np.array_equal(getattr(a, name), getattr(c, name))
 
 
+def test_kept_draws_give_the_numbers_of_drawing_them_again():
+    """The draws are kept by seed and length (``inscore.simulate._DRAWS``): a run from kept
+    draws equals one drawn afresh from ``seed_streams``, bit for bit; a caller's SeedSequence
+    is spawned from the same way either way, and a seed of None is never kept."""
+    import importlib
+
+    sim = importlib.import_module("inscore.simulate")
+    sc = inscore.Scenario(duration=5, T1=2.0, outages=((1.0, 2.0),))
+    sim._DRAWS.clear()
+    fresh = inscore.simulate(sc, seed=11)
+    assert len(sim._DRAWS) == 1
+    kept = inscore.simulate(sc.replace(T1=0.7, q1=0.04), seed=11)  # other variances, same draws
+    rng = sim.seed_streams(11)
+    w = {name: rng[name].standard_normal(n) for name, n in
+         (("init", 5), ("w1", sc.n_steps), ("w2", sc.n_steps - 1))}
+    for run in (fresh, kept):
+        s, T1, q1 = run.scenario, run.scenario.T1, run.scenario.q1
+        x0 = np.asarray(s.x0) + np.sqrt(np.asarray(s.P0_diag())) * w["init"]
+        phi, var = inscore.gauss_markov(T1, s.q2, s.h, s.discretization)
+        b1 = sim.gauss_markov_series(x0[2], phi, var, w["w2"])
+        assert np.array_equal(run.b1, b1)
+        assert np.array_equal(run.a_m, run.a + b1 + np.sqrt(q1 / s.h) * w["w1"])
+    assert np.array_equal(fresh.b2, kept.b2) and np.array_equal(fresh.y, kept.y)
+    assert len(sim._DRAWS) == 1
+    ss_a, ss_b = np.random.SeedSequence(5), np.random.SeedSequence(5)
+    sim._DRAWS.clear()
+    inscore.simulate(sc, seed=ss_a)  # drawn
+    inscore.simulate(sc, seed=ss_b)  # kept
+    assert ss_a.n_children_spawned == ss_b.n_children_spawned == 7
+    assert np.array_equal(inscore.simulate(sc, seed=ss_a).x, inscore.simulate(sc, seed=ss_b).x)
+    inscore.simulate(sc, seed=None)
+    assert len(sim._DRAWS) == 2  # SeedSequence(5) with 0 and with 7 children spawned; not None
+    drawn = sim._DRAWS.get((sim._seed_key(np.random.SeedSequence(5)), sc.n_steps, 51))
+    assert drawn is not None and not drawn.w1.flags.writeable  # (read-only: shared by runs)
+
+
 def test_each_noise_source_has_its_own_stream():
     base = inscore.Scenario(duration=5)
     s0 = inscore.simulate(base, seed=1)
