@@ -232,12 +232,15 @@ def test_an_equation_shows_its_matrices_as_grids_and_its_symbols_as_tex():
     assert [g.shape for g in grids] == [(2, 3), (2, 1)]
     np.testing.assert_allclose(grids[0], A, rtol=1e-3)
     np.testing.assert_allclose(grids[1], b)
-    assert html.startswith(r"\(\Phi = \)") and r"\(, \quad \mathbf y = \)" in html
+    # one part per group kept on a line: "Phi = [A]," and "y = [b]" wrap as wholes
+    groups = re.findall(r'<span class="eq">(.*?)</span>(?= <span class="eq">|$)', html)
+    assert len(groups) == 2 and groups[0].startswith(r"\(\Phi = \)") and groups[0].endswith(r"\(,\)")
+    assert groups[1].startswith(r"\(\mathbf y = \)")
     assert "bmatrix" not in html and "$$" not in html
     assert "−4.967\u2009·\u200910<sup>−5</sup>" in html  # as typeset: minus sign, raised exponent
     # the visible part is hidden from screen readers, which read the text alternative
     full = equation(tex)
-    assert '<span class="eq" aria-hidden="true">' + html + "</span>" in full
+    assert '<span aria-hidden="true">' + html + "</span>" in full
     assert "Phi = [1 , -4.967e-5 , 0 ; 2.5e-9 , 0.16 , -0.01]" in full
     # braces open across a matrix: MathJax gets the whole equation
     whole = rf"\left( {matrix_tex(A)} \right)"

@@ -179,7 +179,7 @@ MATRIX_CSS = """
 .mx::before { left: 0; border-right: none; }
 .mx::after { right: 0; border-left: none; }
 .mx sup { font-size: 70%; line-height: 0; }
-.eq { white-space: nowrap; }
+.eq { display: inline-block; white-space: nowrap; margin-right: 1em; }
 """
 
 #: A ``bmatrix`` as :func:`matrix_tex` writes it (no nesting).
@@ -211,31 +211,39 @@ def _balanced(tex: str) -> bool:
     return depth == 0 and r"\left" not in tex and r"\right" not in tex
 
 
+#: Where an equation may wrap on a narrow screen: after the comma between two of its parts.
+_PART = re.compile(r"(?<=,)\s*\\(?:quad|qquad|;)\s*")
+
+
 def equation_html(tex: str) -> str:
     """The visible HTML of an equation: each ``bmatrix`` of numbers as an HTML grid
     (:func:`matrix_html`) and the TeX between them as inline math for MathJax (``\\(...\\)``).
 
     The numbers change with every slider move and the symbols do not: a browser converts an
     equation's TeX to SVG in ~6-25 ms and a grid of numbers costs it nothing, while the symbols'
-    SVG is kept (``app/internals/bokehjs.js``). TeX whose parts between the matrices are not
-    whole (braces open across a matrix, ``\\left``/``\\right``) is left to MathJax whole
-    (``$$...$$``).
+    SVG is kept (``app/internals/bokehjs.js``). The equation's parts (``a = ..., \\quad b = ...``)
+    are each kept on one line (class ``eq``) and wrap as wholes on a narrow screen. TeX whose
+    parts between the matrices are not whole (braces open across a matrix, ``\\left``/
+    ``\\right``) is left to MathJax whole (``$$...$$``).
     """
     parts, last = [], 0
     for m in _BMATRIX.finditer(tex):
         parts += [tex[last:m.start()], m[1]]
         last = m.end()
     parts.append(tex[last:])
-    texts = parts[0::2]
-    if len(parts) == 1 or not all(_balanced(t) for t in texts):
+    if len(parts) == 1 or not all(_balanced(t) for t in parts[0::2]):
         return f"$$ {tex} $$"
-    out = []
+    groups: list[list[str]] = [[]]
     for i, part in enumerate(parts):
         if i % 2:
-            out.append(matrix_html(part))
-        elif part.strip():
-            out.append(rf"\({part}\)")
-    return "".join(out)
+            groups[-1].append(matrix_html(part))
+            continue
+        for j, piece in enumerate(_PART.split(part)):
+            if j:
+                groups.append([])
+            if piece.strip():
+                groups[-1].append(rf"\({piece}\)")
+    return " ".join(f'<span class="eq">{"".join(g)}</span>' for g in groups if g)
 
 
 def equation(tex: str, style: str = "") -> str:
@@ -244,5 +252,5 @@ def equation(tex: str, style: str = "") -> str:
     the equation's text alternative: the visible part is ``aria-hidden`` (and the page marks
     MathJax's SVG so too, see ``app.layout``). Show it in a Div with :data:`MATRIX_CSS`."""
     attr = f' style="{style}"' if style else ""
-    return (f'<div{attr}><span class="eq" aria-hidden="true">{equation_html(tex)}</span>'
+    return (f'<div{attr}><span aria-hidden="true">{equation_html(tex)}</span>'
             f'<span style="{_SR_ONLY}">{tex_alt(tex)}</span></div>')
