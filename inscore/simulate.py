@@ -30,7 +30,8 @@ from .lru import ByteLRU
 from .profiles import profile_values
 from .scenario import Scenario
 
-__all__ = ["Simulation", "aiding_epochs", "gauss_markov_series", "simulate", "seed_streams"]
+__all__ = ["NoiseDraws", "Simulation", "aiding_epochs", "gauss_markov_series", "noise_draws", "simulate",
+           "seed_streams"]
 
 _SOURCES = ("init", "w1", "w2", "w3", "w4", "v1", "v2")
 
@@ -46,7 +47,7 @@ def seed_streams(seed) -> dict[str, np.random.Generator]:
 
 
 @dataclass(frozen=True)
-class _Draws:
+class NoiseDraws:
     """The standard normal draws of one seed (read-only): ``init`` (5), ``w2``, ``w4`` (N-1),
     ``w1``, ``w3`` (N), ``v1``, ``v2`` (one per aiding epoch, outages included)."""
 
@@ -72,9 +73,11 @@ def _seed_key(ss: np.random.SeedSequence):
     return entropy, tuple(ss.spawn_key), ss.pool_size, ss.n_children_spawned
 
 
-def _draws(seed, N: int, n_aid: int) -> _Draws:
-    """The draws of ``seed`` for ``N`` samples and ``n_aid`` aiding epochs: the numbers of
-    :func:`seed_streams`, kept (:data:`_DRAWS`) unless the seed is ``None`` (fresh entropy).
+def noise_draws(seed, N: int, n_aid: int) -> NoiseDraws:
+    """The standard normal draws of ``seed`` for ``N`` samples and ``n_aid`` aiding epochs (all
+    epochs, outages included): the numbers of :func:`seed_streams`, which :func:`simulate` and
+    :func:`inscore.still_errors` scale; kept (:data:`_DRAWS`, read-only) unless the seed is
+    ``None`` (fresh entropy).
     A :class:`numpy.random.SeedSequence` given by the caller is spawned from as without the
     cache (its ``n_children_spawned`` advances), so the caller's next spawn is the same."""
     given = isinstance(seed, np.random.SeedSequence)
@@ -90,7 +93,7 @@ def _draws(seed, N: int, n_aid: int) -> _Draws:
     arrays = {name: rng[name].standard_normal(n[name]) for name in _SOURCES}
     for a in arrays.values():
         a.flags.writeable = False
-    out = _Draws(**arrays)
+    out = NoiseDraws(**arrays)
     if key is not None:
         _DRAWS.put(key, out, sum(a.nbytes for a in arrays.values()))
     return out
@@ -246,7 +249,7 @@ def simulate(scenario: Scenario | None = None, seed=0) -> Simulation:
     s = Scenario() if scenario is None else scenario
     N, h = s.n_steps, s.h
     idx, keep = aiding_epochs(s)
-    d = _draws(seed, N, idx.shape[0])
+    d = noise_draws(seed, N, idx.shape[0])
     t, a, omega, sum_a, sum_omega = _truth_inputs(s.profile, s.amplitude, s.rate_amplitude,
                                                   s.frequency, s.step_time, N, h)
 
