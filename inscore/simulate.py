@@ -73,30 +73,56 @@ def _seed_key(ss: np.random.SeedSequence):
     return entropy, tuple(ss.spawn_key), ss.pool_size, ss.n_children_spawned
 
 
-def noise_draws(seed, N: int, n_aid: int) -> NoiseDraws:
-    """The standard normal draws of ``seed`` for ``N`` samples and ``n_aid`` aiding epochs (all
-    epochs, outages included): the numbers of :func:`seed_streams`, which :func:`simulate` and
-    :func:`inscore.still_errors` scale; kept (:data:`_DRAWS`, read-only) unless the seed is
-    ``None`` (fresh entropy).
-    A :class:`numpy.random.SeedSequence` given by the caller is spawned from as without the
-    cache (its ``n_children_spawned`` advances), so the caller's next spawn is the same."""
+class _FreshDraws:
+    """The draws of a seed that are not kept, each source drawn when it is read and not held:
+    a run too long for :data:`_DRAWS` keeps no more memory alive than drawing in place (holding
+    a 1e7-step run's 320 MB of draws at once raised its peak memory from 1.16 to 1.40 GB)."""
+
+    def __init__(self, rng: dict, sizes: dict) -> None:
+        self._rng, self._sizes = rng, sizes
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return self._rng[name].standard_normal(self._sizes[name])
+
+
+def _draws(seed, N: int, n_aid: int, keep: bool = True):
+    """:func:`noise_draws`' numbers, kept when they fit :data:`_DRAWS` (and ``keep``), else
+    drawn source by source as they are read (:class:`_FreshDraws`)."""
     given = isinstance(seed, np.random.SeedSequence)
     ss = seed if given else np.random.SeedSequence(seed)
+    sizes = {"init": 5, "w1": N, "w2": N - 1, "w3": N, "w4": N - 1, "v1": n_aid, "v2": n_aid}
+    nbytes = 8 * sum(sizes.values())
     key = (_seed_key(ss), N, n_aid) if seed is not None else None
-    hit = _DRAWS.get(key) if key is not None else None
-    if hit is not None:
-        if given:
-            ss.spawn(len(_SOURCES))
-        return hit
+    if key is not None and nbytes <= _DRAWS.max_bytes // 2:
+        hit = _DRAWS.get(key)
+        if hit is not None:
+            if given:
+                ss.spawn(len(_SOURCES))
+            return hit
+    else:
+        key = None
     rng = seed_streams(ss)
-    n = {"init": 5, "w1": N, "w2": N - 1, "w3": N, "w4": N - 1, "v1": n_aid, "v2": n_aid}
-    arrays = {name: rng[name].standard_normal(n[name]) for name in _SOURCES}
+    if key is None and not keep:
+        return _FreshDraws(rng, sizes)
+    arrays = {name: rng[name].standard_normal(sizes[name]) for name in _SOURCES}
     for a in arrays.values():
         a.flags.writeable = False
     out = NoiseDraws(**arrays)
     if key is not None:
-        _DRAWS.put(key, out, sum(a.nbytes for a in arrays.values()))
+        _DRAWS.put(key, out, nbytes)
     return out
+
+
+def noise_draws(seed, N: int, n_aid: int) -> NoiseDraws:
+    """The standard normal draws of ``seed`` for ``N`` samples and ``n_aid`` aiding epochs (all
+    epochs, outages included): the numbers of :func:`seed_streams`, which :func:`simulate`
+    scales. Kept (:data:`_DRAWS`, read-only) unless the seed is ``None`` (fresh entropy) or
+    they are over half of its budget. A :class:`numpy.random.SeedSequence` given by the caller
+    is spawned from as without the cache (its ``n_children_spawned`` advances), so the caller's
+    next spawn is the same."""
+    return _draws(seed, N, n_aid)
 
 
 def aiding_epochs(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -113,11 +139,20 @@ def aiding_epochs(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return idx, keep
 
 
-@lru_cache(maxsize=8)
-def _truth_inputs_cached(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
+def _profile(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
     t = np.arange(N) * h
     a, omega = profile_values(t, _ProfileArgs(profile, amplitude, rate_amplitude, frequency,
                                               step_time))
+    return t, a, omega
+
+
+#: Longest run whose truth inputs are cached.
+_TRUTH_CACHE_MAX = 2_000_000
+
+
+@lru_cache(maxsize=8)
+def _truth_inputs_cached(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
+    t, a, omega = _profile(profile, amplitude, rate_amplitude, frequency, step_time, N, h)
     # the cumulative sums of h a and h omega (lab eq. 4), the same for every seed: a run adds
     # its initial v and theta to them
     sum_a, sum_omega = np.cumsum(h * a[:-1]), np.cumsum(h * omega[:-1])
@@ -128,11 +163,12 @@ def _truth_inputs_cached(profile, amplitude, rate_amplitude, frequency, step_tim
 
 def _truth_inputs(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
     """``t, a, omega`` and the cumulative sums of ``h a[:-1]`` and ``h omega[:-1]``: the same
-    for every seed, so cached (read-only) up to 2e6 samples."""
+    for every seed, so cached (read-only) up to 2e6 samples. Over that the sums are ``None``:
+    :func:`simulate` sums in place, so a long run holds no more arrays than it needs."""
     args = (profile, amplitude, rate_amplitude, frequency, step_time, N, h)
-    if N <= 2_000_000:
+    if N <= _TRUTH_CACHE_MAX:
         return _truth_inputs_cached(*args)
-    return _truth_inputs_cached.__wrapped__(*args)
+    return (*_profile(*args), None, None)
 
 
 @dataclass(frozen=True)
@@ -249,7 +285,7 @@ def simulate(scenario: Scenario | None = None, seed=0) -> Simulation:
     s = Scenario() if scenario is None else scenario
     N, h = s.n_steps, s.h
     idx, keep = aiding_epochs(s)
-    d = noise_draws(seed, N, idx.shape[0])
+    d = _draws(seed, N, idx.shape[0], keep=False)  # (long runs: drawn as used, not held)
     t, a, omega, sum_a, sum_omega = _truth_inputs(s.profile, s.amplitude, s.rate_amplitude,
                                                   s.frequency, s.step_time, N, h)
 
@@ -266,7 +302,11 @@ def simulate(scenario: Scenario | None = None, seed=0) -> Simulation:
     # cached: the same numbers as summing them here)
     v = np.empty(N)
     v[0] = x0[1]
-    np.add(sum_a, x0[1], out=v[1:])
+    if sum_a is None:
+        np.cumsum(h * a[:-1], out=v[1:])
+        v[1:] += x0[1]
+    else:
+        np.add(sum_a, x0[1], out=v[1:])
     incr = h * v[:-1]
     if s.discretization == "exact":
         incr = incr + 0.5 * h * h * a[:-1]
@@ -276,7 +316,11 @@ def simulate(scenario: Scenario | None = None, seed=0) -> Simulation:
     x[1:] += x0[0]
     theta = np.empty(N)
     theta[0] = x0[3]
-    np.add(sum_omega, x0[3], out=theta[1:])
+    if sum_omega is None:
+        np.cumsum(h * omega[:-1], out=theta[1:])
+        theta[1:] += x0[3]
+    else:
+        np.add(sum_omega, x0[3], out=theta[1:])
 
     # IMU (Task 3): white noise of sample variance q / h
     a_m = a + b1 + np.sqrt(s.q1 / h) * d.w1

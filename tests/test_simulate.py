@@ -62,6 +62,25 @@ def test_kept_draws_give_the_numbers_of_drawing_them_again():
     assert drawn is not None and not drawn.w1.flags.writeable  # (read-only: shared by runs)
 
 
+def test_a_run_too_long_to_keep_gives_the_numbers_of_a_kept_one(monkeypatch):
+    """Over the caches' limits (draws over half of ``_DRAWS``' budget, truth inputs over
+    ``_TRUTH_CACHE_MAX`` samples) the draws are made as they are read and the truth is summed in
+    place: the same numbers, bit for bit, and nothing kept."""
+    import importlib
+
+    sim = importlib.import_module("inscore.simulate")
+    sc = inscore.Scenario(duration=20, discretization="exact", outages=((3.0, 4.0),))
+    sim._DRAWS.clear()
+    kept = inscore.simulate(sc, seed=9)
+    monkeypatch.setattr(sim._DRAWS, "max_bytes", 0)
+    monkeypatch.setattr(sim, "_TRUTH_CACHE_MAX", 0)
+    sim._DRAWS.clear()
+    long = inscore.simulate(sc, seed=9)
+    assert len(sim._DRAWS) == 0
+    for name in ("x", "v", "theta", "b1", "b2", "a_m", "omega_m", "y", "aid_index"):
+        assert np.array_equal(getattr(kept, name), getattr(long, name)), name
+
+
 def test_each_noise_source_has_its_own_stream():
     base = inscore.Scenario(duration=5)
     s0 = inscore.simulate(base, seed=1)
