@@ -87,24 +87,21 @@ class _FreshDraws:
         return self._rng[name].standard_normal(self._sizes[name])
 
 
-def _draws(seed, N: int, n_aid: int, keep: bool = True):
-    """:func:`noise_draws`' numbers, kept when they fit :data:`_DRAWS` (and ``keep``), else
-    drawn source by source as they are read (:class:`_FreshDraws`)."""
+def _draws(seed, N: int, n_aid: int, lazy: bool = False):
+    """:func:`noise_draws`' numbers, kept when they fit :data:`_DRAWS`; draws that are not kept
+    come as a :class:`_FreshDraws` (each source drawn as it is read) when ``lazy``."""
     given = isinstance(seed, np.random.SeedSequence)
     ss = seed if given else np.random.SeedSequence(seed)
     sizes = {"init": 5, "w1": N, "w2": N - 1, "w3": N, "w4": N - 1, "v1": n_aid, "v2": n_aid}
     nbytes = 8 * sum(sizes.values())
-    key = (_seed_key(ss), N, n_aid) if seed is not None else None
-    if key is not None and nbytes <= _DRAWS.max_bytes // 2:
-        hit = _DRAWS.get(key)
-        if hit is not None:
-            if given:
-                ss.spawn(len(_SOURCES))
-            return hit
-    else:
-        key = None
+    key = (_seed_key(ss), N, n_aid) if seed is not None and nbytes <= _DRAWS.max_bytes // 2 else None
+    hit = _DRAWS.get(key) if key is not None else None
+    if hit is not None:
+        if given:
+            ss.spawn(len(_SOURCES))  # as drawing would have
+        return hit
     rng = seed_streams(ss)
-    if key is None and not keep:
+    if key is None and lazy:
         return _FreshDraws(rng, sizes)
     arrays = {name: rng[name].standard_normal(sizes[name]) for name in _SOURCES}
     for a in arrays.values():
@@ -285,7 +282,7 @@ def simulate(scenario: Scenario | None = None, seed=0) -> Simulation:
     s = Scenario() if scenario is None else scenario
     N, h = s.n_steps, s.h
     idx, keep = aiding_epochs(s)
-    d = _draws(seed, N, idx.shape[0], keep=False)  # (long runs: drawn as used, not held)
+    d = _draws(seed, N, idx.shape[0], lazy=True)  # (a run too long to keep: drawn as used)
     t, a, omega, sum_a, sum_omega = _truth_inputs(s.profile, s.amplitude, s.rate_amplitude,
                                                   s.frequency, s.step_time, N, h)
 
