@@ -22,6 +22,7 @@ from bokeh.plotting import figure
 
 import inscore
 
+from ..figspecs import OKABE_ITO
 from . import RunLike, TabContext, TabView
 from .common import markdown
 
@@ -35,8 +36,8 @@ FINE_FRACTION = 0.02
 #: and the server closes connections whose messages exceed 256 KiB.
 UPLOAD_LIMIT_BYTES = 180_000
 
-# Okabe-Ito
-_SIM, _SIM10, _CF, _LINE, _DS, _FIT = "#0072B2", "#56B4E9", "#000000", "#009E73", "#D55E00", "#CC79A7"
+_SIM, _SIM10, _CF, _LINE, _DS, _FIT = (OKABE_ITO[c] for c in ("blue", "sky blue", "black", "bluish green",
+                                                             "vermillion", "reddish purple"))
 _DEG = math.pi / 180
 _SENSORS = (("accel", "accelerometer error a_m - a", "m/s^2"),
             ("gyro", "gyro error omega_m - omega", "rad/s"))

@@ -1,5 +1,6 @@
-"""What the mathematics tabs share: the Okabe-Ito palette, a figure factory, min-max
-decimation to a few thousand points, and matrices as LaTeX.
+"""What the mathematics tabs share: the state colours (from the one Okabe-Ito palette,
+:mod:`app.figspecs`), a figure factory, min-max decimation to a few thousand points, and
+matrices as LaTeX and as HTML grids.
 
 Math is rendered by the MathJax that Bokeh bundles (``bokeh-mathjax``, served by the
 dashboard's own server): a :class:`bokeh.models.Div` whose text holds ``$$...$$`` or
@@ -13,18 +14,16 @@ import re
 
 import numpy as np
 
+from ..figspecs import OKABE_ITO
+
 __all__ = ["CODE_CSS", "MATRIX_CSS", "OKABE_ITO", "STATE_COLORS", "STATE_LABELS", "break_gaps",
            "decimate", "envelope", "equation", "equation_html", "figure_for", "line_cols",
            "markdown", "matrix_html", "matrix_tex", "outage_cols", "tex_alt", "vector_tex"]
 
-#: Okabe & Ito's colour-blind-safe palette.
-OKABE_ITO = {
-    "black": "#000000", "orange": "#E69F00", "sky": "#56B4E9", "green": "#009E73",
-    "yellow": "#F0E442", "blue": "#0072B2", "vermillion": "#D55E00", "purple": "#CC79A7",
-}
-#: One colour per state ``[x, v, b1, theta, b2]``.
-STATE_COLORS = (OKABE_ITO["blue"], OKABE_ITO["orange"], OKABE_ITO["green"], OKABE_ITO["vermillion"],
-                OKABE_ITO["purple"])
+#: One colour per state ``[x, v, b1, theta, b2]`` (the palette is :data:`app.figspecs.OKABE_ITO`,
+#: the one every figure of the dashboard draws from).
+STATE_COLORS = (OKABE_ITO["blue"], OKABE_ITO["orange"], OKABE_ITO["bluish green"],
+                OKABE_ITO["vermillion"], OKABE_ITO["reddish purple"])
 #: State labels with units.
 STATE_LABELS = ("x (m)", "v (m/s)", "b1 (m/s²)", "θ (rad)", "b2 (rad/s)")
 
