@@ -53,7 +53,7 @@ def main(argv=None) -> int:
         sc = inscore.SENSOR_GRADES[name].scenario(h=h, duration=10.0)
 
         def once(i, sc=sc):
-            view_mod._curves.cache_clear()
+            view_mod._sensor_curves.cache_clear()
             run = SimpleNamespace(scenario=sc, tuning=None, mode="direct", sim=None, est=None,
                                   values={"seed": i + 1})
             view.prepare(run)

@@ -121,6 +121,7 @@ from .allan import (  # noqa: E402
     allan_of_series,
     bias_instability_region,
     read_white_noise,
+    still_error,
     still_errors,
 )
 from .allan_fit import FitParam, SensorFit, fit_allan, fit_recording, fit_text  # noqa: E402
@@ -165,6 +166,7 @@ __all__ += [
     "recording",
     "sensor_grade",
     "sensors",
+    "still_error",
     "still_errors",
 ]
 

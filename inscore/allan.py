@@ -40,7 +40,7 @@ __all__ = ["GM_PEAK_RATIO", "GM_PEAK_TAU", "AllanCurve", "AllanResult", "adev_cl
            "allan_deviation", "allan_of_series", "bias_instability_region", "block_length", "gm_bracket",
            "gm_peak",
            "edf_overlapping",
-           "read_white_noise", "still_errors", "taus_for"]
+           "read_white_noise", "still_error", "still_errors", "taus_for"]
 
 
 def gm_bracket(x: np.ndarray) -> np.ndarray:
@@ -116,6 +116,21 @@ def still_errors(scenario: Scenario | None = None, seed=0, duration: float | Non
     (numpy.ndarray, numpy.ndarray)
         Two ``(N,)`` series, ``N = floor(duration / h) + 1``, in m/s^2 and rad/s.
     """
+    return _still(scenario, seed, duration, ("accel", "gyro"))
+
+
+def still_error(scenario: Scenario | None = None, sensor: str = "accel", seed=0,
+                duration: float | None = None) -> np.ndarray:
+    """One sensor's error series of a still recording: ``still_errors(...)[0]`` for
+    ``"accel"``, ``[1]`` for ``"gyro"``, the same numbers, without drawing the other sensor's
+    (its noise streams are its own). Parameters as :func:`still_errors`."""
+    if sensor not in ("accel", "gyro"):
+        raise InscoreValueError(f"sensor = {sensor!r} is not allowed: choose 'accel' or 'gyro'.",
+                                "sensor")
+    return _still(scenario, seed, duration, (sensor,))[0]
+
+
+def _still(scenario, seed, duration, sensors: tuple[str, ...]) -> tuple[np.ndarray, ...]:
     s = Scenario() if scenario is None else scenario
     dur = s.duration if duration is None else float(duration)
     if not (math.isfinite(dur) and dur > 0):
@@ -131,16 +146,16 @@ def still_errors(scenario: Scenario | None = None, seed=0, duration: float | Non
     x0 = np.asarray(s.x0) + np.sqrt(p0) * init.standard_normal(5)
     from scipy.signal import lfilter  # imported here: start-up time (inscore/__init__.py)
 
+    parts = {"accel": (x0[2], s.T1, s.q2, s.q1, w2, w1), "gyro": (x0[4], s.T2, s.q4, s.q3, w4, w3)}
     out = []
-    for b0, T, qb, qw, g_bias, g_white in ((x0[2], s.T1, s.q2, s.q1, w2, w1),
-                                           (x0[4], s.T2, s.q4, s.q3, w4, w3)):
+    for b0, T, qb, qw, g_bias, g_white in (parts[k] for k in sensors):
         phi, var = gauss_markov(T, qb, s.h, s.discretization)
         e = np.empty(n)
         e[0] = b0
         e[1:] = math.sqrt(var) * g_bias.standard_normal(n - 1)
         bias = lfilter([1.0], [1.0, -phi], e)
         out.append(bias + math.sqrt(qw / s.h) * g_white.standard_normal(n))
-    return out[0], out[1]
+    return tuple(out)
 
 
 def taus_for(tau0: float, duration: float, per_octave: int = 1, longest: float = 0.1

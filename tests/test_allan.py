@@ -14,6 +14,7 @@ from inscore.allan import (
     bias_instability_region,
     gm_peak,
     read_white_noise,
+    still_error,
     still_errors,
     taus_for,
 )
@@ -29,6 +30,9 @@ def test_still_errors_are_the_simulation_of_a_still_imu():
     a, g = still_errors(sc, seed=7)
     assert np.array_equal(a, sim.a_m - sim.a)
     assert np.array_equal(g, sim.omega_m - sim.omega)
+    # one sensor alone: the same numbers (each sensor's noise streams are its own)
+    assert np.array_equal(still_error(sc, "accel", seed=7), a)
+    assert np.array_equal(still_error(sc, "gyro", seed=7), g)
 
 
 def test_closed_form_limits_and_peak():
@@ -114,3 +118,5 @@ def test_bad_arguments_are_one_sentence():
         allan_deviation(runs=0)
     with pytest.raises(inscore.InscoreValueError, match="duration = -1"):
         still_errors(duration=-1)
+    with pytest.raises(inscore.InscoreValueError, match="sensor = 'mag'"):
+        still_error(sensor="mag")

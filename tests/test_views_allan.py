@@ -56,6 +56,29 @@ def test_builds_prepares_and_shows(view):
     assert "VRW" in v.summary.object and "ARW" in v.summary.object
 
 
+def test_each_sensors_curves_are_allan_deviations_and_kept_on_its_own_fields():
+    """The tab's curves are those of ``inscore.allan_deviation`` (at h, and at h/10 over
+    FINE_FRACTION of the length), kept per sensor: a T1 change computes the accelerometer's
+    again and reuses the gyro's."""
+    from app.views import allan as mod
+
+    sc = inscore.Scenario(T1=0.8, q2=0.3)
+    fine = sc.replace(h=sc.h / 10, aid_interval=sc.h / 10)
+    key = (sc.h, sc.q1, sc.q2, sc.q3, sc.q4, sc.T1, sc.T2, sc.discretization)
+    mod._sensor_curves.cache_clear()
+    got = mod._curves(key, 120.0, 3)
+    want = (inscore.allan_deviation(sc, duration=120.0, seed=3),
+            inscore.allan_deviation(fine, duration=120.0 * mod.FINE_FRACTION, seed=3))
+    for name in ("accel", "gyro"):
+        for curve, res in zip(got[name], want, strict=True):
+            ref = getattr(res, name)
+            assert np.array_equal(curve.tau, ref.tau) and np.array_equal(curve.adev, ref.adev)
+            assert np.array_equal(curve.edf, ref.edf)
+    mod._curves(key[:5] + (2.0,) + key[6:], 120.0, 3)  # T1 moved
+    info = mod._sensor_curves.cache_info()
+    assert (info.hits, info.misses) == (1, 3)
+
+
 def test_length_control_reruns_and_changes_the_recording(view):
     v, ctx = view
     v.length.value = "10 minutes"

@@ -43,15 +43,26 @@ _SENSORS = (("accel", "accelerometer error a_m - a", "m/s^2"),
             ("gyro", "gyro error omega_m - omega", "rad/s"))
 
 
-@lru_cache(maxsize=16)
-def _curves(key: tuple, duration: float, seed: int):
-    """ADEV at h and at h/10 (over FINE_FRACTION of the length), cached on the IMU's fields."""
-    h, q1, q2, q3, q4, T1, T2, disc = key
-    sc = inscore.Scenario(h=h, aid_interval=h, q1=q1, q2=q2, q3=q3, q4=q4, T1=T1, T2=T2,
+@lru_cache(maxsize=32)
+def _sensor_curves(sensor: str, fields: tuple, duration: float, seed: int):
+    """One sensor's ADEV at h and at h/10 (over FINE_FRACTION of the length), cached on that
+    sensor's fields ``(h, q_white, q_bias, T, discretization)`` only: a T1 move leaves the gyro's
+    curves as they are (each curve is ~half of the tab's time)."""
+    h, qw, qb, T, disc = fields
+    # the other sensor's fields mirror this one's: valid whenever these are, and never read
+    sc = inscore.Scenario(h=h, aid_interval=h, q1=qw, q2=qb, q3=qw, q4=qb, T1=T, T2=T,
                           discretization=disc)
     fine = sc.replace(h=h / 10, aid_interval=h / 10)
-    return (inscore.allan_deviation(sc, duration=duration, seed=seed),
-            inscore.allan_deviation(fine, duration=duration * FINE_FRACTION, seed=seed))
+    return tuple(inscore.allan_of_series(inscore.still_error(s, sensor, seed=seed, duration=d), s.h)
+                 for s, d in ((sc, duration), (fine, duration * FINE_FRACTION)))
+
+
+def _curves(key: tuple, duration: float, seed: int) -> dict:
+    """``{sensor: (ADEV at h, ADEV at h/10)}`` for the IMU's fields ``key`` = ``(h, q1, q2, q3,
+    q4, T1, T2, discretization)``: the curves of ``inscore.allan_deviation`` (tested)."""
+    h, q1, q2, q3, q4, T1, T2, disc = key
+    return {"accel": _sensor_curves("accel", (h, q1, q2, T1, disc), duration, seed),
+            "gyro": _sensor_curves("gyro", (h, q3, q4, T2, disc), duration, seed)}
 
 
 _FITS: dict[str, tuple] = {}
@@ -159,13 +170,13 @@ class AllanView(TabView):
         duration = getattr(self, "_duration", LENGTHS["1 hour"])
         seed = int((run.values or {}).get("seed", 0))
         key = (sc.h, sc.q1, sc.q2, sc.q3, sc.q4, sc.T1, sc.T2, sc.discretization)
-        coarse, fine = _curves(key, duration, seed)
+        curves = _curves(key, duration, seed)
         fig = inscore.datasheet_figures(sc.q1, sc.q2, sc.q3, sc.q4, sc.T1, sc.T2)
         out: dict = {"sensors": {}, "fit": None, "fit_error": None}
         for name, (qw, qb, T, bias_si) in {
                 "accel": (sc.q1, sc.q2, sc.T1, math.sqrt(sc.q2 * sc.T1 / 2)),
                 "gyro": (sc.q3, sc.q4, sc.T2, math.sqrt(sc.q4 * sc.T2 / 2))}.items():
-            c, c10 = getattr(coarse, name), getattr(fine, name)
+            c, c10 = curves[name]
             tau_cf = np.geomspace(c.tau[0], c.tau[-1], 120)
             n_read = inscore.read_white_noise(c.tau, c.adev)
             ds_tau, ds_val = [1.0], [math.sqrt(qw)]
