@@ -145,9 +145,6 @@ def _profile(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
 
 #: Longest run whose truth inputs are cached.
 _TRUTH_CACHE_MAX = 2_000_000
-#: Longest run whose seed-free sums are cached with them (what the Monte Carlo's many runs of one
-#: scenario share; a cache entry of 2e6 samples would hold 32 MB more for ~2 ms a run).
-_SUMS_CACHE_MAX = 200_000
 
 
 @lru_cache(maxsize=8)
@@ -155,19 +152,16 @@ def _truth_inputs_cached(profile, amplitude, rate_amplitude, frequency, step_tim
     t, a, omega = _profile(profile, amplitude, rate_amplitude, frequency, step_time, N, h)
     # the cumulative sums of h a and h omega (lab eq. 4), the same for every seed: a run adds
     # its initial v and theta to them
-    sums = ((np.cumsum(h * a[:-1]), np.cumsum(h * omega[:-1])) if N <= _SUMS_CACHE_MAX
-            else (None, None))
-    for arr in (t, a, omega, *sums):
-        if arr is not None:
-            arr.flags.writeable = False
-    return t, a, omega, *sums
+    sum_a, sum_omega = np.cumsum(h * a[:-1]), np.cumsum(h * omega[:-1])
+    for arr in (t, a, omega, sum_a, sum_omega):
+        arr.flags.writeable = False
+    return t, a, omega, sum_a, sum_omega
 
 
 def _truth_inputs(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
     """``t, a, omega`` and the cumulative sums of ``h a[:-1]`` and ``h omega[:-1]``: the same
-    for every seed, so cached (read-only), ``t, a, omega`` up to 2e6 samples and the sums up to
-    2e5. Over that the sums are ``None``: :func:`simulate` sums in place, so a long run holds no
-    more arrays than it needs."""
+    for every seed, so cached (read-only) up to 2e6 samples. Over that the sums are ``None``:
+    :func:`simulate` sums in place, so a long run holds no more arrays than it needs."""
     args = (profile, amplitude, rate_amplitude, frequency, step_time, N, h)
     if N <= _TRUTH_CACHE_MAX:
         return _truth_inputs_cached(*args)

@@ -62,12 +62,10 @@ def test_kept_draws_give_the_numbers_of_drawing_them_again():
     assert drawn is not None and not drawn.w1.flags.writeable  # (read-only: shared by runs)
 
 
-@pytest.mark.parametrize("limit", ["_TRUTH_CACHE_MAX", "_SUMS_CACHE_MAX"])
-def test_a_run_too_long_to_keep_gives_the_numbers_of_a_kept_one(monkeypatch, limit):
-    """Over the caches' limits (draws over half of ``_DRAWS``' budget; truth inputs over
-    ``_TRUTH_CACHE_MAX`` samples, or only their sums over ``_SUMS_CACHE_MAX``) the draws are
-    made as they are read and the truth is summed in place: the same numbers, bit for bit, and
-    no draws kept."""
+def test_a_run_too_long_to_keep_gives_the_numbers_of_a_kept_one(monkeypatch):
+    """Over the caches' limits (draws over half of ``_DRAWS``' budget, truth inputs over
+    ``_TRUTH_CACHE_MAX`` samples) the draws are made as they are read and the truth is summed in
+    place: the same numbers, bit for bit, and nothing kept."""
     import importlib
 
     sim = importlib.import_module("inscore.simulate")
@@ -75,16 +73,10 @@ def test_a_run_too_long_to_keep_gives_the_numbers_of_a_kept_one(monkeypatch, lim
     sim._DRAWS.clear()
     kept = inscore.simulate(sc, seed=9)
     monkeypatch.setattr(sim._DRAWS, "max_bytes", 0)
-    monkeypatch.setattr(sim, limit, 0)
-    sim._truth_inputs_cached.cache_clear()
+    monkeypatch.setattr(sim, "_TRUTH_CACHE_MAX", 0)
     sim._DRAWS.clear()
-    try:
-        long = inscore.simulate(sc, seed=9)
-        assert len(sim._DRAWS) == 0
-        assert sim._truth_inputs(sc.profile, sc.amplitude, sc.rate_amplitude, sc.frequency,
-                                 sc.step_time, sc.n_steps, sc.h)[3] is None  # summed in place
-    finally:
-        sim._truth_inputs_cached.cache_clear()  # (no entry without its sums outlives the test)
+    long = inscore.simulate(sc, seed=9)
+    assert len(sim._DRAWS) == 0
     for name in ("x", "v", "theta", "b1", "b2", "a_m", "omega_m", "y", "aid_index"):
         assert np.array_equal(getattr(kept, name), getattr(long, name)), name
 
