@@ -143,7 +143,9 @@ def _profile(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
     return t, a, omega
 
 
-#: Longest run whose truth inputs are cached.
+#: Longest run whose truth inputs are cached: ``t, a, omega`` and the two sums, 5 arrays of N
+#: floats an entry (8 entries at 2e6 samples: 640 MB at most; the sums save a 1e6-step run
+#: ~8 ms, 35 against 43 ms, and the Monte Carlo's runs of one scenario ~0.1 ms each).
 _TRUTH_CACHE_MAX = 2_000_000
 
 
