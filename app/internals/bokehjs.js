@@ -123,6 +123,8 @@
   //    of the browser's main thread before it could paint. The SVG markup of each equation is now
   //    kept (the 400 last used, by TeX and display mode) and put in again for the same TeX; an
   //    equation not seen before goes to MathJax as in Bokeh's process_tex, whose loop this is.
+  //    (Since then the matrices of numbers are HTML grids, app.views.common.equation: what a move
+  //    sends again is the symbols' TeX, unchanged, and this patch keeps it from MathJax.)
   const Widget = widget.WidgetView, wp = Widget && Widget.prototype;
   if (wp && typeof wp.process_tex === "function") {
     const process_tex = wp.process_tex, kept = new Map(), KEEP = 400;
