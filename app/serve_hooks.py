@@ -23,7 +23,10 @@ def metrics_snapshot(server=None, documents: bool = True) -> dict:
     a prepared page under way, then a full garbage collection and a walk of every object hold
     the event loop (~0.8 s with 20 prepared pages here, a stall that the open sessions'
     changes then measured as their own). ``documents=False`` leaves it out (no ``documents``
-    key): the cheap snapshot, for polling.
+    key): the cheap snapshot, for polling. The full snapshot also hands the allocator's free
+    pages back to the system (glibc's ``malloc_trim``) before it reads the resident memory, so
+    that ``rss_bytes`` counts live memory, not the arenas' slack: with no document left behind, a
+    worker's memory had grown by up to +20 MiB over 25 sessions in some runs and by 0-8 in most.
     """
     from bokeh.document import Document
 
@@ -35,6 +38,7 @@ def metrics_snapshot(server=None, documents: bool = True) -> dict:
             # type(), not isinstance(): a dead weakref proxy among the objects raises on isinstance
             live = sum(1 for o in gc.get_objects() if issubclass(type(o), Document))
             count = live - prepared.get("ready", 0)
+            _trim_heap()
     else:
         prepared = pool.stats() if pool is not None else {}
     sessions = len(server.get_sessions()) if server is not None else 0
@@ -53,6 +57,16 @@ def metrics_snapshot(server=None, documents: bool = True) -> dict:
         out["documents"] = count
     return out
 
+
+
+def _trim_heap() -> None:
+    """glibc's ``malloc_trim(0)``: free memory of every arena back to the system (nothing where
+    the C library is not glibc)."""
+    import ctypes
+    import ctypes.util
+
+    with contextlib.suppress(OSError, AttributeError, TypeError):
+        ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim(0)
 
 
 def metrics_handler(server_ref: list):
