@@ -50,17 +50,127 @@ def test_exact_gauss_markov_closed_form(T, q, h):
     assert m.process_cov[2, 2] == pytest.approx(sigma2 * (1 - np.exp(-2 * h / T)), rel=1e-10)
 
 
-def test_exact_matches_cont2discrete_and_van_loan_integral():
-    sc = inscore.Scenario(h=0.05, discretization="exact")
+def _sampled_imu_model(h, T1, T2, q):
+    """The exact model of an IMU that samples, written out entry by entry (the derivation in
+    inscore.discretize.exact and docs/model-discretization.md)."""
+    q1, q2, q3, q4 = q
+    Phi = np.eye(5)
+    Phi[0, 1] = h
+    Phi[0, 2] = -h * h / 2
+    Phi[1, 2] = -h
+    Phi[2, 2] = np.exp(-h / T1)
+    Phi[3, 4] = -h
+    Phi[4, 4] = np.exp(-h / T2)
+    Delta = np.array([[h * h / 2, 0], [h, 0], [0, 0], [0, h], [0, 0]])
+    Qd = np.zeros((5, 5))
+    Qd[0, 0] = q1 * h**3 / 4
+    Qd[0, 1] = Qd[1, 0] = q1 * h**2 / 2
+    Qd[1, 1] = q1 * h
+    Qd[2, 2] = q2 * T1 / 2 * -np.expm1(-2 * h / T1)
+    Qd[3, 3] = q3 * h
+    Qd[4, 4] = q4 * T2 / 2 * -np.expm1(-2 * h / T2)
+    return Phi, Delta, Qd
+
+
+@pytest.mark.parametrize("h, T1, T2", [(0.01, 0.5, 0.2), (0.05, 0.25, 0.01), (0.1, 0.02, 0.01),
+                                       (0.1, 0.02, 0.1), (1e-4, 1e4, 1e4)])
+def test_exact_is_the_sampled_imu_closed_form(h, T1, T2):
+    """h/T from 1e-8 to 10 (the parameter table's extremes) and h/T = 5."""
+    q = (0.01, 0.16, 0.0025, 0.1)
+    sc = inscore.Scenario(h=h, T1=T1, T2=T2, q1=q[0], q2=q[1], q3=q[2], q4=q[3], duration=1.0,
+                          aid_interval=h, discretization="exact")
     m = inscore.build_model(sc)
-    cm = continuous_model(sc.T1, sc.T2)
-    Ad, Bd, *_ = cont2discrete((cm["A"], cm["B"], cm["H"], np.zeros((2, 2))), sc.h, method="zoh")
-    assert np.allclose(m.Phi, Ad, rtol=1e-12, atol=1e-15)
-    assert np.allclose(m.Delta, Bd, rtol=1e-12, atol=1e-15)
-    Q = cm["E"] @ np.diag([sc.q1, sc.q2, sc.q3, sc.q4]) @ cm["E"].T
-    integral, _ = quad_vec(lambda s: expm(cm["A"] * s) @ Q @ expm(cm["A"] * s).T, 0, sc.h,
-                           epsabs=1e-16, epsrel=1e-12)
-    assert np.allclose(m.process_cov, integral, rtol=1e-9, atol=1e-16)
+    Phi, Delta, Qd = _sampled_imu_model(h, T1, T2, q)
+    np.testing.assert_allclose(m.Phi, Phi, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(m.Delta, Delta, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(m.Qd, Qd, rtol=1e-10, atol=0)
+    assert np.array_equal(m.Gamma, np.eye(5)) and np.array_equal(m.process_cov, m.Qd)
+    # Qd symmetric positive semi-definite, of rank 4 (the held sample moves x and v together)
+    assert np.array_equal(m.Qd, m.Qd.T)
+    ev = np.linalg.eigvalsh(m.Qd / np.abs(m.Qd).max())
+    assert ev.min() >= -1e-12 and np.sum(ev > 1e-12) == 4
+    # the kinematic block and Delta are scipy's zero-order hold of the kinematics
+    cm = continuous_model(T1, T2)
+    Ad, Bd, *_ = cont2discrete((cm["A"], cm["B"], cm["H"], np.zeros((2, 2))), h, method="zoh")
+    kin = np.ix_([0, 1, 3], [0, 1, 3])
+    np.testing.assert_allclose(m.Phi[kin], Ad[kin], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(m.Delta, Bd, rtol=1e-12, atol=1e-300)
+
+
+def test_exact_bias_variance_is_the_continuous_gauss_markov_integral():
+    """The biases are continuous Gauss-Markov processes: their block of Qd is the integral
+    int_0^h e^(-2s/T) q ds, here by quadrature (an oracle independent of Van Loan)."""
+    sc = inscore.Scenario(h=0.05, T1=0.03, T2=0.4, discretization="exact")
+    m = inscore.build_model(sc)
+    for i, T, q in ((2, sc.T1, sc.q2), (4, sc.T2, sc.q4)):
+        integral, _ = quad_vec(lambda s, T=T, q=q: q * np.exp(-2 * s / T), 0, sc.h, epsrel=1e-13)
+        assert m.Qd[i, i] == pytest.approx(integral, rel=1e-11)
+        assert m.Phi[i, i] == pytest.approx(float(expm(np.array([[-sc.h / T]]))[0, 0]), rel=1e-14)
+
+
+def test_exact_tends_to_euler_to_first_order():
+    """Phi, Delta and Gamma Qd Gamma' of exact and Euler differ by O(h^2): ten times smaller
+    h, a hundred times smaller difference."""
+    def diffs(h):
+        sc = inscore.Scenario(h=h, aid_interval=10 * h, duration=1.0)
+        eu = inscore.build_model(sc)
+        ex = inscore.build_model(sc.replace(discretization="exact"))
+        return [np.abs(ex.Phi - eu.Phi).max(), np.abs(ex.Delta - eu.Delta).max(),
+                np.abs(ex.process_cov - eu.process_cov).max()]
+
+    for d1, d2 in zip(diffs(1e-3), diffs(1e-4), strict=True):
+        assert d1 / d2 == pytest.approx(100, rel=0.05)
+
+
+def test_exact_refuses_a_noise_that_drives_both_a_bias_and_the_kinematics():
+    cm = continuous_model(0.5, 0.2)
+    E = cm["E"].copy()
+    E[2, 0] = 1.0  # w1 would also drive b1
+    with pytest.raises(inscore.InscoreValueError, match="bias and the kinematics"):
+        inscore.exact(cm["A"], cm["B"], E, np.eye(4), 0.01)
+    Q = np.eye(4)
+    Q[0, 1] = Q[1, 0] = 0.5  # w1 correlated with b1's noise
+    with pytest.raises(inscore.InscoreValueError, match="bias and the kinematics"):
+        inscore.exact(cm["A"], cm["B"], cm["E"], Q, 0.01)
+
+
+def _bias_scenario(ratio: float, disc: str) -> inscore.Scenario:
+    """h = 0.1 s, T1 = T2 = h / ratio, the lab's bias sigmas (0.2 m/s^2, 0.1 rad/s) at every T,
+    aiding every step, 600 steps."""
+    h = 0.1
+    T = h / ratio
+    return inscore.Scenario(h=h, T1=T, T2=T, q2=2 * 0.04 / T, q4=2 * 0.01 / T, duration=60.0,
+                            aid_interval=h, discretization=disc)
+
+
+@pytest.mark.parametrize("ratio, disc", [(r, "exact") for r in (0.25, 0.5, 1, 2, 5)]
+                         + [(r, "euler") for r in (0.25, 0.5, 1)])
+def test_truth_and_filter_share_their_statistics_at_every_h_over_T(ratio, disc):
+    """200 runs: the averaged NEES (5 states) and NIS (2 measurements), after the first tenth,
+    have their chi-square means within 2 % and stay inside their 95 % bands >= 90 % of the time
+    (Euler only where it is allowed, h < 2T)."""
+    sc = _bias_scenario(ratio, disc)
+    mc = inscore.run_monte_carlo(sc, runs=200, seed=0)
+    settle = sc.duration / 10
+    assert mc.nees_bounds == inscore.chi2_bounds(5, runs=200)
+    assert mc.nis_bounds == inscore.chi2_bounds(2, runs=200)
+    assert np.mean(mc.nees[mc.t >= settle]) == pytest.approx(5.0, rel=0.02)
+    assert mc.nees_inside(settle) >= 0.9
+    assert np.mean(mc.nis[mc.t_aid >= settle]) == pytest.approx(2.0, rel=0.02)
+    assert mc.nis_inside(settle) >= 0.9
+
+
+def test_direct_equals_both_indirect_for_exact_at_h_over_T_5():
+    """The three filters stay one estimator on the exact model where it differs most from Euler."""
+    sc = _bias_scenario(5, "exact").replace(duration=20.0, aid_interval=0.3, outages=((5.0, 8.0),))
+    sim = inscore.simulate(sc, seed=3)
+    d = inscore.run_filter(sim, "direct")
+    scale = np.max(np.abs(d.x_hat), axis=0)
+    for mode in ("indirect-feedforward", "indirect-feedback"):
+        e = inscore.run_filter(sim, mode)
+        assert np.all(np.max(np.abs(e.x_hat - d.x_hat), axis=0) <= 1e-9 * scale + 1e-12), mode
+        assert np.max(np.abs(e.P - d.P)) <= 1e-9 * np.max(np.abs(d.P))
+        np.testing.assert_allclose(e.innovation, d.innovation, rtol=1e-9, atol=1e-9)
 
 
 def test_euler_inflation_factor_is_the_stationary_variance_ratio():
