@@ -143,6 +143,40 @@ def test_truth_is_the_euler_integration(disc):
     assert np.allclose(lab.omega, 0.2 * np.cos(lab.t))
 
 
+@pytest.mark.parametrize("disc", ["euler", "exact"])
+def test_truth_is_the_filters_model_step_by_step(disc):
+    """The truth obeys x[k+1] = Phi x[k] + Delta u[k] + noise with the model's own Phi and Delta,
+    at h/T = 5 (Euler: 1, near its largest allowed): the noise is the IMU sample's (exact:
+    -h^2/2 and -h times it on x and v, -h on theta; Euler: -h on v and theta, none on x) and
+    the biases' innovations, of the model's covariance (sample variances within 5 standard
+    errors), and independent of the state."""
+    h = 0.1
+    T = 0.02 if disc == "exact" else 0.1
+    sc = inscore.Scenario(h=h, T1=T, T2=T, q2=0.08 / T, q4=0.02 / T,
+                          duration=500, profile="sine", discretization=disc)
+    s = inscore.simulate(sc, seed=4)
+    m = inscore.build_model(sc)
+    r = s.x_true[1:] - s.x_true[:-1] @ m.Phi.T - s.u[:-1] @ m.Delta.T
+    e1 = (s.a_m - s.a - s.b1)[:-1]  # the IMU samples' white noise
+    e3 = (s.omega_m - s.omega - s.b2)[:-1]
+    scale = np.abs(s.x_true).max(axis=0)
+    kin = {"exact": (-h * h / 2 * e1, -h * e1, -h * e3), "euler": (0 * e1, -h * e1, -h * e3)}[disc]
+    for i, expected in zip((0, 1, 3), kin, strict=True):
+        np.testing.assert_allclose(r[:, i], expected, rtol=0, atol=1e-12 * scale[i])
+    n = r.shape[0]
+    C = m.process_cov
+    for i in (1, 2, 3, 4):
+        _close_var(r[:, i], C[i, i], n)
+    if disc == "exact":
+        _close_var(r[:, 0], C[0, 0], n)
+        assert C[0, 1] ** 2 == pytest.approx(C[0, 0] * C[1, 1], rel=1e-12)  # x, v move together
+    # the noise of step k is independent of the state at k (5 standard errors of a correlation)
+    for i in range(5):
+        for j in range(5):
+            if np.std(r[:, i]) > 0:
+                assert abs(np.corrcoef(r[:, i], s.x_true[:-1, j])[0, 1]) < 5 / np.sqrt(n)
+
+
 def test_aiding_epochs_and_outages():
     sc = inscore.Scenario(duration=10, outages=((2.0, 3.0), (7.5, 10.0)))
     s = inscore.simulate(sc, seed=0)
