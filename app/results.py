@@ -276,7 +276,8 @@ def discretization_note(sc: inscore.Scenario) -> str:
                 f"1/(1 - h/2T): b1 {pct(i1)} (h/T1 = {sc.h / sc.T1:.3g}), b2 {pct(i2)} "
                 f"(h/T2 = {sc.h / sc.T2:.3g}); truth and filter share it, so the filter stays consistent.")
     else:
-        line = (f"<b>Discretization:</b> exact (Phi = expm(A h), Qd by Van Loan): no variance inflation; "
+        line = (f"<b>Discretization:</b> exact (the exact step of an IMU that samples: each reading "
+                f"held over the step, biases exp(-h/T)): no variance inflation; "
                 f"Euler at this h would inflate b1 by {pct(i1)} and b2 by {pct(i2)}.")
     notes = sc.notes()
     if notes:

@@ -155,7 +155,8 @@ _TABLE = (
     _f("seed", "run", "int", "", 0, (0, 2**31 - 1), "linear",
        "Seed of the random numbers: the same seed gives the same run.", "seed", "run", flag="seed"),
     _f("discretization", "scenario", "str", "", "euler", None, "linear",
-       "Forward Euler (the lab's Phi = I + hA, Qd = hQ) or exact (expm, Van Loan).",
+       "Forward Euler (the lab's Phi = I + hA, Qd = hQ) or exact (the exact step of an IMU that "
+       "samples: each reading held over the step, biases exp(-h/T); truth and filter agree at every h).",
        "discretization", "run", ("euler", "exact")),
     # --- aiding ----------------------------------------------------------------------------
     _f("aiding", "view", "str", "", "lab", None, "linear",

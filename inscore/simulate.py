@@ -3,13 +3,17 @@ r"""Simulation of the truth, the IMU and the aiding (lab Tasks 1-3), vectorised.
 The truth is integrated with the scenario's discretization, the same one the
 filter uses, so a matched filter sees exactly the statistics it assumes:
 
-* euler: ``x[k+1] = x[k] + h v[k]``, ``v[k+1] = v[k] + h a[k]``,
-  ``theta[k+1] = theta[k] + h omega[k]`` (cumulative sums);
-* exact: the same, plus the zero-order-hold term ``h^2/2 a[k]`` in ``x``.
+* euler (the lab's model): ``x[k+1] = x[k] + h v[k]``, ``v[k+1] = v[k] + h a[k]``,
+  ``theta[k+1] = theta[k] + h omega[k]`` (cumulative sums), biases ``1 - h/T``;
+* exact: the world of an IMU that samples, solved exactly: the true ``a`` and ``omega`` are
+  held over each step (``x`` gains ``h^2/2 a[k]``), the biases are continuous Gauss-Markov
+  processes seen at the samples (``exp(-h/T)``, :func:`inscore.exact` derives the filter's
+  model of this world).
 
 The biases follow ``b[k+1] = phi b[k] + n[k]`` (:func:`inscore.gauss_markov`),
 run by a compiled loop (:func:`gauss_markov_series`), starting from a draw of the prior. There is
-no Python loop per sample.
+no Python loop per sample. The IMU reports, in both, the sample at ``t_k`` of the true value
+plus the bias at ``t_k`` plus a white sample of variance ``q/h``.
 
 Randomness: ``seed`` feeds a :class:`numpy.random.SeedSequence` that is split
 into one independent sub-stream per noise source (initial state, w1, w2, w3,
@@ -307,7 +311,7 @@ def simulate(scenario: Scenario | None = None, seed=0) -> Simulation:
     else:
         np.add(sum_a, x0[1], out=v[1:])
     incr = h * v[:-1]
-    if s.discretization == "exact":
+    if s.discretization == "exact":  # a[k] held over the step (an IMU that samples)
         incr = incr + 0.5 * h * h * a[:-1]
     x = np.empty(N)
     x[0] = x0[0]

@@ -20,8 +20,9 @@ TEXT = (
     "**What am I looking at?** The model the filter runs on, with the numbers of the current "
     "settings. Top: the continuous model of the lab (eq. 2, 6 and 9), `x' = A x + B u + E w`. "
     "Below: its discretization `x(k+1) = Φ x(k) + Δ u(k) + Γ w(k)` (eq. 10), once with forward "
-    "Euler (the lab's eq. 11 and 13: `Φ = I + hA`, `Qd = hQ`) and once exactly (`Φ = exp(Ah)`, "
-    "Van Loan's `Qd`), and the difference exact minus Euler. `Rd = R / h_aid` in both.\n\n"
+    "Euler (the lab's eq. 11 and 13: `Φ = I + hA`, `Qd = hQ`) and once exactly for an IMU that "
+    "samples (each reading held over the step, the biases decaying as `exp(-h/T)`, `Γ = I`), "
+    "and the difference exact minus Euler. `Rd = R / h_aid` in both.\n\n"
     "**Try this:** make h larger (0.05 s) and watch the Euler-exact difference of Φ grow in the "
     "bias entries `1 - h/T` against `exp(-h/T)`; then raise T1 to 5 s and watch it shrink."
 )
@@ -74,7 +75,7 @@ class ModelView(TabView):
             self.header,
             markdown("### Continuous model (lab eq. 2, 6, 9)"), pn.pane.Bokeh(self.continuous),
             markdown("### Forward Euler (lab eq. 11, 13)"), pn.pane.Bokeh(self.euler),
-            markdown("### Exact (zero-order hold, Van Loan)"), pn.pane.Bokeh(self.exact),
+            markdown("### Exact (an IMU that samples)"), pn.pane.Bokeh(self.exact),
             markdown("### Exact minus Euler"), pn.pane.Bokeh(self.diff),
             sizing_mode="stretch_width")
 
