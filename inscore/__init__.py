@@ -1,6 +1,6 @@
 """inscore: the INS + Kalman filter engine of the TTK5 lab 2 (Tasks 1-5).
 
-The conventions, stated once (details in :mod:`inscore.scenario`):
+The conventions, stated once (details in :mod:`inscore.model.scenario`):
 
 * truth ``x' = v``, ``v' = a``, ``theta' = omega``;
 * IMU ``a_m = a + b1 + w1``, ``omega_m = omega + b2 + w3`` -- the bias adds to the
@@ -28,21 +28,16 @@ draws them.
 """
 
 from .discretize import Model, build_model, continuous_model, euler, exact, gauss_markov
-from .errors import InscoreValueError, InscoreWarning
 from .filters import MODES, Estimate, free_ins, run_filter
 from .io import load_npz, save_csv, save_npz
 from .kalman import CovarianceSequence, covariance_sequence, predict, reference_filter, update
 from .metrics import Summary, chi2_bounds, fraction_inside, nees, nis, rmse, summarize
+from .model.errors import InscoreValueError, InscoreWarning
+from .model.profiles import PROFILES
+from .model.scenario import MAX_STEPS, Scenario, euler_variance_inflation
+from .model.tuning import Tuning
+from .model.values import STATE_NAMES, STATE_UNITS
 from .montecarlo import MonteCarloResult, run_monte_carlo
-from .profiles import PROFILES
-from .scenario import (
-    MAX_STEPS,
-    STATE_NAMES,
-    STATE_UNITS,
-    Scenario,
-    Tuning,
-    euler_variance_inflation,
-)
 from .simulate import Simulation, simulate
 
 __version__ = "0.1.0"

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from .errors import InscoreValueError
+from .model.errors import InscoreValueError
 
 __all__ = ["FilterStep", "GainHistory", "SteadyState", "filter_step", "gain_history", "steady_state"]
 

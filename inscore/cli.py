@@ -19,13 +19,15 @@ import numpy as np
 
 from . import sensor_cli
 from .consistency import monte_carlo_series
-from .errors import InscoreValueError, InscoreWarning
 from .fields import FIELDS, GROUPS, Field
 from .filters import run_filter
 from .io import save_csv, save_npz
 from .metrics import summarize
+from .model.errors import InscoreValueError, InscoreWarning
+from .model.scenario import Scenario
+from .model.tuning import Tuning
+from .model.values import STATE_NAMES, STATE_UNITS
 from .montecarlo import run_monte_carlo
-from .scenario import STATE_NAMES, STATE_UNITS, Scenario, Tuning
 from .simulate import simulate
 from .smoother import smooth
 

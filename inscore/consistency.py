@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InscoreValueError
+from .model.errors import InscoreValueError
 
 __all__ = ["Whiteness", "monte_carlo_series", "whiteness"]
 

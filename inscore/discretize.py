@@ -12,7 +12,7 @@ Continuous model of the filter, state :math:`[x, v, b_1, \theta, b_2]`, input
     B = \begin{bmatrix}0&0\\1&0\\0&0\\0&1\\0&0\end{bmatrix},\quad
     H = \begin{bmatrix}1&0&0&0&0\\0&0&0&1&0\end{bmatrix}
 
-(the ``-1`` entries come from ``a_m = a + b1 + w1``; see :mod:`inscore.scenario`).
+(the ``-1`` entries come from ``a_m = a + b1 + w1``; see :mod:`inscore.model.scenario`).
 
 Two discretizations, both giving ``x[k+1] = Phi x[k] + Delta u[k] + Gamma w[k]``
 with ``cov(Gamma w) = Gamma Qd Gamma'``:
@@ -40,7 +40,8 @@ import numpy as np
 from scipy.linalg import expm
 
 from .arrays import readonly
-from .errors import InscoreValueError
+from .model.errors import InscoreValueError
+from .model.tuning import Tuning
 
 __all__ = ["Model", "build_model", "continuous_model", "euler", "exact", "gauss_markov"]
 
@@ -172,8 +173,6 @@ def build_model(scenario, tuning=None) -> Model:
     tunings give the same :class:`Model` object (the last 64 are kept): every filter mode,
     seed and run of a view reuses one, and its arrays are read-only.
     """
-    from .scenario import Tuning
-
     return _build_model(scenario, Tuning() if tuning is None else tuning)
 
 

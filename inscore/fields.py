@@ -33,7 +33,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from .profiles import PROFILES
+from .model.profiles import PROFILES
 from .sensors import AIDING_GRADES, SENSOR_GRADES
 
 __all__ = ["FIELDS", "GROUPS", "MODE_CHOICES", "PROFILE_USES", "Field", "cli_flag", "fields_in"]

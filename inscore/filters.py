@@ -27,7 +27,6 @@ import numpy as np
 
 from .arrays import readonly
 from .discretize import Model, build_model
-from .errors import InscoreValueError
 from .kalman import (
     CovarianceSequence,
     covariance_sequence,
@@ -39,7 +38,9 @@ from .kalman import (
     state_loop,
 )
 from .metrics import nis as _nis
-from .scenario import Scenario, Tuning
+from .model.errors import InscoreValueError
+from .model.scenario import Scenario
+from .model.tuning import Tuning
 from .simulate import Simulation
 
 __all__ = ["MODES", "Estimate", "free_ins", "run_filter"]

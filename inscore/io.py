@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InscoreValueError
+from .model.errors import InscoreValueError
 
 __all__ = ["load_npz", "run_arrays", "save_csv", "save_npz"]
 

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from .arrays import readonly
-from .errors import InscoreValueError
+from .model.errors import InscoreValueError
 
 __all__ = ["Summary", "chi2_bounds", "fraction_inside", "nees", "nis", "quadratic_form", "rmse",
            "summarize"]

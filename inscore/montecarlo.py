@@ -12,11 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .discretize import build_model
-from .errors import InscoreValueError
 from .filters import MODES, run_filter
 from .kalman import covariance_sequence, is_block_model, mc_direct_block
 from .metrics import chi2_bounds, fraction_inside
-from .scenario import Scenario, Tuning
+from .model.errors import InscoreValueError
+from .model.scenario import Scenario
+from .model.tuning import Tuning
 from .simulate import aiding_epochs, simulate
 
 __all__ = ["MonteCarloResult", "run_monte_carlo"]

@@ -25,10 +25,10 @@ from functools import cached_property, lru_cache
 import numpy as np
 from numba import njit
 
+from .caches import ByteLRU
 from .discretize import gauss_markov
-from .lru import ByteLRU
-from .profiles import profile_values
-from .scenario import Scenario
+from .model.profiles import profile_values
+from .model.scenario import Scenario
 
 __all__ = ["NoiseDraws", "Simulation", "aiding_epochs", "gauss_markov_series", "noise_draws", "simulate",
            "seed_streams"]

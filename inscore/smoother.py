@@ -51,8 +51,8 @@ from functools import cached_property
 import numpy as np
 
 from .arrays import readonly
-from .errors import InscoreValueError
-from .lru import ByteLRU
+from .caches import ByteLRU
+from .model.errors import InscoreValueError
 from .rts_kernels import cov_pass, distinct_steps, gains_table, mean_pass, mean_pass_blocks
 
 __all__ = ["Smoothed", "smooth"]

@@ -9,8 +9,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..errors import InscoreValueError
 from ..filters import MODES
+from ..model.errors import InscoreValueError
 from .execute import SweepResult, run_sweep
 from .fields import FIELDS
 from .grid import parse_grid, parse_set

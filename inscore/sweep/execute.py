@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InscoreValueError
+from ..model.errors import InscoreValueError
+from ..model.values import STATE_NAMES
 from ..montecarlo import run_monte_carlo
-from ..scenario import STATE_NAMES
 from .fields import METRIC_COLUMNS
 from .plan import SweepPlan, SweepPoint
 from .store import open_output

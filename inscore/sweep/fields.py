@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..errors import InscoreValueError
 from ..fields import FIELDS as PARAMETERS
-from ..scenario import STATE_NAMES
+from ..model.errors import InscoreValueError
+from ..model.values import STATE_NAMES
 
 __all__ = ["FIELDS", "MAX_POINTS", "METRIC_COLUMNS", "RUN_COLUMNS", "FieldInfo", "column_kind",
            "lookup_field"]

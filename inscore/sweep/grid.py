@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InscoreValueError
+from ..model.errors import InscoreValueError
 from .fields import FieldInfo, lookup_field
 
 __all__ = ["clean_number", "coerce_value", "parse_grid", "parse_number", "parse_set", "parse_value"]

@@ -20,8 +20,9 @@ from typing import Any
 import numpy as np
 
 from ..discretize import build_model
-from ..errors import InscoreValueError
-from ..scenario import Scenario, Tuning
+from ..model.errors import InscoreValueError
+from ..model.scenario import Scenario
+from ..model.tuning import Tuning
 from .fields import FIELDS, MAX_POINTS, METRIC_COLUMNS, RUN_COLUMNS, FieldInfo, lookup_field
 from .grid import coerce_value
 

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InscoreValueError
+from ..model.errors import InscoreValueError
 from .fields import FIELDS, column_kind
 from .plan import SweepPlan, point_key
 

@@ -1,4 +1,4 @@
-r"""Scenario (truth, sensors, aiding) and filter tuning, as frozen dataclasses.
+r"""The run: truth, sensors, aiding and discretization (:class:`Scenario`, a frozen dataclass).
 
 The physics, stated once for the whole package
 ----------------------------------------------
@@ -38,15 +38,12 @@ from typing import Any
 
 from .errors import InscoreValueError
 from .profiles import PROFILES
-from .tuning import Tuning
-from .values import STATE_NAMES, STATE_UNITS, fail, finite, nonneg, positive, vector
+from .values import fail, finite, nonneg, positive, vector
 
 __all__ = [
+    "DISCRETIZATIONS",
     "MAX_STEPS",
-    "STATE_NAMES",
-    "STATE_UNITS",
     "Scenario",
-    "Tuning",
     "bytes_per_step",
     "euler_variance_inflation",
 ]
@@ -54,7 +51,7 @@ __all__ = [
 #: The largest run (number of IMU samples) the engine accepts.
 MAX_STEPS = 20_000_000
 
-
+#: The allowed ``Scenario.discretization`` values (:mod:`inscore.discretize`).
 DISCRETIZATIONS = ("euler", "exact")
 
 

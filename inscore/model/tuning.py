@@ -1,19 +1,14 @@
-"""What the filter believes about the noise and the initial state (:class:`Tuning`).
-
-Importable from :mod:`inscore.scenario` too, where it was first defined.
-"""
+"""What the filter believes about the noise and the initial state (:class:`Tuning`)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from .scenario import Scenario
 from .values import nonneg, positive, vector
-
-if TYPE_CHECKING:
-    from .scenario import Scenario
 
 __all__ = ["Tuning"]
 
