@@ -28,9 +28,9 @@ draws them.
 """
 
 from .discretize import Model, build_model, continuous_model, euler, exact, gauss_markov
-from .filters import MODES, Estimate, free_ins, run_filter
 from .io import load_npz, save_csv, save_npz
 from .kalman import CovarianceSequence, covariance_sequence, predict, reference_filter, update
+from .kalman.modes import MODES, Estimate, free_ins, run_filter
 from .metrics import Summary, chi2_bounds, fraction_inside, nees, nis, rmse, summarize
 from .model.errors import InscoreValueError, InscoreWarning
 from .model.profiles import PROFILES
@@ -47,8 +47,8 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) every compiled kernel: one tiny run of each mode,
     NEES, a two-run Monte Carlo, the RTS smoother and the gain history. ``scripts/install.sh``
     calls it once, so no user's first request pays for compilation."""
-    from .analysis import gain_history
-    from .smoother import smooth
+    from .kalman.analysis import gain_history
+    from .kalman.smoother import smooth
 
     sc = Scenario(duration=1)
     sim = simulate(sc)
@@ -166,10 +166,11 @@ __all__ += [
 ]
 
 # The mathematics on screen (issue 10): the RTS smoother with the input.
-from .smoother import Smoothed, smooth  # noqa: E402
+from .kalman.smoother import Smoothed, smooth  # noqa: E402
 
 __all__ += ["Smoothed", "smooth"]
-from .analysis import (  # noqa: E402
+from .consistency import Whiteness, monte_carlo_series, whiteness  # noqa: E402
+from .kalman.analysis import (  # noqa: E402
     FilterStep,
     GainHistory,
     SteadyState,
@@ -177,7 +178,6 @@ from .analysis import (  # noqa: E402
     gain_history,
     steady_state,
 )
-from .consistency import Whiteness, monte_carlo_series, whiteness  # noqa: E402
 
 __all__ += ["FilterStep", "GainHistory", "SteadyState", "Whiteness", "filter_step", "gain_history",
             "monte_carlo_series", "steady_state", "whiteness"]

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .discretize import build_model
-from .filters import MODES, run_filter
-from .kalman import covariance_sequence, is_block_model, mc_direct_block
+from .kalman.kernels import mc_direct_block
+from .kalman.modes import MODES, run_filter
+from .kalman.sequence import covariance_sequence, is_block_model
 from .metrics import chi2_bounds, fraction_inside
 from .model.errors import InscoreValueError
 from .model.scenario import Scenario

@@ -305,7 +305,8 @@ def test_feedforward_in_one_pass_is_the_three_passes_bit_for_bit(disc):
 
 _ONE_VERSION = r"""
 import json, numpy as np, inscore
-from inscore import kalman, metrics, rts_kernels, simulate as simmod
+from inscore import kalman, metrics
+from inscore.kalman import quadratic, smoother_kernels
 for disc in ("euler", "exact"):
     for outages in ((), ((2.0, 3.0),)):
         sc = inscore.Scenario(duration=6, discretization=disc, outages=outages)
@@ -320,9 +321,9 @@ for disc in ("euler", "exact"):
         inscore.run_monte_carlo(sc, runs=2)
 kernels = {"kalman." + n: getattr(kalman, n) for n in ("direct_block", "feedback_block", "feedforward_block",
                                                      "cov_blocks", "mc_direct_block")}
-kernels.update({"metrics._nees_blocks": metrics._nees_blocks, "metrics._nis_2x2": metrics._nis_2x2})
+kernels.update({"metrics._nees_blocks": metrics._nees_blocks, "quadratic._nis_2x2": quadratic._nis_2x2})
 rts = ("gains_table", "cov_pass", "distinct_steps", "mean_pass", "mean_pass_blocks")
-kernels.update({"rts_kernels." + n: getattr(rts_kernels, n) for n in rts})
+kernels.update({"smoother_kernels." + n: getattr(smoother_kernels, n) for n in rts})
 print(json.dumps({k: [str(s) for s in f.signatures] for k, f in kernels.items()}))
 """
 

@@ -204,7 +204,7 @@ def test_the_steady_state_rows_are_read_without_being_written_and_equal_the_full
     read; the variances, ``P_s`` and ``x_s`` are bitwise those of the pass over the complete
     ``P``. 60 s with an outage: steady states before, between and after."""
     from inscore.kalman import sequence
-    from inscore.smoother import clear_cache
+    from inscore.kalman.smoother import clear_cache
 
     sim = inscore.simulate(inscore.Scenario(duration=60.0, outages=((20.0, 25.0),)), seed=3)
     clear_cache()

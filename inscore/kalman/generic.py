@@ -2,8 +2,7 @@
 
 The state recursion (eq. 16, 18a) line by line, with a precomputed gain sequence; the
 block kernels of :mod:`inscore.kalman.kernels` are these loops unrolled for the lab's
-model, and are tested bit for bit against them (``tests/test_filters.py``). Importable
-from :mod:`inscore.kalman.kernels` too.
+model, and are tested bit for bit against them (``tests/test_filters.py``).
 """
 
 from __future__ import annotations

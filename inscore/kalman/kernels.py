@@ -4,8 +4,8 @@ Each loop is checked against the numpy reference (:mod:`inscore.kalman.reference
 ``tests/test_filters.py``. The covariance loop :func:`cov_blocks` is the only one with
 arithmetic of its own (the scalar Joseph update, the mirrored prediction and the bitwise
 fixed-point shortcut): its docstring derives each from the lab's equations. The generic
-state loops (eq. 16 and 18a line by line, any model) live in :mod:`inscore.kalman.generic`
-and are importable from here; the ``*_block`` variants unroll them for the lab's block model
+state loops (eq. 16 and 18a line by line, any model) live in :mod:`inscore.kalman.generic`;
+the ``*_block`` variants here unroll them for the lab's block model
 (``[x, v, b1]``, ``[theta, b2]``; ``H`` picks ``x`` and ``theta``), doing the same arithmetic
 in the same order without the multiplications by structural zeros (and, for forward Euler,
 without those by the exact zeros and ones of ``I + hA``: :func:`_blk_predict`).
@@ -19,16 +19,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .generic import feedback_loop, state_loop
-
 __all__ = [
     "cov_blocks",
     "direct_block",
     "feedback_block",
-    "feedback_loop",
     "feedforward_block",
     "mc_direct_block",
-    "state_loop",
     "state_loop_batch",
 ]
 

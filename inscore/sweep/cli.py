@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..filters import MODES
+from ..kalman.modes import MODES
 from ..model.errors import InscoreValueError
 from .execute import SweepResult, run_sweep
 from .fields import FIELDS

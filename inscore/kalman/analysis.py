@@ -25,7 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from .model.errors import InscoreValueError
+from ..model.errors import InscoreValueError
+from .reference import predict, update
+from .sequence import covariance_sequence
 
 __all__ = ["FilterStep", "GainHistory", "SteadyState", "filter_step", "gain_history", "steady_state"]
 
@@ -82,8 +84,6 @@ def filter_step(estimate, simulation, j: int) -> FilterStep:
     -------
     FilterStep
     """
-    from . import predict, update  # the public reference steps
-
     M = estimate.aid_index.shape[0]
     if not (isinstance(j, int | np.integer) and 0 <= j < M):
         raise InscoreValueError(f"epoch = {j!r} is not allowed: it must be a whole number from 0 to "
@@ -177,8 +177,6 @@ def gain_history(estimate, tol: float = 0.01) -> GainHistory:
     (:func:`steady_state`) and after how many epochs the gains settle: the first epoch from
     which every non-zero gain stays within ``tol`` (relative) of its steady value up to the
     end of the first stretch of regular aiding (an outage makes the gains grow again)."""
-    from . import covariance_sequence
-
     if not 0.0 < tol < 1.0:
         raise InscoreValueError(f"tol = {tol!r} is not allowed: it must be between 0 and 1.", "tol")
     m = estimate.model

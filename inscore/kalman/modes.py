@@ -25,23 +25,16 @@ from functools import cached_property
 
 import numpy as np
 
-from .arrays import readonly
-from .discretize import Model, build_model
-from .kalman import (
-    CovarianceSequence,
-    covariance_sequence,
-    direct_block,
-    feedback_block,
-    feedback_loop,
-    feedforward_block,
-    is_block_model,
-    state_loop,
-)
-from .metrics import nis as _nis
-from .model.errors import InscoreValueError
-from .model.scenario import Scenario
-from .model.tuning import Tuning
-from .simulate import Simulation
+from ..arrays import readonly
+from ..discretize import Model, build_model
+from ..model.errors import InscoreValueError
+from ..model.scenario import Scenario
+from ..model.tuning import Tuning
+from ..simulate import Simulation
+from .generic import feedback_loop, state_loop
+from .kernels import direct_block, feedback_block, feedforward_block
+from .quadratic import nis
+from .sequence import CovarianceSequence, covariance_sequence, is_block_model
 
 __all__ = ["MODES", "Estimate", "free_ins", "run_filter"]
 
@@ -214,7 +207,7 @@ def run_filter(simulation: Simulation, mode: str = "direct", tuning: Tuning | No
         loop(model.Phi, model.Delta, model.H, seq.K, x0, u, y, readonly(mask, np.bool_), x_hat, innov)
     est = Estimate(mode=mode, scenario=sc, tuning=tuning, model=model, t=simulation.t,
                    x_hat=x_hat, covariance=seq, aid_index=aid, innovation=innov, S=seq.S,
-                   nis=_nis(innov, seq.S), u=u)
+                   nis=nis(innov, seq.S), u=u)
     if ins is not None:
         est.__dict__["x_ins"] = ins  # already made: the cached property's value
     return est

@@ -50,10 +50,11 @@ from functools import cached_property
 
 import numpy as np
 
-from .arrays import readonly
-from .caches import ByteLRU
-from .model.errors import InscoreValueError
-from .rts_kernels import cov_pass, distinct_steps, gains_table, mean_pass, mean_pass_blocks
+from ..arrays import readonly
+from ..caches import ByteLRU
+from ..model.errors import InscoreValueError
+from ..model.values import STATE_NAMES
+from .smoother_kernels import cov_pass, distinct_steps, gains_table, mean_pass, mean_pass_blocks
 
 __all__ = ["Smoothed", "smooth"]
 
@@ -172,8 +173,6 @@ class Smoothed:
 
     def columns(self) -> dict[str, np.ndarray]:
         """CSV columns ``xs_<state>`` and ``sigma_s_<state>`` per state (one row per sample)."""
-        from . import STATE_NAMES
-
         out = {f"xs_{s}": self.x_s[:, i] for i, s in enumerate(STATE_NAMES)}
         out.update({f"sigma_s_{s}": self.sigma_s[:, i] for i, s in enumerate(STATE_NAMES)})
         return out
