@@ -28,16 +28,17 @@ draws them.
 """
 
 from .discretize import Model, build_model, continuous_model, euler, exact, gauss_markov
+from .evaluate.metrics import Summary, chi2_bounds, fraction_inside, nees, rmse, summarize
+from .evaluate.montecarlo import MonteCarloResult, run_monte_carlo
 from .io import load_npz, save_csv, save_npz
 from .kalman import CovarianceSequence, covariance_sequence, predict, reference_filter, update
 from .kalman.modes import MODES, Estimate, free_ins, run_filter
-from .metrics import Summary, chi2_bounds, fraction_inside, nees, nis, rmse, summarize
+from .kalman.quadratic import nis
 from .model.errors import InscoreValueError, InscoreWarning
 from .model.profiles import PROFILES
 from .model.scenario import MAX_STEPS, Scenario, euler_variance_inflation
 from .model.tuning import Tuning
 from .model.values import STATE_NAMES, STATE_UNITS
-from .montecarlo import MonteCarloResult, run_monte_carlo
 from .simulate import Simulation, simulate
 
 __version__ = "0.1.0"
@@ -169,7 +170,7 @@ __all__ += [
 from .kalman.smoother import Smoothed, smooth  # noqa: E402
 
 __all__ += ["Smoothed", "smooth"]
-from .consistency import Whiteness, monte_carlo_series, whiteness  # noqa: E402
+from .evaluate.consistency import Whiteness, monte_carlo_series, whiteness  # noqa: E402
 from .kalman.analysis import (  # noqa: E402
     FilterStep,
     GainHistory,

@@ -18,17 +18,17 @@ from pathlib import Path
 import numpy as np
 
 from . import sensor_cli
-from .consistency import monte_carlo_series
+from .evaluate.consistency import monte_carlo_series
+from .evaluate.metrics import summarize
+from .evaluate.montecarlo import run_monte_carlo
 from .fields import FIELDS, GROUPS, Field
 from .io import save_csv, save_npz
 from .kalman.modes import run_filter
 from .kalman.smoother import smooth
-from .metrics import summarize
 from .model.errors import InscoreValueError, InscoreWarning
 from .model.scenario import Scenario
 from .model.tuning import Tuning
 from .model.values import STATE_NAMES, STATE_UNITS
-from .montecarlo import run_monte_carlo
 from .simulate import simulate
 
 __all__ = ["COMMANDS_GROUP", "RUN_FLAGS", "build_parser", "main", "plugin_command", "scenario_from_args",

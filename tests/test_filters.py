@@ -305,7 +305,8 @@ def test_feedforward_in_one_pass_is_the_three_passes_bit_for_bit(disc):
 
 _ONE_VERSION = r"""
 import json, numpy as np, inscore
-from inscore import kalman, metrics
+from inscore import kalman
+from inscore.evaluate import metrics
 from inscore.kalman import quadratic, smoother_kernels
 for disc in ("euler", "exact"):
     for outages in ((), ((2.0, 3.0),)):

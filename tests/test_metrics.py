@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 import inscore
-from inscore.metrics import quadratic_form
+from inscore.evaluate.metrics import quadratic_form
 
 
 def test_chi2_bounds_single_and_averaged():
@@ -61,12 +61,12 @@ def test_compiled_nees_equals_the_batched_solve_and_falls_back():
     sim = inscore.simulate(inscore.Scenario(duration=20, outages=((5.0, 8.0),)), seed=1)
     est = inscore.run_filter(sim)
     fast = inscore.nees(sim.x_true, est.x_hat, est.P)
-    slow = inscore.metrics.quadratic_form(sim.x_true - est.x_hat, np.asarray(est.P))
+    slow = inscore.evaluate.metrics.quadratic_form(sim.x_true - est.x_hat, np.asarray(est.P))
     assert np.allclose(fast, slow, rtol=1e-12)
     P = np.array(est.P)
     P[:, 0, 4] = P[:, 4, 0] = 1e-6  # not block diagonal: the general path
     assert np.allclose(inscore.nees(sim.x_true, est.x_hat, P),
-                       inscore.metrics.quadratic_form(sim.x_true - est.x_hat, P), rtol=1e-12)
+                       inscore.evaluate.metrics.quadratic_form(sim.x_true - est.x_hat, P), rtol=1e-12)
     P = np.array(est.P)
     P[3] = np.diag([1.0, 1.0, 0.0, 1.0, 1.0])  # singular: pseudo-inverse, no exception
     assert np.isfinite(inscore.nees(sim.x_true, est.x_hat, P)[3])

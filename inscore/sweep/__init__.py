@@ -47,7 +47,7 @@ table), :mod:`~inscore.sweep.grid` (``--grid``/``--set`` parsing),
 :mod:`~inscore.sweep.cli` (the command).
 """
 
-from ..montecarlo import run_monte_carlo  # noqa: F401  (a point runs this name; tests replace it)
+from ..evaluate.montecarlo import run_monte_carlo  # noqa: F401  (a point runs this name; tests replace it)
 from .cli import ProgressBar, build_parser, main
 from .execute import DASK_TIMEOUT, SweepResult, evaluate_point, run_sweep
 from .fields import FIELDS, METRIC_COLUMNS, RUN_COLUMNS, FieldInfo

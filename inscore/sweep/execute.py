@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from ..evaluate.montecarlo import run_monte_carlo
 from ..model.errors import InscoreValueError
 from ..model.values import STATE_NAMES
-from ..montecarlo import run_monte_carlo
 from .fields import METRIC_COLUMNS
 from .plan import SweepPlan, SweepPoint
 from .store import open_output

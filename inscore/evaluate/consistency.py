@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model.errors import InscoreValueError
+from ..model.errors import InscoreValueError
+from ..model.values import STATE_NAMES
 
 __all__ = ["Whiteness", "monte_carlo_series", "whiteness"]
 
@@ -122,8 +123,6 @@ def monte_carlo_series(mc) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]
     ``sigma_<state>`` for each state; ``per_epoch`` has ``t``, ``nis``, ``nis_lo``, ``nis_hi``
     (``chi2(2 runs) / runs``). Each dict's columns have one length (a CSV each).
     """
-    from . import STATE_NAMES
-
     N, M = mc.t.shape[0], mc.t_aid.shape[0]
     per_sample = {"t": mc.t, "nees": mc.nees, "nees_lo": np.full(N, mc.nees_bounds[0]),
                   "nees_hi": np.full(N, mc.nees_bounds[1])}

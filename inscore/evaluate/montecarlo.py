@@ -11,15 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .discretize import build_model
-from .kalman.kernels import mc_direct_block
-from .kalman.modes import MODES, run_filter
-from .kalman.sequence import covariance_sequence, is_block_model
+from ..discretize import build_model
+from ..kalman.kernels import mc_direct_block
+from ..kalman.modes import MODES, run_filter
+from ..kalman.sequence import covariance_sequence, is_block_model
+from ..model.errors import InscoreValueError
+from ..model.scenario import Scenario
+from ..model.tuning import Tuning
+from ..simulate import aiding_epochs, simulate
 from .metrics import chi2_bounds, fraction_inside
-from .model.errors import InscoreValueError
-from .model.scenario import Scenario
-from .model.tuning import Tuning
-from .simulate import aiding_epochs, simulate
 
 __all__ = ["MonteCarloResult", "run_monte_carlo"]
 

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .arrays import readonly
-from .kalman.quadratic import nis, quadratic_form
-from .model.errors import InscoreValueError
+from ..arrays import readonly
+from ..kalman.quadratic import nis, quadratic_form
+from ..model.errors import InscoreValueError
 
 __all__ = ["Summary", "chi2_bounds", "fraction_inside", "nees", "nis", "quadratic_form", "rmse",
            "summarize"]
