@@ -24,7 +24,7 @@ import numpy as np
 
 import inscore
 from app.views import allan as view_mod
-from inscore.allan import allan_of_series, still_errors
+from inscore.sensors.allan import allan_of_series, still_errors
 
 TARGET_P95_MS = 500.0
 

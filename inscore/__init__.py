@@ -106,8 +106,10 @@ __all__ = [
 ]
 
 # --- real sensors: datasheet grades, the Allan deviation, fitting a recording (issue 11) ------
-from . import allan, allan_fit, recording, sensors  # noqa: E402  (they use the names above)
-from .allan import (  # noqa: E402
+from . import sensors  # noqa: E402
+from .sensors import allan, recording  # noqa: E402
+from .sensors import fit as allan_fit  # noqa: E402
+from .sensors.allan import (  # noqa: E402
     GM_PEAK_RATIO,
     GM_PEAK_TAU,
     AllanCurve,
@@ -120,9 +122,8 @@ from .allan import (  # noqa: E402
     still_error,
     still_errors,
 )
-from .allan_fit import FitParam, SensorFit, fit_allan, fit_recording, fit_text  # noqa: E402
-from .recording import parse_recording, read_recording  # noqa: E402
-from .sensors import (  # noqa: E402
+from .sensors.fit import FitParam, SensorFit, fit_allan, fit_recording, fit_text  # noqa: E402
+from .sensors.grades import (  # noqa: E402
     AIDING_GRADES,
     SENSOR_GRADES,
     AidingGrade,
@@ -132,6 +133,7 @@ from .sensors import (  # noqa: E402
     datasheet_figures,
     sensor_grade,
 )
+from .sensors.recording import parse_recording, read_recording  # noqa: E402
 
 __all__ += [
     "AIDING_GRADES",

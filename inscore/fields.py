@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .model.profiles import PROFILES
-from .sensors import AIDING_GRADES, SENSOR_GRADES
+from .sensors.grades import AIDING_GRADES, SENSOR_GRADES
 
 __all__ = ["FIELDS", "GROUPS", "MODE_CHOICES", "PROFILE_USES", "Field", "cli_flag", "fields_in"]
 

@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from . import InscoreValueError, Scenario
-from .allan import allan_deviation, read_white_noise
-from .allan_fit import fit_recording, fit_text
-from .recording import AXES, read_recording
-from .sensors import AIDING_GRADES, SENSOR_GRADES, aiding_grade, datasheet_figures, sensor_grade
+from .sensors.allan import allan_deviation, read_white_noise
+from .sensors.fit import fit_recording, fit_text
+from .sensors.grades import AIDING_GRADES, SENSOR_GRADES, aiding_grade, datasheet_figures, sensor_grade
+from .sensors.recording import AXES, read_recording
 
 __all__ = ["add_grade_arguments", "grade_fields", "main", "register"]
 

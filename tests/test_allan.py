@@ -1,4 +1,4 @@
-"""inscore.allan: the simulated ADEV against the datasheet figures and the closed form, at two h."""
+"""inscore.sensors.allan: the simulated ADEV against the datasheet figures and the closed form, at two h."""
 
 import math
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import inscore
-from inscore.allan import (
+from inscore.sensors import SENSOR_GRADES
+from inscore.sensors.allan import (
     GM_PEAK_RATIO,
     GM_PEAK_TAU,
     adev_closed_form,
@@ -18,7 +19,6 @@ from inscore.allan import (
     still_errors,
     taus_for,
 )
-from inscore.sensors import SENSOR_GRADES
 
 DURATION = 600.0
 RUNS = 6          # Allan variances averaged: one recording's ADEV at duration/20 scatters ~14 %

@@ -7,9 +7,9 @@ import pytest
 
 import inscore
 from inscore import sensor_cli
-from inscore.allan import still_errors
-from inscore.recording import Series, read_recording
 from inscore.sensors import SENSOR_GRADES
+from inscore.sensors.allan import still_errors
+from inscore.sensors.recording import Series, read_recording
 
 PHYPHOX_HEADER = ('"Time (s)","Acceleration x (m/s^2)","Acceleration y (m/s^2)",'
                   '"Acceleration z (m/s^2)"')
@@ -47,7 +47,7 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_fit_recovers_q_and_T_within_its_intervals(case):
     """The 95 % intervals hold the truth in at least 4 of 5 recordings (measured coverage of
-    the method over 40 recordings per case: 87-100 %, see inscore.allan_fit)."""
+    the method over 40 recordings per case: 87-100 %, see inscore.sensors.fit)."""
     sc, duration = CASES[case]
     inside: dict[tuple, int] = {}
     for seed in range(5):

@@ -8,7 +8,7 @@ import pytest
 import inscore
 from app.views import TabView
 from app.views.allan import UPLOAD_LIMIT_BYTES, AllanView
-from inscore.allan import still_errors
+from inscore.sensors.allan import still_errors
 
 
 class Ctx:

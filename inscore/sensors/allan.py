@@ -34,7 +34,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import InscoreValueError, Scenario, gauss_markov
+from ..discretize import gauss_markov
+from ..model.errors import InscoreValueError
+from ..model.scenario import Scenario
 
 __all__ = ["GM_PEAK_RATIO", "GM_PEAK_TAU", "AllanCurve", "AllanResult", "adev_closed_form",
            "allan_deviation", "allan_of_series", "bias_instability_region", "block_length", "gm_bracket",

@@ -33,8 +33,8 @@ import numpy as np
 from scipy.linalg import cholesky, solve_triangular
 
 from .allan import AllanCurve, adev_closed_form, allan_of_series, gm_bracket
+from .grades import datasheet_figures
 from .recording import check_length
-from .sensors import datasheet_figures
 
 __all__ = ["BIAS_DELTA_CHI2", "OCTAVE_CORRELATION", "FitParam", "SensorFit", "fit_allan",
            "fit_recording", "fit_text"]

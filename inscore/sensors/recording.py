@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import InscoreValueError
+from ..model.errors import InscoreValueError
 
 __all__ = ["AXES", "Series", "check_length", "parse_recording", "read_recording"]
 

@@ -39,7 +39,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from . import InscoreValueError, Scenario
+from ..model.errors import InscoreValueError
+from ..model.scenario import Scenario
 
 __all__ = ["AIDING_GRADES", "G0", "SENSOR_GRADES", "AidingGrade", "DatasheetFigures", "SensorGrade",
            "aiding_grade", "datasheet_figures", "sensor_grade"]
