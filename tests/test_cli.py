@@ -103,14 +103,14 @@ def test_every_warning_is_printed_once_in_the_cli_format(tmp_path):
     script.write_text(
         "import sys, warnings\n"
         "import numpy as np\n"
-        "import inscore, inscore.cli as cli\n"
-        "real = cli.summarize\n"
+        "import inscore, inscore.cli as cli, inscore.cli.run as run_cmd\n"
+        "real = run_cmd.summarize\n"
         "def noisy(*a, **k):\n"
         "    for _ in range(3):\n"
         "        np.log(np.zeros(1))\n"
         "        warnings.warn('a modelling choice', inscore.InscoreWarning)\n"
         "    return real(*a, **k)\n"
-        "cli.summarize = noisy\n"
+        "run_cmd.summarize = noisy\n"
         "sys.exit(cli.main(['run', '--duration', '2']))\n")
     p = subprocess.run([sys.executable, "-W", "always", str(script)], capture_output=True, text=True,
                        timeout=120)
@@ -137,7 +137,7 @@ def test_no_engine_module_silences_warnings():
         text = path.read_text()
         for word in ("simplefilter", "filterwarnings", "resetwarnings"):
             assert word not in text, (path, word)
-        if path.name != "cli.py":
+        if path.relative_to(root).as_posix() != "cli/command.py":
             assert "catch_warnings" not in text, path
 
 
@@ -257,7 +257,7 @@ def test_runs_csv_holds_the_n_run_bands(tmp_path):
 
 
 def test_sensor_and_aiding_grades_and_scenario_file_set_the_run(tmp_path, capsys):
-    from inscore import sensor_cli
+    from inscore.cli import sensors as sensor_cli
 
     f = sensor_cli.grade_fields("tactical", "gnss", 0.01)
     path = tmp_path / "fields.json"

@@ -157,14 +157,14 @@ def test_superseded_results_are_dropped_and_failures_shown(monkeypatch):
     assert v.status.startswith("Done")
     import inscore.sweep as sw
 
-    real = sw.run_monte_carlo
+    real = sw.execute.run_monte_carlo
 
     def flaky(scenario, tuning=None, **kw):
         if tuning.q_scale == 100.0:
             raise FloatingPointError("overflow")
         return real(scenario, tuning=tuning, **kw)
 
-    monkeypatch.setattr(sw, "run_monte_carlo", flaky)
+    monkeypatch.setattr(sw.execute, "run_monte_carlo", flaky)
     assert v.start() and v.join(60)
     assert "3 failed" in v.status
     d = v.cells

@@ -1,4 +1,4 @@
-"""inscore.sensor_cli and inscore.recording: the sensor commands, the phyphox layout, the fit."""
+"""inscore.cli.sensors and inscore.sensors.recording: the sensor commands, the phyphox layout, the fit."""
 
 import json
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import inscore
-from inscore import sensor_cli
+from inscore.cli import sensors as sensor_cli
 from inscore.sensors import SENSOR_GRADES
 from inscore.sensors.allan import still_errors
 from inscore.sensors.recording import Series, read_recording

@@ -15,7 +15,8 @@ import pytest
 import inscore
 import inscore.sweep as sw
 from inscore.cli import main as cli_main
-from inscore.sweep import main, parse_grid, parse_set, plan_sweep, read_sweep, run_sweep
+from inscore.cli.sweep import main
+from inscore.sweep import parse_grid, parse_set, plan_sweep, read_sweep, run_sweep
 
 SMALL = {"duration": 5.0}
 
@@ -219,14 +220,14 @@ def test_other_columns_refused(tmp_path, capsys):
 
 # --------------------------------------------------------------------------- failures
 def test_a_point_failing_mid_sweep_is_recorded_with_its_reason(tmp_path, monkeypatch, capsys):
-    real = sw.run_monte_carlo
+    real = sw.execute.run_monte_carlo
 
     def flaky(scenario, tuning=None, **kw):
         if tuning.q_scale == 10.0 and tuning.r_scale == 1.0:
             raise np.linalg.LinAlgError("Singular matrix")
         return real(scenario, tuning=tuning, **kw)
 
-    monkeypatch.setattr(sw, "run_monte_carlo", flaky)
+    monkeypatch.setattr(sw.execute, "run_monte_carlo", flaky)
     out = tmp_path / "s.csv"
     args = ["--grid", "q_scale=0.1:10:3:log", "--grid", "r_scale=0.1,1", "--set", "duration=5",
             "--runs", "3", "--workers", "1", "--out", str(out)]
@@ -241,7 +242,7 @@ def test_a_point_failing_mid_sweep_is_recorded_with_its_reason(tmp_path, monkeyp
     assert all(r["status"] == "ok" for k, r in rows.items() if k != (10.0, 1.0))
     # a resume skips it (recorded), --retry-failed runs it again
     assert main(args) == 1 and "0 points run" in capsys.readouterr().out
-    monkeypatch.setattr(sw, "run_monte_carlo", real)
+    monkeypatch.setattr(sw.execute, "run_monte_carlo", real)
     assert main([*args, "--retry-failed"]) == 0
     assert "1 points run" in capsys.readouterr().out
     rows = {_key(r): r for r in read_sweep(out)}
@@ -263,7 +264,7 @@ def test_diverging_filter_is_failed_not_nan(monkeypatch):
         def nis_inside(self, s):
             return 1.0
 
-    monkeypatch.setattr(sw, "run_monte_carlo", lambda *a, **k: Fake())
+    monkeypatch.setattr(sw.execute, "run_monte_carlo", lambda *a, **k: Fake())
     row = sw.evaluate_point(_plan().points[0])
     assert row["status"] == "failed" and "rmse_x" in row["error"]
 

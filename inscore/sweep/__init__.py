@@ -43,20 +43,17 @@ or from Python::
 The package, by job: :mod:`~inscore.sweep.fields` (what can be swept, from the parameter
 table), :mod:`~inscore.sweep.grid` (``--grid``/``--set`` parsing),
 :mod:`~inscore.sweep.plan` (points, keys and seeds), :mod:`~inscore.sweep.store`
-(output files), :mod:`~inscore.sweep.execute` (one point; serial, pool and Dask runs) and
-:mod:`~inscore.sweep.cli` (the command).
+(output files) and :mod:`~inscore.sweep.execute` (one point; serial, pool and Dask runs).
+It owns the sweep engine and its files; it must not parse the command line or print (the
+``inscore sweep`` command is :mod:`inscore.cli.sweep`, above it), and it reaches the filters
+only through :func:`inscore.run_monte_carlo`.
 """
 
-from ..evaluate.montecarlo import run_monte_carlo  # noqa: F401  (a point runs this name; tests replace it)
-from .cli import ProgressBar, build_parser, main
 from .execute import DASK_TIMEOUT, SweepResult, evaluate_point, run_sweep
 from .fields import FIELDS, METRIC_COLUMNS, RUN_COLUMNS, FieldInfo
 from .grid import parse_grid, parse_set
 from .plan import SweepPlan, SweepPoint, plan_sweep, point_key
 from .store import read_sweep, row_key
-
-#: The former private name of :func:`row_key` (``app/explore.py`` imports it).
-_row_key = row_key
 
 __all__ = [
     "DASK_TIMEOUT",
@@ -64,13 +61,10 @@ __all__ = [
     "METRIC_COLUMNS",
     "RUN_COLUMNS",
     "FieldInfo",
-    "ProgressBar",
     "SweepPlan",
     "SweepPoint",
     "SweepResult",
-    "build_parser",
     "evaluate_point",
-    "main",
     "parse_grid",
     "parse_set",
     "plan_sweep",

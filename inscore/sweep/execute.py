@@ -31,14 +31,6 @@ __all__ = ["DASK_TIMEOUT", "SweepResult", "evaluate_point", "run_sweep"]
 DASK_TIMEOUT = "20s"
 
 
-def _monte_carlo():
-    """The Monte Carlo a point runs: ``inscore.sweep.run_monte_carlo``, looked up when called,
-    so a test can replace it in the package namespace (where it has always been)."""
-    import inscore.sweep as package
-
-    return getattr(package, "run_monte_carlo", run_monte_carlo)
-
-
 def evaluate_point(point: SweepPoint) -> dict[str, Any]:
     """Run one point's Monte Carlo and return its output row (never raises).
 
@@ -49,7 +41,7 @@ def evaluate_point(point: SweepPoint) -> dict[str, Any]:
     row.update(runs=point.runs, seed=point.seed, settle=point.settle, status="ok", error="",
                steps=point.scenario.n_steps)
     try:
-        mc = _monte_carlo()(point.scenario, runs=point.runs,
+        mc = run_monte_carlo(point.scenario, runs=point.runs,
                              seed=np.random.SeedSequence(list(point.entropy)),
                              mode=point.mode, tuning=point.tuning)
         rmse, sigma = mc.rmse, mc.sigma

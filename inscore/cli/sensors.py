@@ -1,9 +1,10 @@
 """The sensor commands of ``inscore``: ``sensors``, ``allan`` and ``fit-sensor``, and the
 ``--sensor NAME --aiding NAME`` flags of ``inscore run``.
 
-``inscore.cli`` wires them with :func:`register` (subcommands) and :func:`add_grade_arguments`
-plus :func:`grade_fields` (for ``run``); :func:`main` runs them on their own (tests). Bad input
-prints one sentence and exits with code 2, never a traceback.
+:mod:`inscore.cli.command` wires them with :func:`register` (subcommands), and
+:mod:`inscore.cli.run` with :func:`add_grade_arguments` plus :func:`grade_fields`; :func:`main`
+runs them on their own. Bad input prints one sentence and exits with code 2, never a
+traceback.
 """
 
 from __future__ import annotations
@@ -15,11 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import InscoreValueError, Scenario
-from .sensors.allan import allan_deviation, read_white_noise
-from .sensors.fit import fit_recording, fit_text
-from .sensors.grades import AIDING_GRADES, SENSOR_GRADES, aiding_grade, datasheet_figures, sensor_grade
-from .sensors.recording import AXES, read_recording
+from ..model.errors import InscoreValueError
+from ..model.scenario import Scenario
+from ..sensors.allan import allan_deviation, read_white_noise
+from ..sensors.fit import fit_recording, fit_text
+from ..sensors.grades import AIDING_GRADES, SENSOR_GRADES, aiding_grade, datasheet_figures, sensor_grade
+from ..sensors.recording import AXES, read_recording
 
 __all__ = ["add_grade_arguments", "grade_fields", "main", "register"]
 
@@ -179,6 +181,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"inscore {ns.command}: error: {exc}", file=sys.stderr)
         return 2
 
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -1,10 +1,10 @@
-"""The ``inscore`` command line: ``inscore run`` (batch runs and export), and the
-``dashboard`` and ``sweep`` commands of the other parts of the project.
+"""``inscore run``: simulate and filter one scenario (or a Monte Carlo over runs), print a
+summary, export the run.
 
-Every flag of ``inscore run`` is named after the :class:`~inscore.Scenario` or
-:class:`~inscore.Tuning` field it sets, and generated with its help, unit, default and
-choices from the parameter table :data:`inscore.fields.FIELDS` (:data:`RUN_FLAGS`). A bad
-value prints the engine's validation message and exits with code 2, without a traceback.
+Every flag is named after the :class:`~inscore.Scenario` or :class:`~inscore.Tuning` field it
+sets, and generated with its help, unit, default and choices from the parameter table
+:data:`inscore.fields.FIELDS` (:data:`RUN_FLAGS`). A bad value prints the engine's validation
+message and exits with code 2, without a traceback (:func:`inscore.cli.main`).
 """
 
 from __future__ import annotations
@@ -12,27 +12,25 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
 
-from . import sensor_cli
-from .evaluate.consistency import monte_carlo_series
-from .evaluate.metrics import summarize
-from .evaluate.montecarlo import run_monte_carlo
-from .fields import FIELDS, GROUPS, Field
-from .io import save_csv, save_npz
-from .kalman.modes import run_filter
-from .kalman.smoother import smooth
-from .model.errors import InscoreValueError, InscoreWarning
-from .model.scenario import Scenario
-from .model.tuning import Tuning
-from .model.values import STATE_NAMES, STATE_UNITS
-from .simulate import simulate
+from ..evaluate.consistency import monte_carlo_series
+from ..evaluate.metrics import summarize
+from ..evaluate.montecarlo import run_monte_carlo
+from ..fields import FIELDS, GROUPS, Field
+from ..io import save_csv, save_npz
+from ..kalman.modes import run_filter
+from ..kalman.smoother import smooth
+from ..model.errors import InscoreValueError
+from ..model.scenario import Scenario
+from ..model.tuning import Tuning
+from ..model.values import STATE_NAMES, STATE_UNITS
+from ..simulate import simulate
+from . import sensors
 
-__all__ = ["COMMANDS_GROUP", "RUN_FLAGS", "build_parser", "main", "plugin_command", "scenario_from_args",
-           "warning_lines"]
+__all__ = ["RUN_FLAGS", "add_parser", "scenario_from_args"]
 
 #: The ``inscore run`` flags generated from the parameter table: flag -> its :class:`Field`
 #: (every field of ``inscore.fields.FIELDS`` with a flag: the scenario and tuning fields,
@@ -78,24 +76,21 @@ def _outage(text: str) -> tuple[float, float]:
             f"--outage {text!r}: give START:END in seconds, e.g. 40:60") from None
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argparse parser of the ``inscore`` command."""
-    p = argparse.ArgumentParser(
-        prog="inscore", description="INS + Kalman filter engine of the TTK5 lab 2.")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-
-    r = sub.add_parser("run", help="simulate and filter one scenario; print a summary; export",
-                       description="Simulate the lab's INS and run a Kalman filter on it. "
-                                   "Prints RMSE and mean sigma per state and the NEES/NIS "
-                                   "consistency; --out writes the run.")
+def add_parser(subparsers) -> None:
+    """Add ``run`` to ``inscore``'s subparsers: the table's flags in their groups, ``--outage``,
+    the grade flags (:func:`inscore.cli.sensors.add_grade_arguments`) and the run's options;
+    the parsed namespace's ``func`` runs it and returns the exit code."""
+    r = subparsers.add_parser("run", help="simulate and filter one scenario; print a summary; export",
+                              description="Simulate the lab's INS and run a Kalman filter on it. "
+                                          "Prints RMSE and mean sigma per state and the NEES/NIS "
+                                          "consistency; --out writes the run.")
     groups = {g: r.add_argument_group(_GROUP_TITLES[g]) for g in GROUPS}
     for f in RUN_FLAGS.values():
         _add_field_flag(groups[f.group], f)
     groups["aiding"].add_argument(
         "--outage", type=_outage, action="append", default=[], metavar="START:END",
         help="an aiding outage from START to END, s; repeatable")
-    sensor_cli.add_grade_arguments(groups["imu"])
+    sensors.add_grade_arguments(groups["imu"])
     o = groups["run"]
     o.add_argument("--scenario", type=Path, default=None, metavar="FILE.json",
                    help="start from the scenario fields in FILE.json (e.g. written by inscore "
@@ -109,14 +104,6 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--out", type=Path, default=None, metavar="FILE",
                    help="write the run to FILE.npz (everything to recompute it) or FILE.csv")
     r.set_defaults(func=_cmd_run)
-    sensor_cli.register(sub)
-
-    d = sub.add_parser("dashboard", help="serve the live dashboard (see the README)",
-                       add_help=False)
-    d.set_defaults(func=_cmd_dashboard)
-    s = sub.add_parser("sweep", help="Monte Carlo sweeps over a parameter grid", add_help=False)
-    s.set_defaults(func=_cmd_sweep)
-    return p
 
 
 def scenario_from_args(ns: argparse.Namespace) -> tuple[Scenario, Tuning]:
@@ -126,7 +113,7 @@ def scenario_from_args(ns: argparse.Namespace) -> tuple[Scenario, Tuning]:
     kw = {k: v for k, v in kw.items() if v is not None}
     base = _scenario_file(ns.scenario) if getattr(ns, "scenario", None) is not None else {}
     h = kw.get("h", base.get("h"))
-    grades = sensor_cli.grade_fields(getattr(ns, "sensor", None), getattr(ns, "aiding", None), h)
+    grades = sensors.grade_fields(getattr(ns, "sensor", None), getattr(ns, "aiding", None), h)
     kw = {**base, **grades, **kw}  # explicit flags win over the grades, grades over the file
     if ns.outage or "outages" not in kw:
         kw["outages"] = tuple(ns.outage)
@@ -218,87 +205,3 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         (save_npz if ns.out.suffix.lower() == ".npz" else save_csv)(ns.out, sim, est, sm)
         print(f"wrote {ns.out}")
     return 0
-
-
-#: Entry-point group of commands other packages add to ``inscore`` (the dashboard is one:
-#: ``[project.entry-points."inscore.commands"] dashboard = "app.serve:main"``).
-COMMANDS_GROUP = "inscore.commands"
-
-
-def plugin_command(name: str):
-    """The ``main(argv) -> int`` that another package registers as ``inscore NAME``, or ``None``.
-
-    Looked up in the :data:`COMMANDS_GROUP` entry points only when the command is run, so
-    the engine never imports the dashboard (or anything else) to start.
-    """
-    from importlib.metadata import entry_points
-
-    for ep in entry_points(group=COMMANDS_GROUP, name=name):
-        return ep.load()
-    return None
-
-
-def _cmd_dashboard(ns: argparse.Namespace, rest: list[str]) -> int:
-    serve_main = plugin_command("dashboard")
-    if serve_main is None:
-        raise InscoreValueError("the dashboard is not installed: install inscore with its app "
-                                "(pip install -e . from the repository).", "command")
-    return serve_main(rest)
-
-
-def _cmd_sweep(ns: argparse.Namespace, rest: list[str]) -> int:
-    from .sweep import main as sweep_main
-
-    return sweep_main(rest)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``inscore`` console script; returns the exit code."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser()
-    if argv and argv[0] in ("dashboard", "sweep"):
-        ns = argparse.Namespace(command=argv[0])
-        func = _cmd_dashboard if argv[0] == "dashboard" else _cmd_sweep
-        try:
-            return func(ns, argv[1:])
-        except InscoreValueError as exc:
-            print(f"inscore {argv[0]}: error: {exc}", file=sys.stderr)
-            return 2
-    ns = parser.parse_args(argv)
-    # Record the warnings the run raises (the filters in force still apply: -W error still
-    # raises, -W ignore still hides) and print each distinct one once, after the run.
-    with warnings.catch_warnings(record=True) as caught:
-        try:
-            code = ns.func(ns)
-        except (InscoreValueError, OSError) as exc:
-            print(f"inscore {ns.command}: error: {exc}", file=sys.stderr)
-            code = 2
-    for line in warning_lines(caught, f"inscore {ns.command}"):
-        print(line, file=sys.stderr)
-    return code
-
-
-def warning_lines(caught, prog: str = "inscore") -> list[str]:
-    """One line per distinct warning in ``caught`` (``warnings.WarningMessage`` records).
-
-    An :class:`~inscore.InscoreWarning` reads ``"PROG: warning: MESSAGE"``, like the
-    scenario's notes; any other warning (a numpy ``RuntimeWarning``, a deprecation)
-    also names its category and where it was raised. Repeats are printed once.
-    """
-    seen: dict[tuple, str] = {}
-    for w in caught:
-        cat = w.category
-        text = str(w.message)
-        key = (cat, text) if issubclass(cat, InscoreWarning) else (cat, text, w.filename, w.lineno)
-        if key in seen:
-            continue
-        if issubclass(cat, InscoreWarning):
-            seen[key] = f"{prog}: warning: {text}"
-        else:
-            seen[key] = f"{prog}: warning: {cat.__name__}: {text} ({w.filename}:{w.lineno})"
-    return list(seen.values())
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
-

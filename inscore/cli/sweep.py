@@ -11,11 +11,11 @@ from typing import Any
 
 from ..kalman.modes import MODES
 from ..model.errors import InscoreValueError
-from .execute import SweepResult, run_sweep
-from .fields import FIELDS
-from .grid import parse_grid, parse_set
-from .plan import SweepPlan, describe, plan_sweep
-from .store import open_output, read_sweep, row_key
+from ..sweep.execute import SweepResult, run_sweep
+from ..sweep.fields import FIELDS
+from ..sweep.grid import parse_grid, parse_set
+from ..sweep.plan import SweepPlan, describe, plan_sweep
+from ..sweep.store import open_output, read_sweep, row_key
 
 __all__ = ["ProgressBar", "build_parser", "main"]
 
@@ -186,6 +186,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = 1
     return code
 
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
