@@ -30,7 +30,7 @@ import numpy as np
 import panel as pn
 import param
 
-from inscore import InscoreValueError
+from inscore import InscoreValueError, snap_aid_interval, step_count
 from inscore.fields import FIELDS, GROUPS, MODE_CHOICES, PROFILE_USES, Field
 
 from .internals import not_busy
@@ -247,13 +247,13 @@ def _every(k: int) -> str:
 def side_labels(v: dict[str, Any], max_steps: int) -> dict[str, str]:
     """The small text under each numeric control: what its value means (a rate, a sigma)."""
     h = float(v["h"])
-    aid = max(1, round(float(v["aid_interval"]) / h)) * h
+    aid = snap_aid_interval(h, float(v["aid_interval"]))
     sq = math.sqrt
     mistuned = v["tuning"] == "mistuned"
     f = float(v["frequency"])
     return {
         "h": f"{1 / h:.4g} IMU samples per second",
-        "duration": f"{int(math.floor(v['duration'] / h + 1e-9)) + 1:,} steps (limit {max_steps:,})",
+        "duration": f"{step_count(v['duration'], h):,} steps (limit {max_steps:,})",
         "aid_interval": f"{aid:.3g} s: aiding at {_every(round(aid / h))} IMU sample",
         "T1": "Euler needs h < 2 T1",
         "T2": "Euler needs h < 2 T2",

@@ -222,11 +222,6 @@ class RunResult:
             + COMPARE_EXPLANATION)
 
 
-def snap_aid(h: float, aid: float) -> float:
-    """The aiding interval as the nearest whole multiple (at least 1) of ``h``."""
-    return max(1, round(aid / h)) * h
-
-
 def build(values: dict[str, Any], base: inscore.Scenario | None = None,
           tuning_base: inscore.Tuning | None = None) -> tuple[inscore.Scenario, inscore.Tuning]:
     """The engine's :class:`~inscore.Scenario` and :class:`~inscore.Tuning` for dashboard ``values``.
@@ -238,7 +233,7 @@ def build(values: dict[str, Any], base: inscore.Scenario | None = None,
     base = inscore.Scenario() if base is None else base
     tb = inscore.Tuning() if tuning_base is None else tuning_base
     h, duration = float(values["h"]), float(values["duration"])
-    steps = int(math.floor(duration / h + 1e-9)) + 1
+    steps = inscore.step_count(duration, h)
     if steps > DASHBOARD_MAX_STEPS:
         raise InscoreValueError(
             f"duration / h = {duration:g} s / {h:g} s = {steps:,} steps is over this shared dashboard's "
@@ -255,7 +250,7 @@ def build(values: dict[str, Any], base: inscore.Scenario | None = None,
     kw = {k: values[k] for k in ("h", "duration", "T1", "T2", "q1", "q2", "q3", "q4", "r1", "r2",
                                  "profile", "amplitude", "rate_amplitude", "frequency", "step_time",
                                  "discretization")}
-    kw["aid_interval"] = snap_aid(h, float(values["aid_interval"]))
+    kw["aid_interval"] = inscore.snap_aid_interval(h, float(values["aid_interval"]))
     kw["outages"] = outages
     sc = base.replace(**kw)  # diagnostics are Scenario.notes(): nothing to silence
     mistuned = values["tuning"] == "mistuned"

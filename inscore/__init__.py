@@ -49,7 +49,7 @@ from .kalman.sequence import CovarianceSequence, covariance_sequence
 from .kalman.smoother import Smoothed, smooth
 from .model.errors import InscoreValueError, InscoreWarning
 from .model.profiles import PROFILES
-from .model.scenario import MAX_STEPS, Scenario, euler_variance_inflation
+from .model.scenario import MAX_STEPS, Scenario, euler_variance_inflation, snap_aid_interval, step_count
 from .model.tuning import Tuning
 from .model.values import STATE_NAMES, STATE_UNITS
 from .sensors import allan, recording
@@ -158,7 +158,9 @@ __all__ = [
     "sensors",
     "simulate",
     "smooth",
+    "snap_aid_interval",
     "steady_state",
+    "step_count",
     "still_error",
     "still_errors",
     "summarize",

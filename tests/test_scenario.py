@@ -92,6 +92,21 @@ def test_aid_interval_is_snapped_to_a_whole_multiple():
     assert sc.aid_every == 10 and sc.aid_interval == pytest.approx(0.1)
 
 
+def test_step_count_keeps_the_last_sample_through_binary_rounding():
+    assert 0.3 / 0.1 < 3 and inscore.step_count(0.3, 0.1) == 4  # t = 0, 0.1, 0.2, 0.3
+    assert inscore.step_count(100, 0.01) == 10_001 and inscore.step_count(0.35, 0.1) == 4
+    sc = inscore.Scenario(duration=0.3, h=0.1, aid_interval=0.1)
+    assert sc.n_steps == inscore.step_count(sc.duration, sc.h) == 4
+
+
+def test_snap_aid_interval_is_the_nearest_whole_multiple_of_at_least_one_step():
+    assert inscore.snap_aid_interval(0.01, 0.1) == pytest.approx(0.1)
+    assert inscore.snap_aid_interval(0.1, 0.26) == pytest.approx(0.3)
+    assert inscore.snap_aid_interval(0.1, 0.01) == pytest.approx(0.1)  # never less than h
+    grade = inscore.aiding_grade("gnss")  # 1 Hz
+    assert grade.fields(h=0.3)["aid_interval"] == inscore.snap_aid_interval(0.3, 1.0)
+
+
 def test_replace_validates_and_dict_round_trip():
     sc = inscore.Scenario(outages=[(1, 2)], P0=[1, 1, 1, 1, 1])
     assert sc.outages == ((1.0, 2.0),) and sc.P0 == (1.0,) * 5

@@ -9,7 +9,15 @@ simulate or filter (those are :mod:`inscore.discretize`, :mod:`inscore.simulate`
 
 from .errors import InscoreValueError, InscoreWarning
 from .profiles import PROFILES, profile_values
-from .scenario import DISCRETIZATIONS, MAX_STEPS, Scenario, bytes_per_step, euler_variance_inflation
+from .scenario import (
+    DISCRETIZATIONS,
+    MAX_STEPS,
+    Scenario,
+    bytes_per_step,
+    euler_variance_inflation,
+    snap_aid_interval,
+    step_count,
+)
 from .tuning import Tuning
 from .values import STATE_NAMES, STATE_UNITS, fail, finite, nonneg, positive, vector
 
@@ -30,5 +38,7 @@ __all__ = [
     "nonneg",
     "positive",
     "profile_values",
+    "snap_aid_interval",
+    "step_count",
     "vector",
 ]

@@ -46,6 +46,8 @@ __all__ = [
     "Scenario",
     "bytes_per_step",
     "euler_variance_inflation",
+    "snap_aid_interval",
+    "step_count",
 ]
 
 #: The largest run (number of IMU samples) the engine accepts.
@@ -62,6 +64,50 @@ def bytes_per_step() -> int:
     ``P``: 25) + the cached covariance sequence (25): 70 float64 values.
     """
     return 70 * 8
+
+
+def step_count(duration: float, h: float) -> int:
+    """Number of IMU samples of a run of ``duration`` s at step ``h`` s: ``floor(duration / h) + 1``
+    (t = 0, h, ..., (N-1) h <= duration).
+
+    The ``+ 1e-9`` (of a step) absorbs the binary rounding of ``duration / h``: 0.3 / 0.1 is
+    2.9999999999999996, and a 0.3 s run at h = 0.1 s keeps its last sample, while no real
+    fraction of a step a user can mean is that small.
+
+    Parameters
+    ----------
+    duration : float
+        Length of the run (s), >= 0.
+    h : float
+        Sample interval (s), > 0.
+
+    Returns
+    -------
+    int
+        ``int(floor(duration / h + 1e-9)) + 1``; :attr:`Scenario.n_steps` is this of its fields.
+    """
+    return int(math.floor(duration / h + 1e-9)) + 1
+
+
+def snap_aid_interval(h: float, aid_interval: float) -> float:
+    """The aiding interval as the nearest whole multiple of ``h``, at least one step:
+    ``max(1, round(aid_interval / h)) * h`` (s).
+
+    A :class:`Scenario` accepts only whole multiples of ``h``; an aiding grade's rate and a
+    dashboard's slider give any interval, and this is the one they run at.
+
+    Parameters
+    ----------
+    h : float
+        IMU sample interval (s), > 0.
+    aid_interval : float
+        The wanted time between aiding measurements (s).
+
+    Returns
+    -------
+    float
+    """
+    return max(1, round(aid_interval / h)) * h
 
 
 def euler_variance_inflation(h: float, T: float) -> float:
@@ -249,13 +295,9 @@ class Scenario:
     # ------------------------------------------------------------------ derived
     @property
     def n_steps(self) -> int:
-        """Number of IMU samples ``N = floor(duration / h) + 1`` (t = 0, h, ..., (N-1) h <= duration).
-
-        The ``+ 1e-9`` (of a step) absorbs the binary rounding of ``duration / h``: 0.3 / 0.1 is
-        2.9999999999999996, and a 0.3 s run at h = 0.1 s keeps its last sample, while no real
-        fraction of a step a user can mean is that small.
-        """
-        return int(math.floor(self.duration / self.h + 1e-9)) + 1
+        """Number of IMU samples ``N = floor(duration / h) + 1`` (t = 0, h, ..., (N-1) h <= duration;
+        :func:`step_count`)."""
+        return step_count(self.duration, self.h)
 
     @property
     def aid_every(self) -> int:

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..discretize import gauss_markov
 from ..model.errors import InscoreValueError
-from ..model.scenario import Scenario
+from ..model.scenario import Scenario, step_count
 
 __all__ = ["GM_PEAK_RATIO", "GM_PEAK_TAU", "AllanCurve", "AllanResult", "adev_closed_form",
            "allan_deviation", "allan_of_series", "bias_instability_region", "block_length", "gm_bracket",
@@ -138,7 +138,7 @@ def _still(scenario, seed, duration, sensors: tuple[str, ...]) -> tuple[np.ndarr
     if not (math.isfinite(dur) and dur > 0):
         raise InscoreValueError(f"duration = {duration!r} is not allowed: it must be > 0 s.",
                                 "duration")
-    n = int(math.floor(dur / s.h + 1e-9)) + 1
+    n = step_count(dur, s.h)
     if n > 50_000_000:
         raise InscoreValueError(f"duration = {dur:g} s is not allowed at h = {s.h:g} s: "
                                 f"{n:,} samples is over the limit of 50,000,000.", "duration")

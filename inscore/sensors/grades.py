@@ -40,7 +40,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..model.errors import InscoreValueError
-from ..model.scenario import Scenario
+from ..model.scenario import Scenario, snap_aid_interval
 
 __all__ = ["AIDING_GRADES", "G0", "SENSOR_GRADES", "AidingGrade", "DatasheetFigures", "SensorGrade",
            "aiding_grade", "datasheet_figures", "sensor_grade"]
@@ -253,9 +253,7 @@ class AidingGrade:
         ``h`` (s), if given, rounds ``aid_interval`` to a whole multiple of it, as the Scenario
         requires, and ``r`` follows the rounded interval (same sigma per measurement).
         """
-        dt = self.aid_interval
-        if h is not None:
-            dt = max(1, round(dt / h)) * h
+        dt = self.aid_interval if h is None else snap_aid_interval(h, self.aid_interval)
         return {"aid_interval": dt, "r1": self.position_sigma ** 2 * dt,
                 "r2": (self.angle_sigma * _DEG) ** 2 * dt}
 
