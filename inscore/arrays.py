@@ -1,11 +1,11 @@
 """One array convention for what the compiled kernels read.
 
 numba compiles a kernel once per combination of argument *types*, and for an array the type
-includes its layout (C-contiguous or strided) and whether it is writable. The same model
-reached a kernel as a strided read-only slice (the exact discretization's block of a matrix
-exponential), as a writable copy of it (``np.ascontiguousarray``) or read-only: every variant
-was compiled on first use (~1 s each), after ``inscore.warm_up`` had compiled another. Inputs
-made with :func:`readonly` have one type, the one ``warm_up`` compiles.
+includes its layout (C-contiguous or strided) and whether it is writable. The same model can
+reach a kernel as a strided read-only slice (the exact discretization's block of a matrix
+exponential), as a writable copy of it (``np.ascontiguousarray``) or read-only, and each
+variant would be compiled on its first use, even after ``inscore.warm_up`` had compiled
+another. Inputs made with :func:`readonly` have one type, the one ``warm_up`` compiles.
 """
 
 from __future__ import annotations

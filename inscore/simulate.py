@@ -61,9 +61,9 @@ class NoiseDraws:
 
 
 #: Draws by seed and length. They depend on neither the noise variances nor T1, T2 (each
-#: source's standard normals are scaled afterwards), so a slider move on the Consistency tab's
-#: 50 runs draws nothing again (the draws were ~half of their simulation: 2 M normals, ~25 ms
-#: here). The lab's run keeps 0.34 MB, 50 runs 17 MB; a 1e6-step run 32 MB.
+#: source's standard normals are scaled afterwards), so they are kept: a slider move on the
+#: Consistency tab's 50 runs then draws nothing again. An entry is 8 bytes a draw, about 4 per
+#: sample: the lab's run keeps 0.34 MB, 50 runs 17 MB, a 1e6-step run 32 MB.
 _DRAWS = ByteLRU(max_bytes=256 * 2**20, max_entries=512)
 
 
@@ -76,7 +76,7 @@ def _seed_key(ss: np.random.SeedSequence):
 class _FreshDraws:
     """The draws of a seed that are not kept, each source drawn when it is read and not held:
     a run too long for :data:`_DRAWS` keeps no more memory alive than drawing in place (holding
-    a 1e7-step run's 320 MB of draws at once raised its peak memory from 1.16 to 1.40 GB)."""
+    all of a long run's draws at once would add them to its peak memory)."""
 
     def __init__(self, rng: dict, sizes: dict) -> None:
         self._rng, self._sizes = rng, sizes
@@ -144,8 +144,9 @@ def _profile(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
 
 
 #: Longest run whose truth inputs are cached: ``t, a, omega`` and the two sums, 5 arrays of N
-#: floats an entry (8 entries at 2e6 samples: 640 MB at most; the sums save a 1e6-step run
-#: ~8 ms, 35 against 43 ms, and the Monte Carlo's runs of one scenario ~0.1 ms each).
+#: floats an entry (8 entries at 2e6 samples: 640 MB at most). The sums are kept with them
+#: because every seed of a scenario (a new seed, each run of a Monte Carlo) adds its own
+#: initial ``v`` and ``theta`` to the same ones.
 _TRUTH_CACHE_MAX = 2_000_000
 
 
@@ -206,7 +207,7 @@ def gauss_markov_series(b0: float, phi: float, var: float, n: np.ndarray) -> np.
     -------
     ndarray, shape (N,)
         The numbers of ``scipy.signal.lfilter([1], [1, -phi], [b0, sqrt(var) n])``, bit
-        for bit, from a compiled loop (1.5-2x faster).
+        for bit, from a compiled loop (faster than ``lfilter``'s general filter).
     """
     e = np.empty(n.shape[0] + 1)
     e[0] = b0

@@ -6,6 +6,9 @@ r"""Accuracy and consistency metrics: RMSE, NEES, NIS and their chi-square bound
 * NIS (normalised innovation squared) ``nu' S^-1 nu`` needs no truth; chi-square
   with ``m = 2`` degrees of freedom (``m`` = the number of measurements).
 
+The NIS kernel and the general quadratic form are :mod:`inscore.kalman.quadratic`'s (every
+filter run computes its NIS) and are re-exported here with the other metrics.
+
 References: Y. Bar-Shalom, X. R. Li, T. Kirubarajan, *Estimation with
 Applications to Tracking and Navigation*, Wiley 2001, sec. 5.4.
 """
@@ -63,8 +66,9 @@ def _nees_blocks(e, P, out):  # pragma: no cover
 def nees(x_true: np.ndarray, x_hat: np.ndarray, P: np.ndarray) -> np.ndarray:
     """NEES ``e' P^-1 e`` per sample, ``e = x_true - x_hat``; ``(N,)`` or ``(R, N)``.
 
-    For the lab's block-diagonal ``P (N, 5, 5)`` a compiled Cholesky loop (about 100x a
-    batched solve); any other shape or structure goes through :func:`numpy.linalg.solve`.
+    For the lab's block-diagonal ``P (N, 5, 5)`` a compiled Cholesky loop (much faster than a
+    batched solve, and no temporaries); any other shape or structure goes through
+    :func:`~inscore.kalman.quadratic.quadratic_form` (:func:`numpy.linalg.solve`).
     """
     e = np.asarray(x_true, dtype=float) - np.asarray(x_hat, dtype=float)
     P = np.asarray(P, dtype=float)
@@ -82,9 +86,8 @@ def chi2_bounds(dof: int, runs: int = 1, confidence: float = 0.95) -> tuple[floa
 
     Computed as scipy.stats computes ``chi2.ppf(p, k)`` (its ``chi2_gen._ppf``:
     ``2 * gammaincinv(k / 2, p)``, the same bits), from scipy.special: every dashboard page
-    draws these bounds, and importing scipy.stats for them cost each server process 0.3-0.6 s
-    of its start (to /liveness, alternated; scipy.special imports in ~0.2 s, scipy.stats in
-    ~0.9 s on top of numpy; 2026-12-17)."""
+    draws these bounds, and a server process then starts without importing scipy.stats, the
+    slowest part of scipy to import. scipy.special itself is imported on the first call."""
     if not 0.0 < confidence < 1.0:
         raise InscoreValueError(f"confidence = {confidence!r} is not allowed: it must be between 0 and 1.",
                                 "confidence")

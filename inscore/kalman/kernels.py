@@ -220,10 +220,10 @@ def _blk_predict(c, euler, x, v, b1, th, b2, a, w):  # pragma: no cover
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, ins):  # pragma: no cover
-    """:func:`state_loop` for the lab's block model (``H`` picks x and theta, ``Phi`` has the
-    blocks ``[x, v, b1]``, ``[theta, b2]``), unrolled; with ``ins`` it also runs the free
-    INS ``z`` (raw IMU, no aiding) in the same pass. Same arithmetic, in the same order,
-    as the generic loop without its multiplications by structural zeros."""
+    """:func:`~inscore.kalman.generic.state_loop` for the lab's block model (``H`` picks x and
+    theta, ``Phi`` has the blocks ``[x, v, b1]``, ``[theta, b2]``), unrolled; with ``ins`` it
+    also runs the free INS ``z`` (raw IMU, no aiding) in the same pass. Same arithmetic, in the
+    same order, as the generic loop without its multiplications by structural zeros."""
     N = u.shape[0]
     M = epochs.shape[0]
     cf = _blk_coeffs(Phi, Delta)
@@ -332,9 +332,9 @@ def mc_direct_block(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv,
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def feedback_block(Phi, Delta, K, x0, u, y, epochs, x_out, innov_out):  # pragma: no cover
-    """:func:`feedback_loop` for the lab's block model, unrolled: the INS ``z`` (IMU compensated
-    by its bias estimates) and the error state ``e``, injected into ``z`` after each update
-    and reset to 0. Same arithmetic, in the same order, as the generic loop without its
+    """:func:`~inscore.kalman.generic.feedback_loop` for the lab's block model, unrolled: the INS
+    ``z`` (IMU compensated by its bias estimates) and the error state ``e``, injected into ``z``
+    after each update and reset to 0. Same arithmetic, in the same order, as the generic loop without its
     multiplications by structural zeros."""
     N = u.shape[0]
     M = epochs.shape[0]

@@ -85,7 +85,7 @@ class CovarianceSequence:
         with self._lock:
             src = np.arange(self._P.shape[0])
             # source_rows on every row, as broadcast copies: a repeated run names the gap
-            # written rows before it over and over (1e6 steps: ~1 ms, the masks took ~15)
+            # written rows before it over and over (one copy per run, no mask over every row)
             _fill_repeats(src, self._repeats)
             return self._P, src
 
@@ -101,7 +101,7 @@ class CovarianceSequence:
 
         It does not complete ``P``: it gathers the diagonal of the written rows (40 bytes a
         step, where completing ``P`` writes 200 to pages never touched before, whose first
-        touch costs more than the copy: ~0.3 s for 1e6 steps on a 2-core machine)."""
+        touch costs more than the copy itself)."""
         with self._lock:
             if self._diagonal is None:
                 diag = np.einsum("kii->ki", self._P)  # a strided view

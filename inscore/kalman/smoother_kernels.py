@@ -1,6 +1,6 @@
 """The smoother's compiled loops (numba, ``cache=True``): the backward passes over the means
 and the covariances, the table of distinct gains, and the steps whose filter covariance
-repeats. The equations are in :mod:`inscore.smoother`; these only evaluate them fast."""
+repeats. The equations are in :mod:`inscore.kalman.smoother`; these only evaluate them fast."""
 
 from __future__ import annotations
 

@@ -85,7 +85,7 @@ def gm_peak() -> tuple[float, float]:
     """Where a Gauss-Markov bias's ADEV peaks, computed: ``(tau / T, ADEV / sigma)`` at the
     maximum of ``gm_bracket(x) / x^2`` (bounded search, ``xatol`` 1e-9). :data:`GM_PEAK_TAU`
     and :data:`GM_PEAK_RATIO` are its values, written out (``tests/test_allan.py`` checks
-    them): computing them at import took scipy.optimize's ~0.2 s import into every start."""
+    them): computing them at import would import scipy.optimize at every start."""
     from scipy.optimize import minimize_scalar
 
     res = minimize_scalar(lambda x: -gm_bracket(np.array([x]))[0] / x ** 2, bounds=(0.1, 10),

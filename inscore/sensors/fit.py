@@ -1,6 +1,6 @@
 r"""Fitting a sensor to an Allan curve: ``q_white``, ``q_bias`` and ``T`` by weighted least squares.
 
-The model is :func:`inscore.allan.adev_closed_form` (white noise plus a first-order
+The model is :func:`inscore.sensors.allan.adev_closed_form` (white noise plus a first-order
 Gauss-Markov bias). Each point of the overlapping Allan variance ``AVAR(tau_i)`` is
 chi-square distributed with ``edf_i`` degrees of freedom (Greenhall), so ``ln AVAR`` has a
 standard deviation of about ``sqrt(2 / edf_i)``; the fit minimises
@@ -114,7 +114,7 @@ def fit_allan(curve: AllanCurve, sensor: str, tau_max: float | None = None,
     Parameters
     ----------
     curve : AllanCurve
-        Overlapping ADEV with its edf (:func:`inscore.allan.allan_of_series`).
+        Overlapping ADEV with its edf (:func:`inscore.sensors.allan.allan_of_series`).
     sensor : str
         ``"accel"`` or ``"gyro"`` (names the Scenario fields).
     tau_max : float, optional
@@ -205,7 +205,7 @@ def fit_text(fit: SensorFit) -> str:
 
 
 def fit_recording(rec: dict, tau_max: float | None = None) -> dict[str, SensorFit]:
-    """Fit each sensor of a recording (:func:`inscore.recording.read_recording`) up to
+    """Fit each sensor of a recording (:func:`inscore.sensors.recording.read_recording`) up to
     ``tau_max`` (default a tenth of its length; a longer one than that is refused)."""
     out = {}
     for key, s in rec.items():

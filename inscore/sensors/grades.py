@@ -26,7 +26,7 @@ Datasheet units and their SI values:
 The datasheet's "in-run bias stability" (the flat bottom of its Allan curve) is taken as the
 Gauss-Markov sigma, as gnss-ins-sim (``imu_model.py``, ``b_drift``) and NavToolkit
 (``ImuModel.accel_bias_sigma``) do. The Allan curve of such a bias peaks at about
-``0.62 sigma`` near ``tau = 1.9 T`` (:mod:`inscore.allan`), below the datasheet figure.
+``0.62 sigma`` near ``tau = 1.9 T`` (:mod:`inscore.sensors.allan`), below the datasheet figure.
 
 Aiding: a sensor that gives a position (or angle) with standard deviation ``sigma`` every
 ``aid_interval`` seconds has ``r = sigma^2 * aid_interval`` (r1 in m^2 s, r2 in rad^2 s), since

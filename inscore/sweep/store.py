@@ -9,11 +9,11 @@
   rename) and the journal is removed. After a kill the journal stays; :func:`read_sweep`
   and the next run read it with the file.
 
-Why SQLite: ``benchmarks/sweep.py --store`` measures, at 1e5 points, the write cost per
-point and the loss after SIGKILL of SQLite (one autocommit ``INSERT OR REPLACE`` per point),
-of ``pyarrow.dataset`` part files (one file per point to lose nothing, or batches that lose
-the unwritten batch) and of the former CSV journal folded into the Parquet file every 5 s
-(a rewrite of every row each time: quadratic). The figures are in the README.
+Why SQLite: one autocommit ``INSERT OR REPLACE`` per point is cheap and loses nothing after a
+SIGKILL, where ``pyarrow.dataset`` part files need one file per point to lose nothing (or lose
+the unwritten batch), and a CSV journal folded into the Parquet file every few seconds
+rewrites every row each time (quadratic in the points). ``benchmarks/sweep.py --store``
+measures the three.
 
 A journal ``FILE.parquet.partial.csv`` left by an older inscore is read and folded in too.
 """
