@@ -4,8 +4,8 @@ Each loop is checked against the numpy reference (:mod:`inscore.kalman.reference
 ``tests/test_filters.py``. The covariance loop :func:`cov_blocks` is the only one with
 arithmetic of its own (the scalar Joseph update, the mirrored prediction and the bitwise
 fixed-point shortcut): its docstring derives each from the lab's equations. The generic
-state loops (eq. 16 and 18a line by line, any model) live in :mod:`inscore.kalman.generic`
-and are importable from here; the ``*_block`` variants unroll them for the lab's block model
+state loops (eq. 16 and 18a line by line, any model) live in :mod:`inscore.kalman.generic`;
+the ``*_block`` variants here unroll them for the lab's block model
 (``[x, v, b1]``, ``[theta, b2]``; ``H`` picks ``x`` and ``theta``), doing the same arithmetic
 in the same order without the multiplications by structural zeros (and, for forward Euler,
 without those by the exact zeros and ones of ``I + hA``: :func:`_blk_predict`).
@@ -19,16 +19,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .generic import feedback_loop, state_loop
-
 __all__ = [
     "cov_blocks",
     "direct_block",
     "feedback_block",
-    "feedback_loop",
     "feedforward_block",
     "mc_direct_block",
-    "state_loop",
     "state_loop_batch",
 ]
 
@@ -224,10 +220,10 @@ def _blk_predict(c, euler, x, v, b1, th, b2, a, w):  # pragma: no cover
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def direct_block(Phi, Delta, K, x0, z0, u, y, epochs, x_out, z_out, innov_out, ins):  # pragma: no cover
-    """:func:`state_loop` for the lab's block model (``H`` picks x and theta, ``Phi`` has the
-    blocks ``[x, v, b1]``, ``[theta, b2]``), unrolled; with ``ins`` it also runs the free
-    INS ``z`` (raw IMU, no aiding) in the same pass. Same arithmetic, in the same order,
-    as the generic loop without its multiplications by structural zeros."""
+    """:func:`~inscore.kalman.generic.state_loop` for the lab's block model (``H`` picks x and
+    theta, ``Phi`` has the blocks ``[x, v, b1]``, ``[theta, b2]``), unrolled; with ``ins`` it
+    also runs the free INS ``z`` (raw IMU, no aiding) in the same pass. Same arithmetic, in the
+    same order, as the generic loop without its multiplications by structural zeros."""
     N = u.shape[0]
     M = epochs.shape[0]
     cf = _blk_coeffs(Phi, Delta)
@@ -336,9 +332,9 @@ def mc_direct_block(Phi, Delta, K, x0, u, y, epochs, x_true, Pinv, Sinv,
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def feedback_block(Phi, Delta, K, x0, u, y, epochs, x_out, innov_out):  # pragma: no cover
-    """:func:`feedback_loop` for the lab's block model, unrolled: the INS ``z`` (IMU compensated
-    by its bias estimates) and the error state ``e``, injected into ``z`` after each update
-    and reset to 0. Same arithmetic, in the same order, as the generic loop without its
+    """:func:`~inscore.kalman.generic.feedback_loop` for the lab's block model, unrolled: the INS
+    ``z`` (IMU compensated by its bias estimates) and the error state ``e``, injected into ``z``
+    after each update and reset to 0. Same arithmetic, in the same order, as the generic loop without its
     multiplications by structural zeros."""
     N = u.shape[0]
     M = epochs.shape[0]

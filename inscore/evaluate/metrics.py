@@ -6,6 +6,9 @@ r"""Accuracy and consistency metrics: RMSE, NEES, NIS and their chi-square bound
 * NIS (normalised innovation squared) ``nu' S^-1 nu`` needs no truth; chi-square
   with ``m = 2`` degrees of freedom (``m`` = the number of measurements).
 
+The NIS kernel and the general quadratic form are :mod:`inscore.kalman.quadratic`'s (every
+filter run computes its NIS) and are re-exported here with the other metrics.
+
 References: Y. Bar-Shalom, X. R. Li, T. Kirubarajan, *Estimation with
 Applications to Tracking and Navigation*, Wiley 2001, sec. 5.4.
 """
@@ -17,8 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .arrays import readonly
-from .errors import InscoreValueError
+from ..arrays import readonly
+from ..kalman.quadratic import nis, quadratic_form
+from ..model.errors import InscoreValueError
 
 __all__ = ["Summary", "chi2_bounds", "fraction_inside", "nees", "nis", "quadratic_form", "rmse",
            "summarize"]
@@ -28,28 +32,6 @@ def rmse(x_true: np.ndarray, x_hat: np.ndarray, axis: int = 0) -> np.ndarray:
     """Root-mean-square error along ``axis`` (default: over time, one value per state)."""
     e = np.asarray(x_true) - np.asarray(x_hat)
     return np.sqrt(np.mean(e * e, axis=axis))
-
-
-def quadratic_form(v: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """``v' C^-1 v`` for stacks ``v (..., n)``, ``C (..., n, n)`` (a batched solve).
-
-    The general path of :func:`nees` and :func:`nis`; a singular ``C`` falls back to the
-    pseudo-inverse instead of raising.
-
-    Parameters
-    ----------
-    v : ndarray, shape (..., n)
-    C : ndarray, shape (..., n, n)
-
-    Returns
-    -------
-    ndarray, shape (...)
-    """
-    try:
-        sol = np.linalg.solve(C, v[..., None])[..., 0]
-    except np.linalg.LinAlgError:
-        sol = np.einsum("...ij,...j->...i", np.linalg.pinv(C), v)
-    return np.einsum("...i,...i->...", v, sol)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -84,8 +66,9 @@ def _nees_blocks(e, P, out):  # pragma: no cover
 def nees(x_true: np.ndarray, x_hat: np.ndarray, P: np.ndarray) -> np.ndarray:
     """NEES ``e' P^-1 e`` per sample, ``e = x_true - x_hat``; ``(N,)`` or ``(R, N)``.
 
-    For the lab's block-diagonal ``P (N, 5, 5)`` a compiled Cholesky loop (about 100x a
-    batched solve); any other shape or structure goes through :func:`numpy.linalg.solve`.
+    For the lab's block-diagonal ``P (N, 5, 5)`` a compiled Cholesky loop (much faster than a
+    batched solve, and no temporaries); any other shape or structure goes through
+    :func:`~inscore.kalman.quadratic.quadratic_form` (:func:`numpy.linalg.solve`).
     """
     e = np.asarray(x_true, dtype=float) - np.asarray(x_hat, dtype=float)
     P = np.asarray(P, dtype=float)
@@ -97,41 +80,14 @@ def nees(x_true: np.ndarray, x_hat: np.ndarray, P: np.ndarray) -> np.ndarray:
     return quadratic_form(e, P)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _nis_2x2(nu, S, out):  # pragma: no cover
-    """``nu' S^-1 nu`` with the closed-form 2x2 inverse, the same expression as numpy's
-    (a diverged run gives inf/nan, silently)."""
-    for j in range(nu.shape[0]):
-        a, b, c, d = S[j, 0, 0], S[j, 0, 1], S[j, 1, 0], S[j, 1, 1]
-        n1, n2 = nu[j, 0], nu[j, 1]
-        out[j] = (d * n1 * n1 - (b + c) * n1 * n2 + a * n2 * n2) / (a * d - b * c)
-
-
-def nis(innovation: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """NIS ``nu' S^-1 nu`` per aiding epoch; ``(M,)``.
-
-    For ``S (M, 2, 2)`` the closed-form 2x2 inverse in a compiled loop (20x a batched solve,
-    and no temporaries); any other shape goes through :func:`quadratic_form`.
-    """
-    nu, S = np.asarray(innovation), np.asarray(S)
-    if nu.shape[0] == 0:
-        return np.zeros(0)
-    if S.shape[-2:] == (2, 2) and S.ndim == 3 and nu.shape == (S.shape[0], 2):
-        out = np.empty(nu.shape[0])
-        _nis_2x2(readonly(nu), readonly(S), out)
-        return out
-    return quadratic_form(nu, S)
-
-
 def chi2_bounds(dof: int, runs: int = 1, confidence: float = 0.95) -> tuple[float, float]:
     """Two-sided ``confidence`` band of the ``runs``-run average of a chi-square(``dof``)
     statistic: ``chi2.ppf([a/2, 1 - a/2], runs * dof) / runs``.
 
     Computed as scipy.stats computes ``chi2.ppf(p, k)`` (its ``chi2_gen._ppf``:
     ``2 * gammaincinv(k / 2, p)``, the same bits), from scipy.special: every dashboard page
-    draws these bounds, and importing scipy.stats for them cost each server process 0.3-0.6 s
-    of its start (to /liveness, alternated; scipy.special imports in ~0.2 s, scipy.stats in
-    ~0.9 s on top of numpy; 2026-12-17)."""
+    draws these bounds, and a server process then starts without importing scipy.stats, the
+    slowest part of scipy to import. scipy.special itself is imported on the first call."""
     if not 0.0 < confidence < 1.0:
         raise InscoreValueError(f"confidence = {confidence!r} is not allowed: it must be between 0 and 1.",
                                 "confidence")

@@ -26,7 +26,7 @@ Datasheet units and their SI values:
 The datasheet's "in-run bias stability" (the flat bottom of its Allan curve) is taken as the
 Gauss-Markov sigma, as gnss-ins-sim (``imu_model.py``, ``b_drift``) and NavToolkit
 (``ImuModel.accel_bias_sigma``) do. The Allan curve of such a bias peaks at about
-``0.62 sigma`` near ``tau = 1.9 T`` (:mod:`inscore.allan`), below the datasheet figure.
+``0.62 sigma`` near ``tau = 1.9 T`` (:mod:`inscore.sensors.allan`), below the datasheet figure.
 
 Aiding: a sensor that gives a position (or angle) with standard deviation ``sigma`` every
 ``aid_interval`` seconds has ``r = sigma^2 * aid_interval`` (r1 in m^2 s, r2 in rad^2 s), since
@@ -39,7 +39,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from . import InscoreValueError, Scenario
+from ..model.errors import InscoreValueError
+from ..model.scenario import Scenario, snap_aid_interval
 
 __all__ = ["AIDING_GRADES", "G0", "SENSOR_GRADES", "AidingGrade", "DatasheetFigures", "SensorGrade",
            "aiding_grade", "datasheet_figures", "sensor_grade"]
@@ -252,9 +253,7 @@ class AidingGrade:
         ``h`` (s), if given, rounds ``aid_interval`` to a whole multiple of it, as the Scenario
         requires, and ``r`` follows the rounded interval (same sigma per measurement).
         """
-        dt = self.aid_interval
-        if h is not None:
-            dt = max(1, round(dt / h)) * h
+        dt = self.aid_interval if h is None else snap_aid_interval(h, self.aid_interval)
         return {"aid_interval": dt, "r1": self.position_sigma ** 2 * dt,
                 "r2": (self.angle_sigma * _DEG) ** 2 * dt}
 

@@ -34,7 +34,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import InscoreValueError, Scenario, gauss_markov
+from ..discretize import gauss_markov
+from ..model.errors import InscoreValueError
+from ..model.scenario import Scenario, step_count
 
 __all__ = ["GM_PEAK_RATIO", "GM_PEAK_TAU", "AllanCurve", "AllanResult", "adev_closed_form",
            "allan_deviation", "allan_of_series", "bias_instability_region", "block_length", "gm_bracket",
@@ -83,7 +85,7 @@ def gm_peak() -> tuple[float, float]:
     """Where a Gauss-Markov bias's ADEV peaks, computed: ``(tau / T, ADEV / sigma)`` at the
     maximum of ``gm_bracket(x) / x^2`` (bounded search, ``xatol`` 1e-9). :data:`GM_PEAK_TAU`
     and :data:`GM_PEAK_RATIO` are its values, written out (``tests/test_allan.py`` checks
-    them): computing them at import took scipy.optimize's ~0.2 s import into every start."""
+    them): computing them at import would import scipy.optimize at every start."""
     from scipy.optimize import minimize_scalar
 
     res = minimize_scalar(lambda x: -gm_bracket(np.array([x]))[0] / x ** 2, bounds=(0.1, 10),
@@ -136,7 +138,7 @@ def _still(scenario, seed, duration, sensors: tuple[str, ...]) -> tuple[np.ndarr
     if not (math.isfinite(dur) and dur > 0):
         raise InscoreValueError(f"duration = {duration!r} is not allowed: it must be > 0 s.",
                                 "duration")
-    n = int(math.floor(dur / s.h + 1e-9)) + 1
+    n = step_count(dur, s.h)
     if n > 50_000_000:
         raise InscoreValueError(f"duration = {dur:g} s is not allowed at h = {s.h:g} s: "
                                 f"{n:,} samples is over the limit of 50,000,000.", "duration")
