@@ -176,7 +176,8 @@ class Scenario:
     outages: tuple[tuple[float, float], ...] = ()
     """Windows ``(start, end)`` in s, ``0 <= start < end <= duration``, with no aiding in ``[start, end)``."""
     discretization: str = "euler"
-    """"euler" (the lab's: Phi = I + hA, Qd = hQ) or "exact" (expm, Van Loan); truth and filter use it."""
+    """"euler" (the lab's: Phi = I + hA, Qd = hQ) or "exact" (the exact one-step model of an IMU that
+    samples: each reading held over the step, biases decaying by exp(-h/T)); truth and filter use it."""
     x0: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
     """Mean of the initial state ``[x, v, b1, theta, b2]`` (the filter's prior mean when matched)."""
     P0: tuple[float, ...] | None = None
