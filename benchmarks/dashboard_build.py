@@ -1,6 +1,6 @@
 """What one new page costs the server to build: ``python benchmarks/dashboard_build.py``.
 
-Builds a :class:`app.dashboard.Dashboard` into a fresh Bokeh document (as a served session
+Builds a :class:`app.page.dashboard.Dashboard` into a fresh Bokeh document (as a served session
 does: the sidebar, the first tab's figures and the first run) and serializes it with
 ``Document.to_json`` (what the page's pull sends). Prints the median and best build and
 serialize times over ``--repeat`` pages, the number of Bokeh models and the JSON size.
@@ -24,7 +24,7 @@ def one_page() -> tuple[float, float, int, int]:
     from bokeh.document import Document
     from panel.io.state import set_curdoc
 
-    from app.dashboard import Dashboard
+    from app.page.dashboard import Dashboard
 
     doc = Document()
     t0 = time.perf_counter()

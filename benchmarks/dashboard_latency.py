@@ -249,11 +249,13 @@ def free_port() -> int:
 
 def start_server(port: int, repo: Path | None = None) -> subprocess.Popen:
     """``inscore dashboard --port PORT``, once it answers; with ``repo``, that checkout's
-    ``app`` and ``inscore`` (``python -m app.serve``, the directory first on ``PYTHONPATH``)."""
+    ``app`` and ``inscore`` (``python -m app``, or ``app.server.serve`` in a checkout from before app's
+    packages; the directory first on ``PYTHONPATH``)."""
     exe = Path(sys.executable).parent / "inscore"
     cmd, env = [str(exe), "dashboard"], None
     if repo is not None:
-        cmd = [sys.executable, "-m", "app.serve"]
+        module = "app" if (repo / "app" / "__main__.py").exists() else "app.server.serve"
+        cmd = [sys.executable, "-m", module]
         path = os.pathsep.join(filter(None, [str(repo), os.environ.get("PYTHONPATH")]))
         env = {**os.environ, "PYTHONPATH": path}
     proc = subprocess.Popen([*cmd, "--port", str(port)], cwd=repo or ROOT, env=env,

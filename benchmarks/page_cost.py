@@ -5,12 +5,12 @@
     git worktree add --detach /tmp/before f6c3bb2                  # main before issue 8
     .venv/bin/python benchmarks/page_cost.py --repo /tmp/before --repo .   # before and after
 
-For each checkout (``--repo DIR``, served as ``python -m app.serve`` with DIR first on
+For each checkout (``--repo DIR``, served as ``python -m app`` with DIR first on
 ``PYTHONPATH``; default: this one) it starts the serve command on a free loopback port with
 its default settings plus ``ARGS`` (``--args``), then:
 
 1. opens a few warm-up pages (imports, caches), waits until every process has its prepared
-   pages ready (:mod:`app.pool`; a server started before the class), then opens ``--open``
+   pages ready (:mod:`app.server.pool`; a server started before the class), then opens ``--open``
    sessions that keep moving a slider (random think time 0.3-0.8 s) for the whole burst, and
    waits for the prepared pages again;
 2. releases ``--pages`` Bokeh-protocol clients at the same instant (GET the page, websocket,
@@ -60,7 +60,7 @@ TARGET_P95_S, TARGET_LIVENESS_S, TARGET_CHANGE_S = 5.0, 1.0, 0.5
 
 
 def _prepared(server: ServerProcess) -> list[dict]:
-    """Each server process's prepared pages (``app.pool.stats``; none for an older checkout).
+    """Each server process's prepared pages (``app.server.pool.stats``; none for an older checkout).
     The cheap snapshot: the full one's garbage collection would stall the server's event loop
     (~0.8 s), which the open sessions' changes measured as theirs (an older checkout ignores
     the query and answers the full one)."""
@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--args", default="", help="extra flags for the serve command of every checkout")
     p.add_argument("--both", action="store_true",
                    help="serve each checkout twice: pages built in their request (--prepared-pages 0), "
-                        "then with its default prepared pages (before/after of app.pool)")
+                        "then with its default prepared pages (before/after of app.server.pool)")
     p.add_argument("--check", action="store_true", help="exit 1 if the last checkout misses the target")
     a = p.parse_args(argv)
     if not (1 <= a.pages <= 200 and 0 <= a.open <= 20 and 1 <= a.timeout <= 300):

@@ -46,7 +46,7 @@ TOKEN_RE = re.compile(r'"token"\s*:\s*"([^"]+)"')
 DATA_KINDS = {"ColumnDataChanged", "ColumnsStreamed", "ColumnsPatched"}
 #: Bokeh widgets whose release sets ``value_throttled`` too (a browser sends both).
 THROTTLED_TYPES = {"Slider", "RangeSlider", "DateSlider", "DateRangeSlider", "Spinner"}
-#: The dashboard's sidebar is one component (app.controls.Sidebar): its controls are attributes
+#: The dashboard's sidebar is one component (app.page.controls.Sidebar): its controls are attributes
 #: of one data model, named by field. The client shows each as a widget model of its own, id
 #: ``ctl:<field>``, titled with the field's label, whose ``value`` is what the old slider held
 #: (log10 of the value on a log scale): the tests drive it as before.
@@ -97,15 +97,21 @@ def json_number(x: float):
     return x
 
 
+def serve_module(repo: Path) -> str:
+    """The module that runs checkout ``repo``'s dashboard server: ``app`` (``python -m app``),
+    or ``app.server.serve`` in a checkout from before app's packages."""
+    return "app" if (Path(repo) / "app" / "__main__.py").exists() else "app.server.serve"
+
+
 class ServerProcess:
     """``inscore dashboard`` in a child process on 127.0.0.1; a context manager.
 
     ``env`` adds to (or, with value ``None``, removes from) the environment; ``args`` are
     extra flags. The server is started with ``--metrics`` so tests can read
     ``/inscore-metrics``. It is stopped by PID (SIGTERM, then SIGKILL after 10 s).
-    ``repo`` serves another checkout's ``app`` and ``inscore`` (``python -m app.serve`` with
-    that directory first on ``PYTHONPATH``), e.g. a ``git worktree`` of an older commit for
-    before/after figures.
+    ``repo`` serves another checkout's ``app`` and ``inscore`` (``python -m app``, or
+    ``python -m app.server.serve`` in a checkout from before app's packages, with that directory first
+    on ``PYTHONPATH``), e.g. a ``git worktree`` of an older commit for before/after figures.
 
     ``prepared`` is the pages each worker keeps built ahead (``INSCORE_PREPARED_PAGES``, unless
     ``env`` or ``--prepared-pages`` says otherwise); ``None``: the server's default (20). A test
@@ -147,7 +153,8 @@ class ServerProcess:
 
     def start(self) -> ServerProcess:
         """Start the server and wait (bounded) until ``/liveness`` answers."""
-        serve = [str(INSCORE), "dashboard"] if self.repo is None else [sys.executable, "-m", "app.serve"]
+        serve = [str(INSCORE), "dashboard"] if self.repo is None else [sys.executable, "-m",
+                                                                     serve_module(self.repo)]
         cmd = [*serve, "--port", str(self.port), "--address", "127.0.0.1", *self.args]
         if self.metrics:
             cmd.append("--metrics")
@@ -802,7 +809,7 @@ def first_visit_bytes(url: str, gzip: bool, doc_json: str = "") -> tuple[int, di
 def stop_as_docker_does(server: ServerProcess) -> int:
     """``docker stop``: SIGTERM, then (not sent here) SIGKILL after its 10 s grace period. Returns
     the exit code, and asserts that the server exited within the grace period and that none of
-    its workers (``app.router``) is left."""
+    its workers (``app.server.router``) is left."""
     import psutil
 
     workers = [pid for pid, _ in worker_processes(server)]
@@ -816,7 +823,7 @@ def stop_as_docker_does(server: ServerProcess) -> int:
 
 
 def worker_processes(server: ServerProcess) -> list[tuple[int, int]]:
-    """(pid, private loopback port) of each worker of a ``--num-procs N`` server (``app.router``)."""
+    """(pid, private loopback port) of each worker of a ``--num-procs N`` server (``app.server.router``)."""
     import psutil
 
     out = []

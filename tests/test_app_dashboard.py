@@ -15,11 +15,12 @@ from bokeh.document import Document
 from panel.io.location import Location
 
 import inscore
-from app import dashboard as dmod
-from app import plots, scheduler
-from app.controls import Sidebar
-from app.dashboard import WIDGET_NAMES, Dashboard, create_app
-from app.urlstate import UrlState
+from app.figures import plots
+from app.page import dashboard as dmod
+from app.page.controls import Sidebar
+from app.page.dashboard import WIDGET_NAMES, Dashboard, create_app
+from app.page.urlstate import UrlState
+from app.server import scheduler
 from app.views.figures import FigureView
 from inscore.fields import FIELDS, PROFILE_USES
 
@@ -273,7 +274,8 @@ def test_the_discretization_note_quotes_euler_inflation_and_the_scenario_notes(d
 def test_no_code_path_silences_warnings_process_wide():
     import inspect
 
-    from app import controls, explore, results, urlstate
+    from app.page import controls, results, urlstate
+    from app.views.explore import sweep as explore
 
     for mod in (dmod, results, controls, urlstate, explore, scheduler):
         src = inspect.getsource(mod)
@@ -517,7 +519,7 @@ def test_a_new_tab_is_one_more_view_in_the_list():
 
 def test_errors_table_has_the_smoothed_rmse_column():
     import inscore
-    from app.results import compute
+    from app.page.results import compute
     from inscore.fields import FIELDS
 
     r = compute({k: f.default for k, f in FIELDS.items()})

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from panel.io.location import Location
 
-import app.dashboard as dmod
+import app.page.dashboard as dmod
 import inscore
-from app.dashboard import Dashboard
-from app.grades import matching_grade, with_grades
-from app.urlstate import UrlState
+from app.page.dashboard import Dashboard
+from app.page.grades import matching_grade, with_grades
+from app.page.urlstate import UrlState
 from inscore.fields import FIELDS
 from inscore.sensors import AIDING_GRADES, SENSOR_GRADES, datasheet_figures
 

@@ -11,9 +11,9 @@ from panel.io.location import Location
 from panel.io.state import set_curdoc
 
 import inscore
-from app import plots
-from app.dashboard import Dashboard
-from app.urlstate import UrlState
+from app.figures import plots
+from app.page.dashboard import Dashboard
+from app.page.urlstate import UrlState
 from inscore.fields import FIELDS
 
 OVERLAY_TABS = ("Estimates", "Errors", "INS drift")

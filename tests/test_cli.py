@@ -172,11 +172,11 @@ def test_inscore_run_imports_nothing_from_app():
 
 
 def test_the_dashboard_command_comes_from_an_entry_point():
-    import app.serve
+    import app.dashboard
     from inscore.cli import COMMANDS_GROUP, plugin_command
 
     assert COMMANDS_GROUP == "inscore.commands"
-    assert plugin_command("dashboard") is app.serve.main
+    assert plugin_command("dashboard") is app.dashboard.main
     assert plugin_command("no-such-command") is None
 
 

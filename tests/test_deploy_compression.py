@@ -58,7 +58,7 @@ def test_websocket_negotiates_permessage_deflate(server):
 
 
 def test_no_compression_flag_turns_both_off():
-    from app import serve
+    from app.server import serve
 
     on = serve.server_kwargs(serve.resolve_settings([], env={}))
     assert on["transforms"] and on["websocket_compression_level"] is not None

@@ -3,7 +3,7 @@ goes on; a server restarted (or killed) mid-session leaves a page that says it l
 connection, in a real browser (Playwright + Debian's chromium). About 40 s.
 
 The engine fault is injected with the serve command's documented test hook
-``INSCORE_FAULT_FILE=PATH`` (app/serve.py: while PATH exists, inscore.simulate / run_filter
+``INSCORE_FAULT_FILE=PATH`` (app/server/serve.py: while PATH exists, inscore.simulate / run_filter
 raise RuntimeError).
 """
 
@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from deploy_helpers import NO_PAGES_AHEAD, ONE_PROCESS, ROOT, BokehClient, ServerProcess, free_port, run
 
-from app.serve import DISCONNECT_MESSAGE
+from app.server.serve import DISCONNECT_MESSAGE
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from deploy_helpers import INSCORE, ONE_PROCESS, ROOT, ServerProcess, free_port, stop_as_docker_does
 
-from app import serve
+from app.server import serve
 
 MIN_BOKEH = (3, 8, 2)  # CVE-2026-21883: websocket Origin check
 
@@ -121,7 +121,7 @@ def test_healthcheck_command_checks_liveness():
     assert down.returncode == 1 and "liveness" in down.stderr
     with ServerProcess(*ONE_PROCESS, port=port, metrics=False) as s:  # (.ci/run checks the default server)
         up = subprocess.run(argv, capture_output=True, text=True, timeout=30)
-        code = stop_as_docker_does(s)  # and the image's stop: exit 0 (app.serve skips the teardown)
+        code = stop_as_docker_does(s)  # and the image's stop: exit 0 (app.server.serve skips the teardown)
         log = s.log()
     assert up.returncode == 0, up.stderr
     assert code == 0 and "inscore dashboard: open http://" in log, log[-2000:]

@@ -128,7 +128,7 @@ def test_a_change_before_document_ready_is_processed_gets_its_data(server):
     session for unconnected and dropped the patches of a run drawn meanwhile (a first change
     in a busy pool: 3 of 60 in a stress beside a CPU hog, and the memory test's CI time-out). A client that
     never says ``document_ready`` makes that window permanent, so without
-    ``app.internals.connected_from_the_pull`` every one of these times out. Four pages: both
+    ``app.server.internals.connected_from_the_pull`` every one of these times out. Four pages: both
     workers of the default server.
     """
     async def one(k: int) -> float:

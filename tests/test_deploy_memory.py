@@ -12,7 +12,7 @@ sessions on one process, while the two processes build the pages in parallel: a 
 session document is ~2 MB, many times the bound per session, and a leaked document is
 counted exactly (at most ``DOC_BOUND`` above the start, however many sessions).
 
-Each worker keeps ``PREPARED`` pages built ahead (:mod:`app.pool`); every snapshot waits until
+Each worker keeps ``PREPARED`` pages built ahead (:mod:`app.server.pool`); every snapshot waits until
 they are ready again, so the pool's documents are counted neither as leaks nor as savings, and
 the sessions that took one must free it like any other.
 
@@ -56,7 +56,7 @@ RSS_FIXED_HALF = 12 * MIB
 RSS_PER_SESSION_HALF = 0.16 * MIB
 CACHE_MODELS = 20  # distinct slider values per worker in the warm-up (the cache keeps 16)
 DOC_BOUND = 2  # live documents above the start, per worker
-PREPARED = 2  # pages built ahead per worker (app.pool): taken by the sessions, built again
+PREPARED = 2  # pages built ahead per worker (app.server.pool): taken by the sessions, built again
 
 
 async def _session(url: str, k: int) -> None:

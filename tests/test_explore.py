@@ -14,8 +14,8 @@ import pytest
 from panel.io.state import set_curdoc
 
 import inscore
-from app import scheduler
-from app.explore import ExploreView
+from app.server import scheduler
+from app.views.explore import ExploreView
 from inscore.sweep import run_sweep
 
 SHORT = inscore.Scenario(duration=5.0)

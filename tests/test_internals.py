@@ -1,4 +1,4 @@
-"""Every private internal of Bokeh, Panel and Tornado that the server uses (app/internals/)
+"""Every private internal of Bokeh, Panel and Tornado that the server uses (app/server/internals/)
 still exists and still does its job on the installed versions; an upgrade that removes one
 fails here, by name, instead of silently in a class. About 2 s."""
 
@@ -9,13 +9,13 @@ from types import SimpleNamespace
 
 import pytest
 
-from app import internals
+from app.server import internals
 
 
 def test_installed_versions_are_the_checked_ones():
     for lib, checked in internals.CHECKED_AGAINST.items():
         assert version(lib) == checked, (
-            f"{lib} {version(lib)} is installed but app/internals/ was checked against {checked}: "
+            f"{lib} {version(lib)} is installed but app/server/internals/ was checked against {checked}: "
             "read the new source for every internal listed there, then update CHECKED_AGAINST")
 
 
@@ -33,7 +33,7 @@ def test_http_server_of_a_bokeh_server():
     try:
         http = internals.http_server(server)
         assert isinstance(http, HTTPServer)
-        assert callable(http.handle_stream) and hasattr(http, "max_buffer_size")  # used by app.router
+        assert callable(http.handle_stream) and hasattr(http, "max_buffer_size")  # used by app.server.router
     finally:
         server.stop()
         loop.close(all_fds=True)
@@ -287,7 +287,7 @@ def test_the_sidebars_changes_stay_out_of_panels_busy_bookkeeping(monkeypatch):
     import panel as pn
     from panel.io.state import state
 
-    from app.controls import Sidebar
+    from app.page.controls import Sidebar
 
     added = []
     monkeypatch.setattr(type(state), "_add_busy_event", lambda self, eid: added.append(eid))
@@ -303,9 +303,9 @@ def test_the_sidebars_changes_stay_out_of_panels_busy_bookkeeping(monkeypatch):
 
 
 def test_the_page_template_carries_the_bokehjs_patches_after_bokeh():
-    """``app/internals/bokehjs.js`` goes in the dashboard page's postamble: after ``bokeh.min.js`` (the
+    """``app/server/internals/bokehjs.js`` goes in the dashboard page's postamble: after ``bokeh.min.js`` (the
     resources block), before the document is drawn (the body's script)."""
-    from app.layout import PAGE_TEMPLATE
+    from app.page.layout import PAGE_TEMPLATE
 
     script = internals.bokehjs_patches()
     assert script.startswith("<script>") and "LegendView" in script and "InlineStyleSheet" in script
@@ -373,7 +373,7 @@ def page_models() -> list:
     from bokeh.document import Document
     from panel.io.state import set_curdoc
 
-    from app.dashboard import Dashboard
+    from app.page.dashboard import Dashboard
 
     doc, seen = Document(), {}
     with set_curdoc(doc):
@@ -451,10 +451,10 @@ def test_the_reference_walk_finds_bokehs_models_in_bokehs_order(monkeypatch, pag
 
 
 def test_no_stylesheet_of_the_page_sets_a_bokeh_visual_css_variable():
-    """``app/internals/bokehjs.js`` (4) answers every visual's CSS variable (``--bk-<prefix><name>``, e.g.
-    ``--bk-major-label-text-color``) with "not set" without asking the browser: that is right only
-    while no stylesheet the page can load defines a ``--bk-`` variable: Bokeh's and Panel's static
-    files and everything in ``app/``."""
+    """``app/server/internals/bokehjs.js`` (4) answers every visual's CSS variable
+    (``--bk-<prefix><name>``, e.g. ``--bk-major-label-text-color``) with "not set" without
+    asking the browser: that is right only while no stylesheet the page can load defines a
+    ``--bk-`` variable: Bokeh's and Panel's static files and everything in ``app/``."""
     import re
     from pathlib import Path
 

@@ -1,5 +1,5 @@
 """Bokeh's MathJax bundle out of the dashboard's first page, loaded by the tabs of equations
-(:mod:`app.lazymath`; the browser half is tests/browser/test_viewports.py)."""
+(:mod:`app.page.lazymath`; the browser half is tests/browser/test_viewports.py)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from bokeh.resources import Resources
 from panel.io.resources import bundle_resources
 from panel.io.state import set_curdoc
 
-from app.dashboard import create_app
-from app.lazymath import bundle_file
+from app.page.dashboard import create_app
+from app.page.lazymath import bundle_file
 
 
 def test_bundle_file_names_bokehs_mathjax_with_its_version_tag():

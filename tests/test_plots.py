@@ -1,4 +1,5 @@
-"""The dashboard's figures (app.plots): outage shading, colours, contrast, text alternatives, weight."""
+"""The dashboard's figures (app.figures.plots): outage shading, colours, contrast, text alternatives,
+weight."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from bokeh import colors
 from bokeh.document import Document
 from bokeh.models import BoxAnnotation, Column, GlyphRenderer, WheelZoomTool
 
-from app import plots
+from app.figures import plots
 
 BOUNDS = ((0.83, 12.8), (0.05, 7.38))
 KEYS = [sp.key for sp in plots.specs(*BOUNDS)]

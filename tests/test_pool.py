@@ -1,4 +1,4 @@
-"""Pages prepared ahead (app/pool.py): the pool keeps its size and builds only when no page was
+"""Pages prepared ahead (app/server/pool.py): the pool keeps its size and builds only when no page was
 asked for a while; a document's first pull reuses the JSON taken ahead only while nothing has
 changed; and on a served process a prepared page is the same page as one built in its request,
 for a bare link and for a link with its own query (values, data, alert). About 1 minute."""
@@ -11,8 +11,8 @@ import time
 import pytest
 from deploy_helpers import BokehClient, ServerProcess, run
 
-from app import internals
-from app.pool import PagePool
+from app.server import internals
+from app.server.pool import PagePool
 
 
 def _wait(pred, timeout: float, what: str) -> None:
@@ -57,18 +57,18 @@ def test_pool_waits_for_a_quiet_moment_before_building():
 
 
 def test_a_run_in_another_worker_of_the_server_is_activity_here(tmp_path):
-    """The workers of one server share their last activity (app.router makes the file): a
+    """The workers of one server share their last activity (app.server.router makes the file): a
     builder waits while a student moves sliders on another worker of the same cores."""
     import os
     import subprocess
     import sys
 
-    from app.router import ACTIVITY_FILE_ENV
+    from app.server.activity import ACTIVITY_FILE_ENV
 
     shared = tmp_path / "activity"
     shared.write_bytes(bytes(8))
     env = {**os.environ, ACTIVITY_FILE_ENV: str(shared)}
-    code = "from app import scheduler as s; {}"
+    code = "from app.server import activity as s; {}"
     before = time.monotonic()
     subprocess.run([sys.executable, "-c", code.format("s.note_activity()")], env=env, check=True, timeout=60)
     out = subprocess.run([sys.executable, "-c", code.format("print(repr(s.last_activity()))")], env=env,
@@ -174,7 +174,7 @@ def test_the_metrics_to_poll_leave_out_the_garbage_collection(monkeypatch):
     from tornado.testing import bind_unused_port
     from tornado.web import Application
 
-    from app.serve_hooks import metrics_handler
+    from app.server.hooks import metrics_handler
 
     collected = []
     monkeypatch.setattr(gc, "collect", lambda *a: collected.append(1) or 0)

@@ -198,7 +198,7 @@ def test_smoother_view(run):
 
 
 def test_a_view_sends_only_the_sources_that_changed(run):
-    """``app.plots.set_data`` in the views' ``show``: the same payload again sends nothing, and a
+    """``app.figures.plots.set_data`` in the views' ``show``: the same payload again sends nothing, and a
     T1 move (the position channel only: the model's channels are decoupled) leaves the angle
     channel's gains and sigmas of the gain tab as they were."""
     from bokeh.document import Document

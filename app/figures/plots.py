@@ -2,7 +2,7 @@
 
 Every figure shares one time axis (a single ``DataRange1d``), has a hover tool and a legend
 whose entries hide their series when clicked, and carries units on both axes. The data
-reach the browser downsampled (:mod:`app.downsample`: :func:`line`, :func:`band`).
+reach the browser downsampled (:mod:`app.figures.downsample`: :func:`line`, :func:`band`).
 
 Sources are made for every figure when the session opens; a figure itself only when its
 tab is first shown (:meth:`Figures.figure`). The plot code knows nothing of the engine:
@@ -22,7 +22,7 @@ Accessibility (WCAG 2.1 AA):
   screen reader reads it with no help from the layout. A layout that wants the text in a
   visible or visually hidden element calls ``figs.summary(key)`` after each draw.
 
-The RTS smoother's overlay (:attr:`app.figspecs.Spec.overlay`: the smoothed series and band
+The RTS smoother's overlay (:attr:`app.figures.specs.Spec.overlay`: the smoothed series and band
 of the estimate, error and INS figures) is made on a figure the first time
 :meth:`Figures.show_overlay` shows it, and hidden (not removed) after: a session that never
 switches the smoother on has no model of it.
@@ -90,13 +90,14 @@ from bokeh.models import (
     VArea,
 )
 
+from ..server.internals import frozen_models
 from .downsample import BAND_BINS, LINE_POINTS, band, empty_columns, line, line_indices
-from .figspecs import GUIDE, OKABE_ITO, OUTAGE, TEXT, Spec, specs
+from .specs import GUIDE, OKABE_ITO, OUTAGE, TEXT, Spec, specs
 
 __all__ = ["BAND_BINS", "LINE_POINTS", "OKABE_ITO", "TEXT", "Figures", "band", "empty_columns", "line",
            "changed_columns", "line_indices", "same_array", "set_data", "specs"]
 
-#: Kept for app/dashboard.py until it calls :func:`empty_columns` (issue 9: no private name
+#: Kept for app/page/dashboard.py until it calls :func:`empty_columns` (issue 9: no private name
 #: across modules); remove with that call.
 
 
@@ -177,14 +178,10 @@ def set_data(src, cols: Mapping) -> bool:
     return True
 
 
-@contextlib.contextmanager
 def _frozen(figures):
     """The documents of ``figures`` with their model set frozen: models added meanwhile are
-    found in one recompute at the end, not one per change (~0.1 s each on a page)."""
-    with contextlib.ExitStack() as stack:
-        for doc in {id(f.document): f.document for f in figures if f.document}.values():
-            stack.enter_context(doc.models.freeze())
-        yield
+    found in one recompute at the end, not one per change (each recompute walks the page)."""
+    return frozen_models({id(f.document): f.document for f in figures if f.document}.values())
 
 
 def _legend_columns(items) -> int | str:

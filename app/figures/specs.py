@@ -1,6 +1,6 @@
 """What each figure of the dashboard draws and says: the palette, the styles, the spec table.
 
-No Bokeh here (:mod:`app.plots` builds the figures from these specs). Colours come from
+No Bokeh here (:mod:`app.figures.plots` builds the figures from these specs). Colours come from
 :data:`OKABE_ITO` only, by name; the role of a series is told by its line style as well as its
 colour, so the figures read the same to a colour-blind viewer and in greyscale:
 
@@ -18,7 +18,7 @@ smoother's +-2 sigma      vermillion band (a lighter fill)    -
 ========================  ==================================  =====================
 
 The smoother's series are an overlay (:attr:`Spec.overlay`): drawn only while the dashboard's
-``smooth`` switch is on, and made only the first time it is (:meth:`app.plots.Figures.show_overlay`).
+``smooth`` switch is on, and made only the first time it is (:meth:`app.figures.plots.Figures.show_overlay`).
 """
 
 from __future__ import annotations

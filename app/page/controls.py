@@ -4,12 +4,10 @@
 renders native, labelled HTML inputs -- ``<input type=range>`` for numbers (log or linear, as
 the field's ``scale`` says), radio groups, a ``<select>``, a checkbox, a number box -- with the
 value and unit beside each label and the field's side text and help as the input's
-description. It replaces ~50 Bokeh widget and label models per page (18 sliders, 27 HTML
-panes, ...) by one: ``benchmarks/dashboard_build.py`` measured 390 -> 346 models per page and
-the build of a new page (first run included) 1.50 -> 1.15 s median on this loaded 2-core
-machine (to_json unchanged, ~0.45 s): 306 of the 346 models are the first tab's five figures.
-The browser debounces (a slider sends on release, or after 150 ms still while dragging),
-so the server needs no timer thread.
+description. One model instead of a Bokeh widget and label models per control (some fifty
+per page) makes a new page cheaper to build (``benchmarks/dashboard_build.py`` prints the
+figures). The browser debounces (a slider sends on release, or after 150 ms still while
+dragging), so the server needs no timer thread.
 
 The component's parameters hold whatever the browser sends (typed only as loosely as the
 Bokeh wire needs): the dashboard validates every value with :func:`coerce`, which names the
@@ -17,7 +15,7 @@ control and its range in one sentence, and sets a refused value back.
 
 Order (top-down, as the lab is taught): IMU (sensor grade, q1..q4, T1, T2) and h; the filter
 (mode, tuning, Q/R/P0 scale); the run (duration, seed, discretization); aiding (aiding grade,
-interval, r1, r2, outage); the motion profile. The grade selects are :mod:`app.grades`.
+interval, r1, r2, outage); the motion profile. The grade selects are :mod:`app.page.grades`.
 """
 
 from __future__ import annotations
@@ -33,7 +31,7 @@ import param
 from inscore import InscoreValueError
 from inscore.fields import FIELDS, GROUPS, MODE_CHOICES, PROFILE_USES, Field
 
-from .internals import not_busy
+from ..server.internals import no_debounce, not_busy
 
 __all__ = ["DASHBOARD_MODES", "GROUP_TITLES", "WIDGET_NAMES", "Sidebar", "choices", "coerce", "control_spec",
            "control_state",
@@ -152,16 +150,13 @@ class Sidebar(_Base):
     Test hook: :meth:`send` sets a control as the browser does.
     """
 
-    #: Panel holds a change from the browser 50 ms (``Syncable._debounce``) to batch a widget's
-    #: bursts; this component already sends one value per release (``controls.js``), so the
-    #: wait was only latency: 50 ms of every move's change-to-painted.
-    _debounce = 0
-    #: Panel counts every change from the browser as "busy" (``state._add_busy_event``: a
-    #: server-wide counter under a lock, a clean-up timer and ``state.busy``'s watchers, set
-    #: and reset) for its loading indicators, which no page here shows. Measured on this
-    #: 2-core machine, 2026-12-17 (a one-process server, lab moves, alternated): Panel's
-    #: processing of a change in its callback thread, up to the dashboard's watcher, took
-    #: p50 4.1-4.3 ms with it and 2.4-2.8 ms without (end to end within the runs' spread).
+    #: No wait before a change from the browser is applied: Panel would hold it to batch a
+    #: widget's bursts, and this component already sends one value per release
+    #: (``controls.js``), so the wait would only delay every move's drawing.
+    _debounce = no_debounce()
+    #: No change from the browser counts as "busy" (Panel's server-wide bookkeeping for its
+    #: loading indicators, which no page here shows): that bookkeeping is a large part of
+    #: Panel's own processing of a change, before the dashboard's watcher runs.
     _busy__ignore = not_busy(_Base.param)
 
     def __init__(self, on_reset=None, **params):

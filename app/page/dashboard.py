@@ -1,17 +1,17 @@
 """The live dashboard: one :class:`Dashboard` per browser session, wiring the parts together.
 
-* :mod:`app.controls` -- the sidebar (one component of native inputs) and the validation;
-* :mod:`app.urlstate` -- the URL query <-> the parameters;
-* :mod:`app.scheduler` -- latest-wins runs off the event loop, on one pool sized by one setting;
-* :mod:`app.results` -- a run and its series (:class:`RunResult`, :func:`build`, :func:`compute`);
+* :mod:`app.page.controls` -- the sidebar (one component of native inputs) and the validation;
+* :mod:`app.page.urlstate` -- the URL query <-> the parameters;
+* :mod:`app.server.scheduler` -- latest-wins runs off the event loop, on one pool sized by one setting;
+* :mod:`app.page.results` -- a run and its series (:class:`RunResult`, :func:`build`, :func:`compute`);
 * :mod:`app.views` -- the tabs (:class:`app.views.TabView`), listed in :mod:`app.views.registry`,
-  hosted by :mod:`app.tabs` (built when opened, prepared off the loop, shown in place);
-* :mod:`app.session` -- per-session server hooks (TCP_NODELAY, Panel's exception handler);
-* :mod:`app.layout` -- where everything sits on the page.
+  hosted by :mod:`app.page.tabs` (built when opened, prepared off the loop, shown in place);
+* :mod:`app.server.session` -- per-session server hooks (TCP_NODELAY, Panel's exception handler);
+* :mod:`app.page.layout` -- where everything sits on the page.
 
 Every control is a ``param`` parameter of :class:`Dashboard`, generated from
 :data:`inscore.fields.FIELDS`; its bounds are the control's range and, through
-:func:`app.controls.coerce`, the validation of every value (from the page, a raw websocket
+:func:`app.page.controls.coerce`, the validation of every value (from the page, a raw websocket
 patch, the URL or :meth:`Dashboard.load`). A change runs the engine on a worker thread (a
 filter-only change reuses the simulation), prepares the open tab's data there, and draws it
 on the document's thread inside one ``hold`` (one message), with the side texts and the URL.
@@ -36,16 +36,16 @@ import inscore
 from inscore import InscoreValueError
 from inscore.fields import FIELDS
 
-from . import plots
+from ..figures import plots
+from ..server.scheduler import LatestWins
+from ..server.session import register, set_nodelay
+from ..views.registry import make_tabs
 from .controls import WIDGET_NAMES, Sidebar, coerce, control_state, from_field, side_labels
 from .grades import datasheet_texts, grade_texts, with_grades
 from .links import LinkState
 from .results import DASHBOARD_MAX_STEPS, DOWNLOAD_MAX_STEPS, RunResult, build, compute
-from .scheduler import LatestWins
-from .session import register, set_nodelay
 from .tabs import TabHost, ViewContext
 from .urlstate import URL_EXTRAS, URL_PARAMS, UrlState, parse_extras, parse_pair, url_query
-from .views.registry import make_tabs
 
 __all__ = ["DASHBOARD_MAX_STEPS", "DOWNLOAD_MAX_STEPS", "URL_EXTRAS", "URL_PARAMS", "WIDGET_NAMES",
            "Dashboard", "RunResult", "build", "compute", "create_app", "parse_extras", "parse_pair",
@@ -363,12 +363,12 @@ def create_app() -> pn.viewable.Viewable:
     """A new dashboard for one session (the URL query sets its parameters)."""
     try:
         # No pn.extension("mathjax"): the page loads Bokeh's MathJax bundle (from this server)
-        # only when a tab of equations opens (app.lazymath, through PAGE_TEMPLATE).
+        # only when a tab of equations opens (app.page.lazymath, through PAGE_TEMPLATE).
         from .layout import PAGE_TEMPLATE
 
         doc = pn.state.curdoc
         if doc is not None and doc.session_context is not None:
-            doc.template = PAGE_TEMPLATE  # app.layout: viewport tag, MathJax on demand, its SVG hidden
+            doc.template = PAGE_TEMPLATE  # app.page.layout: viewport tag, MathJax on demand, its SVG hidden
         return Dashboard()
     except Exception:  # never a traceback in the browser: one sentence, the details in the log
         log.exception("dashboard: the session could not be created")

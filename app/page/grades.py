@@ -3,7 +3,7 @@
 ``sensor`` (q1..q4, T1, T2) and ``aiding`` (aid_interval, r1, r2) are fields of the parameter
 table (:data:`inscore.fields.FIELDS`) whose value is a grade name of :mod:`inscore.sensors` or
 ``"custom"``. :func:`with_grades` is the one rule, applied to every change before it is set
-(from the page, the URL, :meth:`app.dashboard.Dashboard.load`), so a grade and its values
+(from the page, the URL, :meth:`app.page.dashboard.Dashboard.load`), so a grade and its values
 arrive in one update and the engine runs once:
 
 * a grade chosen in a change brings its values (:meth:`~inscore.sensors.SensorGrade.fields`,
@@ -29,7 +29,7 @@ __all__ = ["GRADE_FIELDS", "datasheet_texts", "grade_texts", "matching_grade", "
 #: Each select and the fields its grades set.
 GRADE_FIELDS = {"sensor": ("q1", "q2", "q3", "q4", "T1", "T2"), "aiding": ("aid_interval", "r1", "r2")}
 
-_REL = 1e-5  # a link keeps 6 significant digits (app.urlstate)
+_REL = 1e-5  # a link keeps 6 significant digits (app.page.urlstate)
 
 
 def _values_of(select: str, name: str, h: float) -> dict[str, float]:

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import panel as pn
 
-from .internals import bokehjs_patches
+from ..server.internals import bokehjs_patches
+from ..views.common import markdown
+from ..views.texts import INTRO
 from .lazymath import load_when_opened
-from .texts import INTRO
-from .views.common import markdown
 
 __all__ = ["PAGE_CSS", "PAGE_TEMPLATE", "SIDEBAR_CSS", "TABS_CSS", "make_layout", "tab_text"]
 
@@ -60,11 +60,11 @@ _HEADER = ("<h1 style='margin:4px 0;font-size:1.35em'>inscore: INS + Kalman filt
 #:   readers: each equation's text alternative is the visually hidden text beside it
 #:   (:func:`app.views.common.equation`). Bokeh renders into shadow roots, which a
 #:   MutationObserver on the document does not see, hence the scan every 1.5 s, once a tab of
-#:   equations has loaded MathJax (:mod:`app.lazymath`; a scan of the whole page took ~10 ms of
+#:   equations has loaded MathJax (:mod:`app.page.lazymath`; a scan of the whole page took ~10 ms of
 #:   the browser's main thread, which a slider move that met it waited for);
 #: - the tab headers' keys: Bokeh's headers take focus (Tab) but open only on a click, so Enter
 #:   or Space opens the focused header and Left/Right move to the next one (WAI-ARIA tabs keys);
-#: - after ``bokeh.min.js``, the page's BokehJS patches (:func:`app.internals.bokehjs_patches`):
+#: - after ``bokeh.min.js``, the page's BokehJS patches (:func:`app.server.internals.bokehjs_patches`):
 #:   a lab slider move painted ~50 ms sooner on this 2-core machine (`dashboard_latency.py`).
 PAGE_TEMPLATE = """{% block preamble %}{{ super() }}
 <meta name="viewport" content="width=device-width, initial-scale=1">
@@ -120,7 +120,7 @@ def tab_text(text: str) -> pn.pane.Markdown:
 
 
 def make_layout(dash) -> pn.viewable.Viewable:
-    """The page of one :class:`~app.dashboard.Dashboard`; sets ``dash.tabs``.
+    """The page of one :class:`~app.page.dashboard.Dashboard`; sets ``dash.tabs``.
 
     The tab headers wrap into rows (:data:`TABS_CSS`), none hidden to the side.
 

@@ -1,6 +1,6 @@
-"""The page's link, for :class:`app.dashboard.Dashboard`: the URL query in (validated, with
+"""The page's link, for :class:`app.page.dashboard.Dashboard`: the URL query in (validated, with
 its errors as sentences) and out (after every drawn run), and the adoption of a page built
-ahead (:mod:`app.pool`) by the session whose link asked for it."""
+ahead (:mod:`app.server.pool`) by the session whose link asked for it."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import dataclasses
 import logging
 import threading
 
+from ..server.internals import take_request_location
 from .grades import with_grades
-from .internals import take_request_location
 from .urlstate import url_query
 
 __all__ = ["LinkState"]
@@ -19,8 +19,8 @@ log = logging.getLogger(__name__)
 
 
 class LinkState:
-    """Mixin of :class:`app.dashboard.Dashboard`: its link. Expects ``url`` (an
-    :class:`app.urlstate.UrlState`), ``param``, ``runs``, ``_lock``, ``_base``,
+    """Mixin of :class:`app.page.dashboard.Dashboard`: its link. Expects ``url`` (an
+    :class:`app.page.urlstate.UrlState`), ``param``, ``runs``, ``_lock``, ``_base``,
     ``_tuning_base``, ``_more_outages``, ``_adopting``, ``_linked``, ``values()``, ``_job()``,
     ``_sync_controls()`` and ``_show_error()``."""
 
@@ -48,7 +48,7 @@ class LinkState:
             self._adopting = outer
 
     def adopt(self, request=None) -> None:
-        """This page was built ahead (:mod:`app.pool`) on an empty URL query and now goes to
+        """This page was built ahead (:mod:`app.server.pool`) on an empty URL query and now goes to
         the session whose HTTP ``request`` asked for it: apply that link's query as a new page
         does (the values, one run drawn before the page is sent, the alert for refused
         parts). Document thread."""

@@ -19,8 +19,8 @@ import numpy as np
 import inscore
 from inscore import InscoreValueError
 
-from . import plots
-from .texts import COMPARE_EXPLANATION
+from ..figures import plots
+from ..views.texts import COMPARE_EXPLANATION
 
 __all__ = ["DASHBOARD_MAX_STEPS", "DOWNLOAD_MAX_STEPS", "NEES_SAMPLES", "RunResult", "build", "compute",
            "discretization_note", "summary_table"]
@@ -127,7 +127,7 @@ class RunResult:
             return L(t, est.x_hat[:, i] - getattr(sim, s), uniform=True)
         if kind == "eband":
             return B(t, None, self.var(i))
-        if kind.startswith("sm"):  # the smoother overlay (app.figspecs)
+        if kind.startswith("sm"):  # the smoother overlay (app.figures.specs)
             return self._smooth_series(kind, i, s)
         raise KeyError(key)
 

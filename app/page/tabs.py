@@ -5,27 +5,38 @@ from __future__ import annotations
 
 import logging
 from functools import partial
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import panel as pn
 
 import inscore
 
-from .scheduler import run_pool
-from .views.common import markdown
-
-if TYPE_CHECKING:
-    from .dashboard import Dashboard
+from ..server.scheduler import run_pool
+from ..views.common import markdown
 
 __all__ = ["TabHost", "ViewContext"]
 
 log = logging.getLogger(__name__)
 
 
+class _Host(Protocol):
+    """What a :class:`ViewContext` calls of its dashboard (:class:`app.page.dashboard.Dashboard`)."""
+
+    figs: Any
+
+    def refresh_tab(self, i: int) -> None: ...
+
+    def push(self, serial: int, data: dict) -> None: ...
+
+    def load(self, scenario: inscore.Scenario, tuning: inscore.Tuning | None = None) -> None: ...
+
+    def current(self) -> tuple[inscore.Scenario, inscore.Tuning]: ...
+
+
 class ViewContext:
     """What the dashboard offers one tab (see :class:`app.views.TabContext`)."""
 
-    def __init__(self, dash: Dashboard, index: int):
+    def __init__(self, dash: _Host, index: int):
         self._dash, self._index = dash, index
         self.figs = dash.figs
 
@@ -48,9 +59,13 @@ class ViewContext:
 
 
 class TabHost:
-    """Mixin of :class:`app.dashboard.Dashboard`: its tabs. Expects ``views``, ``tabs``,
+    """Mixin of :class:`app.page.dashboard.Dashboard`: its tabs. Expects ``views``, ``tabs``,
     ``figs``, ``last``, ``_contexts``, ``_built``, ``_build_lock``, ``_shows``, ``_active``,
     ``_doc`` and ``_held()``."""
+
+    def _served(self) -> bool:
+        """Whether this page is a server's session (else: a test, a notebook)."""
+        return self._doc is not None and self._doc.session_context is not None
 
     def push(self, serial: int, data: dict) -> None:
         """Document thread: swap ``data`` into the sources that do not show run ``serial`` yet."""
@@ -66,13 +81,19 @@ class TabHost:
     # ------------------------------------------------------------------ tabs
     def _build_tab(self, i: int):
         """Tab ``i``'s content the first time (None afterwards). Any thread: the objects are
-        not in the document yet."""
+        not in the document yet.
+
+        In a served page a tab whose build raises shows one sentence (the traceback goes to the
+        log): it never takes a student's page down. Outside a server (a test, a notebook) the
+        error is raised."""
         with self._build_lock:
             if i in self._built:
                 return None
             try:
                 content = self.views[i].build(self._contexts[i])
-            except Exception as exc:  # a tab must never take the dashboard down
+            except Exception as exc:
+                if not self._served():
+                    raise
                 log.exception("dashboard: building tab %d failed", i)
                 content = markdown(f"This tab could not be built ({type(exc).__name__}).")
             self._built.add(i)
@@ -84,13 +105,16 @@ class TabHost:
     def _on_tab(self, event) -> None:
         """Another tab opens: prepare it here (a Panel callback thread when served) and, the
         first time, build it; then, on the document's thread, show the data and append the
-        content (so a figure arrives with the current run's data, never empty)."""
+        content (so a figure arrives with the current run's data, never empty). An error is
+        logged in a served page, raised outside a server."""
         i = self._active = int(event.new)
         try:
             new = self._build_tab(i)
             r = self.last
             payload = self.views[i].prepare(r) if r is not None else None
         except Exception:
+            if not self._served():
+                raise
             log.exception("dashboard: preparing a tab failed")
             return
         show = partial(self._show_tab, i, new, payload)
@@ -107,6 +131,8 @@ class TabHost:
                 if new is not None:
                     self.tabs[i].append(new)
         except Exception:
+            if not self._served():
+                raise
             log.exception("dashboard: showing a tab failed")
 
     def open_tab(self, title_or_index) -> None:

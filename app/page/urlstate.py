@@ -5,7 +5,7 @@ outage_window=10,20``), plus what the Explore tab can load beyond the controls
 (:data:`URL_EXTRAS`): the filter's own ``Q=q1,q2,q3,q4`` and ``R=r1,r2`` and further outage
 windows ``more_outages=70-80,90-95``. Query keys that are not ours are kept. The grade selects
 are keys too (``?sensor=tactical&aiding=gnss``): the dashboard expands a grade into its values
-(:func:`app.grades.with_grades`), and explicit field keys of the same link win.
+(:func:`app.page.grades.with_grades`), and explicit field keys of the same link win.
 
 Panel's ``pn.state.location.sync(obj)`` writes parameters to the query and reads them back,
 but without validation (a bad link must open the page with one sentence per bad value) or

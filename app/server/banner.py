@@ -1,6 +1,6 @@
 """The page's connection-lost banner: when the server stops or restarts, or the network goes,
 the page says so in a red banner instead of freezing silently (a document-level JS callback on
-Bokeh's ``connection_lost`` event; no Panel notification area, see :mod:`app.serve`)."""
+Bokeh's ``connection_lost`` event; no Panel notification area, see :mod:`app.server.serve`)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The serve command's test hooks: ``/inscore-metrics`` (``--metrics``) and the engine fault
-hook (``INSCORE_FAULT_FILE``). Both are off unless asked for; see :mod:`app.serve`."""
+hook (``INSCORE_FAULT_FILE``). Both are off unless asked for; see :mod:`app.server.serve`."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ __all__ = ["install_fault_hook", "metrics_handler", "metrics_snapshot"]
 
 def metrics_snapshot(server=None, documents: bool = True) -> dict:
     """Counts for the memory tests: open sessions, live Bokeh documents, resident memory, pid,
-    the prepared pages (:func:`app.pool.stats`), and ``stranded_patches_sent``
-    (:data:`app.internals.STRANDED_SENT`: patches Panel had left unsent, sent).
+    the prepared pages (:func:`app.server.pool.stats`), and ``stranded_patches_sent``
+    (:data:`app.server.internals.STRANDED_SENT`: patches Panel had left unsent, sent).
 
     ``documents`` counts every :class:`bokeh.document.Document` still alive in the process
     after a garbage collection, but the prepared pages waiting for a session, so it catches
@@ -30,7 +30,7 @@ def metrics_snapshot(server=None, documents: bool = True) -> dict:
     """
     from bokeh.document import Document
 
-    pool = sys.modules.get("app.pool")
+    pool = sys.modules.get("app.server.pool")
     if documents:
         with pool.no_building() if pool is not None else contextlib.nullcontext():
             gc.collect()
@@ -49,7 +49,7 @@ def metrics_snapshot(server=None, documents: bool = True) -> dict:
     except ImportError:  # psutil is a test extra; fall back on /proc
         with open("/proc/self/statm") as f:
             rss = int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-    from app.internals import STRANDED_SENT
+    from .internals import STRANDED_SENT
 
     out = {"sessions": sessions, "rss_bytes": rss, "pid": os.getpid(), "prepared": prepared,
            "stranded_patches_sent": STRANDED_SENT[0]}

@@ -17,15 +17,15 @@ ready, each with its pull's JSON serialized too, and hands one to the next new s
    one document at a time, so it does not compete with a class that is opening the link or
    moving sliders (a build under way then finishes).
 2. Bokeh's server creates a session's document through the factory installed here
-   (:func:`app.internals.install_document_factory`): the oldest prepared document, or a new
+   (:func:`app.server.internals.install_document_factory`): the oldest prepared document, or a new
    empty one when none is left (then the page is built as before, in the request).
 3. ``initialize_document`` of a prepared document only *adopts* it for its session: Panel's
    ``init_doc`` claims it for the event loop's thread and records the session, the
    session's URL prefix is set, the
    Panel ``Location`` takes the request's URL (silently: the browser sends its own on load)
-   and :meth:`app.dashboard.Dashboard.adopt` applies the link's query, as a new page would.
+   and :meth:`app.page.dashboard.Dashboard.adopt` applies the link's query, as a new page would.
 4. The first pull answers with the JSON serialized ahead unless the document has changed
-   since (:func:`app.internals.serve_json_once`): a link with its own query changes it, and
+   since (:func:`app.server.internals.serve_json_once`): a link with its own query changes it, and
    is then serialized in the pull as before.
 
 A prepared page is the same page: same objects, same callbacks, same data; only the time of
@@ -47,7 +47,7 @@ from panel.io.document import init_doc
 from panel.io.state import set_curdoc
 
 from . import internals
-from .scheduler import last_activity, note_activity
+from .activity import last_activity, note_activity
 from .session import dashboard_of
 
 __all__ = ["DEFAULT_SIZE", "QUIET_S", "PagePool", "PreparedApplication", "dashboard_applications",

@@ -13,7 +13,7 @@ How this works instead (Linux, no bytes are copied):
   ``N`` worker processes, each a complete ``inscore dashboard`` server (``--worker-fd``:
   one ``AF_UNIX``/``SOCK_SEQPACKET`` socket pair to the router). Workers are new
   interpreters started after nothing else ran (no fork after threads or numba warm-up).
-- Each worker (:mod:`app.worker`) reports every session it creates as ``s <session id>``
+- Each worker (:mod:`app.server.worker`) reports every session it creates as ``s <session id>``
   (``pn.state.on_session_created``, which runs before the page is written), and ``r`` once
   it serves.
 - The router accepts a connection, peeks (``MSG_PEEK``) at its first request's headers and
@@ -34,12 +34,9 @@ How this works instead (Linux, no bytes are copied):
   was sent (``g``) :data:`ANSWERED_GRACE` s ago without being shown (a tab closed at once),
   or :data:`PAGE_SLOT_TIMEOUT` passed: the first
   students get their page in a second or two, and no one waits longer than before.
-- The workers share their last activity (a student's run or a new page, ``time.monotonic()``,
-  system-wide on Linux) through an 8-byte file the router makes and unlinks at once (nothing
-  is left behind, even after a SIGKILL); the workers inherit its descriptor, named
-  ``/dev/fd/N`` in :data:`ACTIVITY_FILE_ENV` (:func:`app.scheduler.last_activity`): a worker
-  builds its prepared pages only when the whole server is quiet, not while another worker
-  serves a student on the same cores.
+- The workers share their last activity (a student's run or a new page) through a file the
+  router makes (:mod:`app.server.activity`): a worker builds its prepared pages only when the
+  whole server is quiet, not while another worker serves a student on the same cores.
 - SIGTERM/SIGINT stop the workers and the router (exit 0). A worker that dies is started
   again (its open sessions are lost: their pages show the connection-lost banner); a
   worker notices the router's death (its socket pair closes) and exits.
@@ -55,13 +52,12 @@ import signal
 import socket
 import subprocess
 import sys
-import tempfile
 import time
+from collections.abc import Sequence
 
-__all__ = ["ACTIVITY_FILE_ENV", "DEFAULT_PEEK_TIMEOUT", "Router", "run"]
+from .activity import ACTIVITY_FILE_ENV, create_shared_file
 
-#: Environment variable naming the workers' shared activity file (set by :func:`run`).
-ACTIVITY_FILE_ENV = "INSCORE_ACTIVITY_FILE"
+__all__ = ["DEFAULT_PEEK_TIMEOUT", "Router", "run"]
 
 #: s a new connection may take to send its first request's headers before it is closed.
 DEFAULT_PEEK_TIMEOUT = 10.0
@@ -107,11 +103,11 @@ def _session_of_upgrade(head: bytes) -> str | None:
 
 
 class _Worker:
-    def __init__(self, index: int, argv: list[str]):
+    def __init__(self, index: int, command: Sequence[str]):
         self.index = index
         parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.chan = parent
-        cmd = [sys.executable, "-m", "app.serve", *argv, "--worker-fd", str(child.fileno())]
+        cmd = [*command, "--worker-fd", str(child.fileno())]
         fds = [child.fileno()]
         if (shared := os.environ.get(ACTIVITY_FILE_ENV, "")).startswith("/dev/fd/"):
             fds.append(int(shared.removeprefix("/dev/fd/")))  # the activity file (see :func:`run`)
@@ -123,11 +119,12 @@ class _Worker:
 
 
 class Router:
-    """The parent process of ``--num-procs N`` (see the module docstring)."""
+    """The parent process of ``--num-procs N`` (see the module docstring); ``worker_command``
+    is a worker's whole command line but its ``--worker-fd``."""
 
-    def __init__(self, address: str, port: int, n: int, worker_argv: list[str],
+    def __init__(self, address: str, port: int, n: int, worker_command: Sequence[str],
                  peek_timeout: float = DEFAULT_PEEK_TIMEOUT, prefix: str = ""):
-        self.n, self.worker_argv, self.peek_timeout = n, list(worker_argv), peek_timeout
+        self.n, self.worker_command, self.peek_timeout = n, list(worker_command), peek_timeout
         self.page_paths = {prefix.encode() + b"/"}
         self.held: collections.deque[tuple[socket.socket, bytes]] = collections.deque()
         family = socket.AF_INET6 if ":" in (address or "") else socket.AF_INET
@@ -152,7 +149,7 @@ class Router:
 
     # -- workers ----------------------------------------------------------------------------
     def _spawn(self, index: int) -> _Worker:
-        w = _Worker(index, self.worker_argv)
+        w = _Worker(index, self.worker_command)
         self.sel.register(w.chan, selectors.EVENT_READ, ("worker", w))
         return w
 
@@ -365,9 +362,11 @@ class Router:
         self.listener.close()
 
 
-def run(address: str, port: int, n: int, worker_argv: list[str], announce, prefix: str = "") -> int:
-    """Serve with ``n`` worker processes until SIGTERM/SIGINT; ``announce(port)`` prints the URL."""
-    router = Router(address, port, n, worker_argv, prefix=prefix)
+def run(address: str, port: int, n: int, worker_command: Sequence[str], announce, prefix: str = "") -> int:
+    """Serve with ``n`` worker processes, each started as ``worker_command`` (a whole
+    ``inscore dashboard`` command line, e.g. ``python -m app --num-procs 1 ...``), until
+    SIGTERM/SIGINT; ``announce(port)`` prints the URL."""
+    router = Router(address, port, n, worker_command, prefix=prefix)
 
     def stop(*_):
         router.stopping = True
@@ -375,13 +374,7 @@ def run(address: str, port: int, n: int, worker_argv: list[str], announce, prefi
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     signal.set_wakeup_fd(router._wake_w.fileno(), warn_on_full_buffer=False)
-    # The activity file is unlinked at once and lives only as an open descriptor that the
-    # workers inherit (``/dev/fd/N``): nothing is left in /dev/shm, even after a SIGKILL.
-    shm = "/dev/shm" if os.path.isdir("/dev/shm") else None
-    fd, path = tempfile.mkstemp(prefix="inscore-activity-", dir=shm)
-    os.unlink(path)
-    os.write(fd, bytes(8))
-    os.environ[ACTIVITY_FILE_ENV] = f"/dev/fd/{fd}"  # inherited by the workers, with the fd
+    fd = create_shared_file()  # inherited by the workers, with its name in the environment
     try:
         router.start_workers()
         announce(router.port)
@@ -393,4 +386,4 @@ def run(address: str, port: int, n: int, worker_argv: list[str], announce, prefi
 
 
 if os.name != "posix":  # pragma: no cover
-    raise ImportError("app.router needs a POSIX system (socket.send_fds)")
+    raise ImportError("app.server.router needs a POSIX system (socket.send_fds)")

@@ -16,62 +16,20 @@ overtaken by a newer request is not delivered; the delivery runs on the document
 from __future__ import annotations
 
 import logging
-import mmap
 import os
-import struct
 import threading
-import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
-from .router import ACTIVITY_FILE_ENV
+from .activity import note_activity
 
-__all__ = ["LatestWins", "compute_threads", "configure", "last_activity", "note_activity", "pool_size",
-           "run_pool", "sweep_slots"]
+__all__ = ["LatestWins", "compute_threads", "configure", "pool_size", "run_pool", "sweep_slots"]
 
 log = logging.getLogger(__name__)
 
-#: When a session of this process last asked for a run (``time.monotonic()``).
-_ACTIVITY = [0.0]
-_shared: list = []  # [the workers' shared activity map, or None], once looked up
-_shared_lock = threading.Lock()
+_lock = threading.Lock()
 
-
-def _shared_activity() -> mmap.mmap | None:
-    """The 8-byte activity file all workers of one server map (``app.router``), or None."""
-    if not _shared:
-        with _shared_lock:
-            if not _shared:
-                mm = None
-                path = os.environ.get(ACTIVITY_FILE_ENV)
-                if path:
-                    try:
-                        with open(path, "r+b") as f:
-                            mm = mmap.mmap(f.fileno(), 8)
-                    except (OSError, ValueError):
-                        log.warning("dashboard: no shared activity file %s; each worker judges its own", path)
-                _shared.append(mm)
-    return _shared[0]
-
-
-def note_activity() -> None:
-    """A student's run or a new page, now: this process's and (with several workers) the
-    whole server's last activity."""
-    now = time.monotonic()
-    _ACTIVITY[0] = now
-    mm = _shared_activity()
-    if mm is not None:
-        struct.pack_into("d", mm, 0, now)
-
-
-def last_activity() -> float:
-    """``time.monotonic()`` of the last run a session asked for or the last new page, in this
-    process or any other worker of the same server (0: none): :mod:`app.pool` builds its pages
-    only when the students are not moving sliders anywhere on these cores."""
-    mm = _shared_activity()
-    other = struct.unpack_from("d", mm, 0)[0] if mm is not None else 0.0
-    return max(_ACTIVITY[0], other)
 
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
@@ -84,7 +42,7 @@ def compute_threads(nthreads: int | None = None) -> int:
     ``pn.config.nthreads``, the serve command's ``--num-threads``; 0 or None: no limit)."""
     cores = os.cpu_count() or 1
     if nthreads is None:
-        import panel as pn  # here, not at the top: the activity clock below needs no Panel (~1.2 s)
+        import panel as pn  # here, not at the top: importing this module needs no Panel
 
         nthreads = pn.config.nthreads
     return max(1, min(cores, nthreads)) if nthreads else cores
@@ -153,7 +111,8 @@ class LatestWins:
 
     def request(self, job: Any, sync: bool = False) -> None:
         """Ask for ``job`` (a snapshot of the values); ``sync``: run it now on this thread.
-        A request off the thread (a student's change) is activity: :func:`last_activity`."""
+        A request off the thread (a student's change) is activity
+        (:func:`app.server.activity.note_activity`)."""
         if not sync and self.doc is not None:
             note_activity()
         with self._lock:

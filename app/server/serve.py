@@ -1,11 +1,12 @@
 """Serve the dashboard for a class: ``inscore dashboard [FLAGS]``.
 
-One Bokeh document per browser tab, built by :func:`app.dashboard.create_app`, in one server
-process per core: with ``--num-procs`` above 1 (the default on a machine with several cores)
-a router (:mod:`app.router`) listens on the port and hands each connection to a worker
-process, keeping a session's websocket on the process that built its page. Pages and
-static files are gzipped and websocket messages use permessage-deflate
-(:mod:`app.compress`). Every setting has a safe default, can be set by an
+One Bokeh document per browser tab, built by the page factory that :func:`main` is given
+(:mod:`app.dashboard`, the composition root, gives :func:`app.page.dashboard.create_app`), in
+one server process per core: with ``--num-procs`` above 1 (the default on a machine with
+several cores) a router (:mod:`app.server.router`) listens on the port and hands each
+connection to a worker process, keeping a session's websocket on the process that built its
+page. Pages and static files are gzipped and websocket messages use permessage-deflate
+(:mod:`app.server.compression`). Every setting has a safe default, can be set by an
 environment variable (what the Docker image uses) and is overridden by its flag:
 
 ==================================  ========================================  ================================
@@ -20,7 +21,7 @@ flag                                environment variable                      de
 ``--unused-session-lifetime``       ``INSCORE_UNUSED_SESSION_LIFETIME``       60000 ms
 ``--websocket-max-message-size``    ``INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE``    262144 bytes
 ``--prefix``                        ``INSCORE_PREFIX``                        (none)
-``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                20 (per process; app.pool)
+``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                20 (per process)
 ``--metrics``                       ``INSCORE_METRICS=1``                     off
 ``--healthcheck``                                                             (do not serve: check /liveness)
 ``--no-compression``                ``INSCORE_COMPRESSION=0``                 on (gzip, permessage-deflate)
@@ -42,8 +43,8 @@ HEALTHCHECK). ``--metrics`` adds ``/inscore-metrics``: JSON with the number of o
 sessions, of live Bokeh documents in memory, the resident memory and the pid of the process
 that answered, for the deployment tests; it is off by default (it needs no login).
 ``/inscore-metrics?documents=0`` leaves out the count of documents, whose garbage collection
-holds the event loop (~0.8 s with the prepared pages): the snapshot to poll. With several
-processes each request is answered by one worker.
+holds the event loop for most of a second with the prepared pages: the snapshot to poll. With
+several processes each request is answered by one worker.
 
 The server never runs in development (autoreload) mode.
 """
@@ -60,20 +61,20 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
-from app.banner import DISCONNECT_MESSAGE, session_app
-from app.serve_hooks import install_fault_hook, metrics_handler, metrics_snapshot
+from .banner import DISCONNECT_MESSAGE, session_app
+from .hooks import install_fault_hook, metrics_handler, metrics_snapshot
 
 __all__ = ["Settings", "SettingsError", "build_parser", "healthcheck", "install_fault_hook", "main",
-           "metrics_snapshot", "resolve_settings", "server_kwargs", "session_app", "DISCONNECT_MESSAGE"]
+           "metrics_snapshot", "prepare_panel", "resolve_settings", "server_kwargs", "session_app",
+           "DISCONNECT_MESSAGE"]
 
 DEFAULT_PORT = 5006
 DEFAULT_ADDRESS = "127.0.0.1"
 DEFAULT_NUM_THREADS = 4
 DEFAULT_NUM_PROCS = 0  # one per core
-DEFAULT_PREPARED_PAGES = 20  # app.pool.DEFAULT_SIZE (not imported: it loads Panel)
-#: permessage-deflate level of websocket messages. Measured on the JSON of five Bokeh figures
-#: (57 kB, this 2-core machine under load): level 1 -> 4.5 kB in 1.9 ms, level 6 -> 3.1 kB in
-#: 6.7 ms; level 1 keeps most of the saving for a quarter of the server's CPU.
+DEFAULT_PREPARED_PAGES = 20  # app.server.pool.DEFAULT_SIZE (not imported: it loads Panel)
+#: permessage-deflate level of websocket messages: level 1 keeps most of level 6's saving on
+#: the JSON of a tab's figures for about a quarter of the server's CPU.
 WEBSOCKET_COMPRESSION_LEVEL = 1
 DEFAULT_CHECK_UNUSED_MS = 10_000
 DEFAULT_UNUSED_LIFETIME_MS = 60_000
@@ -146,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-compression", dest="compression", action="store_false", default=None,
                    help="send pages, static files and websocket messages uncompressed "
                         "[env INSCORE_COMPRESSION=0; default compressed]")
-    p.add_argument("--worker-fd", type=int, default=None, help=argparse.SUPPRESS)  # app.router's workers
+    p.add_argument("--worker-fd", type=int, default=None, help=argparse.SUPPRESS)  # the router's workers
     p.add_argument("--healthcheck", action="store_true",
                    help="do not serve: exit 0 if the server with these settings answers /liveness "
                         "on 127.0.0.1 within 5 s, else 1 (the Docker HEALTHCHECK)")
@@ -261,11 +262,11 @@ def server_kwargs(s: Settings) -> dict:
         generate_session_ids=True,
     )
     if s.compression:
-        from app.compress import transforms
+        from .compression import transforms
 
         kw["transforms"] = transforms()  # Tornado's compress_response, static files gzipped once
         kw["websocket_compression_level"] = WEBSOCKET_COMPRESSION_LEVEL  # permessage-deflate
-    if getattr(s, "worker_fd", None) is not None:  # a worker of app.router: its own port is private
+    if getattr(s, "worker_fd", None) is not None:  # a worker of the router: its own port is private
         kw["port"], kw["address"] = 0, "127.0.0.1"
     if s.prefix:
         kw["prefix"] = s.prefix
@@ -289,25 +290,18 @@ def healthcheck(s: Settings, timeout: float = 5.0) -> int:
     return 0 if ok else 1
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the server until interrupted; returns the exit code (2 for a bad setting)."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    try:
-        s = resolve_settings(argv)
-    except SettingsError as exc:
-        print(f"inscore dashboard: error: {exc}", file=sys.stderr)
-        return 2
-    if s.healthcheck:
-        return healthcheck(s)
-    if s.num_procs > 1 and s.worker_fd is None:
-        from app import router
+def prepare_panel() -> None:
+    """What every process that serves the page sets before its first session: the internals'
+    fixes of Bokeh and Panel (:mod:`app.server.internals`) and no Panel notification area.
 
-        _exit_without_teardown(router.run(s.address, s.port, s.num_procs, [*argv, "--num-procs", "1"],
-                                          lambda port: _announce(s, port), prefix=s.prefix))
-
+    Panel's notification area keeps a per-session view that outlives the session and with it
+    the whole document (``tests/test_deploy_memory.py`` finds such a leak); the page's
+    connection-lost message is a document-level JavaScript callback instead
+    (:func:`app.server.banner.session_app`). Idempotent.
+    """
     import panel as pn
 
-    from app.internals import (
+    from .internals import (
         connected_from_the_pull,
         hide_tracebacks_from_clients,
         remember_class_answers,
@@ -326,22 +320,53 @@ def main(argv: list[str] | None = None) -> int:
     serialize_set_values_only()  # a model's left-out defaults are not made to be dropped
     visit_set_references_only()  # nor its unset scalar ones to find no model in them
     remember_class_answers()  # a new model's per-class bookkeeping is worked out once per class
-
-    pn.config.autoreload = False
-    pn.config.nthreads = s.num_threads
-    # No Panel notification area: its per-session view outlives the session and keeps the whole
-    # document alive (about 2 MB a session, found by tests/test_deploy_memory.py). The
-    # connection-lost message is a document-level JS callback instead (see session_app).
     pn.config.notifications = False
     pn.config.disconnect_notification = ""
+
+
+def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
+         worker_command: Sequence[str]) -> int:
+    """Run the server until interrupted; returns the exit code (2 for a bad setting).
+
+    Parameters
+    ----------
+    argv : list of str or None
+        The flags (None: ``sys.argv[1:]``).
+    load_app : callable
+        Returns the function that makes one session's page (a Panel viewable). Called once,
+        in a process that serves, after the internals' fixes and the fault hook are in place:
+        the page's modules (Panel, Bokeh) are not imported for ``--help``, ``--healthcheck``
+        or the router.
+    worker_command : sequence of str
+        The command line, before its flags, that starts this same server in a new process
+        (``python -m app``): the router's workers with ``--num-procs`` above 1.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        s = resolve_settings(argv)
+    except SettingsError as exc:
+        print(f"inscore dashboard: error: {exc}", file=sys.stderr)
+        return 2
+    if s.healthcheck:
+        return healthcheck(s)
+    if s.num_procs > 1 and s.worker_fd is None:
+        from . import router
+
+        _exit_without_teardown(router.run(s.address, s.port, s.num_procs,
+                                          [*worker_command, *argv, "--num-procs", "1"],
+                                          lambda port: _announce(s, port), prefix=s.prefix))
+
+    import panel as pn
+
+    prepare_panel()
+    pn.config.autoreload = False
+    pn.config.nthreads = s.num_threads
     fault_file = os.environ.get("INSCORE_FAULT_FILE")
     if fault_file:
         print(f"inscore dashboard: warning: test hook INSCORE_FAULT_FILE={fault_file} is set: the engine "
               "fails while that file exists.", file=sys.stderr)
         install_fault_hook(fault_file)
-    from app.dashboard import create_app
-
-    app = session_app(create_app)
+    app = session_app(load_app())
 
     kw = server_kwargs(s)
     server_ref: list = []
@@ -349,13 +374,13 @@ def main(argv: list[str] | None = None) -> int:
         kw["extra_patterns"] = [(METRICS_PATH, metrics_handler(server_ref))]
     kw["start"] = False
     if s.worker_fd is not None:
-        from app.worker import page_log_function, report_sessions, serve_handed_connections
+        from .worker import page_log_function, report_sessions, serve_handed_connections
 
         chan = report_sessions(s.worker_fd)
         kw["log_function"] = page_log_function(chan, s.prefix)
     else:
         chan = None
-    from app.pool import dashboard_applications
+    from .pool import dashboard_applications
 
     server = pn.serve(dashboard_applications(app, kw, s.prepared_pages), **kw)
     server_ref.append(server)
@@ -381,13 +406,14 @@ def main(argv: list[str] | None = None) -> int:
 def _exit_without_teardown(code: int) -> NoReturn:
     """Exit a stopped server now: run the ``atexit`` functions, flush the logs and the standard
     streams, then ``os._exit`` without the interpreter's teardown of every module and object
-    (numba's, Bokeh's and Panel's included), which took ~1.1 s per process here after the
-    server had stopped (0.12-0.19 s with this; the tests start and stop some twenty servers,
-    and ``docker stop`` waits for it)."""
-    import atexit
+    (numba's, Bokeh's and Panel's included), which takes about a second per process after the
+    server has stopped; the tests start and stop many servers, and ``docker stop`` waits for
+    it."""
     import logging
 
-    atexit._run_exitfuncs()
+    from .internals import run_exit_functions
+
+    run_exit_functions()
     logging.shutdown()
     for stream in (sys.stdout, sys.stderr):
         try:
@@ -405,7 +431,3 @@ def _announce(s: Settings, port: int) -> None:
           f"{procs}{s.num_threads} callback threads{'; signed sessions' if s.secret_key else ''}"
           f"{'; password required' if s.password else ''}"
           f"{'; uncompressed' if not s.compression else ''})", flush=True)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

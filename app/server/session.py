@@ -25,7 +25,7 @@ def register(doc, dash) -> None:
 
 
 def dashboard_of(doc):
-    """The :class:`~app.dashboard.Dashboard` registered for ``doc`` (``None``: none, or gone)."""
+    """The :class:`~app.page.dashboard.Dashboard` registered for ``doc`` (``None``: none, or gone)."""
     ref = _BY_DOC.get(doc)
     return ref() if ref is not None else None
 

@@ -1,4 +1,4 @@
-"""The worker side of :mod:`app.router`: a worker is a complete ``inscore dashboard`` server
+"""The worker side of :mod:`app.server.router`: a worker is a complete ``inscore dashboard`` server
 started by the router with ``--worker-fd FD``, one end of an ``AF_UNIX``/``SOCK_SEQPACKET``
 socket pair. Over it the worker reports ``r`` (ready), ``s <session id>`` (a session was
 created, before its page is written), ``g``/``p`` (a page request was answered with the page /
@@ -71,7 +71,7 @@ def serve_handed_connections(server, chan: socket.socket) -> None:
     from tornado.ioloop import IOLoop
     from tornado.iostream import IOStream
 
-    from app.internals import http_server
+    from .internals import http_server
 
     http = http_server(server)
 

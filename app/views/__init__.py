@@ -11,6 +11,14 @@ A tab is built when it first opens and redrawn only while it is open:
 
 The dashboard calls ``prepare`` then ``show`` for the open tab after every run, and again
 when the view asks with ``ctx.rerun()``; a payload overtaken by a newer run is dropped.
+
+The tabs are listed, in order, in :mod:`app.views.registry`. What they share: the base of the
+figure tabs (:mod:`~app.views.figures`), Markdown and equations (:mod:`~app.views.common`),
+small native inputs for their own controls (:mod:`~app.views.inputs`) and the paragraphs a
+student reads (:mod:`~app.views.texts`, the page's introduction too).
+
+Above :mod:`app.figures` and :mod:`app.server`, which it imports, and below :mod:`app.page`:
+a tab never imports the page, it gets what it needs of the dashboard through its context.
 """
 
 from __future__ import annotations
@@ -70,7 +78,7 @@ class TabView:
     #: The "what am I looking at?" paragraph and one "try this" suggestion (Markdown).
     text: str = ""
     #: True when the content typesets ``$$...$$`` equations: the page loads MathJax when such a
-    #: tab first opens (:mod:`app.lazymath`).
+    #: tab first opens (:mod:`app.page.lazymath`).
     math: bool = False
 
     def build(self, ctx: TabContext) -> Any:

@@ -22,7 +22,7 @@ from bokeh.plotting import figure
 
 import inscore
 
-from ..figspecs import OKABE_ITO
+from ..figures.specs import OKABE_ITO
 from . import RunLike, TabContext, TabView
 from .common import markdown
 

@@ -1,6 +1,6 @@
 """Compare tab: the direct and both indirect filters on the same data, and their difference.
 
-The tab runs the filters it needs itself (:meth:`app.results.RunResult.estimate`, a few
+The tab runs the filters it needs itself (:meth:`app.page.results.RunResult.estimate`, a few
 milliseconds for the lab), whatever mode the sidebar selects.
 """
 
@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import inscore
 
-from ..texts import VIEW_TEXT
 from .figures import FigureView, note_pane
+from .texts import VIEW_TEXT
 
 __all__ = ["CompareView"]
 

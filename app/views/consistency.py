@@ -11,10 +11,11 @@ import numpy as np
 
 import inscore
 
-from ..inputs import RangeInput
-from ..plots import set_data
+from ..figures.common import OKABE_ITO, STATE_COLORS, STATE_LABELS, break_gaps, decimate, figure_for
+from ..figures.plots import set_data
 from . import TabView
-from .common import OKABE_ITO, STATE_COLORS, STATE_LABELS, break_gaps, decimate, figure_for, markdown
+from .common import markdown
+from .inputs import RangeInput
 
 __all__ = ["ConsistencyView"]
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import panel as pn
 
-from ..texts import VIEW_TEXT
 from .figures import FigureView, note_pane
+from .texts import VIEW_TEXT
 
 __all__ = ["ErrorsView"]
 

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from ..texts import VIEW_TEXT
 from .figures import FigureView
+from .texts import VIEW_TEXT
 
 __all__ = ["EstimatesView"]
 

@@ -1,4 +1,4 @@
-"""The base of the figure tabs: rows of :mod:`app.plots` figures filled from a run's series."""
+"""The base of the figure tabs: rows of :mod:`app.figures.plots` figures filled from a run's series."""
 
 from __future__ import annotations
 
@@ -6,26 +6,10 @@ from typing import Any
 
 import panel as pn
 
+from ..figures.common import ROW_CSS, figure_pane
 from . import TabView
 
-__all__ = ["ROW_CSS", "FigureView", "figure_pane", "note_pane"]
-
-#: A row of figures: it wraps; a figure takes about a third of a laptop's row, and the full
-#: width (one per row) below 900 px. (A figure is the row's own child: pn.pane.Bokeh puts the
-#: figure model itself into the row, so the rule is the row's, not the figure's. The figures
-#: are ``bokeh.models.Plot`` (class ``bk-Plot``; ``bk-Figure`` for ``bokeh.plotting.figure``).)
-ROW_CSS = """
-:host { flex-wrap: wrap !important; }
-.bk-Figure, .bk-Plot { flex: 1 1 320px !important; min-width: 0 !important; }
-@media (max-width: 900px) {
-  .bk-Figure, .bk-Plot { flex: 1 1 100% !important; width: 100% !important; }
-}
-"""
-
-
-def figure_pane(fig) -> pn.pane.Bokeh:
-    """A Bokeh figure as a pane of a row styled by :data:`ROW_CSS`."""
-    return pn.pane.Bokeh(fig, sizing_mode="stretch_width", margin=(2, 4))
+__all__ = ["FigureView", "note_pane"]
 
 
 def note_pane(name: str, markdown: bool = False):
@@ -36,10 +20,10 @@ def note_pane(name: str, markdown: bool = False):
 
 class FigureView(TabView):
     """A tab of figures. Subclasses set :attr:`title`, :attr:`text` and :attr:`rows` (figure
-    keys of :mod:`app.plots`), and may add text panes by overriding :meth:`extras` and
+    keys of :mod:`app.figures.plots`), and may add text panes by overriding :meth:`extras` and
     :meth:`texts`.
 
-    The context must offer ``figs`` (the session's :class:`app.plots.Figures`) and
+    The context must offer ``figs`` (the session's :class:`app.figures.plots.Figures`) and
     ``push(serial, data)`` (put series into the sources that do not show run ``serial`` yet).
     """
 
@@ -76,7 +60,7 @@ class FigureView(TabView):
     def prepare(self, run) -> dict:
         """The run's series of this tab's sources and its texts (worker thread); with the
         ``smooth`` switch on (``run.values``), the smoother overlay's series too (the smoother
-        runs once per run, :attr:`app.results.RunResult.smoothed`; off, it does not run)."""
+        runs once per run, :attr:`app.page.results.RunResult.smoothed`; off, it does not run)."""
         keys = self.source_keys()
         overlay = self.ctx.figs.overlay_sources(self.figure_keys())
         smooth = bool(overlay) and bool(run.values.get("smooth"))

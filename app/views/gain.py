@@ -8,9 +8,10 @@ import numpy as np
 
 import inscore
 
-from ..plots import set_data
+from ..figures.common import OKABE_ITO, STATE_COLORS, STATE_LABELS, break_gaps, decimate, figure_for
+from ..figures.plots import set_data
 from . import TabView
-from .common import OKABE_ITO, STATE_COLORS, STATE_LABELS, break_gaps, decimate, figure_for, markdown
+from .common import markdown
 
 __all__ = ["GainView"]
 

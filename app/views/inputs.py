@@ -12,6 +12,8 @@ from __future__ import annotations
 import param
 from panel.custom import JSComponent
 
+from ..server.internals import no_debounce
+
 __all__ = ["CheckBox", "NumberBox", "RangeInput", "bind"]
 
 _ESM = """
@@ -69,7 +71,7 @@ class _Native(JSComponent):
 
     _esm = _ESM
     _stylesheets = [_CSS]
-    _debounce = 0  # the input sends once per release: no batching wait (see app.controls.Sidebar)
+    _debounce = no_debounce()  # the input sends once per release: no batching wait
 
 
 class RangeInput(_Native):

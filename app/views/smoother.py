@@ -8,19 +8,12 @@ import numpy as np
 
 import inscore
 
-from ..figspecs import SMOOTH_COLOR as SMOOTH
-from ..figspecs import SMOOTHED
-from ..plots import set_data
+from ..figures.common import OKABE_ITO, STATE_LABELS, envelope, figure_for, line_cols, outage_cols
+from ..figures.plots import set_data
+from ..figures.specs import SMOOTH_COLOR as SMOOTH
+from ..figures.specs import SMOOTHED
 from . import TabView
-from .common import (
-    OKABE_ITO,
-    STATE_LABELS,
-    envelope,
-    figure_for,
-    line_cols,
-    markdown,
-    outage_cols,
-)
+from .common import markdown
 
 __all__ = ["SmootherView", "rmse_table"]
 

@@ -8,9 +8,9 @@ import numpy as np
 
 import inscore
 
-from ..inputs import RangeInput
 from . import TabView
 from .common import MATRIX_CSS, equation, markdown, matrix_tex, vector_tex
+from .inputs import RangeInput
 
 __all__ = ["StepView"]
 

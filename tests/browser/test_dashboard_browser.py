@@ -169,7 +169,7 @@ LEGEND_JS = """(act) => {
 
 
 def test_the_page_patches_of_bokehjs_keep_the_legends_working(page):
-    """``app/internals/bokehjs.js``: every patch is made; a new run's data leaves a legend's entries in
+    """``app/server/internals/bokehjs.js``: every patch is made; a new run's data leaves a legend's entries in
     place (Bokeh 3.9 rebuilt them all at every data change) and click-to-hide still works, across
     new data too."""
     assert page.pg.evaluate("() => window.inscorePatched") == ["InlineStyleSheet._update",
@@ -210,7 +210,7 @@ DATA_JS = """() => {
 
 
 def test_a_page_moved_there_shows_the_same_data_as_a_page_opened_there(open_page):
-    """Only what changed is sent (``app.plots.Figures.update``: unchanged sources are left
+    """Only what changed is sent (``app.figures.plots.Figures.update``: unchanged sources are left
     alone, and of the others only the columns that differ go): after moves that change some
     series and leave others, every source equals that of a new page at the final URL."""
     import numpy as np
@@ -277,7 +277,7 @@ def test_a_move_typesets_only_the_equations_it_changed(page):
     """A slider move re-typesets no matrix of numbers and only the TeX that changed.
 
     The matrices are HTML grids beside the typeset symbols (``app.views.common.equation``), and
-    ``app/internals/bokehjs.js`` keeps each equation's SVG: a T1 move on the Model tab sends its
+    ``app/server/internals/bokehjs.js`` keeps each equation's SVG: a T1 move on the Model tab sends its
     Divs' text again and MathJax converts nothing (only numbers changed), a move of the One step
     tab's epoch converts only the symbols that name the epoch (``x̄(k)``: fewer than the tab
     holds). Every Div's markup stays what Bokeh's own process_tex makes of its text (a kept SVG

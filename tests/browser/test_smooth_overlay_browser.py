@@ -94,7 +94,7 @@ def test_a_page_without_the_switch_has_no_overlay_models(browser, server_url):
         page.control(CHECKBOX).check()
         _wait_overlay(page, OVERLAY_TABS["INS drift and outages"])
         page.pg.wait_for_function("() => location.search.includes('smooth=true')")
-        # Each figure laid itself out (app/internals/bokehjs.js): as Bokeh's layout of the whole page
+        # Each figure laid itself out (app/server/internals/bokehjs.js): as Bokeh's layout of the whole page
         # does, in the same box, its frame lower under a legend of more rows (once repainted).
         for _ in range(50):
             mine = page.pg.evaluate(_BOXES_JS, False)

@@ -138,7 +138,7 @@ def _tab_boxes(page) -> list[dict]:
 
 def test_mathjax_comes_with_the_first_tab_of_equations_only(browser, server_url):
     """Bokeh's MathJax bundle (1.8 MB) is no part of a first visit: opening a tab of equations
-    loads it, once, from this server, and the equations are typeset (app.lazymath)."""
+    loads it, once, from this server, and the equations are typeset (app.page.lazymath)."""
     net = Offline(browser, viewport={"width": 1440, "height": 900})
     asked: list[str] = []
     net.ctx.on("request", lambda r: asked.append(r.url))
@@ -184,7 +184,7 @@ def _after_keys(page, open_title: str) -> dict:
 
 def test_tab_headers_open_from_the_keyboard(browser, server_url):
     """Arrow keys move between the tab headers, Enter or Space opens the focused one, and the
-    focus stays on it while Panel redraws the headers (app.layout.PAGE_TEMPLATE)."""
+    focus stays on it while Panel redraws the headers (app.page.layout.PAGE_TEMPLATE)."""
     net = Offline(browser, viewport={"width": 390, "height": 844}, is_mobile=True, has_touch=True)
     try:
         page = net.open(server_url)

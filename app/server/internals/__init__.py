@@ -1,19 +1,24 @@
 """Every use of a library's private internals, in one place: this package.
 
-Bokeh, Panel and Tornado have no public API for the few things below; each function here
+Bokeh, Panel, Tornado and CPython have no public API for the few things below; each function here
 names the private attribute it uses, and :data:`CHECKED_AGAINST` the versions it was read
 against. ``tests/test_internals.py`` exercises every one on the installed versions, so an
 upgrade that removes or renames one fails that test loudly (and :func:`check` raises
 :class:`InternalsChanged` naming it) instead of the dashboard silently losing the feature.
 The parts, by what they touch:
 
-- :mod:`app.internals.sessions`: Bokeh's server sessions and Panel's patch path;
-- :mod:`app.internals.pages`: pages prepared ahead (:mod:`app.pool`);
-- :mod:`app.internals.properties`: Bokeh's property system (serializing, walking references);
-- :mod:`app.internals.bokehjs`: the page's patches of BokehJS (``app/internals/bokehjs.js``, in
-  every dashboard page; :func:`check` finds each name it uses in the installed ``bokeh.js``).
+- :mod:`app.server.internals.sessions`: Bokeh's server sessions and Panel's patch path (its
+  busy bookkeeping and its debounce of a change from the browser);
+- :mod:`app.server.internals.pages`: pages prepared ahead (:mod:`app.server.pool`);
+- :mod:`app.server.internals.properties`: Bokeh's property system (serializing, walking
+  references) and a document's set of models;
+- :mod:`app.server.internals.process`: the interpreter's exit functions;
+- :mod:`app.server.internals.bokehjs`: the page's patches of BokehJS
+  (``app/server/internals/bokehjs.js``, in every dashboard page; :func:`check` finds each name
+  it uses in the installed ``bokeh.js``).
 
-Everything is imported from here (``from app.internals import ...``).
+Everything is imported from here (``from app.server.internals import ...``); the figures and
+the page import it too (it is the bottom of :mod:`app.server`, which imports nothing above it).
 
 Where a public API exists it is used instead, and not listed here:
 
@@ -28,7 +33,7 @@ Where a public API exists it is used instead, and not listed here:
 
 from __future__ import annotations
 
-from . import bokehjs, pages, properties, sessions
+from . import bokehjs, pages, process, properties, sessions
 from .base import CHECKED_AGAINST, InternalsChanged
 from .bokehjs import BOKEHJS_NAMES, bokehjs_patches
 from .pages import (
@@ -40,8 +45,10 @@ from .pages import (
     skip_repeated_css_patch,
     take_request_location,
 )
+from .process import run_exit_functions
 from .properties import (
     QUERY_NAMES,
+    frozen_models,
     remember_class_answers,
     serialize_set_values_only,
     visit_set_references_only,
@@ -52,6 +59,7 @@ from .sessions import (
     connected_from_the_pull,
     hide_tracebacks_from_clients,
     http_server,
+    no_debounce,
     not_busy,
     send_stranded_patches,
     serialize_busy_events,
@@ -60,16 +68,17 @@ from .sessions import (
 )
 
 __all__ = ["BOKEHJS_NAMES", "CHECKED_AGAINST", "QUERY_NAMES", "REFUSED_TEXT", "STRANDED_SENT",
-           "InternalsChanged", "bokehjs_patches", "check", "connected_from_the_pull",
-           "hide_tracebacks_from_clients", "http_server", "install_document_factory",
+           "InternalsChanged", "bokehjs_patches", "check", "connected_from_the_pull", "frozen_models",
+           "hide_tracebacks_from_clients", "http_server", "install_document_factory", "no_debounce",
            "not_busy", "patch_css_as_the_page_will", "placeholder_session", "remember_class_answers",
-           "send_stranded_patches", "serialize_busy_events", "serialize_set_values_only", "serve_json_once",
-           "session_websockets", "set_nodelay", "set_session_prefix", "skip_repeated_css_patch",
-           "take_request_location", "visit_set_references_only"]
+           "run_exit_functions", "send_stranded_patches", "serialize_busy_events",
+           "serialize_set_values_only", "serve_json_once", "session_websockets", "set_nodelay",
+           "set_session_prefix", "skip_repeated_css_patch", "take_request_location",
+           "visit_set_references_only"]
 
 
 def check() -> None:
     """Raise :class:`InternalsChanged` if an internal of any part is missing from the installed
     libraries (checked on their classes and sources, without starting a server)."""
-    for part in (sessions, pages, properties, bokehjs):
+    for part in (sessions, pages, properties, process, bokehjs):
         part.check()

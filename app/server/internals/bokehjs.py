@@ -1,5 +1,5 @@
 """BokehJS: the page's patches of it (``bokehjs.js`` here, in every dashboard page) and the
-names they use, found in the installed ``bokeh.js``. Part of :mod:`app.internals`."""
+names they use, found in the installed ``bokeh.js``. Part of :mod:`app.server.internals`."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from .base import InternalsChanged
 __all__ = ["BOKEHJS_NAMES", "bokehjs_patches", "check"]
 
 
-#: What ``app/internals/bokehjs.js`` uses of BokehJS, as written in the installed ``bokeh.js`` (and
+#: What ``app/server/internals/bokehjs.js`` uses of BokehJS, as written in the installed ``bokeh.js`` (and
 #: ``bokeh-widgets.js``, for the widgets' TeX).
 BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet", "_update(css) {",
                  "/* models/annotations/legend.js */", "class LegendView ", "_render_items() {",
@@ -27,7 +27,7 @@ BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet
 
 
 def bokehjs_patches() -> str:
-    """A ``<script>`` of ``app/internals/bokehjs.js``: the page's patches of BokehJS (a repaint
+    """A ``<script>`` of ``app/server/internals/bokehjs.js``: the page's patches of BokehJS (a repaint
     that forces no style recalculation per annotation, a legend not rebuilt for new data, a
     figure whose inside changed laid out alone instead of the whole page, visuals that do not
     ask the browser for CSS variables nothing sets, an equation's SVG kept for its TeX). It must
@@ -49,4 +49,4 @@ def check() -> None:
     for name in BOKEHJS_NAMES:
         if name not in source:
             raise InternalsChanged(f"bokeh.js / bokeh-widgets.js no longer has {name!r} "
-                                   "(app/internals/bokehjs.js patches it)")
+                                   "(app/server/internals/bokehjs.js patches it)")

@@ -1,6 +1,6 @@
-"""Pages prepared ahead (:mod:`app.pool`): Bokeh's document factory, a placeholder session,
+"""Pages prepared ahead (:mod:`app.server.pool`): Bokeh's document factory, a placeholder session,
 Panel's URL prefix and ``Location``, its stylesheet patch done ahead and skipped when repeated,
-and a prepared page's first pull answered from its serialization. Part of :mod:`app.internals`."""
+and a prepared page's first pull answered from its serialization. Part of :mod:`app.server.internals`."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ def install_document_factory(factory) -> None:
     Internal: ``bokeh.server.contexts.ApplicationContext.create_session_if_needed`` creates the
     document with the module-level name ``bokeh.server.contexts.Document`` (its only use as a
     constructor), then sets its session context and calls ``Application.initialize_document``.
-    :mod:`app.pool` returns a document built ahead from ``factory`` (or a new empty one).
+    :mod:`app.server.pool` returns a document built ahead from ``factory`` (or a new empty one).
     ``factory=None`` puts Bokeh's own class back.
     """
     from bokeh.document import Document

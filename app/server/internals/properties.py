@@ -1,13 +1,30 @@
-"""Bokeh's property system: serializing a model and walking its references without making the
-default of every property left unset, and three per-class answers it works out again for every
-new model. Part of :mod:`app.internals`."""
+"""Bokeh's property system and a document's set of models: serializing a model and walking its
+references without making the default of every property left unset, three per-class answers it
+works out again for every new model, and one recompute of a document's models for many
+additions. Part of :mod:`app.server.internals`."""
 
 from __future__ import annotations
 
+import contextlib
+
 from .base import InternalsChanged
 
-__all__ = ["QUERY_NAMES", "check", "remember_class_answers", "serialize_set_values_only",
+__all__ = ["QUERY_NAMES", "check", "frozen_models", "remember_class_answers", "serialize_set_values_only",
            "visit_set_references_only"]
+
+
+@contextlib.contextmanager
+def frozen_models(docs):
+    """Inside, the documents ``docs`` find the models added to them in one recompute at the
+    end instead of one per addition (a recompute walks every model of the page).
+
+    Internal: ``bokeh.document.models.DocumentModelManager.freeze`` (``Document.models`` is
+    public, its ``freeze`` context manager is not in Bokeh's reference documentation).
+    """
+    with contextlib.ExitStack() as stack:
+        for doc in docs:
+            stack.enter_context(doc.models.freeze())
+        yield
 
 
 def serialize_set_values_only() -> None:
@@ -196,7 +213,11 @@ def check() -> None:
     import inspect
 
     from bokeh.core.has_props import HasProps
+    from bokeh.document.models import DocumentModelManager
     from bokeh.model import util
+
+    if not callable(getattr(DocumentModelManager, "freeze", None)):
+        raise InternalsChanged("bokeh.document.models.DocumentModelManager.freeze is gone")
 
     query = HasProps.query_properties_with_values
     query = getattr(query, "__wrapped__", query)  # (Bokeh's own, once serialize_set_values_only ran)

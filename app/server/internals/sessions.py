@@ -1,7 +1,7 @@
 """Bokeh's server sessions and Panel's patch path: the HTTP server, a session's websockets,
 tracebacks kept from clients, three fixes of changes a page could lose (Panel's busy
 bookkeeping, a change before ``document_ready``, a patch left queued), and the sidebar's
-changes kept out of that bookkeeping. Part of :mod:`app.internals`."""
+changes kept out of that bookkeeping. Part of :mod:`app.server.internals`."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from typing import Any
 from .base import InternalsChanged
 
 __all__ = ["REFUSED_TEXT", "STRANDED_SENT", "check", "connected_from_the_pull",
-           "hide_tracebacks_from_clients", "http_server", "not_busy", "send_stranded_patches",
+           "hide_tracebacks_from_clients", "http_server", "no_debounce", "not_busy", "send_stranded_patches",
            "serialize_busy_events", "session_websockets", "set_nodelay"]
 
 log = logging.getLogger(__name__)
@@ -24,7 +24,7 @@ def http_server(server) -> Any:
     """The ``tornado.httpserver.HTTPServer`` of a Bokeh ``Server``.
 
     Internal: ``bokeh.server.server.BaseServer._http`` (set in ``BaseServer.__init__``).
-    The multi-process router (:mod:`app.router`) hands accepted connections to it with the
+    The multi-process router (:mod:`app.server.router`) hands accepted connections to it with the
     public ``HTTPServer.handle_stream``.
     """
     from tornado.httpserver import HTTPServer
@@ -161,6 +161,33 @@ def not_busy(names) -> list[str]:
     return list(names)
 
 
+def no_debounce() -> int:
+    """The value of a Panel component's ``_debounce`` that applies a change from the browser
+    at once.
+
+    Panel holds each change from the browser ``_debounce`` ms (50 by default) on a timeout, to
+    batch a widget's bursts of changes into one. A component whose browser side already sends
+    one value per release (the sidebar, ``app/page/controls.js``; the tabs' native inputs,
+    :mod:`app.views.inputs`) gains only latency from that wait.
+
+    Internal: ``panel.reactive.Syncable._debounce`` (a class attribute that
+    ``Syncable._server_change`` reads). Only the attribute is checked here, at the import of a
+    component that uses it; :func:`check` reads the method's source too.
+    """
+    _debounce_attr(read_source=False)
+    return 0
+
+
+def _debounce_attr(read_source: bool = True) -> None:
+    import inspect
+
+    from panel.reactive import Syncable
+
+    if not isinstance(getattr(Syncable, "_debounce", None), int) or (
+            read_source and "self._debounce" not in inspect.getsource(Syncable._server_change)):
+        raise InternalsChanged("panel.reactive.Syncable._debounce is gone")
+
+
 def _busy_ignore_attr(read_source: bool = True) -> None:
     import inspect
 
@@ -282,3 +309,4 @@ def check() -> None:
             raise InternalsChanged(f"panel.io.document.{attr} is gone")
     _busy_state_class()
     _busy_ignore_attr()
+    _debounce_attr()

@@ -1,12 +1,18 @@
-"""Explore tab: two-parameter Monte Carlo sweeps (:class:`app.explore.ExploreView`) that start
-from the main view's current scenario and tuning, and load a clicked cell back into it."""
+"""The Explore tab: two-parameter Monte Carlo sweeps that start from the main view's current
+scenario and tuning, and load a clicked cell back into it.
+
+- :class:`ExploreTab` (here): the sweep view as a tab of the dashboard;
+- :mod:`app.views.explore.sweep`: :class:`ExploreView`, which runs a sweep on a background
+  thread and holds its state;
+- :mod:`app.views.explore.heatmaps`: what the tab draws, its two heatmaps and its controls.
+"""
 
 from __future__ import annotations
 
-from ..explore import ExploreView
-from . import TabView
+from .. import TabView
+from .sweep import ExploreView
 
-__all__ = ["ExploreTab"]
+__all__ = ["ExploreTab", "ExploreView"]
 
 
 class ExploreTab(TabView):

@@ -3,7 +3,7 @@
 :class:`SweepHeatmaps` owns one ``ColumnDataSource`` shared by an RMSE heatmap and a
 consistency heatmap (the fraction of the time the run-averaged NEES or NIS lies inside
 its 95% chi-square band); :func:`explore_layout` lays out a view's controls beside them.
-Both only draw: :class:`app.explore.ExploreView` runs the sweep and calls them under the
+Both only draw: :class:`app.views.explore.sweep.ExploreView` runs the sweep and calls them under the
 session's document lock.
 """
 
@@ -28,8 +28,8 @@ from bokeh.plotting import figure
 import inscore
 from inscore.sweep import FIELDS
 
-from .inputs import CheckBox, NumberBox, bind
-from .views.figures import ROW_CSS
+from ...figures.common import ROW_CSS
+from ..inputs import CheckBox, NumberBox, bind
 
 __all__ = ["CELL_KEYS", "CONSISTENCY", "SweepHeatmaps", "empty_cells", "explore_layout", "field_label",
            "short"]

@@ -8,7 +8,7 @@ Two heatmaps fill in as the points finish: the RMSE of a chosen state and the NE
 (or NIS) consistency, i.e. the fraction of the time the run-averaged NEES lies inside
 its 95% chi-square band. Clicking a cell calls ``on_load(scenario, tuning)`` with that
 point, which the dashboard loads into its main view. This module runs the sweep and holds
-its state; what the tab draws (the heatmaps, the layout) is :mod:`app.explore_page`.
+its state; what the tab draws (the heatmaps, the layout) is :mod:`app.views.explore.heatmaps`.
 
 Thread safety: the sweep thread never touches a Bokeh model or a widget itself; it
 hands each batch of finished rows to the session's event loop with
@@ -30,8 +30,8 @@ from panel.io.state import set_curdoc
 import inscore
 from inscore.sweep import FIELDS, parse_grid, plan_sweep, run_sweep
 
-from . import scheduler
-from .explore_page import CONSISTENCY, SweepHeatmaps, explore_layout, short
+from ...server import scheduler
+from .heatmaps import CONSISTENCY, SweepHeatmaps, explore_layout, short
 
 __all__ = ["CONSISTENCY", "MAX_POINTS_PER_AXIS", "MAX_RUN_STEPS", "NUMERIC_FIELDS", "ExploreView",
            "default_range"]
@@ -41,8 +41,8 @@ MAX_POINTS_PER_AXIS = 15
 #: Largest sweep the Explore tab runs (runs x samples, summed over the points); about
 #: half a minute on one core. Bigger sweeps belong to ``inscore sweep``.
 MAX_RUN_STEPS = 100_000_000
-#: Sweeps running at once on this server (each uses one thread): :func:`app.scheduler.sweep_slots`,
-#: sized with the run pool by one setting (:func:`app.scheduler.compute_threads`).
+#: Sweeps running at once on this server (each uses one thread): :func:`app.server.scheduler.sweep_slots`,
+#: sized with the run pool by one setting (:func:`app.server.scheduler.compute_threads`).
 
 #: The fields the Explore tab can sweep: the numeric ones of :data:`inscore.sweep.FIELDS`.
 NUMERIC_FIELDS = [n for n, f in FIELDS.items() if f.kind is float]
@@ -359,12 +359,3 @@ class ExploreView(pn.viewable.Viewer):
         if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
             pn.state.on_session_destroyed(self._session_destroyed)
         return self._layout
-
-
-def _demo():  # pragma: no cover  (panel serve app/explore.py)
-    view = ExploreView(on_load=lambda sc, tu: print("load", sc, tu))
-    return view
-
-
-if __name__.startswith("bokeh"):  # pragma: no cover
-    _demo().servable()
