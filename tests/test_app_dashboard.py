@@ -517,6 +517,32 @@ def test_a_new_tab_is_one_more_view_in_the_list():
     assert hello.pane.object == "5001 steps"  # the open tab follows every run
 
 
+def test_every_registered_tab_builds_and_a_broken_one_fails_outside_a_server():
+    """The registry lists classes (an import error fails the import of the dashboard); every
+    tab builds its content when opened; a tab whose build raises raises here (a served page
+    would log it and show one sentence instead)."""
+    from app.views import TabView
+    from app.views.registry import TABS, make_tabs
+
+    assert all(isinstance(cls, type) and issubclass(cls, TabView) for cls in TABS)
+    d = Dashboard()
+    assert [type(v) for v in d.views] == list(TABS)
+    for i in range(len(d.views)):
+        d.open_tab(i)
+        assert len(d.tabs[i]) == 2, d.views[i].title  # its text, then its content
+
+    class Broken(TabView):
+        title = "Broken"
+
+        def build(self, ctx):
+            raise RuntimeError("a bug in a tab")
+
+    with pytest.raises(RuntimeError, match="a bug in a tab"):
+        Dashboard(tabs=[Broken()])
+    with pytest.raises(RuntimeError, match="a bug in a tab"):
+        Dashboard(tabs=[*make_tabs(TABS[:1]), Broken()]).open_tab("Broken")
+
+
 def test_errors_table_has_the_smoothed_rmse_column():
     import inscore
     from app.page.results import compute

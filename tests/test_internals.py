@@ -1,4 +1,4 @@
-"""Every private internal of Bokeh, Panel and Tornado that the server uses (app/server/internals/)
+"""Every private internal of Bokeh, Panel, Tornado and CPython that the app uses (app/server/internals/)
 still exists and still does its job on the installed versions; an upgrade that removes one
 fails here, by name, instead of silently in a class. About 2 s."""
 
@@ -300,6 +300,69 @@ def test_the_sidebars_changes_stay_out_of_panels_busy_bookkeeping(monkeypatch):
     assert seen == [0.7] and added == []
     pn.widgets.FloatSlider(start=0, end=2)._process_events({"value": 1.0})
     assert len(added) == 1
+
+
+def test_the_sidebar_and_the_tabs_inputs_apply_a_change_without_panels_wait():
+    """``no_debounce``: a change from the browser to the sidebar or a tab's native input is
+    scheduled at once, while another Panel component still waits its debounce (so the wait
+    this skips is real on the installed Panel)."""
+    import panel as pn
+    from panel.io.state import state
+
+    from app.page.controls import Sidebar
+    from app.views.inputs import RangeInput
+
+    class Doc:  # what Syncable._server_change uses of a served document
+        session_context = True
+
+        def __init__(self):
+            self.waits = []
+
+        def add_timeout_callback(self, callback, ms):
+            self.waits.append(ms)
+
+    waits = {}
+    for component in (Sidebar(), RangeInput(), pn.widgets.TextInput()):
+        doc = Doc()
+        try:
+            component._server_change(doc, "ref", None, "value", 0, 1)
+        finally:
+            state._change_callbacks.pop(doc, None)
+        waits[type(component).__name__] = doc.waits
+    assert waits["Sidebar"] == [0] and waits["RangeInput"] == [0]
+    assert len(waits["TextInput"]) == 1 and waits["TextInput"][0] > 0
+
+
+def test_frozen_models_find_the_models_added_inside_once_at_the_end():
+    """``frozen_models``: a model added to a frozen document is not in its set of models
+    until the freeze ends, then it is (one recompute for many additions)."""
+    from bokeh.document import Document
+    from bokeh.models import ColumnDataSource, Div
+
+    docs = [Document(), Document()]
+    for doc in docs:
+        doc.add_root(Div())
+    sources = [ColumnDataSource(), ColumnDataSource()]
+    with internals.frozen_models(docs):
+        for doc, src in zip(docs, sources, strict=True):
+            doc.add_root(src)
+            assert doc.get_model_by_id(src.id) is None
+    assert [doc.get_model_by_id(src.id) for doc, src in zip(docs, sources, strict=True)] == sources
+
+
+def test_run_exit_functions_runs_them_once_before_an_os_exit():
+    """``run_exit_functions``: the ``atexit`` functions run when asked, and not again at the
+    exit (a server leaves by ``os._exit``, which skips them). In a child process: running
+    them here would run pytest's own."""
+    import subprocess
+    import sys
+
+    code = ("import atexit, os; from app.server.internals import run_exit_functions; "
+            "atexit.register(print, 'exit function', flush=True); run_exit_functions(); "
+            "print('after', flush=True); run_exit_functions()")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         check=True).stdout
+    assert out.split() == ["exit", "function", "after"]  # once, though the process exits after
 
 
 def test_the_page_template_carries_the_bokehjs_patches_after_bokeh():
