@@ -95,7 +95,7 @@ def band(t: np.ndarray, center: np.ndarray | None, var: np.ndarray, factor: floa
     ``center=None`` is a band around zero (an error band). Each bin becomes two points (its
     first and last time) carrying the bin's minimum of the lower edge and maximum of the upper
     edge: the band drawn always contains the full-resolution one. One compiled pass, no
-    temporaries (1e6 samples: about 2 ms); float32 output.
+    temporaries; float32 output.
     """
     t = np.asarray(t, dtype=float)
     var = np.asarray(var, dtype=float)

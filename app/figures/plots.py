@@ -33,18 +33,9 @@ legend hides, nothing selects), tickers, formatters and label policies are share
 axes of a session, outage boxes exist only for the windows there are and share their frame
 edges, and the tools are box zoom, pan, reset, save and hover (no wheel zoom: a wheel or a
 finger over a figure scrolls the page; no tool is active on a drag, so a phone scrolls).
-Sources are made on first use (:class:`Sources`). Measured against main's plots.py in one
-process, interleaved, medians of 10 (CPU time; a 2-core box at load ~6: indicative only):
-
-===============================================  ===========  ===========
-sources + figures + attach + ``to_json``          before       after
-===============================================  ===========  ===========
-first tab (5 figures), no outage                  582 ms       417 ms
-first tab, 2 outage windows                       496 ms       442 ms
-all 27 figures                                    2932 ms      2107 ms
-models in the first tab's document                307          192
-first tab's JSON                                  42.8 kB      33.7 kB
-===============================================  ===========  ===========
+Sources are made on first use (:class:`Sources`). A tab's figures thus take fewer models, less
+CPU to build and serialize and a smaller JSON for the page than ``bokeh.plotting`` figures would
+(``benchmarks/dashboard_build.py`` prints a page's figures).
 """
 
 from __future__ import annotations
@@ -97,9 +88,6 @@ from .specs import GUIDE, OKABE_ITO, OUTAGE, TEXT, Spec, specs
 __all__ = ["BAND_BINS", "LINE_POINTS", "OKABE_ITO", "TEXT", "Figures", "band", "empty_columns", "line",
            "changed_columns", "line_indices", "same_array", "set_data", "specs"]
 
-#: Kept for app/page/dashboard.py until it calls :func:`empty_columns` (issue 9: no private name
-#: across modules); remove with that call.
-
 
 def source_kinds(all_specs: list[Spec]) -> dict[str, str]:
     """Every source key and its kind ("band" or "line")."""
@@ -112,8 +100,8 @@ def source_kinds(all_specs: list[Spec]) -> dict[str, str]:
 
 class Sources(Mapping):
     """``{source key: ColumnDataSource}`` of a session: every key is listed, each source is made
-    on first access (a session makes only those of the figures it shows: ~1.5 ms of CPU each,
-    60 in all). Sources share one (stateless) selection policy."""
+    on first access (a session makes only those of the figures it shows, of some sixty).
+    Sources share one (stateless) selection policy."""
 
     def __init__(self, kinds: dict[str, str]):
         self.kinds = kinds  #: source key -> "band" or "line"
@@ -141,8 +129,8 @@ class Sources(Mapping):
 
 def same_array(old, new) -> bool:
     """True when ``old`` and ``new`` are arrays of the same shape and dtype holding the same
-    values: the same bytes up to 64 kB (a 1200-point column compares in ~1 us, against ~20 us
-    for ``np.array_equal(..., equal_nan=True)``), equal values with NaN equal to NaN above."""
+    values: the same bytes up to 64 kB (for a figure's column a byte comparison is far cheaper
+    than ``np.array_equal(..., equal_nan=True)``), equal values with NaN equal to NaN above."""
     if old is new:
         return True
     if not (isinstance(old, np.ndarray) and isinstance(new, np.ndarray)
@@ -337,10 +325,10 @@ class Figures:
     def _place_boxes(self, key: str, fig: Plot) -> None:
         """Show one box per outage window in figure ``key``, making boxes where there are too few.
 
-        No spare box is made ahead: a BoxAnnotation costs ~3 ms of CPU to build (as much as a
-        sixth of a figure), paid by every session, while adding one to a live document costs
-        one recompute of its models (inside :meth:`update`'s freeze), paid only by a session
-        that turns an outage on."""
+        No spare box is made ahead: a BoxAnnotation is a sizeable part of a figure's build,
+        which every session would pay, while adding one to a live document costs one recompute
+        of its models (inside :meth:`update`'s freeze), paid only by a session that turns an
+        outage on."""
         boxes = self._boxes[key]
         while len(boxes) < len(self._windows):
             box = BoxAnnotation(top=self._edges[0], bottom=self._edges[1], handles=self._handles,
@@ -362,10 +350,8 @@ class Figures:
         new ones is left alone, and of the others only the columns that differ are set. Most
         slider moves leave series as they were (a T1 move changes neither the true x, v,
         theta, b2 nor the angle channel's estimates; a band's bin times never change), and
-        the browser would receive, decode and redraw them for nothing. Each array costs two
-        websocket frames, and each frame a few hundred microseconds of the server's and
-        chromium's time on this 2-core machine (2026-12-17, a slow hour: a lab move's 79
-        frames arrived over ~45 ms).
+        the browser would receive, decode and redraw them for nothing: each array costs two
+        websocket frames, and each frame time of both the server and the browser.
 
         Call inside ``pn.io.hold`` / a document hold so the browser gets one message.
         """
@@ -374,8 +360,8 @@ class Figures:
         with self._lock, contextlib.ExitStack() as frozen:  # a figure made meanwhile gets these windows
             if outages is not None:
                 self._windows = tuple((float(a), float(b)) for a, b in outages)
-                # new boxes: one recompute of the document's models, not one per box (~0.1 s
-                # each); no new box, no freeze (leaving one recomputes every model: ~50 ms a run)
+                # new boxes: one recompute of the document's models, not one per box; no new
+                # box, no freeze (leaving a freeze recomputes every model, which every run would pay)
                 short = [f for k, f in self.figures.items() if len(self._boxes[k]) < len(self._windows)]
                 frozen.enter_context(_frozen(short))
                 for key, fig in self.figures.items():

@@ -59,13 +59,13 @@ _HEADER = ("<h1 style='margin:4px 0;font-size:1.35em'>inscore: INS + Kalman filt
 #: - a script that hides MathJax's SVG output (``role="img"`` without a name) from screen
 #:   readers: each equation's text alternative is the visually hidden text beside it
 #:   (:func:`app.views.common.equation`). Bokeh renders into shadow roots, which a
-#:   MutationObserver on the document does not see, hence the scan every 1.5 s, once a tab of
-#:   equations has loaded MathJax (:mod:`app.page.lazymath`; a scan of the whole page took ~10 ms of
-#:   the browser's main thread, which a slider move that met it waited for);
+#:   MutationObserver on the document does not see, hence the scan every 1.5 s, only once a
+#:   tab of equations has loaded MathJax (:mod:`app.page.lazymath`): a scan of the whole page
+#:   holds the browser's main thread, and a slider move that meets it waits;
 #: - the tab headers' keys: Bokeh's headers take focus (Tab) but open only on a click, so Enter
 #:   or Space opens the focused header and Left/Right move to the next one (WAI-ARIA tabs keys);
-#: - after ``bokeh.min.js``, the page's BokehJS patches (:func:`app.server.internals.bokehjs_patches`):
-#:   a lab slider move painted ~50 ms sooner on this 2-core machine (`dashboard_latency.py`).
+#: - after ``bokeh.min.js``, the page's BokehJS patches (:func:`app.server.internals.bokehjs_patches`),
+#:   which make a slider move paint sooner (``benchmarks/dashboard_latency.py`` measures it).
 PAGE_TEMPLATE = """{% block preamble %}{{ super() }}
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <script>

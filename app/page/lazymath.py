@@ -1,10 +1,10 @@
 """MathJax only for the tabs that typeset equations, loaded when the first of them opens.
 
-Why it was in every page: ``pn.extension("mathjax")`` (which the dashboard called for every
-session) puts the extension's name in ``panel_extension._loaded_extensions``, a list of the whole
-process, and Panel's ``bundle_resources`` (``panel/io/resources.py``, Panel 1.9) then keeps
-Bokeh's MathJax bundle (``static/js/bokeh-mathjax.min.js``: 1.79 MB, 0.62 MB gzipped) in the
-scripts of every page. Without the call, the bundle goes into a page only when one of the
+Why not ``pn.extension("mathjax")``: the call puts the extension's name in
+``panel_extension._loaded_extensions``, a list of the whole process, and Panel's
+``bundle_resources`` (``panel/io/resources.py``, Panel 1.9) then keeps Bokeh's MathJax bundle
+(``static/js/bokeh-mathjax.min.js``, larger than ``bokeh.min.js`` itself)
+in the scripts of every page. Without the call, the bundle goes into a page only when one of the
 document's *roots* is itself a Panel HTML model or a Bokeh model with TeX
 (``_panel_use_mathjax`` / ``bokeh.embed.bundle._use_mathjax`` look at the roots, not their
 children): never for the dashboard, whose root is a Row.

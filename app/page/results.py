@@ -36,7 +36,7 @@ NEES_SAMPLES = 50_000
 TRUTH_KEYS = ("a", "omega", "x", "v", "theta", "b1", "b2", "a_m", "omega_m")
 _STATE = {s: i for i, s in enumerate(inscore.STATE_NAMES)}
 #: Serial numbers of runs: a source remembers which run it shows by number, so an old run
-#: (a 1e6-step one holds ~300 MB) is freed as soon as the page stops showing it.
+#: (a long one holds hundreds of MB) is freed as soon as the page stops showing it.
 _SERIALS = itertools.count(1)
 
 

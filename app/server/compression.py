@@ -1,13 +1,13 @@
 """HTTP compression for the dashboard's server: Tornado's gzip, with static files compressed once.
 
-Tornado's ``compress_response`` gzips every response on the fly. For the page (~20 kB) that
-is cheap; for the static JavaScript of a first visit (3.0 MB: bokeh, panel, widgets, tables,
-gl) it costs ~280 ms of server CPU per visit on the 2-core class machine (zlib level 6,
-1.27 MB of bokeh.min.js took 119 ms), i.e. ~8 s of CPU when 30 students open the link at
-once. :class:`CachedGzip` therefore gzips a file under ``/static/`` once per process (level
-9, the smallest), keeps it by URL and ETag, and serves later visits from memory; everything
-else is gzipped as ``compress_response`` does. The long cache headers of the static files
-are untouched (``Cache-Control``, ``ETag``; ``Vary: Accept-Encoding`` is added).
+Tornado's ``compress_response`` gzips every response on the fly. For the page (tens of kB)
+that is cheap; the static JavaScript of a first visit (some MB: bokeh, panel, widgets, tables,
+gl) would be compressed again for every visitor, a large share of the server's CPU when a
+class opens the link at once. :class:`CachedGzip` therefore gzips a file under ``/static/``
+once per process (level 9, the smallest), keeps it by URL and ETag, and serves later visits
+from memory; everything else is gzipped as ``compress_response`` does. The long cache headers
+of the static files are untouched (``Cache-Control``, ``ETag``; ``Vary: Accept-Encoding`` is
+added).
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ __all__ = ["CachedGzip", "STATIC_GZIP_LEVEL", "transforms"]
 
 #: gzip level of a static file (compressed once per process, so the smallest is worth it).
 STATIC_GZIP_LEVEL = 9
-#: Bytes of compressed static files kept in memory per process (they are ~0.8 MB in all).
+#: Bytes of compressed static files kept in memory per process (well above what the page's
+#: static files take compressed).
 CACHE_LIMIT = 32 * 2**20
 
 

@@ -21,12 +21,12 @@ def metrics_snapshot(server=None, documents: bool = True) -> dict:
     after a garbage collection, but the prepared pages waiting for a session, so it catches
     documents that a closed session left behind. That count is the costly part: it waits for
     a prepared page under way, then a full garbage collection and a walk of every object hold
-    the event loop (~0.8 s with 20 prepared pages here, a stall that the open sessions'
-    changes then measured as their own). ``documents=False`` leaves it out (no ``documents``
+    the event loop (for most of a second with the prepared pages, a stall the open sessions'
+    changes would count as their own). ``documents=False`` leaves it out (no ``documents``
     key): the cheap snapshot, for polling. The full snapshot also hands the allocator's free
     pages back to the system (glibc's ``malloc_trim``) before it reads the resident memory, so
-    that ``rss_bytes`` counts live memory, not the arenas' slack: with no document left behind, a
-    worker's memory had grown by up to +20 MiB over 25 sessions in some runs and by 0-8 in most.
+    that ``rss_bytes`` counts live memory, not the arenas' slack, which varies from run to run
+    by more than a memory test's margin.
     """
     from bokeh.document import Document
 

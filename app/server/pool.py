@@ -2,11 +2,11 @@
 were built while the server was idle.
 
 Why: building one dashboard document (the sidebar, the first tab's figures, the first run)
-and serializing it for the browser's pull cost about a second of one core, nearly all of it
-in Bokeh's and Panel's model construction and serialization (``benchmarks/page_cost.py``
-prints it; profiles are in the README). Thirty students at once then queue for half a
-minute. Most of that work does not depend on who asks: a page on the link's defaults is
-the same for everyone. So each server process keeps :data:`DEFAULT_SIZE` such documents
+and serializing it for the browser's pull costs the order of a second of one core, nearly all
+of it in Bokeh's and Panel's model construction and serialization (``benchmarks/page_cost.py``
+prints it). A class opening the link at once would queue for those seconds one after the
+other. Most of that work does not depend on who asks: a page on the link's defaults is the
+same for everyone. So each server process keeps :data:`DEFAULT_SIZE` such documents
 ready, each with its pull's JSON serialized too, and hands one to the next new session:
 
 1. :class:`PreparedApplication` (a Panel ``Application``) starts a builder thread when the
@@ -56,14 +56,13 @@ __all__ = ["DEFAULT_SIZE", "QUIET_S", "PagePool", "PreparedApplication", "dashbo
 log = logging.getLogger(__name__)
 
 #: Prepared documents kept ready per server process (``--prepared-pages``): with one process
-#: per core on the 2-core course server, 2 x 20 covers a class of 30 opening the link at once, with
-#: room for the router's uneven split (about 4.4 MB of memory a page).
+#: per core, a two-core server keeps 40, a class of 30 opening the link at once with room for
+#: the router's uneven split (each page holds a few MB of memory).
 DEFAULT_SIZE = 20
 
-#: Seconds without a new page and without a student's run before the builder starts. Measured
-#: here (benchmarks/deploy_load.py, 30 students moving sliders every 1-4 s, quiet machine):
-#: change-to-data p95 441 ms without prepared pages, 779 ms with 1 s (builds in the class's
-#: short pauses), 389 ms with 5 s.
+#: Seconds without a new page and without a student's run before the builder starts: long
+#: enough that a class moving sliders every few seconds does not see builds in its short pauses
+#: slow its runs down (``benchmarks/deploy_load.py`` measures it).
 QUIET_S = 5.0
 
 
@@ -152,14 +151,14 @@ class PagePool:
 
     def _run(self) -> None:
         # Not niced: a low-priority thread that holds the GIL when the OS parks it would stall
-        # the event loop (priority inversion; a load test under contention timed out on it).
+        # the event loop (priority inversion).
         while not self._stop.is_set():
             if len(self._ready) >= self.size:
                 self._wake.wait(5.0)
                 self._wake.clear()
                 continue
             # quiet: no new page and no student's change for quiet_s (a build holds the GIL
-            # about half the time: during a class's slider moves it cost them ~3x in latency)
+            # much of the time, and would slow down the runs of a class moving sliders)
             wait = last_activity() + self.quiet_s - time.monotonic()
             if wait > 0:
                 self._stop.wait(wait)
@@ -236,7 +235,7 @@ def dashboard_applications(app, serve_kwargs: dict, size: int = DEFAULT_SIZE) ->
 
     Like ``panel.serve`` (``get_server``), no ``server_id`` is given to Panel's handler: with
     one, Panel appends every session's document to a per-server list it never shortens (each
-    closed session's document then stays in memory; ``tests/test_deploy_memory.py`` found it).
+    closed session's document then stays in memory; ``tests/test_deploy_memory.py`` checks it).
     """
     from panel.io.application import build_applications
 

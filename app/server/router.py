@@ -28,8 +28,8 @@ How this works instead (Linux, no bytes are copied):
   Tornado serves ready requests in turn, so 30 GETs taken at once make every one of the 30
   pulls wait for all 30 builds (everyone waits the whole burst, and the last ones time out).
   The router holds further page requests (oldest first) until one of the worker's pages is
-  shown (``d``: its document was pulled and the page said ``document_ready``; freeing the
-  place when the websocket opened let the next build run ahead of that page's pull), or was
+  shown (``d``: its document was pulled and the page said ``document_ready``; not when the
+  websocket opens, which would let the next build run ahead of that page's pull), or was
   answered with something else than the page (``p``: a redirect to the login, an error), or
   was sent (``g``) :data:`ANSWERED_GRACE` s ago without being shown (a tab closed at once),
   or :data:`PAGE_SLOT_TIMEOUT` passed: the first
@@ -141,7 +141,7 @@ class Router:
         self.stopping = False
         # A signal wakes the select at once (``run`` makes this the signal wakeup fd): the
         # handler only sets ``stopping``, and an interrupted select is retried (PEP 475), so
-        # the router noticed a SIGTERM only at the select's next time-out, up to 1 s later.
+        # without it the router would notice a SIGTERM only at the select's next time-out.
         self.wake, self._wake_w = socket.socketpair()
         for end in (self.wake, self._wake_w):
             end.setblocking(False)

@@ -127,12 +127,12 @@ def equation_html(tex: str) -> str:
     """The visible HTML of an equation: each ``bmatrix`` of numbers as an HTML grid
     (:func:`matrix_html`) and the TeX between them as inline math for MathJax (``\\(...\\)``).
 
-    The numbers change with every slider move and the symbols do not: a browser converts an
-    equation's TeX to SVG in ~6-25 ms and a grid of numbers costs it nothing, while the symbols'
-    SVG is kept (``app/server/internals/bokehjs.js``). The equation's parts (``a = ..., \\quad b = ...``)
-    are each kept on one line (class ``eq``) and wrap as wholes on a narrow screen. TeX whose
-    parts between the matrices are not whole (braces open across a matrix, ``\\left``/
-    ``\\right``) is left to MathJax whole (``$$...$$``).
+    The numbers change with every slider move and the symbols do not: converting TeX to SVG
+    costs the browser time on every change, a grid of numbers costs it nothing, and the
+    symbols' SVG is kept (``app/server/internals/bokehjs.js``). The equation's parts
+    (``a = ..., \\quad b = ...``) are each kept on one line (class ``eq``) and wrap as wholes on
+    a narrow screen. TeX whose parts between the matrices are not whole (braces open across a
+    matrix, ``\\left``/``\\right``) is left to MathJax whole (``$$...$$``).
     """
     parts, last = [], 0
     for m in _BMATRIX.finditer(tex):

@@ -1,4 +1,4 @@
-// BokehJS internals the page patches (see app/internals/bokehjs.py, ``BOKEHJS_NAMES``), loaded in the
+// BokehJS internals the page patches (see app/server/internals/bokehjs.py, ``BOKEHJS_NAMES``), loaded in the
 // page's <head> after bokeh.min.js and before any document is drawn. Checked against BokehJS
 // 3.9.2. Each patch keeps Bokeh's behaviour and skips work whose result is already on the page.
 // If an internal is gone the patch is not made and console.error names it (the browser tests
@@ -6,7 +6,7 @@
 (function () {
   window.inscorePatched = [];
   const missing = (what) => console.error(`inscore: BokehJS internal ${what} is gone; ` +
-                                          "update app/internals/bokehjs.js for this Bokeh version");
+                                          "update app/server/internals/bokehjs.js for this Bokeh version");
   let dom, legend, legend_css, plot, layout_dom, visual, widget;
   try {
     dom = Bokeh.require("core/dom");
@@ -23,8 +23,8 @@
   // 1. core/dom InlineStyleSheet._update(css) sets the <style> element's textContent, which makes
   //    the browser drop and re-parse the sheet and recompute the styles of its shadow root even
   //    when the text is the same. Every annotation calls it at every paint (update_position), and
-  //    every visual then reads a CSS variable (getComputedStyle), so each figure's paint forced a
-  //    style recalculation per annotation: ~27 ms of a lab slider move's ~100 ms repaint.
+  //    every visual then reads a CSS variable (getComputedStyle), so each figure's paint forces a
+  //    style recalculation per annotation, a large part of a slider move's repaint.
   const Sheet = dom.InlineStyleSheet;
   if (Sheet && typeof Sheet.prototype._update === "function") {
     const update = Sheet.prototype._update;
@@ -34,10 +34,10 @@
     window.inscorePatched.push("InlineStyleSheet._update");
   } else missing("core/dom InlineStyleSheet._update");
   // 2. LegendView listens to every model its items reach (recursively: renderers, their data
-  //    sources) and rebuilds all its entries' DOM at each change, so every new column of data made
-  //    each legend new glyph canvases and a forced layout (~18 ms a lab move). A change that leaves
-  //    the entries as they are (the same items and labels: _should_rerender_items is false) now only
-  //    updates what such a change can alter: an item hidden (``visible``) or its renderers hidden
+  //    sources) and rebuilds all its entries' DOM at each change, so every new column of data makes
+  //    each legend new glyph canvases and a forced layout. A change that leaves the entries as
+  //    they are (the same items and labels: _should_rerender_items is false) only updates what
+  //    such a change can alter: an item hidden (``visible``) or its renderers hidden
   //    (click_policy "hide"). A render() of the legend (any change of the Legend model itself)
   //    still rebuilds, and paint() still rebuilds when the labels changed, as Bokeh does.
   const View = legend.LegendView;
@@ -68,10 +68,10 @@
   //    outage box switched on: renderers added to every figure of the tab; a legend or an axis
   //    that grew: at paint, _invalidate_layout_if_needed). A plot whose box the page's CSS fixes
   //    (a set height, and a set width or stretch_width, as every figure here) cannot change the
-  //    page by what is inside it, so it now lays out only itself, as the root does for the whole
+  //    page by what is inside it, so it lays out only itself, as the root does for the whole
   //    page (measure_layout, update_bbox, _compute_layout, after_layout). The first layout of a
-  //    page, and plots of any other sizing, go through Bokeh's own path. First switch-on of the
-  //    overlay: the five figures' relayouts of the whole page took ~1 s of a ~1.6 s wait.
+  //    page, and plots of any other sizing, go through Bokeh's own path. (Without it, most of the
+  //    first switch-on of the overlay goes to five relayouts of the whole page.)
   const PlotView = plot.PlotView, LayoutDOMView = layout_dom.LayoutDOMView;
   const pv = PlotView && PlotView.prototype, lv = LayoutDOMView && LayoutDOMView.prototype;
   const parts = ["measure_layout", "update_bbox", "_compute_layout", "after_layout", "update_layout",
@@ -108,9 +108,9 @@
   //    or measured, so that a stylesheet could set it; "" means not set, and the model's value is
   //    used. No stylesheet of these pages sets one (Bokeh, Panel and app/ define no --bk- variable:
   //    tests/test_internals.py), and each read forces a style recalculation whenever the page's
-  //    styles changed since the last: while a tab's figures are laid out and drawn, ~180 ms of a
-  //    tab switch's CPU (profile of 8 switches), and part of every repaint. It now answers "" at
-  //    once: the model's value, as before.
+  //    styles changed since the last: a large part of a tab switch's CPU while its figures are
+  //    laid out and drawn, and part of every repaint. The patch answers "" at once: the model's
+  //    value is used, as Bokeh does then.
   const Visuals = visual.VisualProperties;
   if (Visuals && typeof Visuals.prototype._get_css_value === "function") {
     Visuals.prototype._get_css_value = function () { return ""; };
@@ -118,13 +118,13 @@
   } else missing("core/visuals/visual VisualProperties._get_css_value");
   // 5. A Div (or another widget) whose text holds TeX converts every $$...$$ of it to SVG again
   //    each time the text changes (MathJax's tex2svg, which also builds a new TeX parser with all
-  //    its packages each call: ~8-25 ms an equation here), though a slider move changes only some
-  //    equations of a tab: a T1 move on the Model tab re-typeset all 20 of its four Divs, ~200 ms
-  //    of the browser's main thread before it could paint. The SVG markup of each equation is now
-  //    kept (the 400 last used, by TeX and display mode) and put in again for the same TeX; an
-  //    equation not seen before goes to MathJax as in Bokeh's process_tex, whose loop this is.
-  //    (Since then the matrices of numbers are HTML grids, app.views.common.equation: what a move
-  //    sends again is the symbols' TeX, unchanged, and this patch keeps it from MathJax.)
+  //    its packages each call: costly for every equation), though a slider move changes only some
+  //    equations of a tab: a T1 move on the Model tab would re-typeset every equation of its four
+  //    Divs before the browser could paint. The SVG markup of each equation is kept (the 400 last
+  //    used, by TeX and display mode) and put in again for the same TeX; an equation not seen
+  //    before goes to MathJax as in Bokeh's process_tex, whose loop this is. (The matrices of
+  //    numbers are HTML grids, app.views.common.equation: what a move sends again is the symbols'
+  //    TeX, unchanged, and this patch keeps it from MathJax.)
   const Widget = widget.WidgetView, wp = Widget && Widget.prototype;
   if (wp && typeof wp.process_tex === "function") {
     const process_tex = wp.process_tex, kept = new Map(), KEEP = 400;

@@ -123,10 +123,9 @@ def skip_repeated_css_patch() -> None:
     Internal: the module global ``panel.io.server.patch_model_css``, which
     ``server_html_page_for_session`` calls for each root in every page's GET. The patch walks
     every model of the page to find its stylesheets (``Model.select``); done again on a page
-    whose stylesheets it already set, it changes nothing but costs ~40 ms of the event loop
-    a page on this 2-core machine (py-spy over a burst of 30 pages: 0.8-1.2 s per process, the
-    largest part of a prepared page's GET). Any other page, or a changed one, is patched as
-    before. Idempotent.
+    whose stylesheets it already set, it changes nothing but holds the event loop, and it is
+    the largest part of a prepared page's GET. Any other page, or a changed one, is patched as
+    Panel does. Idempotent.
     """
     from panel.io import server
 

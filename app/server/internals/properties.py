@@ -35,12 +35,11 @@ def serialize_set_values_only() -> None:
     model a pull or a patch sends, gets the value of *every* property and only then drops those
     neither set nor an unstable default: Bokeh's comment there says it gets the value first only
     because "there's currently no reliable way of checking if a property is unset". Each such
-    default is made afresh, copied and validated, for nothing. It was ~70 % of a tab switch's
-    server time (py-spy, a 5-figure tab shown again) and of a page's pull (``doc.to_json()`` of
-    the lab page: ~200 -> ~55 ms in-process). The replacement keeps the same result (same keys,
-    same values, in the same order; ``tests/test_internals.py`` compares both on every model
-    of a page) and the one thing the early read was for: a required property (no default) left
-    unset still raises ``UnsetValueError``.
+    default is made afresh, copied and validated, for nothing: most of the server's time of a
+    tab shown again and of a page's pull (``doc.to_json()``). The replacement keeps the same
+    result (same keys, same values, in the same order; ``tests/test_internals.py`` compares
+    both on every model of a page) and the one thing the early read was for: a required
+    property (no default) left unset still raises ``UnsetValueError``.
     Internal: replaces the method on ``bokeh.core.has_props.HasProps``; reads ``_property_values``,
     ``_unstable_default_values`` and ``Property._default``. ``include_defaults=True`` calls
     go to Bokeh's own. Idempotent.
@@ -153,8 +152,7 @@ def remember_class_answers() -> None:
       ``HasProps.__getattr__`` and an ``AttributeError``; ``apply_theme`` stores it in the
       instance's ``__dict__``, where it is now read.
 
-    A new page's build (in-process, the lab page) took a quarter less: median 567 / 571 ->
-    435 / 419 ms on the 2-core machine of 2026-12-17. Same answers:
+    Remembered, they make a new page's build markedly cheaper. Same answers:
     ``tests/test_internals.py`` compares each with Bokeh's on every model and property of a page.
     Internal: replaces the two methods and the classmethod on ``PropertyDescriptor`` and
     ``HasProps``; reads ``__overridden_defaults__`` and ``__themed_values__``. Idempotent.

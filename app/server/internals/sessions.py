@@ -57,7 +57,7 @@ def set_nodelay(doc) -> bool:
     """Switch off Nagle's algorithm on the websocket(s) of ``doc``'s session.
 
     Bokeh sends a patch as many small frames (header, metadata, content, one per buffer);
-    with Nagle on, the last frames can wait for the browser's delayed ACK (~40 ms); Tornado
+    with Nagle on, the last frames can wait for the browser's delayed ACK; Tornado
     documents ``WebSocketHandler.set_nodelay(True)`` as the cure. Returns whether a
     connection was found; a failure is logged and ignored (the page only loses those ms).
     """
@@ -121,8 +121,8 @@ def serialize_busy_events() -> None:
     ``state.busy`` inside ``param.edit_readonly(state)``. Those steps are not atomic: two
     sessions' changes at once lose entries (``state.busy`` then stays True for the entries'
     30 s time-out) or one thread's ``edit_readonly`` ends while the other writes, which raises
-    "Read-only parameter 'busy' cannot be modified" and drops that student's change (the
-    class-load test saw it once or twice per 300 changes with Panel's debounce off).
+    "Read-only parameter 'busy' cannot be modified" and drops that student's change (a few in
+    a class's hundreds, more with Panel's debounce off).
     Internal: wraps the ``panel.io.state._state`` methods in :data:`_BUSY_METHODS` with one
     re-entrant lock (the counter's watcher runs inside the add). Idempotent.
     """
@@ -154,7 +154,7 @@ def not_busy(names) -> list[str]:
 
     Internal: ``panel.reactive.Reactive._busy__ignore`` (a class attribute that
     ``Reactive._process_events`` reads). Only the attribute is checked here, at the import of
-    a component that uses it; :func:`check` reads the method's source too (~7 ms, kept out of
+    a component that uses it; :func:`check` reads the method's source too (which is kept out of
     every server's start).
     """
     _busy_ignore_attr(read_source=False)
@@ -207,10 +207,9 @@ def connected_from_the_pull() -> None:
     runs in its thread pool, behind whatever else is queued there. A ``hold()`` that ends
     before then drops the held model changes, on the premise that the whole document will be
     serialized when the session connects. But the browser has already pulled it: a student's
-    first change, made while ``document_ready`` waited in a busy pool, was computed and drawn
-    and never sent (the time-outs of ``tests/test_deploy_memory.py`` in CI; here
-    a stress of 60 pages with a CPU hog lost 3 first changes; a page that never says
-    ``document_ready`` lost every one: ``tests/test_deploy_load.py``).
+    first change, made while ``document_ready`` waits in a busy pool, is computed and drawn
+    and never sent, and a page that never says ``document_ready`` loses every change
+    (``tests/test_deploy_load.py`` checks both).
     Internal: re-wraps ``bokeh.server.session.ServerSession._handle_pull`` (its
     ``__wrapped__`` under Bokeh's ``_needs_document_lock``) so that, inside the document's lock
     and before the document is serialized, Panel's ``state._connected[doc]`` is set: from then
@@ -252,9 +251,9 @@ def send_stranded_patches() -> None:
     (``_dispatch_msgs``), which returns at once if the document is not blocked. A writer that
     finishes deletes the block. A patch queued while an earlier writer was still awaiting its
     writes starts a second writer; if the first deletes the block before the second runs, the
-    second returns and the patch waits in the queue until the session's *next* change sends it.
-    A student saw the slider move and no new plot (the class-load test under a parallel test
-    run: 1 to 2 of 300 changes; a 30-student stress beside two CPU hogs: 5 of 900).
+    second returns and the patch waits in the queue until the session's *next* change sends it:
+    the student sees the slider move and no new plot, for a few changes in a class's hundreds
+    under load.
     Internal: wraps ``panel.io.document._dispatch_msgs`` (looked up by name at each call) so
     that a writer finding queued patches and no block restores the block and writes them;
     :data:`STRANDED_SENT` counts those. Idempotent.
