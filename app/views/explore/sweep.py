@@ -38,11 +38,11 @@ __all__ = ["CONSISTENCY", "MAX_POINTS_PER_AXIS", "MAX_RUN_STEPS", "NUMERIC_FIELD
 
 #: Largest number of values per axis of the Explore grid.
 MAX_POINTS_PER_AXIS = 15
-#: Largest sweep the Explore tab runs (runs x samples, summed over the points); about
-#: half a minute on one core. Bigger sweeps belong to ``inscore sweep``.
+#: Largest sweep the Explore tab runs (runs x samples, summed over the points): one that keeps
+#: one core busy for less than a minute. Bigger sweeps belong to ``inscore sweep``.
 MAX_RUN_STEPS = 100_000_000
-#: Sweeps running at once on this server (each uses one thread): :func:`app.server.scheduler.sweep_slots`,
-#: sized with the run pool by one setting (:func:`app.server.scheduler.compute_threads`).
+# Sweeps running at once on this server (each uses one thread): app.server.scheduler.sweep_slots,
+# sized with the run pool by one setting (app.server.scheduler.compute_threads).
 
 #: The fields the Explore tab can sweep: the numeric ones of :data:`inscore.sweep.FIELDS`.
 NUMERIC_FIELDS = [n for n, f in FIELDS.items() if f.kind is float]
