@@ -15,11 +15,12 @@ from bokeh.document import Document
 from panel.io.location import Location
 
 import inscore
-from app import dashboard as dmod
-from app import plots, scheduler
-from app.controls import Sidebar
-from app.dashboard import WIDGET_NAMES, Dashboard, create_app
-from app.urlstate import UrlState
+from app.figures import plots
+from app.page import dashboard as dmod
+from app.page.controls import Sidebar
+from app.page.dashboard import WIDGET_NAMES, Dashboard, create_app
+from app.page.urlstate import UrlState
+from app.server import scheduler
 from app.views.figures import FigureView
 from inscore.fields import FIELDS, PROFILE_USES
 
@@ -273,7 +274,8 @@ def test_the_discretization_note_quotes_euler_inflation_and_the_scenario_notes(d
 def test_no_code_path_silences_warnings_process_wide():
     import inspect
 
-    from app import controls, explore, results, urlstate
+    from app.page import controls, results, urlstate
+    from app.views.explore import sweep as explore
 
     for mod in (dmod, results, controls, urlstate, explore, scheduler):
         src = inspect.getsource(mod)
@@ -515,9 +517,35 @@ def test_a_new_tab_is_one_more_view_in_the_list():
     assert hello.pane.object == "5001 steps"  # the open tab follows every run
 
 
+def test_every_registered_tab_builds_and_a_broken_one_fails_outside_a_server():
+    """The registry lists classes (an import error fails the import of the dashboard); every
+    tab builds its content when opened; a tab whose build raises raises here (a served page
+    would log it and show one sentence instead)."""
+    from app.views import TabView
+    from app.views.registry import TABS, make_tabs
+
+    assert all(isinstance(cls, type) and issubclass(cls, TabView) for cls in TABS)
+    d = Dashboard()
+    assert [type(v) for v in d.views] == list(TABS)
+    for i in range(len(d.views)):
+        d.open_tab(i)
+        assert len(d.tabs[i]) == 2, d.views[i].title  # its text, then its content
+
+    class Broken(TabView):
+        title = "Broken"
+
+        def build(self, ctx):
+            raise RuntimeError("a bug in a tab")
+
+    with pytest.raises(RuntimeError, match="a bug in a tab"):
+        Dashboard(tabs=[Broken()])
+    with pytest.raises(RuntimeError, match="a bug in a tab"):
+        Dashboard(tabs=[*make_tabs(TABS[:1]), Broken()]).open_tab("Broken")
+
+
 def test_errors_table_has_the_smoothed_rmse_column():
     import inscore
-    from app.results import compute
+    from app.page.results import compute
     from inscore.fields import FIELDS
 
     r = compute({k: f.default for k, f in FIELDS.items()})

@@ -1,0 +1,146 @@
+"""The dashboard's page: a sidebar of controls and the tabs (no logic here).
+
+Wide screens: the sidebar (330 px) left of the tabs, the lab's controls (q1..q4, T1, T2)
+at its top, visible without scrolling at 1440x900. Below 900 px the page is one column:
+the controls above the figures (their sections folded, IMU open), each figure full width.
+"""
+
+from __future__ import annotations
+
+import panel as pn
+
+from ..server.internals import bokehjs_patches
+from ..views.common import markdown
+from ..views.texts import INTRO
+from .lazymath import load_when_opened
+
+__all__ = ["PAGE_CSS", "PAGE_TEMPLATE", "SIDEBAR_CSS", "TABS_CSS", "make_layout", "tab_text"]
+
+#: The page: a row on wide screens, one column below 900 px (no horizontal scrolling).
+PAGE_CSS = """
+:host { flex-wrap: nowrap; }
+@media (max-width: 900px) {
+  :host { flex-direction: column !important; height: auto !important; min-height: 0 !important; }
+}
+"""
+#: The sidebar: 330 px beside the tabs, full width above them below 900 px.
+SIDEBAR_CSS = """
+:host { background: #fafafa; border-right: 1px solid #e0e0e0; flex: 0 0 330px; }
+@media (max-width: 900px) {
+  :host { width: 100% !important; flex: 0 0 auto !important; max-height: none !important;
+          height: auto !important; border-right: 0; border-bottom: 1px solid #e0e0e0; }
+}
+"""
+_MAIN_CSS = """
+:host { min-width: 0; flex: 1 1 auto; }
+@media (max-width: 900px) {
+  :host { width: 100% !important; flex: 0 0 auto !important; height: auto !important; }
+}
+"""
+#: The tab headers (Bokeh's ``Tabs``, its shadow root): they wrap into rows instead of Bokeh's
+#: sideways-scrolling strip (13 headers are wider than a laptop's tab area, let alone a phone),
+#: so every tab is in view. Below 900 px each header is a touch target at least 32 px high
+#: (WCAG 2.5.8 asks 24 px). Focus (Tab) and click stay Bokeh's own.
+TABS_CSS = """
+:host(.bk-above) .bk-headers-wrapper { flex-wrap: wrap; overflow-x: visible; }
+@media (max-width: 900px) {
+  :host(.bk-above) .bk-headers-wrapper { row-gap: 4px; padding-top: 2px; }
+  :host(.bk-above) .bk-tab { min-height: 32px; box-sizing: border-box; display: flex; align-items: center;
+                             padding: 4px 10px; border-width: var(--block-start-border-width) 1px 1px 1px;
+                             border-color: #d0d0d0; border-radius: var(--border-radius); margin-right: 4px; }
+  :host(.bk-above) .bk-tab.bk-active { border-color: #0072b2; font-weight: 600; }  /* not by colour alone */
+}
+"""
+_HEADER = ("<h1 style='margin:4px 0;font-size:1.35em'>inscore: INS + Kalman filter, live</h1>")
+
+
+#: The page: Panel's own template (Panel puts "{% extends base %}" first) plus
+#: - the viewport tag, without which a phone lays the page out 980 px wide and shrinks it;
+#: - a script that hides MathJax's SVG output (``role="img"`` without a name) from screen
+#:   readers: each equation's text alternative is the visually hidden text beside it
+#:   (:func:`app.views.common.equation`). Bokeh renders into shadow roots, which a
+#:   MutationObserver on the document does not see, hence the scan every 1.5 s, only once a
+#:   tab of equations has loaded MathJax (:mod:`app.page.lazymath`): a scan of the whole page
+#:   holds the browser's main thread, and a slider move that meets it waits;
+#: - the tab headers' keys: Bokeh's headers take focus (Tab) but open only on a click, so Enter
+#:   or Space opens the focused header and Left/Right move to the next one (WAI-ARIA tabs keys);
+#: - after ``bokeh.min.js``, the page's BokehJS patches (:func:`app.server.internals.bokehjs_patches`),
+#:   which make a slider move paint sooner (``benchmarks/dashboard_latency.py`` measures it).
+PAGE_TEMPLATE = """{% block preamble %}{{ super() }}
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<script>
+(function () {
+  function* deep(root) {
+    for (const el of root.querySelectorAll("*")) {
+      yield el;
+      if (el.shadowRoot) yield* deep(el.shadowRoot);
+    }
+  }
+  setInterval(function () {
+    if (!window.inscoreMathJax) return;  // no equation drawn before a tab of them loads MathJax
+    for (const el of deep(document)) {
+      if (el.tagName !== "MJX-CONTAINER") continue;
+      for (const svg of el.querySelectorAll("svg[role=img]:not([aria-hidden])"))
+        svg.setAttribute("aria-hidden", "true");
+    }
+  }, 1500);
+})();
+const tabRows = new WeakSet();
+document.addEventListener("keydown", function (e) {
+  const el = e.composedPath()[0];  // inside the Tabs' shadow root
+  if (!(el instanceof Element) || !el.classList.contains("bk-tab")) return;
+  if (e.altKey || e.ctrlKey || e.metaKey) return;
+  const row = el.parentElement, i = Array.prototype.indexOf.call(row.children, el);
+  if (!tabRows.has(row)) {  // Panel's dynamic tabs have Bokeh draw the headers anew: keep the focus
+    tabRows.add(row);
+    new MutationObserver(function () {
+      const to = row.children[row.inscoreFocus];
+      if (to && document.activeElement === document.body && Date.now() - row.inscoreAt < 5000) to.focus();
+    }).observe(row, {childList: true});
+  }
+  const j = {ArrowRight: i + 1, ArrowLeft: i - 1, Enter: i, " ": i}[e.key];
+  if (j === undefined || !row.children[j]) return;
+  row.inscoreFocus = j;
+  row.inscoreAt = Date.now();
+  if (j === i) el.click();
+  else row.children[j].focus();
+  e.preventDefault();
+});
+</script>
+{% endblock %}
+{% block postamble %}{{ super() }}
+{% raw %}""" + bokehjs_patches() + """{% endraw %}
+{% endblock %}"""
+
+
+def tab_text(text: str) -> pn.pane.Markdown:
+    """A tab's "what am I looking at?" paragraph."""
+    return markdown(text, sizing_mode="stretch_width", margin=(4, 10),
+                            styles={"font-size": "13px", "background": "#f6f8fa", "border-radius": "4px"})
+
+
+def make_layout(dash) -> pn.viewable.Viewable:
+    """The page of one :class:`~app.page.dashboard.Dashboard`; sets ``dash.tabs``.
+
+    The tab headers wrap into rows (:data:`TABS_CSS`), none hidden to the side.
+
+    Every tab is a Column holding its text; the dashboard appends the view's content when
+    the tab first opens (the first tab's at once).
+    """
+    sidebar = pn.Column(
+        dash.controls,
+        pn.pane.HTML("<h2 style='font-size:13px;margin:8px 0 2px 0'>Download this run</h2>", margin=(0, 8)),
+        dash.csv_button, dash.npz_button, dash.download_note,
+        width=330, sizing_mode="stretch_height", scroll=True, stylesheets=[SIDEBAR_CSS],
+    )
+    dash.tabs = pn.Tabs(*(pn.Column(tab_text(v.text), sizing_mode="stretch_width", name=v.title, margin=0)
+                          for v in dash.views), dynamic=True, sizing_mode="stretch_width",
+                        stylesheets=[TABS_CSS])
+    load_when_opened(dash.tabs, [i for i, v in enumerate(dash.views) if getattr(v, "math", False)])
+    header = pn.Column(
+        pn.pane.HTML(_HEADER, margin=(4, 10)),
+        markdown(INTRO, sizing_mode="stretch_width", styles={"font-size": "13px"}, margin=(0, 10)),
+        dash.alert, dash.note, dash.status,
+        sizing_mode="stretch_width", margin=0)
+    main = pn.Column(header, dash.tabs, sizing_mode="stretch_width", stylesheets=[_MAIN_CSS], margin=0)
+    return pn.Row(sidebar, main, sizing_mode="stretch_both", stylesheets=[PAGE_CSS])

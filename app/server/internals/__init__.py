@@ -1,0 +1,84 @@
+"""Every use of a library's private internals, in one place: this package.
+
+Bokeh, Panel, Tornado and CPython have no public API for the few things below; each function here
+names the private attribute it uses, and :data:`CHECKED_AGAINST` the versions it was read
+against. ``tests/test_internals.py`` exercises every one on the installed versions, so an
+upgrade that removes or renames one fails that test loudly (and :func:`check` raises
+:class:`InternalsChanged` naming it) instead of the dashboard silently losing the feature.
+The parts, by what they touch:
+
+- :mod:`app.server.internals.sessions`: Bokeh's server sessions and Panel's patch path (its
+  busy bookkeeping and its debounce of a change from the browser);
+- :mod:`app.server.internals.pages`: pages prepared ahead (:mod:`app.server.pool`);
+- :mod:`app.server.internals.properties`: Bokeh's property system (serializing, walking
+  references) and a document's set of models;
+- :mod:`app.server.internals.process`: the interpreter's exit functions;
+- :mod:`app.server.internals.bokehjs`: the page's patches of BokehJS
+  (``app/server/internals/bokehjs.js``, in every dashboard page; :func:`check` finds each name
+  it uses in the installed ``bokeh.js``).
+
+Everything is imported from here (``from app.server.internals import ...``); the figures and
+the page import it too (it is the bottom of :mod:`app.server`, which imports nothing above it).
+
+Where a public API exists it is used instead, and not listed here:
+
+- open sessions: ``bokeh.server.server.BaseServer.get_sessions()`` (was
+  ``server._tornado._applications``);
+- stopping on SIGTERM: asyncio's ``loop.add_signal_handler`` on ``IOLoop.asyncio_loop`` (was
+  Tornado's ``add_callback_from_signal``, deprecated in Tornado 6.4);
+- a session's server object: ``BokehSessionContext.session`` (was ``session_context._session``);
+- TCP_NODELAY: ``WebSocketHandler.set_nodelay`` once the handler is found, and
+  ``socket.setsockopt`` on every connection the multi-process router hands over.
+"""
+
+from __future__ import annotations
+
+from . import bokehjs, pages, process, properties, sessions
+from .base import CHECKED_AGAINST, InternalsChanged
+from .bokehjs import BOKEHJS_NAMES, bokehjs_patches
+from .pages import (
+    install_document_factory,
+    patch_css_as_the_page_will,
+    placeholder_session,
+    serve_json_once,
+    set_session_prefix,
+    skip_repeated_css_patch,
+    take_request_location,
+)
+from .process import run_exit_functions
+from .properties import (
+    QUERY_NAMES,
+    frozen_models,
+    remember_class_answers,
+    serialize_set_values_only,
+    visit_set_references_only,
+)
+from .sessions import (
+    REFUSED_TEXT,
+    STRANDED_SENT,
+    connected_from_the_pull,
+    hide_tracebacks_from_clients,
+    http_server,
+    no_debounce,
+    not_busy,
+    send_stranded_patches,
+    serialize_busy_events,
+    session_websockets,
+    set_nodelay,
+)
+
+__all__ = ["BOKEHJS_NAMES", "CHECKED_AGAINST", "QUERY_NAMES", "REFUSED_TEXT", "STRANDED_SENT",
+           "InternalsChanged", "bokehjs_patches", "check", "connected_from_the_pull", "frozen_models",
+           "hide_tracebacks_from_clients", "http_server", "install_document_factory", "no_debounce",
+           "not_busy", "patch_css_as_the_page_will", "placeholder_session", "remember_class_answers",
+           "run_exit_functions", "send_stranded_patches", "serialize_busy_events",
+           "serialize_set_values_only", "serve_json_once", "session_websockets", "set_nodelay",
+           "set_session_prefix", "skip_repeated_css_patch", "take_request_location",
+           "visit_set_references_only"]
+
+
+def check() -> None:
+    """Raise :class:`InternalsChanged` if an internal of any part is missing from the installed
+    libraries (checked on their classes and sources, without starting a server)."""
+    for part in (sessions, pages, properties, process, bokehjs):
+        part.check()

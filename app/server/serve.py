@@ -1,0 +1,433 @@
+"""Serve the dashboard for a class: ``inscore dashboard [FLAGS]``.
+
+One Bokeh document per browser tab, built by the page factory that :func:`main` is given
+(:mod:`app.dashboard`, the composition root, gives :func:`app.page.dashboard.create_app`), in
+one server process per core: with ``--num-procs`` above 1 (the default on a machine with
+several cores) a router (:mod:`app.server.router`) listens on the port and hands each
+connection to a worker process, keeping a session's websocket on the process that built its
+page. Pages and static files are gzipped and websocket messages use permessage-deflate
+(:mod:`app.server.compression`). Every setting has a safe default, can be set by an
+environment variable (what the Docker image uses) and is overridden by its flag:
+
+==================================  ========================================  ================================
+flag                                environment variable                      default
+==================================  ========================================  ================================
+``--port``                          ``INSCORE_PORT``                          5006
+``--address``                       ``INSCORE_ADDRESS``                       127.0.0.1 (the image: 0.0.0.0)
+``--allow-websocket-origin``        ``INSCORE_ALLOW_WEBSOCKET_ORIGIN``        localhost:PORT,127.0.0.1:PORT
+``--num-threads``                   ``INSCORE_NUM_THREADS``                   4 (per process)
+``--num-procs``                     ``INSCORE_NUM_PROCS``                     0: one per core
+``--check-unused-sessions``         ``INSCORE_CHECK_UNUSED_SESSIONS``         10000 ms
+``--unused-session-lifetime``       ``INSCORE_UNUSED_SESSION_LIFETIME``       60000 ms
+``--websocket-max-message-size``    ``INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE``    262144 bytes
+``--prefix``                        ``INSCORE_PREFIX``                        (none)
+``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                20 (per process)
+``--metrics``                       ``INSCORE_METRICS=1``                     off
+``--healthcheck``                                                             (do not serve: check /liveness)
+``--no-compression``                ``INSCORE_COMPRESSION=0``                 on (gzip, permessage-deflate)
+(secret, no flag)                   ``BOKEH_SECRET_KEY``                      unset: unsigned session ids
+(secret, no flag)                   ``INSCORE_PASSWORD``                      unset: no login page
+(secret, no flag)                   ``INSCORE_COOKIE_SECRET``                 derived from the secret key
+(tests only)                        ``INSCORE_FAULT_FILE``                    unset (see install_fault_hook)
+==================================  ========================================  ================================
+
+``BOKEH_SECRET_KEY`` (at least 32 characters) turns on signed session ids: a session id
+or token not signed with it is refused. ``INSCORE_PASSWORD`` turns on Panel's basic-auth
+login page (any user name, this password); its cookie is signed with
+``INSCORE_COOKIE_SECRET``, else one derived from ``BOKEH_SECRET_KEY``, else a random one
+per process (a restart then logs everyone out). Secrets are read from the environment
+only, so they never show in ``ps``.
+
+``/liveness`` answers ``{"/liveness": true}`` without a login (for the Docker
+HEALTHCHECK). ``--metrics`` adds ``/inscore-metrics``: JSON with the number of open
+sessions, of live Bokeh documents in memory, the resident memory and the pid of the process
+that answered, for the deployment tests; it is off by default (it needs no login).
+``/inscore-metrics?documents=0`` leaves out the count of documents, whose garbage collection
+holds the event loop for most of a second with the prepared pages: the snapshot to poll. With
+several processes each request is answered by one worker.
+
+The server never runs in development (autoreload) mode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import hmac
+import os
+import secrets
+import signal
+import sys
+from collections.abc import Callable, Sequence
+from typing import NoReturn
+
+from .banner import DISCONNECT_MESSAGE, session_app
+from .hooks import install_fault_hook, metrics_handler, metrics_snapshot
+
+__all__ = ["Settings", "SettingsError", "build_parser", "healthcheck", "install_fault_hook", "main",
+           "metrics_snapshot", "prepare_panel", "resolve_settings", "server_kwargs", "session_app",
+           "DISCONNECT_MESSAGE"]
+
+DEFAULT_PORT = 5006
+DEFAULT_ADDRESS = "127.0.0.1"
+DEFAULT_NUM_THREADS = 4
+DEFAULT_NUM_PROCS = 0  # one per core
+DEFAULT_PREPARED_PAGES = 20  # app.server.pool.DEFAULT_SIZE (not imported: it loads Panel)
+#: permessage-deflate level of websocket messages: level 1 keeps most of level 6's saving on
+#: the JSON of a tab's figures for about a quarter of the server's CPU.
+WEBSOCKET_COMPRESSION_LEVEL = 1
+DEFAULT_CHECK_UNUSED_MS = 10_000
+DEFAULT_UNUSED_LIFETIME_MS = 60_000
+DEFAULT_MAX_MESSAGE_BYTES = 256 * 1024
+METRICS_PATH = "/inscore-metrics"
+
+#: flag -> (environment variable, type, default, help)
+_OPTIONS: dict[str, tuple[str, type, object, str]] = {
+    "port": ("INSCORE_PORT", int, DEFAULT_PORT, "TCP port to listen on"),
+    "address": ("INSCORE_ADDRESS", str, DEFAULT_ADDRESS,
+                "address to listen on; 0.0.0.0 for every interface (the Docker image)"),
+    "allow-websocket-origin": ("INSCORE_ALLOW_WEBSOCKET_ORIGIN", str, None,
+                               "comma-separated HOST[:PORT] the browser's page may come from, e.g. "
+                               "class.example.org (default localhost:PORT,127.0.0.1:PORT; never *)"),
+    "num-threads": ("INSCORE_NUM_THREADS", int, DEFAULT_NUM_THREADS,
+                    "threads that run the sessions' callbacks, per process (0: on the event loop)"),
+    "num-procs": ("INSCORE_NUM_PROCS", int, DEFAULT_NUM_PROCS,
+                  "server processes (0: one per core); a session stays on the process that built it"),
+    "check-unused-sessions": ("INSCORE_CHECK_UNUSED_SESSIONS", int, DEFAULT_CHECK_UNUSED_MS,
+                              "how often to look for closed sessions to clean up, ms"),
+    "unused-session-lifetime": ("INSCORE_UNUSED_SESSION_LIFETIME", int, DEFAULT_UNUSED_LIFETIME_MS,
+                                "how long a session with no connection is kept, ms"),
+    "websocket-max-message-size": ("INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE", int, DEFAULT_MAX_MESSAGE_BYTES,
+                                   "largest websocket message a browser may send, bytes"),
+    "prefix": ("INSCORE_PREFIX", str, "", "URL prefix when served under a sub-path, e.g. /ins"),
+    "prepared-pages": ("INSCORE_PREPARED_PAGES", int, DEFAULT_PREPARED_PAGES,
+                       "pages built ahead while idle, per process, for a class opening the link at once "
+                       "(0: build each page in its request)"),
+}
+
+
+class Settings(argparse.Namespace):
+    """The resolved server settings (see the module docstring for each one)."""
+
+    port: int
+    address: str
+    allow_websocket_origin: list[str]
+    num_threads: int
+    num_procs: int
+    worker_fd: int | None
+    compression: bool
+    check_unused_sessions: int
+    unused_session_lifetime: int
+    websocket_max_message_size: int
+    prefix: str
+    prepared_pages: int
+    metrics: bool
+    healthcheck: bool
+    secret_key: str | None
+    password: str | None
+    cookie_secret: str | None
+
+
+class SettingsError(ValueError):
+    """A setting out of its allowed range; the message names it and the range."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``inscore dashboard``; every flag defaults to its environment variable."""
+    p = argparse.ArgumentParser(
+        prog="inscore dashboard",
+        description="Serve the live INS + Kalman filter dashboard (one session per browser tab). "
+                    "Each flag overrides its environment variable; secrets (BOKEH_SECRET_KEY, "
+                    "INSCORE_PASSWORD, INSCORE_COOKIE_SECRET) come from the environment only.")
+    for flag, (env, typ, default, help_) in _OPTIONS.items():
+        p.add_argument(f"--{flag}", type=typ if typ is not int else _int_flag(flag), default=None,
+                       metavar="X", help=f"{help_} [env {env}; default {default}]")
+    p.add_argument("--metrics", action="store_true", default=None,
+                   help=f"serve {METRICS_PATH} (session/document counts, memory) [env INSCORE_METRICS=1]")
+    p.add_argument("--no-compression", dest="compression", action="store_false", default=None,
+                   help="send pages, static files and websocket messages uncompressed "
+                        "[env INSCORE_COMPRESSION=0; default compressed]")
+    p.add_argument("--worker-fd", type=int, default=None, help=argparse.SUPPRESS)  # the router's workers
+    p.add_argument("--healthcheck", action="store_true",
+                   help="do not serve: exit 0 if the server with these settings answers /liveness "
+                        "on 127.0.0.1 within 5 s, else 1 (the Docker HEALTHCHECK)")
+    return p
+
+
+def _int_flag(flag: str) -> Callable[[str], int]:
+    def conv(text: str) -> int:
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--{flag} = {text!r}: give a whole number") from None
+    return conv
+
+
+def _env_value(flag: str, env: dict[str, str]):
+    name, typ, default, _ = _OPTIONS[flag]
+    raw = env.get(name)
+    if raw is None or raw.strip() == "":
+        return default
+    if typ is int:
+        try:
+            return int(raw)
+        except ValueError:
+            raise SettingsError(f"{name} = {raw!r} is not allowed: give a whole number.") from None
+    return raw.strip()
+
+
+def _check_range(name: str, value: int, lo: int, hi: int) -> None:
+    if not lo <= value <= hi:
+        raise SettingsError(f"{name} = {value} is not allowed: it must be between {lo} and {hi}.")
+
+
+def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> Settings:
+    """Settings from ``argv`` (flags) over ``env`` (environment variables) over defaults.
+
+    Raises :class:`SettingsError` (a ``ValueError``) naming the setting and its allowed range.
+    """
+    env = dict(os.environ if env is None else env)
+    ns = build_parser().parse_args(list(argv), namespace=Settings())
+    for flag in _OPTIONS:
+        attr = flag.replace("-", "_")
+        if getattr(ns, attr) is None:
+            setattr(ns, attr, _env_value(flag, env))
+    if ns.metrics is None:
+        ns.metrics = env.get("INSCORE_METRICS", "").strip().lower() in ("1", "true", "yes", "on")
+    if ns.compression is None:
+        ns.compression = env.get("INSCORE_COMPRESSION", "1").strip().lower() not in ("0", "false", "no",
+                                                                                     "off")
+    _check_range("port", ns.port, 1, 65535)
+    _check_range("num-threads", ns.num_threads, 0, 64)
+    _check_range("num-procs", ns.num_procs, 0, 64)
+    _check_range("prepared-pages", ns.prepared_pages, 0, 200)
+    if ns.num_procs == 0:
+        ns.num_procs = core_count()
+    _check_range("check-unused-sessions", ns.check_unused_sessions, 100, 3_600_000)
+    _check_range("unused-session-lifetime", ns.unused_session_lifetime, 100, 86_400_000)
+    _check_range("websocket-max-message-size", ns.websocket_max_message_size, 4096, 100 * 2**20)
+    origins = ns.allow_websocket_origin
+    if origins is None:
+        origins = f"localhost:{ns.port},127.0.0.1:{ns.port}"
+    ns.allow_websocket_origin = [o.strip() for o in origins.split(",") if o.strip()]
+    if not ns.allow_websocket_origin:
+        raise SettingsError("allow-websocket-origin is empty: give at least one HOST[:PORT].")
+    if "*" in ns.allow_websocket_origin:
+        print("inscore dashboard: warning: allow-websocket-origin '*' lets any web site open "
+              "sessions on this server; give the public HOST[:PORT] instead.", file=sys.stderr)
+    if ns.prefix and not ns.prefix.startswith("/"):
+        ns.prefix = "/" + ns.prefix
+    ns.prefix = ns.prefix.rstrip("/")
+    ns.secret_key = env.get("BOKEH_SECRET_KEY") or None
+    if ns.secret_key is not None and len(ns.secret_key) < 32:
+        raise SettingsError(f"BOKEH_SECRET_KEY has {len(ns.secret_key)} characters: it must have at "
+                            "least 32 (make one with: python -c \"import secrets; "
+                            "print(secrets.token_urlsafe(32))\").")
+    ns.password = env.get("INSCORE_PASSWORD") or None
+    ns.cookie_secret = env.get("INSCORE_COOKIE_SECRET") or None
+    if ns.password and ns.cookie_secret is None:
+        if ns.secret_key:
+            ns.cookie_secret = hmac.new(ns.secret_key.encode(), b"inscore-cookie",
+                                        hashlib.sha256).hexdigest()
+        else:
+            ns.cookie_secret = secrets.token_urlsafe(32)
+    return ns
+
+
+def core_count() -> int:
+    """The cores this process may run on (its CPU affinity, e.g. a container's cpuset)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover (not Linux)
+        return max(1, os.cpu_count() or 1)
+
+
+def server_kwargs(s: Settings) -> dict:
+    """Keyword arguments of :func:`panel.serve` for the settings ``s`` (everything but the app)."""
+    kw = dict(
+        port=s.port,
+        address=s.address,
+        websocket_origin=list(s.allow_websocket_origin),
+        show=False,
+        start=True,
+        title="inscore: INS + Kalman filter",
+        verbose=False,
+        liveness=True,
+        warm=True,
+        check_unused_sessions_milliseconds=s.check_unused_sessions,
+        unused_session_lifetime_milliseconds=s.unused_session_lifetime,
+        websocket_max_message_size=s.websocket_max_message_size,
+        sign_sessions=bool(s.secret_key),
+        secret_key=s.secret_key.encode() if s.secret_key else None,
+        generate_session_ids=True,
+    )
+    if s.compression:
+        from .compression import transforms
+
+        kw["transforms"] = transforms()  # Tornado's compress_response, static files gzipped once
+        kw["websocket_compression_level"] = WEBSOCKET_COMPRESSION_LEVEL  # permessage-deflate
+    if getattr(s, "worker_fd", None) is not None:  # a worker of the router: its own port is private
+        kw["port"], kw["address"] = 0, "127.0.0.1"
+    if s.prefix:
+        kw["prefix"] = s.prefix
+    if s.password:
+        kw["basic_auth"] = s.password
+        kw["cookie_secret"] = s.cookie_secret
+    return kw
+
+
+def healthcheck(s: Settings, timeout: float = 5.0) -> int:
+    """0 if ``/liveness`` of the server with settings ``s`` answers 200 on loopback, else 1."""
+    import urllib.request
+
+    url = f"http://127.0.0.1:{s.port}{s.prefix}/liveness"
+    try:
+        with urllib.request.urlopen(url, timeout=timeout) as r:
+            ok = r.status == 200
+    except OSError as exc:
+        print(f"inscore dashboard: {url} does not answer: {exc}", file=sys.stderr)
+        return 1
+    return 0 if ok else 1
+
+
+def prepare_panel() -> None:
+    """What every process that serves the page sets before its first session: the internals'
+    fixes of Bokeh and Panel (:mod:`app.server.internals`) and no Panel notification area.
+
+    Panel's notification area keeps a per-session view that outlives the session and with it
+    the whole document (``tests/test_deploy_memory.py`` finds such a leak); the page's
+    connection-lost message is a document-level JavaScript callback instead
+    (:func:`app.server.banner.session_app`). Idempotent.
+    """
+    import panel as pn
+
+    from .internals import (
+        connected_from_the_pull,
+        hide_tracebacks_from_clients,
+        remember_class_answers,
+        send_stranded_patches,
+        serialize_busy_events,
+        serialize_set_values_only,
+        skip_repeated_css_patch,
+        visit_set_references_only,
+    )
+
+    hide_tracebacks_from_clients()
+    serialize_busy_events()  # Panel's busy bookkeeping races between its callback threads
+    connected_from_the_pull()  # a change made before Panel has seen document_ready is sent
+    send_stranded_patches()  # a patch queued while another of Panel's writers ends is sent
+    skip_repeated_css_patch()  # a page prepared ahead has its stylesheets patched already
+    serialize_set_values_only()  # a model's left-out defaults are not made to be dropped
+    visit_set_references_only()  # nor its unset scalar ones to find no model in them
+    remember_class_answers()  # a new model's per-class bookkeeping is worked out once per class
+    pn.config.notifications = False
+    pn.config.disconnect_notification = ""
+
+
+def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
+         worker_command: Sequence[str]) -> int:
+    """Run the server until interrupted; returns the exit code (2 for a bad setting).
+
+    Parameters
+    ----------
+    argv : list of str or None
+        The flags (None: ``sys.argv[1:]``).
+    load_app : callable
+        Returns the function that makes one session's page (a Panel viewable). Called once,
+        in a process that serves, after the internals' fixes and the fault hook are in place:
+        the page's modules (Panel, Bokeh) are not imported for ``--help``, ``--healthcheck``
+        or the router.
+    worker_command : sequence of str
+        The command line, before its flags, that starts this same server in a new process
+        (``python -m app``): the router's workers with ``--num-procs`` above 1.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        s = resolve_settings(argv)
+    except SettingsError as exc:
+        print(f"inscore dashboard: error: {exc}", file=sys.stderr)
+        return 2
+    if s.healthcheck:
+        return healthcheck(s)
+    if s.num_procs > 1 and s.worker_fd is None:
+        from . import router
+
+        _exit_without_teardown(router.run(s.address, s.port, s.num_procs,
+                                          [*worker_command, *argv, "--num-procs", "1"],
+                                          lambda port: _announce(s, port), prefix=s.prefix))
+
+    import panel as pn
+
+    prepare_panel()
+    pn.config.autoreload = False
+    pn.config.nthreads = s.num_threads
+    fault_file = os.environ.get("INSCORE_FAULT_FILE")
+    if fault_file:
+        print(f"inscore dashboard: warning: test hook INSCORE_FAULT_FILE={fault_file} is set: the engine "
+              "fails while that file exists.", file=sys.stderr)
+        install_fault_hook(fault_file)
+    app = session_app(load_app())
+
+    kw = server_kwargs(s)
+    server_ref: list = []
+    if s.metrics:
+        kw["extra_patterns"] = [(METRICS_PATH, metrics_handler(server_ref))]
+    kw["start"] = False
+    if s.worker_fd is not None:
+        from .worker import page_log_function, report_sessions, serve_handed_connections
+
+        chan = report_sessions(s.worker_fd)
+        kw["log_function"] = page_log_function(chan, s.prefix)
+    else:
+        chan = None
+    from .pool import dashboard_applications
+
+    server = pn.serve(dashboard_applications(app, kw, s.prepared_pages), **kw)
+    server_ref.append(server)
+    # SIGTERM (docker stop) and SIGINT (Ctrl-C): stop the loop, exit 0 (asyncio's own signal
+    # handling; Tornado's add_callback_from_signal is deprecated since 6.4).
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        server.io_loop.asyncio_loop.add_signal_handler(sig, server.io_loop.stop)
+    server.start()
+    if chan is not None:
+        serve_handed_connections(server, chan)
+        print(f"inscore dashboard: worker pid {os.getpid()} ready", flush=True)
+    else:
+        _announce(s, server.port)
+    try:
+        server.io_loop.start()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+    _exit_without_teardown(0)
+
+
+def _exit_without_teardown(code: int) -> NoReturn:
+    """Exit a stopped server now: run the ``atexit`` functions, flush the logs and the standard
+    streams, then ``os._exit`` without the interpreter's teardown of every module and object
+    (numba's, Bokeh's and Panel's included), which takes about a second per process after the
+    server has stopped; the tests start and stop many servers, and ``docker stop`` waits for
+    it."""
+    import logging
+
+    from .internals import run_exit_functions
+
+    run_exit_functions()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed or broken stream: nothing more to say there
+            pass
+    os._exit(code)
+
+
+def _announce(s: Settings, port: int) -> None:
+    host = "localhost" if s.address in ("0.0.0.0", "127.0.0.1", "::", "") else s.address
+    procs = f"{s.num_procs} processes x " if s.num_procs > 1 else ""
+    print(f"inscore dashboard: open http://{host}:{port}{s.prefix}/ "
+          f"(websocket origins allowed: {', '.join(s.allow_websocket_origin)}; "
+          f"{procs}{s.num_threads} callback threads{'; signed sessions' if s.secret_key else ''}"
+          f"{'; password required' if s.password else ''}"
+          f"{'; uncompressed' if not s.compression else ''})", flush=True)
