@@ -20,7 +20,7 @@ from .sweep import main as sweep_main
 __all__ = ["COMMANDS_GROUP", "build_parser", "main", "plugin_command", "warning_lines"]
 
 #: Entry-point group of commands other packages add to ``inscore`` (the dashboard is one:
-#: ``[project.entry-points."inscore.commands"] dashboard = "app.serve:main"``).
+#: ``[project.entry-points."inscore.commands"] dashboard = "app.dashboard:main"``).
 COMMANDS_GROUP = "inscore.commands"
 
 
