@@ -42,12 +42,13 @@ IEEE Trans. Automatic Control 23(3), 1978.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import numpy as np
 from scipy.linalg import expm
 
 from .arrays import readonly
+from .caches import sized_lru_cache
 from .model.errors import InscoreValueError
 from .model.tuning import Tuning
 
@@ -289,7 +290,7 @@ def build_model(scenario, tuning=None) -> Model:
     return _build_model(scenario, Tuning() if tuning is None else tuning)
 
 
-@lru_cache(maxsize=64)
+@sized_lru_cache("models", maxsize=64, entry_bytes=16384)  # a few 5x5 arrays, their views, the keys
 def _build_model(scenario, tuning) -> Model:
     par = tuning.resolve(scenario)
     cm = continuous_model(scenario.T1, scenario.T2)

@@ -24,7 +24,7 @@ changing one variance (or an outage) never reshuffles the other sources.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -67,8 +67,9 @@ class NoiseDraws:
 #: Draws by seed and length. They depend on neither the noise variances nor T1, T2 (each
 #: source's standard normals are scaled afterwards), so they are kept: a slider move on the
 #: Consistency tab's 50 runs then draws nothing again. An entry is 8 bytes a draw, about 4 per
-#: sample: the lab's run keeps 0.34 MB, 50 runs 17 MB, a 1e6-step run 32 MB.
-_DRAWS = ByteLRU(max_bytes=256 * 2**20, max_entries=512)
+#: sample: the lab's run keeps 0.34 MB, 50 runs 17 MB, a 1e6-step run 32 MB. 256 MiB when the
+#: engine is used alone; a share of the process's budget under one (:mod:`inscore.caches`).
+_DRAWS = ByteLRU(max_bytes=256 * 2**20, max_entries=512, name="draws")
 
 
 def _seed_key(ss: np.random.SeedSequence):
@@ -98,7 +99,7 @@ def _draws(seed, N: int, n_aid: int, lazy: bool = False):
     ss = seed if given else np.random.SeedSequence(seed)
     sizes = {"init": 5, "w1": N, "w2": N - 1, "w3": N, "w4": N - 1, "v1": n_aid, "v2": n_aid}
     nbytes = 8 * sum(sizes.values())
-    key = (_seed_key(ss), N, n_aid) if seed is not None and nbytes <= _DRAWS.max_bytes // 2 else None
+    key = (_seed_key(ss), N, n_aid) if seed is not None and _DRAWS.fits(nbytes) else None
     hit = _DRAWS.get(key) if key is not None else None
     if hit is not None:
         if given:
@@ -148,29 +149,37 @@ def _profile(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
 
 
 #: Longest run whose truth inputs are cached: ``t, a, omega`` and the two sums, 5 arrays of N
-#: floats an entry (8 entries at 2e6 samples: 640 MB at most). The sums are kept with them
+#: floats an entry (8 entries at 2e6 samples: 640 MB at most when the engine is used alone; a
+#: share of the process's budget under one, :mod:`inscore.caches`). The sums are kept with them
 #: because every seed of a scenario (a new seed, each run of a Monte Carlo) adds its own
 #: initial ``v`` and ``theta`` to the same ones.
 _TRUTH_CACHE_MAX = 2_000_000
+_TRUTH = ByteLRU(max_bytes=8 * 40 * _TRUTH_CACHE_MAX, max_entries=8, name="truth")
 
 
-@lru_cache(maxsize=8)
 def _truth_inputs_cached(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
+    args = (profile, amplitude, rate_amplitude, frequency, step_time, N, h)
+    hit = _TRUTH.get(args)
+    if hit is not None:
+        return hit
     t, a, omega = _profile(profile, amplitude, rate_amplitude, frequency, step_time, N, h)
     # the cumulative sums of h a and h omega (lab eq. 4), the same for every seed: a run adds
     # its initial v and theta to them
     sum_a, sum_omega = np.cumsum(h * a[:-1]), np.cumsum(h * omega[:-1])
-    for arr in (t, a, omega, sum_a, sum_omega):
+    out = (t, a, omega, sum_a, sum_omega)
+    for arr in out:
         arr.flags.writeable = False
-    return t, a, omega, sum_a, sum_omega
+    _TRUTH.put(args, out, sum(arr.nbytes for arr in out))
+    return out
 
 
 def _truth_inputs(profile, amplitude, rate_amplitude, frequency, step_time, N, h):
     """``t, a, omega`` and the cumulative sums of ``h a[:-1]`` and ``h omega[:-1]``: the same
-    for every seed, so cached (read-only) up to 2e6 samples. Over that the sums are ``None``:
-    :func:`simulate` sums in place, so a long run holds no more arrays than it needs."""
+    for every seed, so cached (read-only) up to 2e6 samples. Over that, or when the cache
+    cannot keep them, the sums are computed by :func:`simulate` in place (``None`` here over
+    2e6 samples), so a long run holds no more arrays than it needs."""
     args = (profile, amplitude, rate_amplitude, frequency, step_time, N, h)
-    if N <= _TRUTH_CACHE_MAX:
+    if N <= _TRUTH_CACHE_MAX and _TRUTH.fits(40 * N):
         return _truth_inputs_cached(*args)
     return (*_profile(*args), None, None)
 

@@ -74,7 +74,7 @@ def test_a_sequence_up_to_half_the_cache_is_kept(monkeypatch):
     sim = inscore.simulate(inscore.Scenario(duration=10), seed=0)
     model = inscore.build_model(sim.scenario)
     size = kal.compute_sequence(model, sim.t.shape[0], sim.aid_index).P.nbytes
-    monkeypatch.setattr(kal.sequence, "_CACHE_MAX_BYTES", int(size * 2.5))  # size is 40% of it
+    monkeypatch.setattr(kal.sequence._CACHE, "max_bytes", int(size * 2.5))  # size is 40% of it
     kal.clear_cache()
     a = kal.covariance_sequence(model, sim.t.shape[0], sim.aid_index)
     assert kal.covariance_sequence(model, sim.t.shape[0], sim.aid_index) is a

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import hashlib
 import threading
-from collections import OrderedDict
 
 import numpy as np
 
 from ..arrays import readonly
+from ..caches import ByteLRU
 from .kernels import cov_blocks
 from .reference import reference_sequence
 
@@ -164,10 +164,11 @@ def is_block_model(model) -> bool:
                 and model.Rd[0, 1] == 0 and model.Rd[1, 0] == 0)
 
 
-_CACHE: OrderedDict[bytes, CovarianceSequence] = OrderedDict()
+#: The sequences by model and epochs: 512 MiB and 16 sequences when the engine is used alone,
+#: a share of the process's budget under one (:mod:`inscore.caches`). ``_CACHE_LOCK`` guards the
+#: look-up together with the computations in flight.
+_CACHE = ByteLRU(max_bytes=512 * 2**20, max_entries=16, name="covariance")
 _CACHE_LOCK = threading.Lock()
-_CACHE_MAX_BYTES = 512 * 2**20
-_CACHE_MAX_ENTRIES = 16
 
 
 def _key(model, N, aid_index, gaps) -> bytes:
@@ -228,8 +229,9 @@ def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
     """Covariances ``P (N, 5, 5)``, gains ``K (M, 5, 2)`` and ``S (M, 2, 2)`` of ``model``
     for ``N`` steps with updates at ``aid_index``.
 
-    Cached by the model's matrices and the epochs (up to 512 MiB in all, 256 MiB or
-    1.3e6 steps per sequence): a new seed, another filter mode or another Monte Carlo run
+    Cached by the model's matrices and the epochs (used alone: up to 512 MiB in all, 256 MiB
+    or 1.3e6 steps per sequence; under a memory budget, :mod:`inscore.caches`, a share of
+    it): a new seed, another filter mode or another Monte Carlo run
     reuses it. Single-flight:
     while one thread computes a key, another asking for the same key waits for that
     result instead of computing it again (different keys compute in parallel; the
@@ -243,7 +245,6 @@ def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
     with _CACHE_LOCK:
         hit = _CACHE.get(key)
         if hit is not None:
-            _CACHE.move_to_end(key)
             return hit
         flight = _INFLIGHT.get(key)
         leader = flight is None
@@ -271,14 +272,10 @@ def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
 
 
 def _store(key: bytes, seq: CovarianceSequence) -> None:
-    """Cache ``seq`` (the caller holds the lock); the oldest entries go first."""
-    size = seq.nbytes
-    if size > _CACHE_MAX_BYTES // 2:  # up to 256 MiB: a 1e6-step run (200 MB) is kept, so a
-        return  # new seed or mode does not fault in and recompute 200 MB (benchmarks/engine.py)
-    _CACHE[key] = seq
-    while len(_CACHE) > _CACHE_MAX_ENTRIES or sum(
-            s.nbytes for s in _CACHE.values()) > _CACHE_MAX_BYTES:
-        _CACHE.popitem(last=False)
+    """Cache ``seq`` (the caller holds the lock); the oldest entries go first. Used alone, up
+    to 256 MiB a sequence: a 1e6-step run (200 MB) is kept, so a new seed or mode does not
+    fault in and recompute 200 MB (benchmarks/engine.py)."""
+    _CACHE.put(key, seq, seq.nbytes)
 
 
 def clear_cache() -> None:

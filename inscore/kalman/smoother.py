@@ -234,7 +234,9 @@ def _backward(model, P: np.ndarray, src: np.ndarray, aid_index: np.ndarray) -> _
     return _Backward(index=index, gains=gains, P_s=P_s, src=src_s, starts=starts, sizes=sizes)
 
 
-_CACHE = ByteLRU(max_bytes=512 * 2**20, max_entries=16)
+#: The backward passes by model and epochs: 512 MiB and 16 when the engine is used alone, a share
+#: of the process's budget under one (:mod:`inscore.caches`).
+_CACHE = ByteLRU(max_bytes=512 * 2**20, max_entries=16, name="smoother")
 
 
 def _cache_key(model, N: int, aid_index: np.ndarray) -> bytes:

@@ -30,10 +30,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
+from ..caches import sized_lru_cache
 from ..discretize import gauss_markov
 from ..model.errors import InscoreValueError
 from ..model.scenario import Scenario, step_count
@@ -199,7 +199,7 @@ def edf_overlapping(n: int, m: np.ndarray, slope: np.ndarray) -> np.ndarray:
     return out
 
 
-@lru_cache(maxsize=4096)
+@sized_lru_cache("allan edf", maxsize=4096, entry_bytes=256)  # one float and its key
 def _edf(alpha: int, m: int, n: int) -> float:
     """Greenhall's edf, cached: it is a Python loop, and a dashboard asks the same again."""
     import allantools  # imported here: start-up time (inscore/__init__.py)
