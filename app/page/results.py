@@ -18,12 +18,14 @@ import numpy as np
 
 import inscore
 from inscore import InscoreValueError
+from inscore.caches import MEMORY, BudgetExceeded
 
 from ..figures import plots
 from ..views.texts import COMPARE_EXPLANATION
 
-__all__ = ["DASHBOARD_MAX_STEPS", "DOWNLOAD_MAX_STEPS", "NEES_SAMPLES", "RunResult", "build", "compute",
-           "discretization_note", "summary_table"]
+__all__ = ["DASHBOARD_MAX_STEPS", "DOWNLOAD_MAX_STEPS", "NEES_SAMPLES", "RUN_BYTES_FIXED",
+           "RUN_BYTES_PER_STEP", "RunResult", "build", "compute", "discretization_note", "run_bytes",
+           "summary_table"]
 
 #: Largest run (IMU samples) one dashboard session may ask for on a shared server.
 DASHBOARD_MAX_STEPS = 2_000_000
@@ -31,6 +33,14 @@ DASHBOARD_MAX_STEPS = 2_000_000
 DOWNLOAD_MAX_STEPS = 200_000
 #: NEES is computed on at most this many samples (evenly strided) per run.
 NEES_SAMPLES = 50_000
+#: Bytes a run may hold per IMU step at its peak once every tab has drawn it: the simulation,
+#: the three filter modes' estimates, the smoother, the series and the engine's temporaries
+#: (resident memory measured: ~620 bytes a step at 4e5 and 2e6 steps, ~470 of them held after).
+#: A run reserves this much of its process's memory budget (:mod:`inscore.caches`) for as long
+#: as its :class:`RunResult` is alive; one that does not fit is refused before it starts.
+RUN_BYTES_PER_STEP = 640
+#: The part of a run's bytes that does not grow with its steps.
+RUN_BYTES_FIXED = 4 * 2**20
 
 #: Source keys of the truth (one simulation array each).
 TRUTH_KEYS = ("a", "omega", "x", "v", "theta", "b1", "b2", "a_m", "omega_m")
@@ -222,6 +232,29 @@ class RunResult:
             + COMPARE_EXPLANATION)
 
 
+def run_bytes(n_steps: int) -> int:
+    """The memory budget's bytes for a run of ``n_steps`` IMU steps (:data:`RUN_BYTES_PER_STEP`)."""
+    return RUN_BYTES_FIXED + RUN_BYTES_PER_STEP * int(n_steps)
+
+
+def _mb(nbytes: int) -> str:
+    return f"{nbytes / 1e9:.1f} GB" if nbytes >= 1e9 else f"{max(1, round(nbytes / 1e6)):,} MB"
+
+
+def _reserve(sc: inscore.Scenario, shared: bool):
+    """The budget's reservation of a run of ``sc`` (counted, never refused when ``shared``: its
+    arrays are another run's); raises :class:`inscore.InscoreValueError` with one sentence when
+    the run does not fit."""
+    need = run_bytes(sc.n_steps)
+    try:
+        return MEMORY.reserve(need, f"run of {sc.n_steps} steps", check=not shared)
+    except BudgetExceeded as exc:
+        raise InscoreValueError(
+            f"duration / h = {sc.duration:g} s / {sc.h:g} s = {sc.n_steps:,} steps needs ~{_mb(exc.needed)}; "
+            f"this server has ~{_mb(exc.free) if exc.free >= 1e6 else '0 MB'} free for runs now: shorten "
+            "duration or raise h.", "duration") from None
+
+
 def build(values: dict[str, Any], base: inscore.Scenario | None = None,
           tuning_base: inscore.Tuning | None = None) -> tuple[inscore.Scenario, inscore.Tuning]:
     """The engine's :class:`~inscore.Scenario` and :class:`~inscore.Tuning` for dashboard ``values``.
@@ -310,15 +343,25 @@ def compute(values: dict[str, Any], base: inscore.Scenario | None = None,
 
     ``previous``: the last run; its simulation is reused when only the filter changed (mode,
     tuning, P0), its filter runs too when nothing of theirs changed. Raises
-    :class:`inscore.InscoreValueError` for an invalid combination.
+    :class:`inscore.InscoreValueError` for an invalid combination, and for a run that does not
+    fit the process's memory budget now (:func:`run_bytes`; one sentence with the steps, the
+    memory the run needs and what is free), before it starts. The run's bytes stay reserved in
+    the budget for as long as the returned :class:`RunResult` is alive.
     """
     sc, tuning = build(values, base, tuning_base)
     mode = values["mode"]
     seed = int(values["seed"])
     same_sim = previous is not None and previous.scenario == sc and previous.sim.seed == seed
+    old = previous.ests if same_sim and previous.tuning == tuning else {}
+    with _reserve(sc, shared=bool(old)) as reservation:  # refused here, before it starts, if it does not fit
+        result = _compute(values, sc, tuning, mode, seed, previous, same_sim, old)
+        reservation.hold(result)  # until the session lets the run go (replaced, or the session closed)
+    return result
+
+
+def _compute(values, sc, tuning, mode, seed, previous, same_sim, old) -> RunResult:
     sim = previous.sim if same_sim else inscore.simulate(sc, seed=seed)
     modes = list(inscore.MODES) if mode == "compare" else [mode]
-    old = previous.ests if same_sim and previous.tuning == tuning else {}
     ests = {m: old[m] if m in old else inscore.run_filter(sim, m, tuning) for m in modes}
     # the same data and estimate (only a view setting changed, e.g. the smoother overlay): the
     # same series, texts and serial, so the sources already showing them are not sent again

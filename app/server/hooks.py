@@ -14,7 +14,8 @@ __all__ = ["install_fault_hook", "metrics_handler", "metrics_snapshot"]
 
 def metrics_snapshot(server=None, documents: bool = True) -> dict:
     """Counts for the memory tests: open sessions, live Bokeh documents, resident memory, pid,
-    the prepared pages (:func:`app.server.pool.stats`), and ``stranded_patches_sent``
+    the prepared pages (:func:`app.server.pool.stats`), the memory budget's ``memory``
+    (:meth:`inscore.caches.MemoryBudget.snapshot`), and ``stranded_patches_sent``
     (:data:`app.server.internals.STRANDED_SENT`: patches Panel had left unsent, sent).
 
     ``documents`` counts every :class:`bokeh.document.Document` still alive in the process
@@ -49,10 +50,12 @@ def metrics_snapshot(server=None, documents: bool = True) -> dict:
     except ImportError:  # psutil is a test extra; fall back on /proc
         with open("/proc/self/statm") as f:
             rss = int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    from inscore.caches import MEMORY
+
     from .internals import STRANDED_SENT
 
     out = {"sessions": sessions, "rss_bytes": rss, "pid": os.getpid(), "prepared": prepared,
-           "stranded_patches_sent": STRANDED_SENT[0]}
+           "stranded_patches_sent": STRANDED_SENT[0], "memory": MEMORY.snapshot()}
     if documents:
         out["documents"] = count
     return out

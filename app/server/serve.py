@@ -22,6 +22,7 @@ flag                                environment variable                      de
 ``--websocket-max-message-size``    ``INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE``    262144 bytes
 ``--prefix``                        ``INSCORE_PREFIX``                        (none)
 ``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                20 (per process)
+``--memory-budget``                 ``INSCORE_MEMORY_BUDGET``                 memory / processes - 512M
 ``--metrics``                       ``INSCORE_METRICS=1``                     off
 ``--healthcheck``                                                             (do not serve: check /liveness)
 ``--no-compression``                ``INSCORE_COMPRESSION=0``                 on (gzip, permessage-deflate)
@@ -38,13 +39,27 @@ login page (any user name, this password); its cookie is signed with
 per process (a restart then logs everyone out). Secrets are read from the environment
 only, so they never show in ``ps``.
 
+``--memory-budget`` (bytes, or with a suffix: ``1.5G``, ``800M``) is what each server process
+may hold in its caches and its sessions' runs (:mod:`inscore.caches`): the caches share it, and a
+run that would not fit is refused before it starts with a sentence naming the memory it needs and
+what is free. Its default is the container's memory limit (cgroup v2 ``memory.max``, v1
+``memory.limit_in_bytes``), else the machine's memory, divided by the number of processes, less
+:data:`MEMORY_HEADROOM` per process for the interpreter, Panel, the prepared pages and the
+sessions' documents (:func:`default_memory_budget`): a container's ``mem_limit`` sizes it.
+
+Each process raises its limit of open files (``RLIMIT_NOFILE``) to the hard limit when it starts:
+a class's connections, and a flood of them, are bounded by the router's own limits
+(:mod:`app.server.router`), not by the soft default of 1024.
+
 ``/liveness`` answers ``{"/liveness": true}`` without a login (for the Docker
 HEALTHCHECK). ``--metrics`` adds ``/inscore-metrics``: JSON with the number of open
 sessions, of live Bokeh documents in memory, the resident memory and the pid of the process
 that answered, for the deployment tests; it is off by default (it needs no login).
-``/inscore-metrics?documents=0`` leaves out the count of documents, whose garbage collection
-holds the event loop for most of a second with the prepared pages: the snapshot to poll. With
-several processes each request is answered by one worker.
+The snapshot also has ``memory``: the budget, the bytes each cache holds and those of the
+runs (:meth:`inscore.caches.MemoryBudget.snapshot`). ``/inscore-metrics?documents=0`` leaves
+out the count of documents, whose garbage collection holds the event loop for most of a second
+with the prepared pages: the snapshot to poll. With several processes each request is answered
+by one worker.
 
 The server never runs in development (autoreload) mode.
 """
@@ -64,9 +79,9 @@ from typing import NoReturn
 from .banner import DISCONNECT_MESSAGE, session_app
 from .hooks import install_fault_hook, metrics_handler, metrics_snapshot
 
-__all__ = ["Settings", "SettingsError", "build_parser", "healthcheck", "install_fault_hook", "main",
-           "metrics_snapshot", "prepare_panel", "resolve_settings", "server_kwargs", "session_app",
-           "DISCONNECT_MESSAGE"]
+__all__ = ["MEMORY_HEADROOM", "Settings", "SettingsError", "build_parser", "default_memory_budget",
+           "healthcheck", "install_fault_hook", "main", "memory_limit", "metrics_snapshot", "prepare_panel",
+           "raise_open_files_limit", "resolve_settings", "server_kwargs", "session_app", "DISCONNECT_MESSAGE"]
 
 DEFAULT_PORT = 5006
 DEFAULT_ADDRESS = "127.0.0.1"
@@ -80,6 +95,12 @@ DEFAULT_CHECK_UNUSED_MS = 10_000
 DEFAULT_UNUSED_LIFETIME_MS = 60_000
 DEFAULT_MAX_MESSAGE_BYTES = 256 * 1024
 METRICS_PATH = "/inscore-metrics"
+#: Memory per server process that the budget leaves for the interpreter, Panel, Bokeh and numba,
+#: the prepared pages and the sessions' documents (an idle worker with 20 prepared pages holds
+#: about 350 MiB).
+MEMORY_HEADROOM = 512 * 2**20
+#: The smallest budget a process is given (a smaller one would refuse the lab's own run).
+MIN_MEMORY_BUDGET = 64 * 2**20
 
 #: flag -> (environment variable, type, default, help)
 _OPTIONS: dict[str, tuple[str, type, object, str]] = {
@@ -103,6 +124,9 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
     "prepared-pages": ("INSCORE_PREPARED_PAGES", int, DEFAULT_PREPARED_PAGES,
                        "pages built ahead while idle, per process, for a class opening the link at once "
                        "(0: build each page in its request)"),
+    "memory-budget": ("INSCORE_MEMORY_BUDGET", str, None,
+                      "bytes each process may hold in caches and runs, e.g. 1.5G (default: the "
+                      "container's memory limit, else the machine's, / processes - 512M)"),
 }
 
 
@@ -121,6 +145,7 @@ class Settings(argparse.Namespace):
     websocket_max_message_size: int
     prefix: str
     prepared_pages: int
+    memory_budget: int
     metrics: bool
     healthcheck: bool
     secret_key: str | None
@@ -203,6 +228,18 @@ def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> 
     _check_range("prepared-pages", ns.prepared_pages, 0, 200)
     if ns.num_procs == 0:
         ns.num_procs = core_count()
+    if ns.memory_budget is None:
+        ns.memory_budget = default_memory_budget(ns.num_procs)
+    else:
+        from inscore.caches import parse_bytes
+
+        try:
+            ns.memory_budget = parse_bytes(ns.memory_budget)
+        except ValueError as exc:
+            raise SettingsError(f"memory-budget: {exc}.") from None
+        if ns.memory_budget < MIN_MEMORY_BUDGET:
+            raise SettingsError(f"memory-budget = {ns.memory_budget} bytes is not allowed: it must be at "
+                                f"least {MIN_MEMORY_BUDGET // 2**20}M.")
     _check_range("check-unused-sessions", ns.check_unused_sessions, 100, 3_600_000)
     _check_range("unused-session-lifetime", ns.unused_session_lifetime, 100, 86_400_000)
     _check_range("websocket-max-message-size", ns.websocket_max_message_size, 4096, 100 * 2**20)
@@ -240,6 +277,66 @@ def core_count() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover (not Linux)
         return max(1, os.cpu_count() or 1)
+
+
+def memory_limit() -> int:
+    """Bytes of memory this process's container may use: its cgroup's limit (v2 ``memory.max``,
+    v1 ``memory.limit_in_bytes``, the smallest along its cgroup path) when there is one below
+    the machine's memory, else the machine's memory."""
+    try:
+        total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover (not Linux)
+        total = 2**34
+    limits = [total]
+    try:
+        with open("/proc/self/cgroup") as f:
+            lines = f.read().splitlines()
+    except OSError:
+        lines = []
+    for line in lines:
+        _, controllers, path = (line.split(":", 2) + ["", ""])[:3]
+        if controllers == "":  # cgroup v2
+            root, name = "/sys/fs/cgroup", "memory.max"
+        elif "memory" in controllers.split(","):  # cgroup v1
+            root, name = "/sys/fs/cgroup/memory", "memory.limit_in_bytes"
+        else:
+            continue
+        parts = [p for p in path.strip("/").split("/") if p]
+        for depth in range(len(parts), -1, -1):  # the process's cgroup and each parent
+            try:
+                with open(os.path.join(root, *parts[:depth], name)) as f:
+                    text = f.read().strip()
+            except OSError:
+                continue
+            if text.isdigit():
+                limits.append(int(text))
+    return min(limits)
+
+
+def default_memory_budget(processes: int, limit: int | None = None) -> int:
+    """The default ``--memory-budget``: ``limit`` (:func:`memory_limit`) shared by ``processes``
+    server processes, less :data:`MEMORY_HEADROOM` each (at least :data:`MIN_MEMORY_BUDGET`)."""
+    limit = memory_limit() if limit is None else int(limit)
+    return max(MIN_MEMORY_BUDGET, limit // max(1, processes) - MEMORY_HEADROOM)
+
+
+def raise_open_files_limit() -> int:
+    """Raise this process's ``RLIMIT_NOFILE`` soft limit to its hard limit (the workers the
+    router starts inherit it); the soft limit now. A limit that cannot be raised is left."""
+    try:
+        import resource
+
+        soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+        if hard == resource.RLIM_INFINITY or hard > soft:
+            target = hard if hard != resource.RLIM_INFINITY else max(soft, 1 << 20)
+            try:
+                resource.setrlimit(resource.RLIMIT_NOFILE, (target, hard))
+            except (ValueError, OSError):
+                return soft
+            return target
+        return soft
+    except ImportError:  # pragma: no cover (not POSIX)
+        return -1
 
 
 def server_kwargs(s: Settings) -> dict:
@@ -349,15 +446,20 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
         return 2
     if s.healthcheck:
         return healthcheck(s)
+    raise_open_files_limit()
     if s.num_procs > 1 and s.worker_fd is None:
         from . import router
 
-        _exit_without_teardown(router.run(s.address, s.port, s.num_procs,
-                                          [*worker_command, *argv, "--num-procs", "1"],
+        # each worker gets this budget (it would derive its own as if it were alone)
+        worker = [*worker_command, *argv, "--num-procs", "1", "--memory-budget", str(s.memory_budget)]
+        _exit_without_teardown(router.run(s.address, s.port, s.num_procs, worker,
                                           lambda port: _announce(s, port), prefix=s.prefix))
 
     import panel as pn
 
+    from inscore.caches import MEMORY
+
+    MEMORY.set_limit(s.memory_budget)  # before the first page: its run counts too
     prepare_panel()
     pn.config.autoreload = False
     pn.config.nthreads = s.num_threads
@@ -428,6 +530,7 @@ def _announce(s: Settings, port: int) -> None:
     procs = f"{s.num_procs} processes x " if s.num_procs > 1 else ""
     print(f"inscore dashboard: open http://{host}:{port}{s.prefix}/ "
           f"(websocket origins allowed: {', '.join(s.allow_websocket_origin)}; "
-          f"{procs}{s.num_threads} callback threads{'; signed sessions' if s.secret_key else ''}"
+          f"{procs}{s.num_threads} callback threads; memory budget {s.memory_budget / 2**30:.2f} GiB per "
+          f"process{'; signed sessions' if s.secret_key else ''}"
           f"{'; password required' if s.password else ''}"
           f"{'; uncompressed' if not s.compression else ''})", flush=True)

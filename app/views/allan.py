@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-from functools import lru_cache
 
 import numpy as np
 import panel as pn
@@ -21,6 +20,7 @@ from bokeh.models import BoxAnnotation, ColumnDataSource, HoverTool
 from bokeh.plotting import figure
 
 import inscore
+from inscore.caches import ByteLRU, nbytes_of, sized_lru_cache
 
 from ..figures.specs import OKABE_ITO
 from . import RunLike, TabContext, TabView
@@ -43,7 +43,7 @@ _SENSORS = (("accel", "accelerometer error a_m - a", "m/s^2"),
             ("gyro", "gyro error omega_m - omega", "rad/s"))
 
 
-@lru_cache(maxsize=32)
+@sized_lru_cache("allan curves", maxsize=32, entry_bytes=2**17)  # two ADEV curves of ~100 points
 def _sensor_curves(sensor: str, fields: tuple, duration: float, seed: int):
     """One sensor's ADEV at h and at h/10 (over FINE_FRACTION of the length), cached on that
     sensor's fields ``(h, q_white, q_bias, T, discretization)`` only: a T1 move leaves the gyro's
@@ -65,18 +65,19 @@ def _curves(key: tuple, duration: float, seed: int) -> dict:
             "gyro": _sensor_curves("gyro", (h, q3, q4, T2, disc), duration, seed)}
 
 
-_FITS: dict[str, tuple] = {}
+#: The recordings and fits of the last few distinct uploads (in the process's memory budget).
+_FITS = ByteLRU(max_bytes=64 * 2**20, max_entries=4, name="allan uploads")
 
 
 def _fit_upload(name: str, data: bytes):
     """The recording and fit of an upload, kept for the last few distinct files."""
     key = hashlib.sha1(name.encode() + b"\0" + data).hexdigest()
-    if key not in _FITS:
+    hit = _FITS.get(key)
+    if hit is None:
         rec = inscore.parse_recording(data.decode("utf-8", errors="replace"), name)
-        if len(_FITS) >= 4:
-            _FITS.pop(next(iter(_FITS)))
-        _FITS[key] = (rec, inscore.fit_recording(rec))
-    return _FITS[key]
+        hit = (rec, inscore.fit_recording(rec))
+        _FITS.put(key, hit, nbytes_of(hit))
+    return hit
 
 
 class AllanView(TabView):
