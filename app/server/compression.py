@@ -4,42 +4,48 @@ Tornado's ``compress_response`` gzips every response on the fly. For the page (t
 that is cheap; the static JavaScript of a first visit (some MB: bokeh, panel, widgets, tables,
 gl) would be compressed again for every visitor, a large share of the server's CPU when a
 class opens the link at once. :class:`CachedGzip` therefore gzips a file under ``/static/``
-once per process (level 9, the smallest), keeps it by URL and ETag, and serves later visits
-from memory; everything else is gzipped as ``compress_response`` does. The long cache headers
-of the static files are untouched (``Cache-Control``, ``ETag``; ``Vary: Accept-Encoding`` is
-added).
+once per process (level 9, the smallest), keeps it by path and ETag (the query is left out:
+``?v=...`` or any other query names the same file, so no query makes the server compress it
+again), and serves later visits from memory; everything else is gzipped as
+``compress_response`` does. Once the kept files take :data:`CACHE_LIMIT`, a static file not kept
+is sent uncompressed rather than compressed on the event loop for each request. The cache is
+one of the process's caches in its memory budget (:mod:`inscore.caches`, name ``gzip``). The
+long cache headers of the static files are untouched (``Cache-Control``, ``ETag``;
+``Vary: Accept-Encoding`` is added).
 """
 
 from __future__ import annotations
 
 import gzip
-import threading
 
 from tornado.web import GZipContentEncoding
+
+from inscore.caches import ByteLRU
 
 __all__ = ["CachedGzip", "STATIC_GZIP_LEVEL", "transforms"]
 
 #: gzip level of a static file (compressed once per process, so the smallest is worth it).
 STATIC_GZIP_LEVEL = 9
 #: Bytes of compressed static files kept in memory per process (well above what the page's
-#: static files take compressed).
+#: static files take compressed, ~1.5 MB).
 CACHE_LIMIT = 32 * 2**20
+#: The compressed static files by (path, ETag).
+_CACHE = ByteLRU(max_bytes=2 * CACHE_LIMIT, max_entries=4096, name="gzip")
 
 
 class CachedGzip(GZipContentEncoding):
     """``GZipContentEncoding`` that compresses a static file once and then serves the bytes kept."""
 
-    _cache: dict[tuple[str, str], bytes] = {}
-    _cache_bytes = 0
-    _lock = threading.Lock()
+    _cache = _CACHE
 
     def __init__(self, request) -> None:
         super().__init__(request)
         self._key: tuple[str, str] | None = None
         self._static = request.method == "GET" and "/static/" in request.path
-        self._uri = request.uri or ""
+        self._path = request.path or ""
         self._parts: list[bytes] | None = None
         self._served = False
+        self._plain = False
 
     def transform_first_chunk(self, status_code, headers, chunk, finishing):
         """Serve a kept static file, start keeping a new one, or gzip as Tornado does."""
@@ -47,10 +53,13 @@ class CachedGzip(GZipContentEncoding):
         if not (self._static and self._gzipping and status_code == 200 and self._compressible_type(ctype)
                 and "Content-Encoding" not in headers):
             return super().transform_first_chunk(status_code, headers, chunk, finishing)
-        self._key = (self._uri, str(headers.get("Etag", "")))
+        self._key = (self._path, str(headers.get("Etag", "")))
         headers["Vary"] = (headers["Vary"] + ", Accept-Encoding") if "Vary" in headers else "Accept-Encoding"
-        headers["Content-Encoding"] = "gzip"
         kept = self._cache.get(self._key)
+        if kept is None and self._cache.nbytes >= CACHE_LIMIT:  # full: sent as it is, no CPU spent
+            self._plain = True
+            return status_code, headers, chunk
+        headers["Content-Encoding"] = "gzip"
         if kept is not None:  # the whole body now; the handler's later chunks are dropped
             headers["Content-Length"] = str(len(kept))
             self._served = True
@@ -63,6 +72,8 @@ class CachedGzip(GZipContentEncoding):
         """Drop (a kept file), collect and compress at the end (a new one), or gzip on the fly."""
         if self._served:
             return b""
+        if self._plain:
+            return chunk
         if self._parts is None:
             return super().transform_chunk(chunk, finishing)
         self._parts.append(chunk)
@@ -70,10 +81,7 @@ class CachedGzip(GZipContentEncoding):
             return b""
         body = gzip.compress(b"".join(self._parts), STATIC_GZIP_LEVEL, mtime=0)
         self._parts = None
-        with self._lock:
-            if self._key not in self._cache and CachedGzip._cache_bytes + len(body) <= CACHE_LIMIT:
-                self._cache[self._key] = body
-                CachedGzip._cache_bytes += len(body)
+        self._cache.put(self._key, body, len(body))
         return body
 
 
