@@ -45,13 +45,21 @@ How this works instead (Linux, no bytes are copied):
 from __future__ import annotations
 
 import collections
+import errno
+import fcntl
+import heapq
+import itertools
 import json
 import os
+import resource
+import select
 import selectors
 import signal
 import socket
+import struct
 import subprocess
 import sys
+import termios
 import time
 from collections.abc import Sequence
 
@@ -68,22 +76,43 @@ MAX_RESTARTS_PER_MINUTE = 5
 #: Pages a worker builds at once (the next waits in the router): 2 keeps the worker busy while a
 #: finished page's websocket is on its way.
 PAGES_PER_WORKER = 2
-#: s after its page was sent within which a page's websocket is expected; then its place is free.
-ANSWERED_GRACE = 10.0
+#: s after its page was sent within which a page is expected to be shown; then its place is free
+#: (a browser that is slower only has its pull overlap the next page's build).
+ANSWERED_GRACE = 2.0
 #: s after which a page that was never answered frees its place.
 PAGE_SLOT_TIMEOUT = 60.0
-#: Page requests the router holds at most; beyond that they go straight to a worker.
+#: s after it was sent by which a page must be shown, else it counts as never shown. Until
+#: then it is in flight: an address may have as many pages in flight (being built, or sent and
+#: not shown yet) as all the workers have places once a page of it was shown, one worker's
+#: places before (a new address), and only one once a page of it was never shown.
+UNSHOWN_AFTER = 20.0
+#: Addresses remembered as having had a page shown (the oldest are forgotten first).
+SHOWN_MEMORY = 10_000
+#: Pages of one address never shown within :data:`UNSHOWN_WINDOW` s after which that address's
+#: page requests are refused (429) until they age out (a late one shown is not counted).
+UNSHOWN_LIMIT = 8
+UNSHOWN_WINDOW = 60.0
+#: Page requests the router holds at most, in all and per address, and for how long (then 503).
 MAX_HELD = 2000
-
-
-def _pop_oldest(building: list[list], answered: bool) -> None:
-    """Free the place of a worker's oldest page that was (``answered``) or was not yet sent."""
-    for i, slot in enumerate(building):
-        if (slot[1] is not None) == answered:
-            del building[i]
-            return
-    if building:
-        del building[0]
+MAX_HELD_PER_ADDRESS = 200
+HELD_TIMEOUT = 60.0
+#: Connections whose first request's headers are not complete yet, in all (at most half the
+#: open-files limit) and per address; past either, the address with the most loses its oldest.
+MAX_PENDING = 8192
+MAX_PENDING_PER_ADDRESS = 1024
+#: s the router stops accepting after an accept error such as EMFILE (the kernel keeps the new
+#: connections in the listen backlog meanwhile).
+ACCEPT_BACKOFF = 0.05
+#: s without an accept error after which a pending cap that one lowered is doubled again.
+CAP_RECOVERY = 30.0
+#: s to the first and the longest wait before a connection whose headers are incomplete is
+#: looked at again (the wait doubles each time: a client sending a byte a second costs little).
+REPEEK_FIRST = 0.01
+REPEEK_MAX = 0.25
+#: Accept errors of a connection that failed before it was accepted: skip it, accept the next.
+_GONE = {errno.ECONNABORTED, errno.EPROTO, errno.EPERM, errno.ENETDOWN, errno.ENOPROTOOPT,
+         errno.EHOSTDOWN, errno.ENONET, errno.EHOSTUNREACH, errno.EOPNOTSUPP, errno.ENETUNREACH,
+         errno.ETIMEDOUT, errno.ECONNRESET}
 
 
 def _session_of_upgrade(head: bytes) -> str | None:
@@ -102,6 +131,33 @@ def _session_of_upgrade(head: bytes) -> str | None:
     return None
 
 
+def _unread(conn: socket.socket) -> int:
+    """Bytes waiting in ``conn``'s receive queue (``FIONREAD``), without reading them."""
+    return struct.unpack("i", fcntl.ioctl(conn.fileno(), termios.FIONREAD, b"\0\0\0\0"))[0]
+
+
+class _Pending:
+    """A connection whose first request's headers are not complete yet."""
+
+    __slots__ = ("addr", "deadline", "seen", "wait", "watched")
+
+    def __init__(self, addr: str, deadline: float) -> None:
+        self.addr, self.deadline = addr, deadline
+        self.seen = 0  # bytes of it peeked so far
+        self.wait = 0.0  # s until it is looked at again (doubles)
+        self.watched = True  # registered with the selector (else on the timer heap)
+
+
+class _Slot:
+    """A page a worker builds or has sent: for whom, when handed over, when answered."""
+
+    __slots__ = ("addr", "handed", "answered")
+
+    def __init__(self, addr: str, handed: float) -> None:
+        self.addr, self.handed = addr, handed
+        self.answered: float | None = None
+
+
 class _Worker:
     def __init__(self, index: int, command: Sequence[str]):
         self.index = index
@@ -111,11 +167,16 @@ class _Worker:
         fds = [child.fileno()]
         if (shared := os.environ.get(ACTIVITY_FILE_ENV, "")).startswith("/dev/fd/"):
             fds.append(int(shared.removeprefix("/dev/fd/")))  # the activity file (see :func:`run`)
-        self.proc = subprocess.Popen(cmd, pass_fds=fds)
-        child.close()
+        try:
+            self.proc = subprocess.Popen(cmd, pass_fds=fds)
+        except BaseException:
+            parent.close()
+            raise
+        finally:
+            child.close()
         self.chan.setblocking(False)
         self.ready = False
-        self.building: list[list] = []  # [handed at, answered at or None] of its pages, oldest first
+        self.building: list[_Slot] = []  # its pages, oldest first
 
 
 class Router:
@@ -126,7 +187,6 @@ class Router:
                  peek_timeout: float = DEFAULT_PEEK_TIMEOUT, prefix: str = ""):
         self.n, self.worker_command, self.peek_timeout = n, list(worker_command), peek_timeout
         self.page_paths = {prefix.encode() + b"/"}
-        self.held: collections.deque[tuple[socket.socket, bytes]] = collections.deque()
         family = socket.AF_INET6 if ":" in (address or "") else socket.AF_INET
         self.listener = socket.create_server((address or "0.0.0.0", port), family=family, backlog=1024)
         self.listener.setblocking(False)
@@ -134,10 +194,29 @@ class Router:
         self.sel = selectors.DefaultSelector()
         self.workers: list[_Worker] = []
         self.sessions: collections.OrderedDict[str, int] = collections.OrderedDict()
-        self.pending: dict[socket.socket, float] = {}  # connection -> deadline of its headers
-        self.later: dict[socket.socket, float] = {}  # connection -> when to peek again
+        soft = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+        self.max_pending = self.pending_cap = (MAX_PENDING if soft == resource.RLIM_INFINITY
+                                               else max(16, min(MAX_PENDING, soft // 2)))
+        self.capped_at: float | None = None  # when an accept error last lowered max_pending
+        self.pending: dict[socket.socket, _Pending] = {}  # oldest first (so: earliest deadline first)
+        self.by_addr: dict[str, dict[socket.socket, None]] = {}  # the same, per client address
+        self.repeek: list[tuple[float, int, socket.socket]] = []  # (when, seq, connection) heap
+        self._seq = itertools.count()
+        self.held: dict[str, collections.deque] = {}  # address -> [(connection, head, since)], oldest first
+        self.n_held = 0
+        # The held connections' hang-ups (EPOLLRDHUP: their request's bytes are still unread, so
+        # they stay readable): a client that gives up waiting frees its descriptor at once.
+        self.hangups = select.epoll()
+        self.held_fds: dict[int, tuple[str, socket.socket]] = {}
+        self.sent: dict[str, collections.deque] = {}  # address -> when its pages not shown yet were sent
+        self.unshown: dict[str, collections.deque] = {}  # address -> when its pages counted as never shown
+        self.shown: collections.OrderedDict[str, None] = collections.OrderedDict()  # had a page shown
         self.next = 0
         self.restarts: collections.deque[float] = collections.deque()
+        self.respawn: dict[int, float] = {}  # worker index -> when to try starting it again
+        self.accept_at: float | None = None  # accepting paused until then (after an accept error)
+        self.counts: collections.Counter = collections.Counter()  # what the router refused or closed
+        self._logged: dict[str, float] = {}
         self.stopping = False
         # A signal wakes the select at once (``run`` makes this the signal wakeup fd): the
         # handler only sets ``stopping``, and an interrupted select is retried (PEP 475), so
@@ -146,12 +225,23 @@ class Router:
         for end in (self.wake, self._wake_w):
             end.setblocking(False)
         self.sel.register(self.wake, selectors.EVENT_READ, ("wake", None))
+        self.sel.register(self.hangups.fileno(), selectors.EVENT_READ, ("hangups", None))
+
+    def _log(self, key: str, message: str, every: float = 10.0) -> None:
+        """One line on stderr, at most every ``every`` s per ``key``."""
+        now = time.monotonic()
+        if now - self._logged.get(key, -every) >= every:
+            self._logged[key] = now
+            print(f"inscore dashboard: {message}", file=sys.stderr, flush=True)
 
     # -- workers ----------------------------------------------------------------------------
     def _spawn(self, index: int) -> _Worker:
         w = _Worker(index, self.worker_command)
         self.sel.register(w.chan, selectors.EVENT_READ, ("worker", w))
         return w
+
+    def _live(self) -> list[_Worker]:
+        return [w for w in self.workers if w.ready and w.proc.poll() is None]
 
     def _drain(self, w: _Worker) -> bool:
         """Read a worker's reports; False if it has gone."""
@@ -164,26 +254,54 @@ class Router:
                 return False
             if not msg:
                 return False
-            if msg == b"r":
+            kind, _, rest = msg.partition(b" ")
+            if kind == b"r":
                 w.ready = True
-            elif msg == b"d":  # a page's document was pulled and shown (document_ready)
-                _pop_oldest(w.building, answered=True)
-            elif msg == b"p":  # a page request answered without a page
-                _pop_oldest(w.building, answered=False)
-            elif msg == b"g":  # a page sent: its websocket comes next
-                for slot in w.building:
-                    if slot[1] is None:
-                        slot[1] = time.monotonic()
-                        break
-            elif msg.startswith(b"s "):
-                self.sessions[msg[2:].decode("ascii", "replace")] = w.index
+            elif kind == b"s":
+                self.sessions[rest.decode("ascii", "replace")] = w.index
                 while len(self.sessions) > SESSION_MEMORY:
                     self.sessions.popitem(last=False)
+            elif kind in (b"g", b"p", b"d"):
+                self._page_report(w, kind, rest.decode("ascii", "replace"))
+
+    def _page_report(self, w: _Worker, kind: bytes, addr: str) -> None:
+        """A worker's report on one of its pages for ``addr``: ``g`` sent (its websocket comes
+        next), ``p`` answered without the page (a redirect, an error), ``d`` shown."""
+        def first(pred):
+            return next((i for i, s in enumerate(w.building) if pred(s)), None)
+
+        if kind == b"g":
+            i = first(lambda s: s.answered is None and s.addr == addr)
+            i = first(lambda s: s.answered is None) if i is None else i
+            if i is not None:
+                w.building[i].answered = time.monotonic()
+                self.sent.setdefault(w.building[i].addr, collections.deque()).append(time.monotonic())
+        elif kind == b"p":
+            i = first(lambda s: s.answered is None and s.addr == addr)
+            i = first(lambda s: s.answered is None) if i is None else i
+            if i is not None:
+                del w.building[i]
+        else:  # shown: that page's place is free, and it is no longer in flight (or never shown)
+            self.shown[addr] = None
+            self.shown.move_to_end(addr)
+            while len(self.shown) > SHOWN_MEMORY:
+                self.shown.popitem(last=False)
+            i = first(lambda s: s.answered is not None and s.addr == addr)
+            i = first(lambda s: s.addr == addr) if i is None else i
+            if i is not None:
+                del w.building[i]
+            if self.sent.get(addr):
+                self.sent[addr].popleft()
+                if not self.sent[addr]:
+                    del self.sent[addr]
+            elif self.unshown.get(addr):
+                self.unshown[addr].pop()
 
     def _lost(self, w: _Worker) -> None:
         self.sel.unregister(w.chan)
         w.chan.close()
         code = w.proc.wait()
+        w.building = []  # its pages are gone with it: not held against their addresses
         if self.stopping:
             return
         now = time.monotonic()
@@ -194,7 +312,15 @@ class Router:
             raise SystemExit(f"inscore dashboard: worker {w.index} keeps exiting (last code {code})")
         print(f"inscore dashboard: worker {w.index} (pid {w.proc.pid}) exited with {code}; starting it again",
               file=sys.stderr, flush=True)
-        self.workers[w.index] = self._spawn(w.index)
+        self._restart(w.index)
+
+    def _restart(self, index: int) -> None:
+        try:
+            self.workers[index] = self._spawn(index)
+            self.respawn.pop(index, None)
+        except OSError as exc:  # e.g. out of file descriptors: try again shortly
+            self._log(f"spawn {index}", f"worker {index} could not be started ({exc}); trying again")
+            self.respawn[index] = time.monotonic() + 1.0
 
     def start_workers(self, timeout: float = 600.0) -> None:
         """Start the workers and wait (bounded) until each one serves."""
@@ -228,61 +354,338 @@ class Router:
                 w.proc.kill()
                 w.proc.wait(5)
 
-    # -- connections ------------------------------------------------------------------------
-    def _choose(self, head: bytes) -> list[_Worker]:
-        """Workers to try, best first, for a connection whose first request is ``head``."""
-        live = [w for w in self.workers if w.ready and w.proc.poll() is None]
-        first = None
+    # -- connections: accepted, headers peeked ----------------------------------------------
+    def _accept(self) -> None:
+        for _ in range(64):
+            try:
+                conn, addr = self.listener.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                if exc.errno in _GONE:
+                    continue
+                self._accept_failed(exc)
+                return
+            try:
+                conn.setblocking(False)
+                conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            except OSError:  # reset meanwhile
+                conn.close()
+                continue
+            self._track(conn, str(addr[0]))
+
+    def _accept_failed(self, exc: OSError) -> None:
+        """EMFILE, ENFILE, ENOBUFS, ENOMEM or another accept error: go on serving. Out of
+        descriptors (or buffers), the pending connections are capped at three quarters of
+        those open now and the oldest of the addresses with the most are closed down to it
+        (from then on a new connection closes one instead of failing); when none could be
+        closed, accepting stops for :data:`ACCEPT_BACKOFF` s (the kernel keeps the new
+        connections in its backlog)."""
+        shed = 0
+        if exc.errno in (errno.EMFILE, errno.ENFILE, errno.ENOBUFS, errno.ENOMEM):
+            self.max_pending = max(16, len(self.pending) * 3 // 4)
+            self.capped_at = time.monotonic()
+            shed = self._evict_pending(len(self.pending) - self.max_pending)
+        self.counts["accept errors"] += 1
+        self._log("accept", f"accepting a connection failed ({errno.errorcode.get(exc.errno, exc.errno)}: "
+                            f"{exc.strerror}); closed {shed} idle connections, at most {self.max_pending} "
+                            "are kept waiting for their headers now")
+        if not shed:
+            self.sel.unregister(self.listener)
+            self.accept_at = time.monotonic() + ACCEPT_BACKOFF
+
+    def _track(self, conn: socket.socket, addr: str) -> None:
+        """Watch a new connection until its first request's headers are complete."""
+        mine = self.by_addr.setdefault(addr, {})
+        if len(mine) >= MAX_PENDING_PER_ADDRESS:
+            self._close_pending(next(iter(mine)), "pending over an address's share")
+        elif len(self.pending) >= self.max_pending:
+            self._evict_pending(1)
+        self.pending[conn] = _Pending(addr, time.monotonic() + self.peek_timeout)
+        self.by_addr.setdefault(addr, {})[conn] = None
+        self.sel.register(conn, selectors.EVENT_READ, ("peek", None))
+
+    def _evict_pending(self, n: int) -> int:
+        """Close the ``n`` oldest pending connections of the addresses with the most; how many."""
+        done = 0
+        while done < n and self.pending:
+            addr = max(self.by_addr, key=lambda a: len(self.by_addr[a]))
+            self._close_pending(next(iter(self.by_addr[addr])), "pending evicted")
+            done += 1
+        return done
+
+    def _forget(self, conn: socket.socket) -> _Pending | None:
+        p = self.pending.pop(conn, None)
+        if p is None:
+            return None
+        mine = self.by_addr.get(p.addr)
+        if mine is not None:
+            mine.pop(conn, None)
+            if not mine:
+                del self.by_addr[p.addr]
+        if p.watched:
+            try:
+                self.sel.unregister(conn)
+            except (KeyError, ValueError):
+                pass
+        return p
+
+    def _close_pending(self, conn: socket.socket, why: str) -> None:
+        self._forget(conn)
+        self.counts[why] += 1
+        conn.close()
+
+    def _expire_pending(self, now: float) -> None:
+        """Close the connections past their header deadline (the oldest come first)."""
+        while self.pending:
+            conn, p = next(iter(self.pending.items()))
+            if p.deadline > now:
+                return
+            self._close_pending(conn, "header deadline")
+
+    def _peek(self, conn: socket.socket) -> None:
+        p = self.pending.get(conn)
+        if p is None:
+            return
+        try:
+            avail = _unread(conn)
+        except OSError:
+            avail = 0
+        if avail and avail == p.seen and avail < MAX_HEADER_BYTES:  # nothing new since the last look
+            self._look_later(conn, p)
+            return
+        try:
+            head = conn.recv(MAX_HEADER_BYTES, socket.MSG_PEEK)
+        except (BlockingIOError, InterruptedError):
+            if not p.watched:
+                self._look_later(conn, p)
+            return
+        except OSError:
+            head = b""
+        if not head:  # closed by the client (or reset)
+            self._close_pending(conn, "closed by client")
+            return
+        if b"\r\n\r\n" in head or len(head) >= MAX_HEADER_BYTES:
+            self._forget(conn)
+            self._admit(conn, head, p.addr)
+        elif time.monotonic() > p.deadline:
+            self._close_pending(conn, "header deadline")
+        else:  # headers not complete: look again later (the data stays readable meanwhile)
+            p.seen = len(head)
+            self._look_later(conn, p)
+
+    def _look_later(self, conn: socket.socket, p: _Pending) -> None:
+        if p.watched:
+            self.sel.unregister(conn)
+            p.watched = False
+        p.wait = min(REPEEK_MAX, max(REPEEK_FIRST, 2 * p.wait))
+        heapq.heappush(self.repeek, (time.monotonic() + p.wait, next(self._seq), conn))
+
+    def _repeek_due(self, now: float) -> None:
+        while self.repeek and self.repeek[0][0] <= now:
+            _, _, conn = heapq.heappop(self.repeek)
+            p = self.pending.get(conn)
+            if p is not None and not p.watched:
+                self._peek(conn)
+
+    # -- admission ----------------------------------------------------------------------------
+    def _is_page(self, head: bytes) -> bool:
+        method, _, rest = head.partition(b" ")
+        path = rest.split(b" ", 1)[0].split(b"?", 1)[0]
+        return method == b"GET" and path in self.page_paths
+
+    def _admit(self, conn: socket.socket, head: bytes, addr: str) -> None:
+        """Hand a connection over now, hold a page request until a worker has room, or refuse it."""
         if b"\r\nupgrade: websocket" in head.lower():
             sid = _session_of_upgrade(head)
             if sid is not None:
                 for w in self.workers:  # its report was written before the page it came with
                     self._drain(w)
                 idx = self.sessions.get(sid)
+                live = self._live()
                 first = next((w for w in live if w.index == idx), None)
-        elif self._is_page(head) and live:  # the least busy worker, in turn among equals
-            self.next = (self.next + 1) % len(live)
-            turn = live[self.next:] + live[:self.next]
-            first = min(turn, key=lambda w: len(w.building))
-            first.building.append([time.monotonic(), None])
-        if first is None and live:
-            self.next = (self.next + 1) % len(live)
-            first = live[self.next]
-        return ([first] if first else []) + [w for w in live if w is not first]
-
-    def _is_page(self, head: bytes) -> bool:
-        method, _, rest = head.partition(b" ")
-        path = rest.split(b" ", 1)[0].split(b"?", 1)[0]
-        return method == b"GET" and path in self.page_paths
-
-    def _admit(self, conn: socket.socket, head: bytes) -> None:
-        """Hand a connection over now, or hold a page request until a worker has room."""
-        if self._is_page(head) and len(self.held) < MAX_HELD:
-            self._expire()
-            live = [w for w in self.workers if w.ready and w.proc.poll() is None]
-            if self.held or not any(len(w.building) < PAGES_PER_WORKER for w in live):
-                self.held.append((conn, head))
+                if first is None:  # no page made this session: building it would bypass the page slots
+                    self._refuse(conn, 403, "Forbidden", "This session is not known to the server: "
+                                 "open the page again.", why="unknown session")
+                    return
+                self._hand_over(conn, head, [first] + [w for w in live if w is not first])
                 return
-        self._hand_over(conn, head)
+        elif self._is_page(head):
+            self._hold(conn, head, addr)
+            return
+        self._hand_over(conn, head, self._in_turn())
 
-    def _expire(self) -> None:
+    def _in_turn(self) -> list[_Worker]:
+        """Live workers in turn, those not building a page first (a build holds a worker's event
+        loop for about a second: ``/liveness`` and static files go to another meanwhile)."""
+        live = self._live()
+        if not live:
+            return []
+        self.next = (self.next + 1) % len(live)
+        turn = live[self.next:] + live[:self.next]
+        return sorted(turn, key=lambda w: any(slot.answered is None for slot in w.building))
+
+    def _age_sent(self, now: float) -> None:
+        """Pages sent :data:`UNSHOWN_AFTER` s ago and not shown count as never shown."""
+        for addr in [a for a, q in self.sent.items() if now - q[0] > UNSHOWN_AFTER]:
+            q = self.sent[addr]
+            while q and now - q[0] > UNSHOWN_AFTER:
+                q.popleft()
+                self.unshown.setdefault(addr, collections.deque()).append(now)
+            if not q:
+                del self.sent[addr]
+
+    def _unshown_count(self, addr: str, now: float) -> int:
+        q = self.unshown.get(addr)
+        if not q:
+            return 0
+        while q and now - q[0] > UNSHOWN_WINDOW:
+            q.popleft()
+        if not q:
+            del self.unshown[addr]
+            return 0
+        return len(q)
+
+    def _push_held(self, addr: str, conn: socket.socket, head: bytes, now: float) -> None:
+        self.held.setdefault(addr, collections.deque()).append((conn, head, now))
+        self.n_held += 1
+        self.held_fds[conn.fileno()] = (addr, conn)
+        self.hangups.register(conn.fileno(), select.EPOLLRDHUP)
+
+    def _unhold(self, conn: socket.socket) -> None:
+        self.held_fds.pop(conn.fileno(), None)
+        self.n_held -= 1
+        try:
+            self.hangups.unregister(conn.fileno())
+        except OSError:
+            pass
+
+    def _pop_held(self, addr: str) -> tuple[socket.socket, bytes, float]:
+        q = self.held[addr]
+        item = q.popleft()
+        if not q:
+            del self.held[addr]
+        self._unhold(item[0])
+        return item
+
+    def _hung_up(self) -> None:
+        """Close the held connections whose clients have gone."""
+        for fd, _ in self.hangups.poll(0):
+            addr, conn = self.held_fds.get(fd, (None, None))
+            if conn is None:
+                continue
+            q = self.held.get(addr, ())
+            for i, item in enumerate(q):
+                if item[0] is conn:
+                    del q[i]
+                    break
+            if addr in self.held and not self.held[addr]:
+                del self.held[addr]
+            self._unhold(conn)
+            self.counts["held, closed by client"] += 1
+            conn.close()
+
+    def _hold(self, conn: socket.socket, head: bytes, addr: str) -> None:
         now = time.monotonic()
+        if self._unshown_count(addr, now) >= UNSHOWN_LIMIT:
+            self._refuse_unshown(conn, addr)
+            return
+        if self.n_held >= MAX_HELD or len(self.held.get(addr, ())) >= MAX_HELD_PER_ADDRESS:
+            self._refuse(conn, 503, "Service Unavailable", "The server is busy opening other pages: "
+                         "try again in a minute.", retry_after=60, why="held over the limit")
+            return
+        self._push_held(addr, conn, head, now)
+        self._release_held()
+
+    def _refuse_unshown(self, conn: socket.socket, addr: str) -> None:
+        self._log(f"unshown {addr}", f"refusing page requests from {addr}: {UNSHOWN_LIMIT} of its pages "
+                                     f"were sent and never shown within {UNSHOWN_WINDOW:.0f} s")
+        self._refuse(conn, 429, "Too Many Requests", "Too many pages were opened from this address and "
+                     "never shown: try again in a minute.", retry_after=int(UNSHOWN_WINDOW), why="unshown")
+
+    def _expire_slots(self, now: float) -> None:
+        """Free the places of pages sent :data:`ANSWERED_GRACE` s ago and not shown (still in
+        flight for their address) or handed over :data:`PAGE_SLOT_TIMEOUT` s ago and never
+        answered (counted as never shown)."""
+        self._age_sent(now)
         for w in self.workers:
-            w.building = [b for b in w.building if now - b[0] < PAGE_SLOT_TIMEOUT
-                          and (b[1] is None or now - b[1] < ANSWERED_GRACE)]
+            if not w.building:
+                continue
+            keep = []
+            for slot in w.building:
+                if slot.answered is None and now - slot.handed >= PAGE_SLOT_TIMEOUT:
+                    self.unshown.setdefault(slot.addr, collections.deque()).append(now)
+                elif slot.answered is None or now - slot.answered < ANSWERED_GRACE:
+                    keep.append(slot)
+            w.building = keep
+
+    def _expire_held(self, now: float) -> None:
+        for addr in [a for a, q in self.held.items() if now - q[0][2] > HELD_TIMEOUT]:
+            while addr in self.held and now - self.held[addr][0][2] > HELD_TIMEOUT:
+                conn, _, _ = self._pop_held(addr)
+                self._refuse(conn, 503, "Service Unavailable", "The server is busy opening other pages: "
+                             "try again in a minute.", retry_after=60, why="held too long")
+
+    def _next_address(self, now: float, places: int) -> str | None:
+        """The address whose oldest held page goes next: the one with the fewest places in use
+        (oldest first among equals), among those with fewer pages in flight (being built, or
+        sent and not shown yet) than ``places`` (:data:`PAGES_PER_WORKER` until a page of it was
+        shown), or than one if a page of it was never shown."""
+        in_use: collections.Counter = collections.Counter()
+        building: collections.Counter = collections.Counter()
+        for w in self.workers:
+            for slot in w.building:
+                in_use[slot.addr] += 1
+                building[slot.addr] += slot.answered is None
+        best, best_key = None, None
+        for addr, q in self.held.items():
+            if self._unshown_count(addr, now):
+                limit = 1
+            else:
+                limit = places if addr in self.shown else PAGES_PER_WORKER
+            if building[addr] + len(self.sent.get(addr, ())) >= limit:
+                continue
+            key = (in_use[addr], q[0][2])
+            if best_key is None or key < best_key:
+                best, best_key = addr, key
+        return best
 
     def _release_held(self) -> None:
-        self._expire()
-        live = [w for w in self.workers if w.ready and w.proc.poll() is None]
-        while self.held and any(len(w.building) < PAGES_PER_WORKER for w in live):
-            self._hand_over(*self.held.popleft())
+        """Hand over held page requests while a worker has room (see :meth:`_next_address`);
+        those of an address past :data:`UNSHOWN_LIMIT` are refused at once."""
+        now = time.monotonic()
+        self._expire_slots(now)
+        self._expire_held(now)
+        for addr in [a for a in self.held if self._unshown_count(a, now) >= UNSHOWN_LIMIT]:
+            while addr in self.held:
+                self._refuse_unshown(self._pop_held(addr)[0], addr)
+        while self.n_held:
+            live = self._live()
+            room = [w for w in live if len(w.building) < PAGES_PER_WORKER]
+            if not room:
+                return
+            addr = self._next_address(now, PAGES_PER_WORKER * len(live))
+            if addr is None:
+                return
+            conn, head, _ = self._pop_held(addr)
+            if self._unshown_count(addr, now) >= UNSHOWN_LIMIT:
+                self._refuse_unshown(conn, addr)
+                continue
+            self.next = (self.next + 1) % len(live)
+            turn = [w for w in live[self.next:] + live[:self.next] if w in room]
+            first = min(turn, key=lambda w: len(w.building))  # the least busy, in turn among equals
+            first.building.append(_Slot(addr, now))
+            self._hand_over(conn, head, [first] + [w for w in live if w is not first])
 
-    def _hand_over(self, conn: socket.socket, head: bytes) -> None:
+    def _hand_over(self, conn: socket.socket, head: bytes, workers: list[_Worker]) -> None:
+        """Send the connection to the first of ``workers`` that takes it (with its peer's address;
+        but a websocket's, marked to serve one request: :mod:`app.server.worker`)."""
+        once = int(b"\r\nupgrade: websocket" not in head.lower())
         try:
-            address = json.dumps(list(conn.getpeername()[:2])).encode()
+            address = json.dumps([*conn.getpeername()[:2], once]).encode()
         except OSError:
-            address = b'["", 0]'
-        for w in self._choose(head):
+            address = json.dumps(["", 0, once]).encode()
+        for w in workers:
             try:
                 socket.send_fds(w.chan, [address], [conn.fileno()])
                 break
@@ -290,46 +693,24 @@ class Router:
                 continue
         conn.close()
 
-    def _peek(self, conn: socket.socket) -> None:
+    def _refuse(self, conn: socket.socket, status: int, reason: str, text: str,
+                retry_after: int | None = None, why: str = "refused") -> None:
+        """Answer a request here (its headers read, so closing sends no reset) and close it."""
+        self.counts[why] += 1
+        body = text.encode()
+        head = [f"HTTP/1.1 {status} {reason}", "Content-Type: text/plain; charset=utf-8",
+                f"Content-Length: {len(body)}", "Cache-Control: no-store", "Connection: close"]
+        if retry_after is not None:
+            head.append(f"Retry-After: {retry_after}")
         try:
-            head = conn.recv(MAX_HEADER_BYTES, socket.MSG_PEEK)
-        except BlockingIOError:
-            return
+            conn.recv(MAX_HEADER_BYTES)
+            conn.send(("\r\n".join(head) + "\r\n\r\n").encode() + body)
+            conn.shutdown(socket.SHUT_WR)
         except OSError:
-            head = b""
-        if not head:
-            self._forget(conn)
-            conn.close()
-            return
-        if b"\r\n\r\n" in head or len(head) >= MAX_HEADER_BYTES:
-            self._forget(conn)
-            self._admit(conn, head)
-        elif time.monotonic() > self.pending[conn]:
-            self._forget(conn)
-            conn.close()
-        else:  # headers not complete: look again shortly (the data stays readable meanwhile)
-            self.sel.unregister(conn)
-            self.later[conn] = time.monotonic() + 0.01
-
-    def _forget(self, conn: socket.socket) -> None:
-        self.pending.pop(conn, None)
-        self.later.pop(conn, None)
-        try:
-            self.sel.unregister(conn)
-        except KeyError:
             pass
+        conn.close()
 
-    def _accept(self) -> None:
-        for _ in range(64):
-            try:
-                conn, _addr = self.listener.accept()
-            except BlockingIOError:
-                return
-            conn.setblocking(False)
-            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self.pending[conn] = time.monotonic() + self.peek_timeout
-            self.sel.register(conn, selectors.EVENT_READ, ("peek", None))
-
+    # -- the loop -----------------------------------------------------------------------------
     def _drain_wake(self) -> None:
         """Read the signal wakeup bytes (the handler has set whatever it sets)."""
         try:
@@ -338,15 +719,36 @@ class Router:
         except (BlockingIOError, InterruptedError):
             pass
 
+    def _timers(self, now: float) -> None:
+        if self.capped_at is not None and now - self.capped_at > CAP_RECOVERY:  # no accept error lately
+            self.max_pending = min(self.pending_cap, 2 * self.max_pending)
+            self.capped_at = None if self.max_pending == self.pending_cap else now
+        if self.accept_at is not None and now >= self.accept_at:
+            self.accept_at = None
+            self.sel.register(self.listener, selectors.EVENT_READ, ("listen", None))
+        for index, t in list(self.respawn.items()):
+            if now >= t:
+                self._restart(index)
+        self._repeek_due(now)
+        self._expire_pending(now)
+
+    def _select_timeout(self, now: float) -> float:
+        t = 1.0
+        if self.repeek:
+            t = min(t, self.repeek[0][0] - now)
+        if self.pending:
+            t = min(t, next(iter(self.pending.values())).deadline - now)
+        if self.n_held or any(w.building for w in self.workers):
+            t = min(t, 0.05)
+        if self.accept_at is not None:
+            t = min(t, self.accept_at - now)
+        return max(0.0, t)
+
     def serve_forever(self) -> None:
         """Route connections until SIGTERM/SIGINT (which set :attr:`stopping`)."""
         while not self.stopping:
-            now = time.monotonic()
-            for conn, t in list(self.later.items()):
-                if now >= t:
-                    del self.later[conn]
-                    self.sel.register(conn, selectors.EVENT_READ, ("peek", None))
-            for key, _ in self.sel.select(0.01 if self.later or self.held else 1.0):
+            self._timers(time.monotonic())
+            for key, _ in self.sel.select(self._select_timeout(time.monotonic())):
                 kind, data = key.data
                 if kind == "listen":
                     self._accept()
@@ -357,16 +759,22 @@ class Router:
                     self._peek(key.fileobj)
                 elif kind == "wake":
                     self._drain_wake()
-            if self.held:
+                elif kind == "hangups":
+                    self._hung_up()
+            if self.n_held:
                 self._release_held()
+            else:
+                self._expire_slots(time.monotonic())
         self.listener.close()
 
 
-def run(address: str, port: int, n: int, worker_command: Sequence[str], announce, prefix: str = "") -> int:
+def run(address: str, port: int, n: int, worker_command: Sequence[str], announce, prefix: str = "",
+        header_timeout: float = DEFAULT_PEEK_TIMEOUT) -> int:
     """Serve with ``n`` worker processes, each started as ``worker_command`` (a whole
     ``inscore dashboard`` command line, e.g. ``python -m app --num-procs 1 ...``), until
-    SIGTERM/SIGINT; ``announce(port)`` prints the URL."""
-    router = Router(address, port, n, worker_command, prefix=prefix)
+    SIGTERM/SIGINT; ``announce(port)`` prints the URL. ``header_timeout``: s a new connection
+    may take to send its first request's headers."""
+    router = Router(address, port, n, worker_command, peek_timeout=header_timeout, prefix=prefix)
 
     def stop(*_):
         router.stopping = True

@@ -23,6 +23,7 @@ flag                                environment variable                      de
 ``--prefix``                        ``INSCORE_PREFIX``                        (none)
 ``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                20 (per process)
 ``--memory-budget``                 ``INSCORE_MEMORY_BUDGET``                 memory / processes - 512M
+``--header-timeout``                ``INSCORE_HEADER_TIMEOUT``                10 s
 ``--metrics``                       ``INSCORE_METRICS=1``                     off
 ``--healthcheck``                                                             (do not serve: check /liveness)
 ``--no-compression``                ``INSCORE_COMPRESSION=0``                 on (gzip, permessage-deflate)
@@ -49,7 +50,9 @@ sessions' documents (:func:`default_memory_budget`): a container's ``mem_limit``
 
 Each process raises its limit of open files (``RLIMIT_NOFILE``) to the hard limit when it starts:
 a class's connections, and a flood of them, are bounded by the router's own limits
-(:mod:`app.server.router`), not by the soft default of 1024.
+(:mod:`app.server.router`), not by the soft default of 1024. ``--header-timeout`` is how long
+the router (with several processes) lets a new connection take to send its first request's
+headers before it closes it.
 
 ``/liveness`` answers ``{"/liveness": true}`` without a login (for the Docker
 HEALTHCHECK). ``--metrics`` adds ``/inscore-metrics``: JSON with the number of open
@@ -94,6 +97,7 @@ WEBSOCKET_COMPRESSION_LEVEL = 1
 DEFAULT_CHECK_UNUSED_MS = 10_000
 DEFAULT_UNUSED_LIFETIME_MS = 60_000
 DEFAULT_MAX_MESSAGE_BYTES = 256 * 1024
+DEFAULT_HEADER_TIMEOUT_S = 10  # app.server.router.DEFAULT_PEEK_TIMEOUT (not imported: a POSIX-only module)
 METRICS_PATH = "/inscore-metrics"
 #: Memory per server process that the budget leaves for the interpreter, Panel, Bokeh and numba,
 #: the prepared pages and the sessions' documents (an idle worker with 20 prepared pages holds
@@ -124,6 +128,8 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
     "prepared-pages": ("INSCORE_PREPARED_PAGES", int, DEFAULT_PREPARED_PAGES,
                        "pages built ahead while idle, per process, for a class opening the link at once "
                        "(0: build each page in its request)"),
+    "header-timeout": ("INSCORE_HEADER_TIMEOUT", int, DEFAULT_HEADER_TIMEOUT_S,
+                       "s a new connection may take to send its first request's headers (several processes)"),
     "memory-budget": ("INSCORE_MEMORY_BUDGET", str, None,
                       "bytes each process may hold in caches and runs, e.g. 1.5G (default: the "
                       "container's memory limit, else the machine's, / processes - 512M)"),
@@ -145,6 +151,7 @@ class Settings(argparse.Namespace):
     websocket_max_message_size: int
     prefix: str
     prepared_pages: int
+    header_timeout: int
     memory_budget: int
     metrics: bool
     healthcheck: bool
@@ -226,6 +233,7 @@ def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> 
     _check_range("num-threads", ns.num_threads, 0, 64)
     _check_range("num-procs", ns.num_procs, 0, 64)
     _check_range("prepared-pages", ns.prepared_pages, 0, 200)
+    _check_range("header-timeout", ns.header_timeout, 1, 300)
     if ns.num_procs == 0:
         ns.num_procs = core_count()
     if ns.memory_budget is None:
@@ -453,7 +461,8 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
         # each worker gets this budget (it would derive its own as if it were alone)
         worker = [*worker_command, *argv, "--num-procs", "1", "--memory-budget", str(s.memory_budget)]
         _exit_without_teardown(router.run(s.address, s.port, s.num_procs, worker,
-                                          lambda port: _announce(s, port), prefix=s.prefix))
+                                          lambda port: _announce(s, port), prefix=s.prefix,
+                                          header_timeout=float(s.header_timeout)))
 
     import panel as pn
 

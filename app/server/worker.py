@@ -1,13 +1,17 @@
 """The worker side of :mod:`app.server.router`: a worker is a complete ``inscore dashboard`` server
 started by the router with ``--worker-fd FD``, one end of an ``AF_UNIX``/``SOCK_SEQPACKET``
 socket pair. Over it the worker reports ``r`` (ready), ``s <session id>`` (a session was
-created, before its page is written), ``g``/``p`` (a page request was answered with the page /
-without it), ``d`` (a page was shown: ``document_ready``), and receives the client
-connections the router hands over (``socket.send_fds``).
+created, before its page is written), ``g <address>``/``p <address>`` (a page request from that
+client address was answered with the page / without it), ``d <address>`` (a page was shown:
+``document_ready``), and receives the client connections the router hands over
+(``socket.send_fds``) with ``[address, port, once]``: a connection marked ``once`` (all but
+websocket upgrades) serves one request, without keep-alive, so that every request, a page's
+above all, comes through the router, which admits pages (:mod:`app.server.router`).
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import socket
 
@@ -34,7 +38,8 @@ def report_sessions(fd: int) -> socket.socket:
 
     def report(session_context):  # Panel runs it with the new session's document as curdoc
         send(b"s " + session_context.id.encode("ascii"))
-        pn.state.onload(lambda: send(b"d"))  # runs on the page's document_ready
+        address = str(getattr(session_context.request, "remote_ip", None) or "").encode("ascii", "replace")
+        pn.state.onload(lambda: send(b"d " + address))  # runs on the page's document_ready
 
     pn.state.on_session_created(report)
     return chan
@@ -42,8 +47,8 @@ def report_sessions(fd: int) -> socket.socket:
 
 def page_log_function(chan: socket.socket, prefix: str = ""):
     """Tornado's ``log_function`` setting for a worker: logs each request as Tornado does and
-    reports each page request's answer: ``g`` (the page was sent) or ``p`` (a redirect, an
-    error: that page's place in the router is free at once)."""
+    reports each page request's answer with the client's address: ``g`` (the page was sent) or
+    ``p`` (a redirect, an error: that page's place in the router is free at once)."""
     import logging
 
     from tornado.log import access_log
@@ -54,7 +59,8 @@ def page_log_function(chan: socket.socket, prefix: str = ""):
         status, req = handler.get_status(), handler.request
         if req.method == "GET" and req.path == page:
             try:
-                chan.send(b"g" if status == 200 else b"p")
+                who = str(req.remote_ip or "").encode("ascii", "replace")
+                chan.send((b"g " if status == 200 else b"p ") + who)
             except OSError:
                 pass
         level = logging.INFO if status < 400 else logging.WARNING if status < 500 else logging.ERROR
@@ -74,6 +80,13 @@ def serve_handed_connections(server, chan: socket.socket) -> None:
     from .internals import http_server
 
     http = http_server(server)
+    # One request per handed-over connection but a websocket's (Tornado would answer its upgrade
+    # "Connection: close"): a kept-alive one would bring its next requests, a page's too,
+    # straight here, past the router's admission and limits. A connection keeps the parameters
+    # it was started with.
+    kept_alive = http.conn_params
+    once = copy.copy(kept_alive)
+    once.no_keep_alive = True
 
     def on_message(fd, events):
         try:
@@ -86,11 +99,16 @@ def serve_handed_connections(server, chan: socket.socket) -> None:
             server.io_loop.remove_handler(fd)
             server.io_loop.stop()
             return
-        address = tuple(json.loads(msg or b'["", 0]'))
+        info = json.loads(msg or b'["", 0]')
+        address = tuple(info[:2])
         for conn_fd in fds:
             sock = socket.socket(fileno=conn_fd)
             sock.setblocking(False)
-            http.handle_stream(IOStream(sock, max_buffer_size=http.max_buffer_size), address)
+            http.conn_params = once if len(info) > 2 and info[2] else kept_alive
+            try:
+                http.handle_stream(IOStream(sock, max_buffer_size=http.max_buffer_size), address)
+            finally:
+                http.conn_params = kept_alive
 
     # The socket stays blocking: it is read only when the loop says it is readable, and a
     # session's report must not be dropped.
