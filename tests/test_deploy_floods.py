@@ -38,14 +38,16 @@ HEADER_DEADLINE_S = 3.0 if REPO is None else 10.0  # --header-timeout of this se
 FD_SLACK = 4  # open files above the start, in all processes (a connection closing meanwhile)
 RSS_SLACK = 64 * F.MIB  # resident memory above the start, in all processes (allocator arenas)
 DOC_SLACK = 2  # live documents above the start, per worker
+PREPARED = 4  # pages prepared ahead per worker: most of the student's pages are taken from them
 
 
 @pytest.fixture(scope="module")
 def server():
     deadline = () if REPO else ("--header-timeout", str(int(HEADER_DEADLINE_S)))
     with ServerProcess("--num-procs", "2", "--unused-session-lifetime", "1500", "--check-unused-sessions",
-                       "500", *deadline, repo=REPO, prepared=3) as s:
+                       "500", *deadline, repo=REPO, prepared=PREPARED) as s:
         assert len(worker_processes(s)) == 2
+        F.wait_for_prepared_pages(s, PREPARED)  # (the floods' pages and the student's take them)
         yield s
 
 

@@ -42,7 +42,7 @@ from deploy_helpers import BokehClient, LivenessProbe, ServerProcess, http_get, 
 
 __all__ = ["FLOOD_ADDRESS", "AcceptErrors", "Flood", "FloodFigures", "IdleConnections", "NoFlood",
            "SlowHeaders", "StaticQueries", "UnfinishedWebsockets", "UnopenedPages", "measure", "open_files",
-           "process_levels", "server_pids", "student"]
+           "process_levels", "server_pids", "student", "wait_for_prepared_pages"]
 
 #: The source address of every flood (a loopback address; the student uses 127.0.0.1).
 FLOOD_ADDRESS = "127.0.0.2"
@@ -86,6 +86,20 @@ def _worker_ports(server: ServerProcess) -> dict[int, int]:
     from deploy_helpers import worker_processes
 
     return dict(worker_processes(server))
+
+
+def wait_for_prepared_pages(server: ServerProcess, ready: int, timeout: float = 60.0) -> bool:
+    """Wait (bounded) until each worker has ``ready`` pages prepared ahead; whether they did."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        counts = []
+        for port in _worker_ports(server).values():
+            status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics?documents=0", timeout=10)
+            counts.append(json.loads(body)["prepared"]["ready"] if status == 200 else 0)
+        if counts and min(counts) >= ready:
+            return True
+        time.sleep(0.5)
+    return False
 
 
 def process_levels(server: ServerProcess, memory: bool = True) -> dict[int, dict]:
@@ -469,15 +483,19 @@ async def _open_page(url: str, timeout: float) -> tuple[BokehClient, float]:
 
 async def student(url: str, seconds: float, page_every: float = 3.0, think: float = 0.3,
                   timeout: float = 20.0) -> StudentLog:
-    """A student during ``seconds``, in two tabs: one opens the page (GET, websocket, pull,
-    ``document_ready``) every ``page_every`` s and closes it; the other, opened first, moves a
-    slider every ``think`` s, each time waiting for its data."""
+    """A student during ``seconds``, in two tabs: the first opens the page (GET, websocket, pull,
+    ``document_ready``) and moves a slider every ``think`` s, each time waiting for its data;
+    once it is open, the other opens the page every ``page_every`` s and closes it."""
     log = StudentLog()
     t_end = time.monotonic() + seconds
 
+    opened = asyncio.Event()  # the slider's tab first, then the other: one page built at a time
+
     async def pages() -> None:
-        while time.monotonic() < t_end:
+        await opened.wait()
+        while time.monotonic() < t_end - 0.5:
             t0 = time.monotonic()
+            await asyncio.sleep(page_every / 2)
             try:
                 c, dt = await _open_page(url, timeout)
                 log.page_open.append(dt)
@@ -492,6 +510,8 @@ async def student(url: str, seconds: float, page_every: float = 3.0, think: floa
         except Exception as exc:
             log.errors.append(f"slider's page: {type(exc).__name__}: {exc}"[:300])
             return
+        finally:
+            opened.set()
         log.page_open.append(dt)
         try:
             k = 0
