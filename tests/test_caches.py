@@ -8,7 +8,15 @@ import gc
 import numpy as np
 import pytest
 
-from inscore.caches import MEMORY, BudgetExceeded, ByteLRU, MemoryBudget, nbytes_of, parse_bytes, sized_lru_cache
+from inscore.caches import (
+    MEMORY,
+    BudgetExceeded,
+    ByteLRU,
+    MemoryBudget,
+    nbytes_of,
+    parse_bytes,
+    sized_lru_cache,
+)
 
 MIB = 2**20
 
@@ -147,7 +155,7 @@ def test_a_run_that_does_not_fit_is_refused_before_it_starts(small_budget, monke
         results.compute(dict(values, duration=5000.0, h=0.01))
     assert started == []
     msg = str(e.value)
-    assert "500,001 steps needs ~324 MB" in msg and "free for runs now" in msg
+    assert "500,001 steps needs ~321 MB" in msg and "free for runs now" in msg
     assert "shorten duration or raise h" in msg
     monkeypatch.undo()
     r2 = results.compute(dict(values, seed=2), previous=r)  # replaces r: its bytes go with it

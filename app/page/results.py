@@ -40,7 +40,7 @@ NEES_SAMPLES = 50_000
 #: as its :class:`RunResult` is alive; one that does not fit is refused before it starts.
 RUN_BYTES_PER_STEP = 640
 #: The part of a run's bytes that does not grow with its steps.
-RUN_BYTES_FIXED = 4 * 2**20
+RUN_BYTES_FIXED = 2**20
 
 #: Source keys of the truth (one simulation array each).
 TRUTH_KEYS = ("a", "omega", "x", "v", "theta", "b1", "b2", "a_m", "omega_m")
@@ -249,10 +249,11 @@ def _reserve(sc: inscore.Scenario, shared: bool):
     try:
         return MEMORY.reserve(need, f"run of {sc.n_steps} steps", check=not shared)
     except BudgetExceeded as exc:
+        free = _mb(exc.free) if exc.free >= 1e6 else "0 MB"
         raise InscoreValueError(
-            f"duration / h = {sc.duration:g} s / {sc.h:g} s = {sc.n_steps:,} steps needs ~{_mb(exc.needed)}; "
-            f"this server has ~{_mb(exc.free) if exc.free >= 1e6 else '0 MB'} free for runs now: shorten "
-            "duration or raise h.", "duration") from None
+            f"duration / h = {sc.duration:.10g} s / {sc.h:.10g} s = {sc.n_steps:,} steps needs "
+            f"~{_mb(exc.needed)}; this server has ~{free} free for runs now: shorten duration or raise h.",
+            "duration") from None
 
 
 def build(values: dict[str, Any], base: inscore.Scenario | None = None,
