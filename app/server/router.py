@@ -19,21 +19,45 @@ How this works instead (Linux, no bytes are copied):
 - The router accepts a connection, peeks (``MSG_PEEK``) at its first request's headers and
   hands the socket itself to a worker (``socket.send_fds``), which serves it with Tornado's
   ``HTTPServer.handle_stream``. A websocket upgrade goes to the worker that created the
-  session named in its Bokeh token (``bokeh.util.token.get_session_id``); anything else
-  (pages, static files, ``/liveness``) to the next worker in turn. TCP_NODELAY is set on
+  session named in its Bokeh token (``bokeh.util.token.get_session_id``); a page to the least
+  busy worker; anything else (static files, ``/liveness``) to the next worker in turn that is
+  not building a page (a build holds its event loop for about a second). TCP_NODELAY is set on
   every connection. The origin checks, size limits and signed sessions are the workers'
   own, unchanged: they see the client's own socket and headers.
 - Pages are admitted a few at a time per worker (:data:`PAGES_PER_WORKER`): a worker's event
   loop builds a page's document in the GET and serializes it in the websocket's pull, and
   Tornado serves ready requests in turn, so 30 GETs taken at once make every one of the 30
   pulls wait for all 30 builds (everyone waits the whole burst, and the last ones time out).
-  The router holds further page requests (oldest first) until one of the worker's pages is
-  shown (``d``: its document was pulled and the page said ``document_ready``; not when the
-  websocket opens, which would let the next build run ahead of that page's pull), or was
-  answered with something else than the page (``p``: a redirect to the login, an error), or
-  was sent (``g``) :data:`ANSWERED_GRACE` s ago without being shown (a tab closed at once),
-  or :data:`PAGE_SLOT_TIMEOUT` passed: the first
-  students get their page in a second or two, and no one waits longer than before.
+  The router holds further page requests until one of the worker's pages is shown (``d``: its
+  document was pulled and the page said ``document_ready``; not when the websocket opens,
+  which would let the next build run ahead of that page's pull), or was answered with
+  something else than the page (``p``: a redirect to the login, an error), or was sent (``g``)
+  :data:`ANSWERED_GRACE` s ago without being shown, or :data:`PAGE_SLOT_TIMEOUT` passed: the
+  first students get their page in a second or two, and no one waits longer than before.
+- Pages are admitted per client address (the workers' reports name it): of the held requests,
+  the address with the fewest pages being built goes first (oldest first among equals), so
+  one address cannot keep the others waiting. A page sent and not shown yet is in flight for
+  its address until it is shown or :data:`UNSHOWN_AFTER` s pass: an address has at most as
+  many pages in flight as the workers have places (a new address, one worker's places), and
+  only one once a page of it was never shown; after :data:`UNSHOWN_LIMIT` pages never shown
+  within :data:`UNSHOWN_WINDOW` s its page requests are answered ``429``. A classroom behind
+  one address (a NAT, or the reverse proxy: the router then sees only the proxy, whose own
+  limits must tell clients apart) opens its pages as before; a script that fetches pages and
+  never opens them gets a few.
+- Limits, so that a flood does not stop the class (``tests/test_deploy_floods.py``,
+  ``benchmarks/flood.py``): the serve command raises ``RLIMIT_NOFILE`` to its hard limit; an
+  accept error (EMFILE, ENFILE, ENOBUFS, ...) never ends the router: out of descriptors it
+  closes the oldest pending connections of the addresses with the most and keeps fewer
+  pending from then on. A new connection must send its first request's headers within
+  ``--header-timeout`` s (:data:`DEFAULT_PEEK_TIMEOUT`, checked on a timer, so a connection
+  that sends nothing is closed too); a slow one is looked at less and less often
+  (:data:`REPEEK_MAX`); at most :data:`MAX_PENDING` (half the open-files limit) wait, and
+  :data:`MAX_PENDING_PER_ADDRESS` per address. Held page requests are bounded
+  (:data:`MAX_HELD`, :data:`MAX_HELD_PER_ADDRESS`: then ``503``) and wait at most
+  :data:`HELD_TIMEOUT` s; one whose client hangs up is closed at once. A websocket upgrade that
+  names a session no page created is answered ``403`` here (Bokeh would build a document for
+  it, outside the page admission). Every connection but a websocket's serves one request
+  (:mod:`app.server.worker`), so a kept-alive connection cannot bring pages past the router.
 - The workers share their last activity (a student's run or a new page) through a file the
   router makes (:mod:`app.server.activity`): a worker builds its prepared pages only when the
   whole server is quiet, not while another worker serves a student on the same cores.

@@ -482,19 +482,24 @@ async def _open_page(url: str, timeout: float) -> tuple[BokehClient, float]:
 
 
 async def student(url: str, seconds: float, page_every: float = 3.0, think: float = 0.3,
-                  timeout: float = 20.0) -> StudentLog:
+                  timeout: float = 20.0, done=None) -> StudentLog:
     """A student during ``seconds``, in two tabs: the first opens the page (GET, websocket, pull,
     ``document_ready``) and moves a slider every ``think`` s, each time waiting for its data;
-    once it is open, the other opens the page every ``page_every`` s and closes it."""
+    once it is open, the other opens the page every ``page_every`` s and closes it. Ends early
+    (after 3 s at least) once ``done()`` is true."""
     log = StudentLog()
-    t_end = time.monotonic() + seconds
+    t0 = time.monotonic()
+
+    def going() -> bool:
+        now = time.monotonic()
+        return now < t0 + seconds and not (done is not None and now > t0 + 3 and done())
 
     opened = asyncio.Event()  # the slider's tab first, then the other: one page built at a time
 
     async def pages() -> None:
         await opened.wait()
-        while time.monotonic() < t_end - 0.5:
-            t0 = time.monotonic()
+        while going():
+            t1 = time.monotonic()
             await asyncio.sleep(page_every / 2)
             try:
                 c, dt = await _open_page(url, timeout)
@@ -502,7 +507,7 @@ async def student(url: str, seconds: float, page_every: float = 3.0, think: floa
                 await c.close()
             except Exception as exc:  # counted: the criteria fail on it
                 log.errors.append(f"page: {type(exc).__name__}: {exc}"[:300])
-            await asyncio.sleep(max(0.0, page_every - (time.monotonic() - t0)))
+            await asyncio.sleep(max(0.0, page_every - (time.monotonic() - t1)))
 
     async def slider() -> None:
         try:
@@ -515,7 +520,7 @@ async def student(url: str, seconds: float, page_every: float = 3.0, think: floa
         log.page_open.append(dt)
         try:
             k = 0
-            while time.monotonic() < t_end:
+            while going():
                 await asyncio.sleep(think)
                 k += 1
                 try:
@@ -592,15 +597,17 @@ def _settle(server: ServerProcess, before: dict[int, dict], timeout: float, slac
 def measure(server: ServerProcess, flood: Flood, seconds: float | None = None, settle_s: float = 40.0,
             fd_slack: int = 4) -> FloodFigures:
     """Run ``flood`` against ``server`` while ``/liveness`` is polled every 0.2 s and a student
-    opens pages and moves a slider for ``seconds`` (default: the flood's duration); then wait
-    (bounded by ``settle_s``) for the server's open files and sessions to come back."""
+    opens pages and moves a slider for ``seconds`` (default: the flood's duration) or until the
+    flood is over; then wait (bounded by ``settle_s``) for the server's open files and sessions
+    to come back."""
     seconds = flood.duration if seconds is None else seconds
     before = process_levels(server)
     t0 = time.perf_counter()
     with LivenessProbe(server.url, interval=0.2, max_s=seconds + 60) as probe:
         flood.start()
         time.sleep(min(1.0, seconds / 4))  # the flood under way before the student comes
-        log = run(student(server.url, seconds - min(1.0, seconds / 4)), timeout=seconds + 120)
+        log = run(student(server.url, seconds - min(1.0, seconds / 4), done=lambda: not flood.is_alive()),
+                  timeout=seconds + 120)
         flood.stop()
     elapsed = time.perf_counter() - t0
     if flood.error is not None:
