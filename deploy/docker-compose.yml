@@ -21,10 +21,16 @@ services:
       # Signed session ids (at least 32 random characters) and an optional class password.
       BOKEH_SECRET_KEY: "${BOKEH_SECRET_KEY:?set BOKEH_SECRET_KEY}"
       INSCORE_PASSWORD: "${INSCORE_PASSWORD:-}"
+      # Bytes each worker may hold in caches and runs (e.g. 1.5G); empty: from mem_limit below.
+      INSCORE_MEMORY_BUDGET: "${INSCORE_MEMORY_BUDGET:-}"
     expose:
       - "5006"
-    # One container, one worker process per core; give it the machine's cores and memory
-    # (about 0.5 GB per worker plus the sessions).
+    # One container, one worker process per core. mem_limit also sizes the memory budget:
+    # unless INSCORE_MEMORY_BUDGET is set, each worker may hold mem_limit / workers - 512 MiB in
+    # its caches and its sessions' runs (read from the container's cgroup limit), and a run that
+    # would not fit is refused with a sentence instead of the OOM killer ending a worker. 4g on
+    # 2 cores: 1.5 GiB a worker, one of the dashboard's largest runs (2e6 steps, ~1.3 GB) at a
+    # time per worker. See docs/deploy.md, "Sizing the memory".
     mem_limit: 4g
 
   proxy:
