@@ -13,9 +13,9 @@ How this works instead (Linux, no bytes are copied):
   ``N`` worker processes, each a complete ``inscore dashboard`` server (``--worker-fd``:
   one ``AF_UNIX``/``SOCK_SEQPACKET`` socket pair to the router). Workers are new
   interpreters started after nothing else ran (no fork after threads or numba warm-up).
-- Each worker (:mod:`app.server.worker`) reports every session it creates as ``s <session id>``
-  (``pn.state.on_session_created``, which runs before the page is written), and ``r`` once
-  it serves.
+- Each worker (:mod:`app.server.worker`) reports every session it creates as ``s <session id>
+  <client address>`` (``pn.state.on_session_created``, which runs before the page is written),
+  and ``r`` once it serves.
 - The router accepts a connection, peeks (``MSG_PEEK``) at its first request's headers and
   hands the socket itself to a worker (``socket.send_fds``), which serves it with Tornado's
   ``HTTPServer.handle_stream``. A websocket upgrade goes to the worker that created the
@@ -37,10 +37,12 @@ How this works instead (Linux, no bytes are copied):
 - Pages are admitted per client address (the workers' reports name it): of the held requests,
   the address with the fewest pages being built goes first (oldest first among equals), so
   one address cannot keep the others waiting. A page sent and not shown yet is in flight for
-  its address until it is shown or :data:`UNSHOWN_AFTER` s pass: an address has at most as
+  its address until its websocket comes, or it is shown, or :data:`UNSHOWN_AFTER` s pass (then
+  it counts as never shown): an address has at most as
   many pages in flight as the workers have places (a new address, one worker's places), and
-  only one once a page of it was never shown; after :data:`UNSHOWN_LIMIT` pages never shown
-  within :data:`UNSHOWN_WINDOW` s its page requests are answered ``429``. A classroom behind
+  only one once more of its pages were never shown than shown lately (:data:`BAD_STANDING`);
+  after :data:`UNSHOWN_LIMIT` such pages within :data:`UNSHOWN_WINDOW` s its page requests are
+  answered ``429``. A classroom behind
   one address (a NAT, or the reverse proxy: the router then sees only the proxy, whose own
   limits must tell clients apart) opens its pages as before; a script that fetches pages and
   never opens them gets a few.
@@ -108,12 +110,17 @@ PAGE_SLOT_TIMEOUT = 60.0
 #: s after it was sent by which a page must be shown, else it counts as never shown. Until
 #: then it is in flight: an address may have as many pages in flight (being built, or sent and
 #: not shown yet) as all the workers have places once a page of it was shown, one worker's
-#: places before (a new address), and only one once a page of it was never shown.
+#: places before (a new address), and only one while it is in bad standing: at least
+#: :data:`BAD_STANDING` of its pages never shown within :data:`UNSHOWN_WINDOW` s, and more than
+#: it had shown meanwhile (a classroom behind one address, whose students close a tab now and
+#: then, stays in good standing).
 UNSHOWN_AFTER = 20.0
+BAD_STANDING = 2
 #: Addresses remembered as having had a page shown (the oldest are forgotten first).
 SHOWN_MEMORY = 10_000
-#: Pages of one address never shown within :data:`UNSHOWN_WINDOW` s after which that address's
-#: page requests are refused (429) until they age out (a late one shown is not counted).
+#: Pages of one address never shown within :data:`UNSHOWN_WINDOW` s (and more than it had shown)
+#: after which that address's page requests are refused (429) until they age out (a late one
+#: shown is not counted).
 UNSHOWN_LIMIT = 8
 UNSHOWN_WINDOW = 60.0
 #: Page requests the router holds at most, in all and per address, and for how long (then 503).
@@ -217,7 +224,11 @@ class Router:
         self.port = self.listener.getsockname()[1]
         self.sel = selectors.DefaultSelector()
         self.workers: list[_Worker] = []
-        self.sessions: collections.OrderedDict[str, int] = collections.OrderedDict()
+        # session -> (its worker, its client's address); the sessions whose websocket came; and
+        # per address, websockets that came before their page's "g"
+        self.sessions: collections.OrderedDict[str, tuple[int, str]] = collections.OrderedDict()
+        self.opened: collections.OrderedDict[str, None] = collections.OrderedDict()
+        self.credit: collections.Counter = collections.Counter()
         soft = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
         self.max_pending = self.pending_cap = (MAX_PENDING if soft == resource.RLIM_INFINITY
                                                else max(16, min(MAX_PENDING, soft // 2)))
@@ -234,7 +245,7 @@ class Router:
         self.held_fds: dict[int, tuple[str, socket.socket]] = {}
         self.sent: dict[str, collections.deque] = {}  # address -> when its pages not shown yet were sent
         self.unshown: dict[str, collections.deque] = {}  # address -> when its pages counted as never shown
-        self.shown: collections.OrderedDict[str, None] = collections.OrderedDict()  # had a page shown
+        self.shown: collections.OrderedDict[str, collections.deque] = collections.OrderedDict()  # -> when
         self.next = 0
         self.restarts: collections.deque[float] = collections.deque()
         self.respawn: dict[int, float] = {}  # worker index -> when to try starting it again
@@ -282,15 +293,37 @@ class Router:
             if kind == b"r":
                 w.ready = True
             elif kind == b"s":
-                self.sessions[rest.decode("ascii", "replace")] = w.index
+                sid, _, addr = rest.decode("ascii", "replace").partition(" ")
+                self.sessions[sid] = (w.index, addr)
                 while len(self.sessions) > SESSION_MEMORY:
                     self.sessions.popitem(last=False)
             elif kind in (b"g", b"p", b"d"):
-                self._page_report(w, kind, rest.decode("ascii", "replace"))
+                addr, _, sid = rest.decode("ascii", "replace").partition(" ")
+                self._page_report(w, kind, addr, sid)
 
-    def _page_report(self, w: _Worker, kind: bytes, addr: str) -> None:
+    def _not_in_flight(self, addr: str) -> None:
+        """One of ``addr``'s pages is no longer in flight (its websocket came, or it was shown)."""
+        q = self.sent.get(addr)
+        if q:
+            q.popleft()
+            if not q:
+                del self.sent[addr]
+        else:  # its "g" is still to come
+            self.credit[addr] += 1
+
+    def _opened(self, sid: str) -> None:
+        """The websocket of session ``sid`` came: its page is a browser's, not in flight any more."""
+        if sid in self.opened or sid not in self.sessions:
+            return
+        self.opened[sid] = None
+        while len(self.opened) > SESSION_MEMORY:
+            self.opened.popitem(last=False)
+        self._not_in_flight(self.sessions[sid][1])
+
+    def _page_report(self, w: _Worker, kind: bytes, addr: str, sid: str = "") -> None:
         """A worker's report on one of its pages for ``addr``: ``g`` sent (its websocket comes
-        next), ``p`` answered without the page (a redirect, an error), ``d`` shown."""
+        next), ``p`` answered without the page (a redirect, an error), ``d`` shown (session
+        ``sid``)."""
         def first(pred):
             return next((i for i, s in enumerate(w.building) if pred(s)), None)
 
@@ -299,14 +332,22 @@ class Router:
             i = first(lambda s: s.answered is None) if i is None else i
             if i is not None:
                 w.building[i].answered = time.monotonic()
-                self.sent.setdefault(w.building[i].addr, collections.deque()).append(time.monotonic())
+                who = w.building[i].addr
+                if self.credit.get(who):
+                    self.credit[who] -= 1
+                    if not self.credit[who]:
+                        del self.credit[who]
+                else:
+                    self.sent.setdefault(who, collections.deque()).append(time.monotonic())
         elif kind == b"p":
             i = first(lambda s: s.answered is None and s.addr == addr)
             i = first(lambda s: s.answered is None) if i is None else i
             if i is not None:
                 del w.building[i]
         else:  # shown: that page's place is free, and it is no longer in flight (or never shown)
-            self.shown[addr] = None
+            now = time.monotonic()
+            times = self.shown.setdefault(addr, collections.deque(maxlen=1000))
+            times.append(now)
             self.shown.move_to_end(addr)
             while len(self.shown) > SHOWN_MEMORY:
                 self.shown.popitem(last=False)
@@ -314,11 +355,11 @@ class Router:
             i = first(lambda s: s.addr == addr) if i is None else i
             if i is not None:
                 del w.building[i]
+            if sid in self.opened:  # no longer in flight since its websocket came
+                return
             if self.sent.get(addr):
-                self.sent[addr].popleft()
-                if not self.sent[addr]:
-                    del self.sent[addr]
-            elif self.unshown.get(addr):
+                self._not_in_flight(addr)
+            elif self.unshown.get(addr):  # shown after it counted as never shown: it was
                 self.unshown[addr].pop()
 
     def _lost(self, w: _Worker) -> None:
@@ -525,13 +566,14 @@ class Router:
             if sid is not None:
                 for w in self.workers:  # its report was written before the page it came with
                     self._drain(w)
-                idx = self.sessions.get(sid)
+                idx = self.sessions.get(sid, (None, ""))[0]
                 live = self._live()
                 first = next((w for w in live if w.index == idx), None)
                 if first is None:  # no page made this session: building it would bypass the page slots
                     self._refuse(conn, 403, "Forbidden", "This session is not known to the server: "
                                  "open the page again.", why="unknown session")
                     return
+                self._opened(sid)
                 self._hand_over(conn, head, [first] + [w for w in live if w is not first])
                 return
         elif self._is_page(head):
@@ -558,6 +600,15 @@ class Router:
                 self.unshown.setdefault(addr, collections.deque()).append(now)
             if not q:
                 del self.sent[addr]
+
+    def _bad(self, addr: str, now: float, at_least: int) -> bool:
+        """Whether ``addr`` had at least ``at_least`` pages never shown in the last
+        :data:`UNSHOWN_WINDOW` s, and more than it had shown meanwhile."""
+        unshown = self._unshown_count(addr, now)
+        if unshown < at_least:
+            return False
+        times = self.shown.get(addr, ())
+        return unshown > sum(1 for t in times if now - t <= UNSHOWN_WINDOW)
 
     def _unshown_count(self, addr: str, now: float) -> int:
         q = self.unshown.get(addr)
@@ -611,7 +662,7 @@ class Router:
 
     def _hold(self, conn: socket.socket, head: bytes, addr: str) -> None:
         now = time.monotonic()
-        if self._unshown_count(addr, now) >= UNSHOWN_LIMIT:
+        if self._bad(addr, now, UNSHOWN_LIMIT):
             self._refuse_unshown(conn, addr)
             return
         if self.n_held >= MAX_HELD or len(self.held.get(addr, ())) >= MAX_HELD_PER_ADDRESS:
@@ -654,7 +705,7 @@ class Router:
         """The address whose oldest held page goes next: the one with the fewest places in use
         (oldest first among equals), among those with fewer pages in flight (being built, or
         sent and not shown yet) than ``places`` (:data:`PAGES_PER_WORKER` until a page of it was
-        shown), or than one if a page of it was never shown."""
+        shown), or than one in bad standing (:data:`BAD_STANDING`)."""
         in_use: collections.Counter = collections.Counter()
         building: collections.Counter = collections.Counter()
         for w in self.workers:
@@ -663,7 +714,7 @@ class Router:
                 building[slot.addr] += slot.answered is None
         best, best_key = None, None
         for addr, q in self.held.items():
-            if self._unshown_count(addr, now):
+            if self._bad(addr, now, BAD_STANDING):
                 limit = 1
             else:
                 limit = places if addr in self.shown else PAGES_PER_WORKER
@@ -680,7 +731,7 @@ class Router:
         now = time.monotonic()
         self._expire_slots(now)
         self._expire_held(now)
-        for addr in [a for a in self.held if self._unshown_count(a, now) >= UNSHOWN_LIMIT]:
+        for addr in [a for a in self.held if self._bad(a, now, UNSHOWN_LIMIT)]:
             while addr in self.held:
                 self._refuse_unshown(self._pop_held(addr)[0], addr)
         while self.n_held:
@@ -692,7 +743,7 @@ class Router:
             if addr is None:
                 return
             conn, head, _ = self._pop_held(addr)
-            if self._unshown_count(addr, now) >= UNSHOWN_LIMIT:
+            if self._bad(addr, now, UNSHOWN_LIMIT):
                 self._refuse_unshown(conn, addr)
                 continue
             self.next = (self.next + 1) % len(live)

@@ -1,12 +1,13 @@
 """The worker side of :mod:`app.server.router`: a worker is a complete ``inscore dashboard`` server
 started by the router with ``--worker-fd FD``, one end of an ``AF_UNIX``/``SOCK_SEQPACKET``
-socket pair. Over it the worker reports ``r`` (ready), ``s <session id>`` (a session was
-created, before its page is written), ``g <address>``/``p <address>`` (a page request from that
-client address was answered with the page / without it), ``d <address>`` (a page was shown:
-``document_ready``), and receives the client connections the router hands over
-(``socket.send_fds``) with ``[address, port, once]``: a connection marked ``once`` (all but
-websocket upgrades) serves one request, without keep-alive, so that every request, a page's
-above all, comes through the router, which admits pages (:mod:`app.server.router`).
+socket pair. Over it the worker reports ``r`` (ready), ``s <session id> <address>`` (a session
+was created for a client at that address, before its page is written), ``g <address>``/``p
+<address>`` (a page request from that address was answered with the page / without it), ``d
+<address> <session id>`` (a page was shown: ``document_ready``), and receives the client
+connections the router hands over (``socket.send_fds``) with ``[address, port, once]``: a
+connection marked ``once`` (all but websocket upgrades) serves one request, without keep-alive,
+so that every request, a page's above all, comes through the router, which admits pages
+(:mod:`app.server.router`).
 """
 
 from __future__ import annotations
@@ -37,9 +38,10 @@ def report_sessions(fd: int) -> socket.socket:
             pass
 
     def report(session_context):  # Panel runs it with the new session's document as curdoc
-        send(b"s " + session_context.id.encode("ascii"))
+        sid = session_context.id.encode("ascii")
         address = str(getattr(session_context.request, "remote_ip", None) or "").encode("ascii", "replace")
-        pn.state.onload(lambda: send(b"d " + address))  # runs on the page's document_ready
+        send(b"s " + sid + b" " + address)
+        pn.state.onload(lambda: send(b"d " + address + b" " + sid))  # runs on the page's document_ready
 
     pn.state.on_session_created(report)
     return chan
