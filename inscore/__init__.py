@@ -28,7 +28,7 @@ smoother, the analysis); :mod:`inscore.evaluate` (metrics, consistency, Monte Ca
 panel, bokeh or the dashboard (``app``).
 
 Start-up: ``import inscore`` takes numpy, scipy.linalg and numba, which a run needs.
-scipy.stats, scipy.signal, scipy.optimize and allantools are imported inside the functions
+scipy.stats, scipy.signal and scipy.optimize are imported inside the functions
 that use them (the Allan tools and fits), so every ``inscore`` command, ``--help`` included,
 and every dashboard process starts without them. The chi-square bands and the whiteness
 test's p-value come from scipy.special, with scipy.stats' own formulas, because every

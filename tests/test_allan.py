@@ -120,3 +120,61 @@ def test_bad_arguments_are_one_sentence():
         still_errors(duration=-1)
     with pytest.raises(inscore.InscoreValueError, match="sensor = 'mag'"):
         still_error(sensor="mag")
+
+
+# --------------------------------------------------------------------------- numpy vs allantools
+def _series(kind: str, n: int, rng) -> np.ndarray:
+    """A rate series of ``kind``: white, white + random walk, or with an offset and a trend."""
+    w = rng.standard_normal(n)
+    if kind == "white":
+        return 1e-3 * w
+    if kind == "random walk":
+        return 1e-3 * w + 1e-5 * np.cumsum(rng.standard_normal(n))
+    return 3.0 + 1e-4 * w + 1e-7 * np.arange(n)      # offset and drift: the mean is removed
+
+
+@pytest.mark.parametrize("kind, n, tau0", [("white", 1_000, 1.0), ("random walk", 54_321, 0.01),
+                                           ("offset", 200_001, 0.005)])
+def test_numpy_oadev_is_allantools_oadev(kind, n, tau0):
+    allantools = pytest.importorskip("allantools")
+    from inscore.sensors.allan import oadev_of_rates
+
+    y = _series(kind, n, np.random.default_rng(n))
+    for m in (np.array([1, 2, 3, 4]), np.unique(np.geomspace(1, n // 3, 17).astype(int))):
+        _t, ref, _e, _n = allantools.oadev(y, rate=1 / tau0, data_type="freq", taus=m * tau0)
+        got = oadev_of_rates(y, tau0, m)
+        assert np.max(np.abs(got / ref - 1)) < 1e-12, (kind, m)
+
+
+def test_numpy_edf_is_allantools_greenhall_edf():
+    allantools = pytest.importorskip("allantools")
+    from inscore.sensors.allan import edf_greenhall
+
+    # every branch of Greenhall's case 2: the basic sum with m' = m and m' = inf, the table fit,
+    # and the basic sum of J_max terms
+    for alpha in (0, -1, -2):
+        for n in (100, 1_000, 123_457, 4_000_000):
+            for m in (1, 2, 3, 10, 33, 34, 100, 1_000, 30_000):
+                if 2 * m + 2 >= n:
+                    continue
+                ref = allantools.edf_greenhall(alpha=alpha, d=2, m=m, N=n, overlapping=True,
+                                               modified=False)
+                assert edf_greenhall(alpha, m, n) == pytest.approx(ref, rel=1e-12), (alpha, m, n)
+
+
+def test_the_allan_tools_run_without_allantools():
+    """allantools is a test extra: the engine's ADEV, edf and fit never import it."""
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['allantools'] = None\n"
+            "import numpy as np\n"
+            "import inscore\n"
+            "a, g = inscore.still_errors(duration=200.0)\n"
+            "c = inscore.allan_of_series(g, 0.01)\n"
+            "assert c.edf.min() > 0 and c.adev.min() > 0\n"
+            "rec = {'gyro': inscore.sensors.Series('gyro', 0.01 * np.arange(len(g)), g, 'g')}\n"
+            "print(inscore.fit_text(inscore.fit_recording(rec)['gyro']).splitlines()[0])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("gyro: tau")

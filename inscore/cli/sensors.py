@@ -140,7 +140,7 @@ def register(subparsers) -> None:
                                           "their sources and their Scenario fields.")
     s.set_defaults(func=_cmd_sensors)
     a = subparsers.add_parser("allan", help="Allan deviation of a still IMU of a grade",
-                              description="Overlapping Allan deviation (allantools) of the "
+                              description="Overlapping Allan deviation (NIST SP 1065) of the "
                                           "simulated accelerometer and gyro errors of a still IMU.")
     a.add_argument("--sensor", choices=list(SENSOR_GRADES), default=None, metavar="NAME",
                    help="IMU grade (default the lab's); see inscore sensors")

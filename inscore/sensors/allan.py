@@ -22,8 +22,10 @@ recursion (:func:`inscore.gauss_markov`), so the numbers are those of ``sim.a_m 
 (tested), without the truth, the aiding and the filter's memory: an hour at h = 0.001 s is
 3.6e6 samples of two series. Before the ADEV it is block-averaged to at most
 ``max_samples`` samples (a block mean of ``m`` samples is what the ADEV averages at
-``tau = m h`` anyway), and the overlapping ADEV is computed by allantools on octave-spaced
-``tau`` from the first block length to ``duration / 10``.
+``tau = m h`` anyway), and the overlapping ADEV (:func:`oadev_of_rates`, NIST SP 1065's
+estimator in numpy, checked against allantools) is computed on octave-spaced ``tau`` from the
+first block length to ``duration / 10``, with Greenhall's equivalent degrees of freedom
+(:func:`edf_greenhall`) for its confidence intervals.
 """
 
 from __future__ import annotations
@@ -40,8 +42,7 @@ from ..model.scenario import Scenario, step_count
 
 __all__ = ["GM_PEAK_RATIO", "GM_PEAK_TAU", "AllanCurve", "AllanResult", "adev_closed_form",
            "allan_deviation", "allan_of_series", "bias_instability_region", "block_length", "gm_bracket",
-           "gm_peak",
-           "edf_overlapping",
+           "edf_greenhall", "edf_overlapping", "gm_peak", "oadev_of_rates",
            "read_white_noise", "still_error", "still_errors", "taus_for"]
 
 
@@ -189,8 +190,8 @@ def block_length(n: int, h: float, max_samples: int) -> int:
 
 def edf_overlapping(n: int, m: np.ndarray, slope: np.ndarray) -> np.ndarray:
     """Equivalent degrees of freedom of the overlapping Allan variance (Greenhall's algorithm,
-    ``allantools.edf_greenhall``) for ``n`` samples at averaging factors ``m``, with the noise
-    type taken from the ADEV's local log-log slope (-1/2: white FM, 0: flicker, +1/2: random walk).
+    :func:`edf_greenhall`) for ``n`` samples at averaging factors ``m``, with the noise type
+    taken from the ADEV's local log-log slope (-1/2: white FM, 0: flicker, +1/2: random walk).
     """
     out = np.empty(len(m))
     for i, (mi, sl) in enumerate(zip(m, slope, strict=True)):
@@ -201,11 +202,101 @@ def edf_overlapping(n: int, m: np.ndarray, slope: np.ndarray) -> np.ndarray:
 
 @lru_cache(maxsize=4096)
 def _edf(alpha: int, m: int, n: int) -> float:
-    """Greenhall's edf, cached: it is a Python loop, and a dashboard asks the same again."""
-    import allantools  # imported here: start-up time (inscore/__init__.py)
+    """Greenhall's edf, cached: a dashboard asks the same again."""
+    return edf_greenhall(alpha, m, n)
 
-    return float(allantools.edf_greenhall(alpha=alpha, d=2, m=m, N=n, overlapping=True,
-                                          modified=False))
+
+#: Greenhall & Riley (2004), table 2, column d = 2 (the Allan variance): ``(a0, a1)`` by alpha.
+_GREENHALL_TABLE2 = {0: (2.0 / 3.0, 1.0 / 3.0), -1: (0.852, 0.375), -2: (1.079, 0.368)}
+_J_MAX = 100
+
+
+def _sw(t: np.ndarray, alpha: int) -> np.ndarray:
+    """Greenhall's eq. (7): the generalised autocovariance kernel of noise exponent ``alpha``."""
+    t = np.asarray(t, dtype=float)
+    at = np.abs(t)
+    if alpha == 2:
+        return -at
+    if alpha in (1, -1):
+        logt = np.log(np.where(at > 0, at, 1.0))
+        return np.where(at > 0, t ** (3 - alpha) * logt, 0.0)  # t^2 ln|t|, t^4 ln|t|
+    if alpha in (0, -2):
+        return at ** (3 - alpha)                                  # |t|^3, |t|^5
+    raise ValueError(f"alpha = {alpha} is outside 2 .. -2")
+
+
+def _sx(t: np.ndarray, F: float, alpha: int) -> np.ndarray:
+    """Eq. (8): the kernel after the frequency averaging of factor ``F`` (``inf``: none)."""
+    if math.isinf(F):
+        return _sw(t, alpha + 2)
+    return F ** 2 * (2 * _sw(t, alpha) - _sw(t - 1.0 / F, alpha) - _sw(t + 1.0 / F, alpha))
+
+
+def _sz(t: np.ndarray, F: float, alpha: int) -> np.ndarray:
+    """Eq. (9) for d = 2 (the second difference of the Allan variance)."""
+    return (6 * _sx(t, F, alpha) - 4 * _sx(t - 1.0, F, alpha) - 4 * _sx(t + 1.0, F, alpha)
+            + _sx(t - 2.0, F, alpha) + _sx(t + 2.0, F, alpha))
+
+
+def _basic_sum(J: float, M: float, S: float, F: float, alpha: int) -> float:
+    """Eq. (10): ``sz(0)^2 + (1 - J/M) sz(J/S)^2 + sum_{j=1}^{J-1} 2 (1 - j/M) sz(j/S)^2``."""
+    first = float(_sz(np.array(0.0), F, alpha)) ** 2
+    second = (1 - float(J) / float(M)) * float(_sz(np.array(float(J) / float(S)), F, alpha)) ** 2
+    j = np.arange(1, int(J), dtype=float)
+    third = float(np.sum(2 * (1.0 - j / float(M)) * _sz(j / float(S), F, alpha) ** 2)) if j.size else 0.0
+    return first + second + third
+
+
+def edf_greenhall(alpha: int, m: int, n: int) -> float:
+    """Equivalent degrees of freedom of the overlapping (unmodified) Allan variance of ``n``
+    samples at averaging factor ``m`` for power-law noise ``S_y(f) ~ f^alpha``, ``alpha`` in
+    0 (white FM), -1 (flicker FM), -2 (random-walk FM).
+
+    Greenhall & Riley, "Uncertainty of stability variances based on finite differences",
+    35th PTTI meeting (2004), case 2 (unmodified variances, ``alpha <= 0``), with ``d = 2``,
+    the estimator's stride ``S = m`` (overlapping) and the averaging factor ``F = m``: the
+    basic sum of eq. (10) when it has at most 100 terms, else the fits of table 2.
+    """
+    if alpha not in _GREENHALL_TABLE2:
+        raise InscoreValueError(f"alpha = {alpha!r} is not allowed: choose 0, -1 or -2.", "alpha")
+    d = 2
+    F = S = int(m)
+    L = m / F + m * d                       # length of the filter on the phase samples
+    M = 1 + math.floor(S * (n - L) / m)     # terms of the estimator
+    J = min(M, (d + 1) * S)
+    r = M / S
+    if J <= _J_MAX:
+        mp = float(m) if m * (d + 1) <= _J_MAX else math.inf
+        inv = _basic_sum(J, M, S, mp, alpha) / (float(_sz(np.array(0.0), mp, alpha)) ** 2 * M)
+    elif r > d + 1:
+        a0, a1 = _GREENHALL_TABLE2[alpha]
+        inv = (1.0 / r) * (a0 - a1 / r)
+    else:
+        mp = _J_MAX / r
+        inv = (_basic_sum(_J_MAX, _J_MAX, mp, math.inf, alpha)
+               / (float(_sz(np.array(0.0), math.inf, alpha)) ** 2 * _J_MAX))
+    return 1.0 / inv
+
+
+def oadev_of_rates(y: np.ndarray, tau0: float, m) -> np.ndarray:
+    """Overlapping Allan deviation of the rate samples ``y`` (every ``tau0`` s) at averaging
+    factors ``m``: the phase ``x_k = tau0 (y_1 + .. + y_k)`` (mean removed first, ``x_0 = 0``),
+    then ``sqrt(sum (x_{n+2m} - 2 x_{n+m} + x_n)^2 / (2 (N + 1 - 2m))) / (m tau0)`` (NIST SP 1065
+    eq. 11; the numbers of allantools' ``oadev(y, rate=1/tau0, data_type="freq")``, tested).
+    """
+    y = np.asarray(y, dtype=float)
+    x = np.concatenate([[0.0], np.cumsum(y - np.mean(y)) * tau0])
+    m = np.atleast_1d(np.asarray(m, dtype=np.int64))
+    if np.any(m < 1) or np.any(2 * m >= len(x)):
+        raise InscoreValueError(f"averaging factors must lie in 1 .. {(len(x) - 1) // 2} for "
+                                f"{len(y)} samples.", "m")
+    out = np.empty(len(m))
+    for i, mj in enumerate(m):
+        mj = int(mj)
+        n = len(x) - 2 * mj
+        v = x[2 * mj:] - 2 * x[mj:mj + n] + x[:n]
+        out[i] = np.sqrt(np.sum(v * v) / (2.0 * n)) / mj / tau0
+    return out
 
 
 @dataclass(frozen=True)
@@ -226,7 +317,7 @@ class AllanCurve:
 
 def allan_of_series(y: np.ndarray, h: float, max_samples: int = 400_000, per_octave: int = 1,
                     longest: float = 0.1, decimate: int | None = None) -> AllanCurve:
-    """Overlapping ADEV (allantools ``oadev``) of a rate series ``y`` sampled every ``h`` s.
+    """Overlapping ADEV (:func:`oadev_of_rates`) of a rate series ``y`` sampled every ``h`` s.
 
     ``y`` may also be a sequence of equally long recordings: their Allan variances are
     averaged (and their edf added). The series is block-averaged by ``decimate`` samples
@@ -265,7 +356,6 @@ def _oadev_levels(y: np.ndarray, tau0: float, m: np.ndarray) -> np.ndarray:
     ``m >= 32`` on the series block-averaged by ``b = 2^k`` (``m / b >= 16``), which keeps the
     estimate (successive overlapping terms are nearly equal) and costs ``N / b``: the sum over
     octaves is a few ``N`` instead of ``N`` per ``tau``."""
-    import allantools  # imported here: start-up time (inscore/__init__.py)
     out = np.empty(len(m))
     b = _level(m)
     yb, cur = y, 1
@@ -275,10 +365,7 @@ def _oadev_levels(y: np.ndarray, tau0: float, m: np.ndarray) -> np.ndarray:
             yb = 0.5 * (yb[0:2 * n2:2] + yb[1:2 * n2:2])
             cur *= 2
         sel = b == lev
-        mm = m[sel] // lev
-        _t, ad, _e, _n = allantools.oadev(yb, rate=1.0 / (tau0 * lev), data_type="freq",
-                                          taus=mm * tau0 * lev)
-        out[sel] = np.asarray(ad) ** 2
+        out[sel] = oadev_of_rates(yb, tau0 * lev, m[sel] // lev) ** 2
     return out
 
 
