@@ -78,7 +78,7 @@ from .sensors.grades import (
     datasheet_figures,
     sensor_grade,
 )
-from .sensors.recording import parse_recording, read_recording
+from .sensors.recording import parse_export, parse_recording, read_recording
 from .simulate import Simulation, simulate
 from .warmup import warm_up
 
@@ -143,6 +143,7 @@ __all__ = [
     "monte_carlo_series",
     "nees",
     "nis",
+    "parse_export",
     "parse_recording",
     "predict",
     "read_recording",

@@ -1,6 +1,11 @@
-"""inscore.cli.sensors and inscore.sensors.recording: the sensor commands, the phyphox layout, the fit."""
+"""inscore.cli.sensors and inscore.sensors.recording: the sensor commands, the phone apps'
+exports (phyphox's two layouts, three flavours and zip; Sensor Logger's CSVs and zip; real
+exports in tests/data), the fit."""
 
+import io
 import json
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,7 +14,11 @@ import inscore
 from inscore.cli import sensors as sensor_cli
 from inscore.sensors import SENSOR_GRADES
 from inscore.sensors.allan import still_errors
-from inscore.sensors.recording import Series, read_recording
+from inscore.sensors.recording import Series, parse_export, parse_recording, read_recording
+
+DATA = Path(__file__).parent / "data"
+REAL_PHYPHOX = DATA / "phyphox-gyroscope" / "Raw Data.csv"
+REAL_LOGGER = [DATA / "sensor-logger" / "Accelerometer.csv", DATA / "sensor-logger" / "Gyroscope.csv"]
 
 PHYPHOX_HEADER = ('"Time (s)","Acceleration x (m/s^2)","Acceleration y (m/s^2)",'
                   '"Acceleration z (m/s^2)"')
@@ -168,3 +177,132 @@ def test_grade_fields_for_run():
     assert sensor_cli.grade_fields() == {}
     with pytest.raises(inscore.InscoreValueError, match="sensor = 'nope'"):
         sensor_cli.grade_fields("nope")
+
+
+# --------------------------------------------------------------------------- the apps' exports
+def rows(t, *cols, sep=",", comma=False):
+    out = []
+    for row in zip(t, *cols, strict=True):
+        text = sep.join(f"{v:.9E}" for v in row)
+        out.append(text.replace(".", ",") if comma else text)
+    return "\n".join(out) + "\n"
+
+
+def still(n=400, h=0.01, seed=0):
+    rng = np.random.default_rng(seed)
+    return np.arange(n) * h, 1e-3 * rng.standard_normal(n), 1e-4 * rng.standard_normal(n)
+
+
+@pytest.mark.parametrize("flavour", ["comma", "tab", "semicolon"])
+def test_phyphox_current_layout_one_file_per_sensor(tmp_path, flavour):
+    """phyphox's current export: "Time (s)","X (rad/s)",... in Gyroscope.csv and "X (m/s^2)"
+    in Accelerometer.csv (the unit tells the sensor), in each of its three CSV flavours."""
+    t, a, g = still()
+    sep = {"comma": ",", "tab": "\t", "semicolon": ";"}[flavour]
+    comma = flavour == "semicolon"
+    head = sep.join(f'"{c}"' for c in ("Time (s)", "X (rad/s)", "Y (rad/s)", "Z (rad/s)"))
+    (tmp_path / "Gyroscope.csv").write_text(head + "\n" + rows(t, g, 2 * g, 3 * g, sep=sep, comma=comma))
+    head = sep.join(f'"{c}"' for c in ("Time (s)", "X (m/s^2)", "Y (m/s^2)", "Z (m/s^2)"))
+    (tmp_path / "Accelerometer.csv").write_text(head + "\n" + rows(t, a, a, a + 9.81, sep=sep, comma=comma))
+    rec = read_recording([tmp_path / "Accelerometer.csv", tmp_path / "Gyroscope.csv"], axis="y")
+    assert np.allclose(rec["gyro"].y, 2 * g, rtol=1e-8) and np.allclose(rec["accel"].y, a, rtol=1e-8)
+    assert rec["gyro"].source == "Gyroscope.csv: Y (rad/s)" and rec["gyro"].h == pytest.approx(0.01)
+    # the unit decides, not the file name: a renamed file still reads as a gyro
+    (tmp_path / "Gyroscope.csv").rename(tmp_path / "still.csv")
+    assert set(read_recording(tmp_path / "still.csv")) == {"gyro"}
+
+
+def test_linear_acceleration_and_units_are_converted(tmp_path):
+    t, a, g = still()
+    p = tmp_path / "Raw Data.csv"
+    p.write_text('"Time (s)","Linear Acceleration x (m/s^2)","Linear Acceleration y (m/s^2)",'
+                 '"Linear Acceleration z (m/s^2)","Absolute acceleration (m/s^2)"\n'
+                 + rows(t, a, a, a, np.abs(a)))
+    assert np.allclose(read_recording(p)["accel"].y, a)
+    p.write_text("Time (ms),X (deg/s),X (g)\n" + rows(1000 * t, np.degrees(g), a / 9.80665))
+    rec = read_recording(p)
+    assert np.allclose(rec["gyro"].y, g) and np.allclose(rec["accel"].y, a)
+    assert rec["gyro"].h == pytest.approx(0.01)
+
+
+def test_sensor_logger_csv_the_file_name_tells_the_sensor(tmp_path):
+    t, a, g = still()
+    ns = 1_760_565_906_248_623_000 + np.round(t * 1e9)
+    body = "".join(f"{int(n)},{s:.9f},{z:.9g},{y:.9g},{x:.9g}\n"
+                   for n, s, z, y, x in zip(ns, t + 0.1, 3 * g, 2 * g, g, strict=True))
+    (tmp_path / "Gyroscope.csv").write_text("time,seconds_elapsed,z,y,x\n" + body)
+    rec = read_recording(tmp_path / "Gyroscope.csv", axis="x")
+    assert np.allclose(rec["gyro"].y, g) and np.allclose(rec["gyro"].t, t + 0.1)
+    assert np.allclose(read_recording(tmp_path / "Gyroscope.csv", axis="z")["gyro"].y, 3 * g)
+    # Sensor Logger's older header names the sensor and the unit in the column
+    (tmp_path / "old.csv").write_text("time,seconds_elapsed,GYROSCOPE Z (rad/s),GYROSCOPE Y (rad/s),"
+                                      "GYROSCOPE X (rad/s)\n" + body)
+    assert np.allclose(read_recording(tmp_path / "old.csv")["gyro"].y, g)
+    # without a unit and under another name, nothing tells the sensor: one sentence says so
+    (tmp_path / "Gyroscope.csv").rename(tmp_path / "still.csv")
+    with pytest.raises(inscore.InscoreValueError, match="no unit.*name the file Accelerometer.csv"):
+        read_recording(tmp_path / "still.csv")
+    # gravity (m/s^2, but the phone's filtered estimate) and other sensors are refused
+    (tmp_path / "Gravity.csv").write_text('"Time (s)","X (m/s^2)","Y (m/s^2)","Z (m/s^2)"\n'
+                                          + rows(t, a, a, a))
+    with pytest.raises(inscore.InscoreValueError, match="gravity estimate"):
+        read_recording(tmp_path / "Gravity.csv")
+    (tmp_path / "Magnetometer.csv").write_text("time,seconds_elapsed,z,y,x\n" + body)
+    with pytest.raises(inscore.InscoreValueError, match="another sensor"):
+        read_recording(tmp_path / "Magnetometer.csv")
+
+
+def zipped(members: dict[str, bytes]) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    return buf.getvalue()
+
+
+def test_zip_exports_are_read_member_by_member(tmp_path):
+    """phyphox's zip (one CSV per sensor and meta/) and Sensor Logger's zip (its real files and
+    the sensors it adds: Gravity, Magnetometer, Metadata) give the accelerometer and the gyro."""
+    t, a, g = still()
+    phyphox = zipped({
+        "Accelerometer.csv": ('"Time (s)","X (m/s^2)","Y (m/s^2)","Z (m/s^2)"\n' + rows(t, a, a, a)).encode(),
+        "Gyroscope.csv": ('"Time (s)","X (rad/s)","Y (rad/s)","Z (rad/s)"\n' + rows(t, g, g, g)).encode(),
+        "Magnetometer.csv": '"Time (s)","X (µT)","Y (µT)","Z (µT)"\n0,1,2,3\n'.encode(),
+        "meta/device.csv": b'"property","value"\n"deviceModel","phone"\n',
+        "meta/time.csv": b'"event","experiment time"\n"START",0\n'})
+    p = tmp_path / "Acceleration and gyro 2025-01-01.zip"
+    p.write_bytes(phyphox)
+    rec = read_recording(p)
+    assert np.allclose(rec["accel"].y, a) and np.allclose(rec["gyro"].y, g)
+    assert rec["gyro"].source.startswith("Acceleration and gyro 2025-01-01.zip/Gyroscope.csv")
+    logger = {f.name: f.read_bytes() for f in REAL_LOGGER}
+    logger["Gravity.csv"] = logger["Accelerometer.csv"]
+    logger["Magnetometer.csv"] = logger["Gyroscope.csv"]
+    logger["Metadata.csv"] = b"version,device name,recording time\n3,iPhone,2025\n"
+    rec = parse_export(zipped(logger), "2025-10-16_sensorlogger.zip")   # a zip told by its bytes
+    direct = read_recording(REAL_LOGGER)
+    for key in ("accel", "gyro"):
+        assert np.array_equal(rec[key].y, direct[key].y), key
+    with pytest.raises(inscore.InscoreValueError, match="no accelerometer or gyro CSV"):
+        parse_export(zipped({"Location.csv": b"time,seconds_elapsed,latitude\n1,0,5\n"}), "gps.zip")
+    with pytest.raises(inscore.InscoreValueError, match="not a readable zip"):
+        parse_export(b"PK\x03\x04 truncated", "broken.zip")
+    with pytest.raises(inscore.InscoreValueError, match="not a text file"):
+        parse_recording(b"\x89PNG\r\n\x1a\n\0\0\0", "photo.csv")
+
+
+def test_real_exports_are_read_and_fitted(capsys):
+    """Two real exports (tests/data/README.md gives their sources and licences): phyphox's
+    older layout and Sensor Logger's CSVs, read and fitted by the command."""
+    rec = read_recording(REAL_PHYPHOX)
+    assert set(rec) == {"gyro"} and len(rec["gyro"].t) == 1170
+    assert rec["gyro"].h == pytest.approx(0.00997, rel=1e-3)
+    assert rec["gyro"].y[0] == pytest.approx(1.419502217e-2)
+    logger = read_recording(REAL_LOGGER)
+    assert set(logger) == {"accel", "gyro"} and len(logger["gyro"].t) == 1038
+    assert logger["gyro"].y[0] == pytest.approx(-0.539340615272522)   # the x column, not the first
+    assert logger["gyro"].t[0] == pytest.approx(0.103623046875)       # seconds_elapsed
+    for paths in ([REAL_PHYPHOX], REAL_LOGGER):
+        assert sensor_cli.main(["fit-sensor", *map(str, paths)]) == 0
+        out = capsys.readouterr().out
+        assert "q3 (white)" in out and "ARW" in out

@@ -72,7 +72,7 @@ def _fit_upload(name: str, data: bytes):
     """The recording and fit of an upload, kept for the last few distinct files."""
     key = hashlib.sha1(name.encode() + b"\0" + data).hexdigest()
     if key not in _FITS:
-        rec = inscore.parse_recording(data.decode("utf-8", errors="replace"), name)
+        rec = inscore.parse_export(data, name)
         if len(_FITS) >= 4:
             _FITS.pop(next(iter(_FITS)))
         _FITS[key] = (rec, inscore.fit_recording(rec))

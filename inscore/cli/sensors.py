@@ -153,14 +153,15 @@ def register(subparsers) -> None:
                    help="write tau, ADEV, closed form and edf per sensor")
     a.set_defaults(func=_cmd_allan)
     f = subparsers.add_parser("fit-sensor", help="fit q_white, q_bias, T to a still recording",
-                              description="Read a static IMU recording (phyphox CSV export, or "
-                                          "t,a,omega), compute its Allan deviation and fit white "
-                                          "noise plus a Gauss-Markov bias; print the fit with "
-                                          "95% intervals and the Scenario fields as JSON.")
+                              description="Read a static IMU recording (phyphox's or Sensor "
+                                          "Logger's CSV or zip export, or t,a,omega), compute its "
+                                          "Allan deviation, read its IEEE figures and fit white "
+                                          "noise plus a Gauss-Markov bias; print the figures, the "
+                                          "fit with 95% intervals and the Scenario fields as JSON.")
     f.add_argument("recording", nargs="+", type=Path,
-                   help="CSV file(s): one with both sensors, or phyphox's Accelerometer.csv and "
-                        "Gyroscope.csv")
-    f.add_argument("--axis", choices=AXES, default="x", help="phyphox axis to read (default x)")
+                   help="CSV or zip file(s): an export's zip, one CSV with both sensors, or "
+                        "Accelerometer.csv and Gyroscope.csv")
+    f.add_argument("--axis", choices=AXES, default="x", help="axis to read (default x)")
     f.add_argument("--tau-max", type=_positive, default=None, metavar="S",
                    help="longest averaging time, s (default a tenth of the recording)")
     f.add_argument("--out", type=Path, default=None, metavar="FILE.json",

@@ -33,7 +33,7 @@ from .grades import (
     datasheet_figures,
     sensor_grade,
 )
-from .recording import AXES, Series, parse_recording, read_recording
+from .recording import AXES, Series, parse_export, parse_recording, read_recording
 
 __all__ = [
     "AIDING_GRADES",
@@ -59,6 +59,7 @@ __all__ = [
     "fit_allan",
     "fit_recording",
     "fit_text",
+    "parse_export",
     "parse_recording",
     "read_recording",
     "read_white_noise",
