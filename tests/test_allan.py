@@ -178,3 +178,93 @@ def test_the_allan_tools_run_without_allantools():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("gyro: tau")
+
+
+# --------------------------------------------------------------------------- the IEEE readings
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+def _flicker(n: int, h: float, B: float, rng) -> np.ndarray:
+    """Flicker rate noise of bias instability ``B``: two-sided PSD ``B^2 / (2 pi f)`` (IEEE Std
+    952, C.1.3), i.e. one-sided ``B^2 / (pi f)``, shaped in the frequency domain."""
+    f = np.fft.rfftfreq(n, h)
+    S = np.zeros_like(f)
+    S[1:] = B ** 2 / (math.pi * f[1:])
+    X = np.sqrt(S * n / (2 * h)) * (rng.standard_normal(len(f)) + 1j * rng.standard_normal(len(f)))
+    return np.fft.irfft(X / math.sqrt(2), n)
+
+
+def test_ieee_readings_recover_white_flicker_and_random_walk():
+    """Known parts: white noise N (ADEV N / sqrt(tau)), flicker B (floor 0.664 B), rate random
+    walk K (K sqrt(tau / 3)); four 58-hour recordings at 10 Hz, their Allan variances averaged.
+    The readings recover N within 5 %, B within 10 % and K within 25 % (the IEEE readings are
+    biased up by the neighbouring terms where the lines meet: about 3 %, 6 % and 12 % here)."""
+    from inscore.sensors.allan import ieee_readings
+
+    h, n, N, B, K = 0.1, 2 ** 21, 2e-4, 2e-4, 1e-5
+    ys = []
+    for k in range(4):
+        rng = np.random.default_rng([27, k])
+        ys.append(N / math.sqrt(h) * rng.standard_normal(n) + _flicker(n, h, B, rng)
+                  + K * math.sqrt(h) * np.cumsum(rng.standard_normal(n)))
+    r = ieee_readings(inscore.allan_of_series(ys, h, max_samples=10 ** 7, longest=0.2))
+    assert r.noise_density == pytest.approx(N, rel=0.05)
+    assert r.bias_instability == pytest.approx(B, rel=0.10) and r.bias_is_floor
+    assert 5 < r.bias_tau < 500          # between the white and the random-walk lines
+    assert r.rate_random_walk == pytest.approx(K, rel=0.25)
+    assert r.bent_below is None          # nothing filtered
+    # white noise alone: no floor (the curve still falls) and no +1/2 line
+    w = ieee_readings(inscore.allan_of_series(N / math.sqrt(h) * np.random.default_rng(1)
+                                              .standard_normal(2 ** 18), h, longest=0.2))
+    assert w.noise_density == pytest.approx(N, rel=0.02)
+    assert not w.bias_is_floor and w.rate_random_walk is None
+
+
+def test_filtered_short_taus_are_detected_and_left_out():
+    """A phone's low-pass filter (here first order, 3 samples) puts the shortest taus under the
+    -1/2 line; the reading detects them, reads N past them (within 5 %), the fit leaves them out
+    and its text says so."""
+    from scipy.signal import lfilter
+
+    from inscore.sensors.allan import ieee_readings
+
+    h, N = 0.01, 1e-3
+    y = lfilter([0.3], [1, -0.7], N / math.sqrt(h) * np.random.default_rng(5).standard_normal(2 ** 19))
+    r = ieee_readings(inscore.allan_of_series(y, h))
+    assert r.bent_kind == "flatter" and 0.05 <= r.bent_below <= 1.0
+    assert r.noise_density == pytest.approx(N, rel=0.05)
+    t = np.arange(len(y)) * h
+    fit = inscore.fit_recording({"gyro": inscore.sensors.Series("gyro", t, y, "filtered")})["gyro"]
+    assert fit.tau_min == r.bent_below and fit.q_white.value == pytest.approx(N ** 2, rel=0.1)
+    text = inscore.fit_text(fit)
+    assert f"below {r.bent_below:.3g} s the curve lies under the -1/2 line" in text
+    assert "left out of the noise density and of the fit" in text
+
+
+def test_ieee_readings_of_a_published_example():
+    """allantools' pink-frequency test vector (tests/data/allantools-pink, LGPL-3.0) and the
+    overlapping ADEV Stable32 published for it: our curve is Stable32's within 0.1 %, and the
+    bias instability read on ours is the one read on Stable32's table within 10 % (a flicker
+    floor: no -1/2 line at the short taus, no +1/2 line)."""
+    from inscore.sensors.allan import AllanCurve, ieee_readings, oadev_of_rates
+
+    y = np.loadtxt(DATA / "allantools-pink" / "pink_frequency.txt")
+    s32 = np.loadtxt(DATA / "allantools-pink" / "s32_oadev_octave.txt")   # AF, tau, #, alpha, min, sigma, max
+    m, published = s32[:, 0].astype(int), s32[:, 5]
+    ours = oadev_of_rates(y, 1.0, m)
+    assert np.max(np.abs(ours / published - 1)) < 1e-3
+    edf = np.full(len(m), 100.0)
+    r = ieee_readings(AllanCurve(m * 1.0, ours, edf))
+    ref = ieee_readings(AllanCurve(m * 1.0, published, edf))
+    assert r.bias_is_floor and r.bias_instability == pytest.approx(ref.bias_instability, rel=0.10)
+    assert r.bias_instability == pytest.approx(published[:7].mean() / 0.664, rel=0.10)
+    assert r.noise_density is None and r.rate_random_walk is None
+
+
+def test_the_fit_says_what_its_chi2_means():
+    from inscore.sensors.fit import chi2_text
+
+    assert "within their own scatter" in chi2_text(11.6, 12)
+    bad = chi2_text(971, 12)
+    assert "about 9 times their own scatter" in bad and "12 ± 4.9" in bad
+    assert "no degrees of freedom" in chi2_text(0.0, 0)

@@ -18,8 +18,8 @@ import numpy as np
 
 from ..model.errors import InscoreValueError
 from ..model.scenario import Scenario
-from ..sensors.allan import allan_deviation, read_white_noise
-from ..sensors.fit import fit_recording, fit_text
+from ..sensors.allan import allan_deviation, ieee_readings, read_white_noise
+from ..sensors.fit import fit_recording, fit_text, readings_text
 from ..sensors.grades import AIDING_GRADES, SENSOR_GRADES, aiding_grade, datasheet_figures, sensor_grade
 from ..sensors.recording import AXES, read_recording
 
@@ -99,6 +99,7 @@ def _cmd_allan(ns: argparse.Namespace) -> int:
         read = read_white_noise(c.tau, c.adev)
         print(f"  {name}: -1/2 line at tau = 1 s {read:.4g} SI = {read * conv:.4g} {unit} "
               f"(datasheet {ds:.4g} {unit}; ratio {read / nd:.3f})")
+        print("\n".join("  " + line for line in readings_text(ieee_readings(c), name)))
     if ns.out is not None:
         cols = {"tau": r.accel.tau, "accel_adev": r.accel.adev,
                 "accel_closed_form": r.closed_form("accel"), "accel_edf": r.accel.edf,

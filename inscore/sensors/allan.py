@@ -40,7 +40,9 @@ from ..discretize import gauss_markov
 from ..model.errors import InscoreValueError
 from ..model.scenario import Scenario, step_count
 
-__all__ = ["GM_PEAK_RATIO", "GM_PEAK_TAU", "AllanCurve", "AllanResult", "adev_closed_form",
+__all__ = ["BENT_LIMIT", "FLICKER_FLOOR_RATIO", "GM_PEAK_RATIO", "GM_PEAK_TAU", "MIN_EDF_FLOOR",
+           "RRW_READ_TAU", "SLOPE_TOLERANCE",
+           "AllanCurve", "IEEEReadings", "ieee_readings", "AllanResult", "adev_closed_form",
            "allan_deviation", "allan_of_series", "bias_instability_region", "block_length", "gm_bracket",
            "edf_greenhall", "edf_overlapping", "gm_peak", "oadev_of_rates",
            "read_white_noise", "still_error", "still_errors", "taus_for"]
@@ -456,3 +458,126 @@ def bias_instability_region(q_white: float, q_bias: float, T: float, tau_max: fl
     if idx.size == 0:
         return None
     return float(tau[idx[0]]), float(tau[idx[-1]]), float(ad[idx].max())
+
+
+# --------------------------------------------------------------------------- the IEEE readings
+#: ``sqrt(2 ln 2 / pi)``: a flicker floor's ADEV over its bias instability (IEEE Std 952, C.1.3).
+FLICKER_FLOOR_RATIO = 0.6642824702679597
+#: The tau (s) at which the +1/2 line is read as the rate random walk K (IEEE Std 952, C.1.4).
+RRW_READ_TAU = 3.0
+#: How far a segment's log-log slope may stray from -1/2 and still count as that line (twice
+#: as far from +1/2: the long taus where a rate random walk shows have few degrees of freedom).
+SLOPE_TOLERANCE = 0.05
+#: The shortest taus a sensor's own filtering may bend: the -1/2 line must start within this
+#: many times the curve's first tau (six octaves) to be read as the white noise.
+BENT_LIMIT = 64.0
+#: The degrees of freedom a local minimum needs to count as the curve's flat minimum.
+MIN_EDF_FLOOR = 20.0
+
+
+@dataclass(frozen=True)
+class IEEEReadings:
+    r"""The figures IEEE Std 952 (annex C) reads off one sensor's Allan curve, in SI.
+
+    * ``noise_density`` ``N``: the -1/2 line ``N / sqrt(tau)`` fitted (slope fixed, weighted by
+      edf) to the points where the curve first has that slope (within :data:`BENT_LIMIT` of its
+      first tau), read at ``tau = 1 s`` (m/s^2/sqrt(Hz) or rad/s/sqrt(Hz)); ``white_taus`` the
+      range fitted. ``None`` when the short taus never have that slope.
+    * ``bent_below``: the shortest taus, below this one, depart from -1/2 before the curve first
+      takes that slope -- the sensor's own low-pass filtering or decimation (the curve lies
+      under the -1/2 line there: its slope is shallower; ``bent_kind`` ``"flatter"``), or a
+      slope steeper than -1/2 (``"steeper"``: quantization); they are left out of ``N`` (and
+      of the fit, :func:`inscore.sensors.fit.fit_recording`). ``None``: no such taus.
+    * ``bias_instability`` ``B``: the curve's flat minimum over 0.664 (the flicker floor
+      ``ADEV = sqrt(2 ln 2 / pi) B``), at ``bias_tau``: its lowest interior local minimum with
+      at least :data:`MIN_EDF_FLOOR` degrees of freedom, else its lowest point.
+      ``bias_is_floor`` is False when that lowest point is the last and the curve still falls
+      there: ``B`` is then an upper bound. ``None`` when the curve rises from its first tau (a
+      recording in motion, not still).
+    * ``rate_random_walk`` ``K``: the +1/2 line ``K sqrt(tau / 3)`` fitted where the curve
+      rises with that slope (over at least two octaves' segments) after its minimum, read at
+      tau = 3 s; ``None`` when it never does.
+    """
+
+    noise_density: float | None
+    white_taus: tuple[float, float] | None
+    bent_below: float | None
+    bent_kind: str | None
+    bias_instability: float | None
+    bias_tau: float | None
+    bias_is_floor: bool
+    rate_random_walk: float | None
+    rrw_taus: tuple[float, float] | None
+
+
+def _runs(mask: np.ndarray, least: int = 2) -> list[tuple[int, int]]:
+    """``(first point, last point)`` of each run of at least ``least`` true segments."""
+    out, i = [], 0
+    while i < len(mask):
+        if mask[i]:
+            k = i
+            while k < len(mask) and mask[k]:
+                k += 1
+            if k - i >= least:
+                out.append((i, k))
+            i = k
+        else:
+            i += 1
+    return out
+
+
+def _segment_slopes(tau: np.ndarray, adev: np.ndarray) -> np.ndarray:
+    return np.diff(np.log(adev)) / np.diff(np.log(tau))
+
+
+def ieee_readings(curve: AllanCurve, tol: float = SLOPE_TOLERANCE) -> IEEEReadings:
+    """The IEEE readings of ``curve`` (:class:`IEEEReadings`); ``tol`` is how far a segment's
+    slope may be from -1/2 and still count as that line (``4 tol`` from +1/2)."""
+    tau, adev = np.asarray(curve.tau, float), np.asarray(curve.adev, float)
+    w = np.asarray(curve.edf, float) if curve.edf is not None else np.ones(len(tau))
+    n = len(tau)
+    if n < 2:
+        return IEEEReadings(None, None, None, None, None, None, False, None, None)
+    sl = _segment_slopes(tau, adev)
+    white = np.abs(sl + 0.5) <= tol
+    k0 = int(np.argmax(white)) if white.any() else None
+    if k0 is not None and tau[k0] > BENT_LIMIT * tau[0] * (1 + 1e-9):
+        k0 = None                      # a -1/2 slope only at long taus is no white-noise line
+    bent_below = bent_kind = None
+    nd = white_taus = None
+    if k0 is not None:
+        if k0 > 0:
+            bent_below = float(tau[k0])
+            bent_kind = "flatter" if np.mean(sl[:k0]) > -0.5 else "steeper"
+        k1 = k0
+        while k1 < len(sl) and white[k1]:
+            k1 += 1                        # points k0 .. k1 lie on the -1/2 line
+        i = slice(k0, k1 + 1)
+        nd = float(np.exp(np.average(np.log(adev[i]) + 0.5 * np.log(tau[i]), weights=w[i])))
+        white_taus = (float(tau[k0]), float(tau[k1]))
+    start = k0 or 0
+    # the flat minimum: the lowest interior local minimum among well-determined points (a
+    # long-tau point of few degrees of freedom scatters into spurious minima); without one,
+    # the lowest point: an upper bound when the curve still falls there
+    idx = np.arange(start + 1, n - 1)
+    local = idx[(adev[idx] <= adev[idx - 1]) & (adev[idx] <= adev[idx + 1]) & (w[idx] >= MIN_EDF_FLOOR)]
+    if local.size:
+        j = int(local[np.argmin(adev[local])])
+        falling = False
+    else:
+        j = start + int(np.argmin(adev[start:]))
+        falling = j == n - 1 and sl[-1] < -0.25
+    # a minimum at the first tau of a curve that then rises is no floor: nothing to read
+    bias = None if j == start and sl[start] > 0.25 else float(adev[j] / FLICKER_FLOOR_RATIO)
+    rrw = rrw_taus = None
+    if j < n - 1:
+        rising = np.abs(sl[j:] - 0.5) <= 4 * tol   # the long taus scatter: a wider band
+        runs = _runs(rising)
+        if runs:                                   # the first run of >= 2 segments: a +1/2 line
+            r0, r1 = (j + a for a in runs[0])
+            i = slice(r0, r1 + 1)
+            rrw = float(np.exp(np.average(np.log(adev[i]) - 0.5 * np.log(tau[i] / RRW_READ_TAU),
+                                          weights=w[i])))
+            rrw_taus = (float(tau[r0]), float(tau[r1]))
+    return IEEEReadings(nd, white_taus, bent_below, bent_kind, bias, float(tau[j]),
+                        bias is not None and not falling, rrw, rrw_taus)
