@@ -306,3 +306,26 @@ def test_real_exports_are_read_and_fitted(capsys):
         assert sensor_cli.main(["fit-sensor", *map(str, paths)]) == 0
         out = capsys.readouterr().out
         assert "q3 (white)" in out and "ARW" in out
+
+
+def test_fit_sensor_progress_bar_only_when_asked(capsys):
+    """Off a terminal (the tests' captured output) the bar is shown only with --progress: a
+    line per step, up to 100 %; the figures on stdout are the same either way."""
+    assert sensor_cli.main(["fit-sensor", *map(str, REAL_LOGGER)]) == 0
+    quiet = capsys.readouterr()
+    assert quiet.err == ""
+    assert sensor_cli.main(["fit-sensor", *map(str, REAL_LOGGER), "--progress"]) == 0
+    loud = capsys.readouterr()
+    lines = loud.err.strip().splitlines()
+    assert lines[-1].startswith("gyro fit: 100%") and any(ln.startswith("parsing:") for ln in lines)
+    assert loud.out == quiet.out
+
+
+def test_read_recording_reports_progress(tmp_path):
+    t, a, g = still(n=20_000)
+    p = tmp_path / "Gyroscope.csv"
+    p.write_text('"Time (s)","X (rad/s)","Y (rad/s)","Z (rad/s)"\n' + rows(t, g, g, g))
+    seen = []
+    read_recording(p, progress=lambda f, what: seen.append((f, what)))
+    fractions = [f for f, _ in seen]
+    assert fractions and fractions == sorted(fractions) and 0 < fractions[-1] <= 1.0

@@ -23,7 +23,7 @@ from ..sensors.fit import fit_recording, fit_text, readings_text
 from ..sensors.grades import AIDING_GRADES, SENSOR_GRADES, aiding_grade, datasheet_figures, sensor_grade
 from ..sensors.recording import AXES, read_recording
 
-__all__ = ["add_grade_arguments", "grade_fields", "main", "register"]
+__all__ = ["FitProgress", "add_grade_arguments", "grade_fields", "main", "register"]
 
 
 # --------------------------------------------------------------------------- run --sensor/--aiding
@@ -112,9 +112,55 @@ def _cmd_allan(ns: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- inscore fit-sensor
+class FitProgress:
+    """A :mod:`tqdm` bar on ``stream`` (default stderr) for ``fit-sensor``: reading and parsing
+    the files take the first :attr:`READ_SHARE` of it, the Allan deviations and fits the rest.
+    Call :meth:`reading` and :meth:`fitting` as the two progress callbacks. On a terminal it
+    redraws in place; elsewhere (``--progress`` into a file or a log) it writes a line about
+    every 10 %."""
+
+    READ_SHARE = 0.8
+
+    def __init__(self, stream=None):
+        from tqdm import tqdm  # imported here: start-up time (inscore/__init__.py)
+
+        from .sweep import _Lines  # the sweep's: each redraw a line of its own off a terminal
+
+        stream = stream or sys.stderr
+        tty = getattr(stream, "isatty", lambda: False)()
+        self._bar = tqdm(total=100, desc="reading", file=stream if tty else _Lines(stream),
+                         dynamic_ncols=tty,
+                         ascii=not tty, mininterval=0.1 if tty else 0.0, miniters=1 if tty else 10,
+                         bar_format="{desc}: {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]")
+
+    def _to(self, fraction: float, what: str) -> None:
+        n = round(100 * min(max(fraction, 0.0), 1.0))
+        self._bar.set_description_str(what, refresh=False)
+        if n > self._bar.n:
+            self._bar.update(n - self._bar.n)
+
+    def reading(self, fraction: float, what: str) -> None:
+        """Progress of :func:`inscore.read_recording`."""
+        self._to(self.READ_SHARE * fraction, what)
+
+    def fitting(self, fraction: float, what: str) -> None:
+        """Progress of :func:`inscore.fit_recording`."""
+        self._to(self.READ_SHARE + (1 - self.READ_SHARE) * fraction, what)
+
+    def close(self) -> None:
+        """End the bar's line."""
+        self._bar.close()
+
+
 def _cmd_fit(ns: argparse.Namespace) -> int:
-    rec = read_recording(ns.recording, axis=ns.axis)
-    fits = fit_recording(rec, ns.tau_max)
+    show = ns.progress or getattr(sys.stderr, "isatty", lambda: False)()
+    bar = FitProgress() if show else None
+    try:
+        rec = read_recording(ns.recording, axis=ns.axis, progress=bar and bar.reading)
+        fits = fit_recording(rec, ns.tau_max, progress=bar and bar.fitting)
+    finally:
+        if bar is not None:
+            bar.close()
     fields: dict[str, float] = {}
     names = ", ".join(str(p) for p in ns.recording)
     print(f"inscore fit-sensor: {names} (axis {ns.axis}); 95% intervals in brackets")
@@ -167,6 +213,9 @@ def register(subparsers) -> None:
                    help="longest averaging time, s (default a tenth of the recording)")
     f.add_argument("--out", type=Path, default=None, metavar="FILE.json",
                    help="write the Scenario fields (q1, q2, T1, q3, q4, T2) as JSON")
+    f.add_argument("--progress", action="store_true",
+                   help="show the progress bar on stderr even when it is not a terminal (on a "
+                        "terminal it is always shown)")
     f.set_defaults(func=_cmd_fit)
 
 
