@@ -89,24 +89,48 @@ def test_length_control_reruns_and_changes_the_recording(view):
 
 
 def test_upload_is_fitted_and_bad_uploads_are_one_sentence(view):
+    """An upload (what app.server.upload hands to the tab) is parsed and fitted; a bad or too big
+    file is one sentence; names and headers from the file are shown escaped."""
     v, ctx = view
     sc = inscore.SENSOR_GRADES["gis-low"].scenario(h=0.05)
     a, g = still_errors(sc, seed=2, duration=150.0)
     t = np.arange(len(a)) * sc.h
     text = "t,a,omega\n" + "".join(f"{x:.5f},{y:.6e},{z:.6e}\n" for x, y, z in zip(t, a, g, strict=True))
-    assert len(text) < UPLOAD_LIMIT_BYTES
-    v.upload.filename = "still.csv"
-    v.upload.value = text.encode()
-    assert ctx.reruns == 1
+    assert "fitted" in v.receive_upload("still <b>1</b>.csv", text.encode())
     v.show(v.prepare(run_like(inscore.Scenario(duration=5.0))))
-    assert "q1 (white)" in v.fit_out.object and "Scenario fields" in v.fit_out.object
+    out = v.fit_out.object
+    assert "q1 (white)" in out and "Scenario fields" in out and "IEEE Std 952 readings" in out
+    assert "still &lt;b&gt;1&lt;/b&gt;.csv" in out and "<b>1</b>" not in out
     assert len(v._src["accel"]["rec"].data["tau"]) > 3
-    v.upload.filename = "bad.csv"
-    v.upload.value = b"time,x\n0,1\n"
+    v.receive_upload("bad.csv", b'time,"<img src=x onerror=alert(1)>"\n0,1\n')
     v.show(v.prepare(run_like(inscore.Scenario(duration=5.0))))
-    assert "not fitted" in v.fit_out.object and "no time column" in v.fit_out.object
-    assert "\n" not in v.fit_out.object.split("not fitted:** ")[1]
-    v.upload.filename = "big.csv"
-    v.upload.value = b"t,a\n" + b"0,0\n" * (UPLOAD_LIMIT_BYTES // 4)
+    out = v.fit_out.object
+    assert "not fitted" in out and "no time column" in out and "<img" not in out and "&lt;img" in out
+    assert "\n" not in out
+    assert v._src["accel"]["rec"].data["tau"] == []        # the last upload's (none) on screen
+    v.receive_upload("big.csv", b"t,a\n" + b"0,0\n" * (UPLOAD_LIMIT_BYTES // 4 + 1))
     v.show(v.prepare(run_like(inscore.Scenario(duration=5.0))))
     assert "over the upload limit" in v.fit_out.object
+
+
+def test_a_zip_export_is_fitted(view):
+    """A phone app's zip export (here Sensor Logger's real CSVs of tests/data, zipped)."""
+    import io
+    import zipfile
+    from pathlib import Path
+
+    v, _ = view
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for name in ("Accelerometer.csv", "Gyroscope.csv"):
+            z.write(Path(__file__).parent / "data" / "sensor-logger" / name, name)
+    v.receive_upload("recording.zip", buf.getvalue())
+    v.show(v.prepare(run_like(inscore.Scenario(duration=5.0))))
+    assert "recording.zip/Accelerometer.csv: x" in v.fit_out.object
+    assert "recording.zip/Gyroscope.csv: x" in v.fit_out.object
+
+
+def test_the_summary_has_the_ieee_bias_instability(view):
+    v, _ = view
+    v.show(v.prepare(run_like(inscore.SENSOR_GRADES["consumer"].scenario(duration=10.0))))
+    assert "IEEE bias instability (flat minimum / 0.664): accel" in v.summary.object

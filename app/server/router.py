@@ -19,7 +19,8 @@ How this works instead (Linux, no bytes are copied):
 - The router accepts a connection, peeks (``MSG_PEEK``) at its first request's headers and
   hands the socket itself to a worker (``socket.send_fds``), which serves it with Tornado's
   ``HTTPServer.handle_stream``. A websocket upgrade goes to the worker that created the
-  session named in its Bokeh token (``bokeh.util.token.get_session_id``); anything else
+  session named in its Bokeh token (``bokeh.util.token.get_session_id``), and so does a
+  recording's upload (its ``session`` query, :mod:`app.server.upload`); anything else
   (pages, static files, ``/liveness``) to the next worker in turn. TCP_NODELAY is set on
   every connection. The origin checks, size limits and signed sessions are the workers'
   own, unchanged: they see the client's own socket and headers.
@@ -56,6 +57,7 @@ import time
 from collections.abc import Sequence
 
 from .activity import ACTIVITY_FILE_ENV, create_shared_file
+from .upload import session_of_upload
 
 __all__ = ["DEFAULT_PEEK_TIMEOUT", "Router", "run"]
 
@@ -233,13 +235,13 @@ class Router:
         """Workers to try, best first, for a connection whose first request is ``head``."""
         live = [w for w in self.workers if w.ready and w.proc.poll() is None]
         first = None
-        if b"\r\nupgrade: websocket" in head.lower():
-            sid = _session_of_upgrade(head)
-            if sid is not None:
-                for w in self.workers:  # its report was written before the page it came with
-                    self._drain(w)
-                idx = self.sessions.get(sid)
-                first = next((w for w in live if w.index == idx), None)
+        upgrade = b"\r\nupgrade: websocket" in head.lower()
+        sid = _session_of_upgrade(head) if upgrade else session_of_upload(head)
+        if sid is not None:  # a websocket, or an upload (app.server.upload): its session's worker
+            for w in self.workers:  # its report was written before the page it came with
+                self._drain(w)
+            idx = self.sessions.get(sid)
+            first = next((w for w in live if w.index == idx), None)
         elif self._is_page(head) and live:  # the least busy worker, in turn among equals
             self.next = (self.next + 1) % len(live)
             turn = live[self.next:] + live[:self.next]

@@ -370,8 +370,11 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
 
     kw = server_kwargs(s)
     server_ref: list = []
+    from .upload import UPLOAD_PATH, upload_handler  # the recordings' streamed upload
+
+    kw["extra_patterns"] = [(UPLOAD_PATH, upload_handler(several_processes=s.worker_fd is not None))]
     if s.metrics:
-        kw["extra_patterns"] = [(METRICS_PATH, metrics_handler(server_ref))]
+        kw["extra_patterns"].append((METRICS_PATH, metrics_handler(server_ref)))
     kw["start"] = False
     if s.worker_fd is not None:
         from .worker import page_log_function, report_sessions, serve_handed_connections

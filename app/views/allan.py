@@ -5,14 +5,21 @@ the current IMU (``inscore.allan_deviation``), the same sensors at ``h / 10`` ov
 :data:`FINE_FRACTION` of the recording (a fifth of the samples: h-invariance where h matters
 most, at short tau; the cost stays within the dashboard's budget, ``benchmarks/allan.py``),
 the closed form, the -1/2 line read at tau = 1 s, the bias-instability region,
-and the current noise settings in datasheet units as markers. An uploaded still recording
-(phyphox CSV or ``t,a,omega``) is fitted as ``inscore fit-sensor`` does.
+and the current noise settings in datasheet units as markers, with the IEEE readings of the
+curves in the summary. A still recording (phyphox's or Sensor Logger's CSV or zip export, or
+``t,a,omega``) uploaded over HTTP (:mod:`app.views.upload` in the page, :mod:`app.server.upload`
+on the server, up to :data:`UPLOAD_LIMIT_BYTES`) is parsed and fitted on the engine's pool as
+``inscore fit-sensor`` does (IEEE readings, fit, the tau range where the fit holds), while the
+page keeps answering; its name and anything echoed from it are shown as escaped text.
 """
 
 from __future__ import annotations
 
 import hashlib
+import html
+import logging
 import math
+import threading
 from functools import lru_cache
 
 import numpy as np
@@ -23,22 +30,27 @@ from bokeh.plotting import figure
 import inscore
 
 from ..figures.specs import OKABE_ITO
+from ..server.scheduler import run_pool
+from ..server.upload import MAX_UPLOAD_BYTES, UPLOAD_PATH, accept_uploads
 from . import RunLike, TabContext, TabView
 from .common import markdown
+from .upload import UploadInput
 
 __all__ = ["FINE_FRACTION", "LENGTHS", "UPLOAD_LIMIT_BYTES", "AllanView"]
+
+log = logging.getLogger(__name__)
 
 #: Recording lengths offered (label -> s).
 LENGTHS = {"10 minutes": 600.0, "1 hour": 3600.0, "4 hours": 14400.0}
 #: The h/10 recording's length as a fraction of the main one's.
 FINE_FRACTION = 0.02
-#: Largest upload (bytes): a FileInput sends the file base64-encoded in one websocket message,
-#: and the server closes connections whose messages exceed 256 KiB.
-UPLOAD_LIMIT_BYTES = 180_000
+#: Largest upload (bytes): the HTTP endpoint's limit (:data:`app.server.upload.MAX_UPLOAD_BYTES`).
+UPLOAD_LIMIT_BYTES = MAX_UPLOAD_BYTES
 
 _SIM, _SIM10, _CF, _LINE, _DS, _FIT = (OKABE_ITO[c] for c in ("blue", "sky blue", "black", "bluish green",
                                                              "vermillion", "reddish purple"))
 _DEG = math.pi / 180
+_G0 = 9.80665  # standard gravity (m/s^2), as the grades use it
 _SENSORS = (("accel", "accelerometer error a_m - a", "m/s^2"),
             ("gyro", "gyro error omega_m - omega", "rad/s"))
 
@@ -65,18 +77,45 @@ def _curves(key: tuple, duration: float, seed: int) -> dict:
             "gyro": _sensor_curves("gyro", (h, q3, q4, T2, disc), duration, seed)}
 
 
-_FITS: dict[str, tuple] = {}
+_FITS: dict[str, dict] = {}
+_FITS_LOCK = threading.Lock()
 
 
-def _fit_upload(name: str, data: bytes):
-    """The recording and fit of an upload, kept for the last few distinct files."""
+def _fit_upload(name: str, data: bytes) -> dict:
+    """The fits of an upload (:func:`inscore.parse_export`, :func:`inscore.fit_recording`),
+    kept for the last two distinct files (a page that reruns does not parse again)."""
     key = hashlib.sha1(name.encode() + b"\0" + data).hexdigest()
-    if key not in _FITS:
-        rec = inscore.parse_export(data, name)
-        if len(_FITS) >= 4:
+    with _FITS_LOCK:
+        if key in _FITS:
+            return _FITS[key]
+    fits = inscore.fit_recording(inscore.parse_export(data, name))
+    with _FITS_LOCK:
+        while len(_FITS) >= 2:
             _FITS.pop(next(iter(_FITS)))
-        _FITS[key] = (rec, inscore.fit_recording(rec))
-    return _FITS[key]
+        _FITS[key] = fits
+    return fits
+
+
+def _bias_instability(sensors: dict) -> str:
+    """The IEEE bias instability of the simulated curves (flat minimum / 0.664), as a sentence."""
+    parts = []
+    for key, unit, scale in (("accel", "µg", 1e6 / _G0), ("gyro", "°/h", 3600 / _DEG)):
+        r = sensors[key]["ieee"]
+        if r.bias_instability is None:
+            continue
+        word = "" if r.bias_is_floor else "below "
+        parts.append(f"{key} {word}{r.bias_instability * scale:.3g} {unit} at tau {r.bias_tau:.3g} s")
+    return ("IEEE bias instability (flat minimum / 0.664): " + ", ".join(parts) + ".") if parts else ""
+
+
+def _pre(text: str) -> str:
+    """Text from an upload (its name, its header, the fit's lines) as escaped preformatted HTML."""
+    return f'<pre style="white-space: pre-wrap; font-size: 13px; margin: 4px 0">{html.escape(text)}</pre>'
+
+
+def _sentence(label: str, text: str) -> str:
+    """A bold label of the app's own and an escaped sentence from outside, as one paragraph."""
+    return f"<p><strong>{html.escape(label)}</strong> {html.escape(text)}</p>"
 
 
 class AllanView(TabView):
@@ -93,12 +132,16 @@ class AllanView(TabView):
         "light dashed curve is the same sensor at h/10 (over the first minute or so): it lies on "
         "the dark one, because changing h never changes the sensors.\n\n"
         "**Try this:** choose the consumer and the tactical sensor grades and compare where "
-        "each curve bottoms out; then upload a still phone recording (phyphox, "
-        "Accelerometer or Gyroscope CSV) and see which grade it is.")
+        "each curve bottoms out; then leave a phone still on a table for an hour, record it with "
+        "phyphox or Sensor Logger, upload the export (its zip, or the Accelerometer and "
+        "Gyroscope CSVs) and see which grade it is.")
 
     def build(self, ctx: TabContext):
         self._ctx = ctx
-        self._upload: tuple[str, bytes] | None = None
+        #: the last upload: {"name", "size", "gen", "state": "fitting"|"done"|"error", "fits", "error"}
+        self._upload: dict | None = None
+        self._gen = 0
+        self._lock = threading.Lock()
         self._duration = LENGTHS["1 hour"]
         self._src: dict[str, ColumnDataSource] = {}
         self._box: dict[str, BoxAnnotation] = {}
@@ -139,30 +182,77 @@ class AllanView(TabView):
         self.length = pn.widgets.Select(label="recording length", options=list(LENGTHS),
                                         value="1 hour", width=160)
         self.length.param.watch(self._on_length, "value")
-        self.upload = pn.widgets.FileInput(
-            label=f"still recording to fit (CSV, up to {UPLOAD_LIMIT_BYTES // 1000} kB)",
-            accept=".csv,.txt", multiple=False)
-        self.upload.param.watch(self._on_upload, "value")
+        doc = pn.state.curdoc
+        sc = getattr(doc, "session_context", None) if doc is not None else None
+        self._doc = doc if sc is not None else None
+        self.upload = UploadInput(
+            label=f"Still recording to fit (phyphox or Sensor Logger export: zip or CSV, or "
+                  f"t,a,omega CSV), up to {UPLOAD_LIMIT_BYTES / 1e6:g} MB",
+            accept=".csv,.txt,.zip", limit=UPLOAD_LIMIT_BYTES, url=self._upload_url(sc),
+            session_id=str(sc.id) if sc is not None else "", sizing_mode="stretch_width")
+        if self._doc is not None:
+            accept_uploads(self._doc, self.receive_upload)
         self.summary = markdown("", sizing_mode="stretch_width")
-        self.fit_out = markdown(
-            f"Upload a still recording (phyphox CSV export, or columns `t,a,omega`), up to "
-            f"{UPLOAD_LIMIT_BYTES // 1000} kB; larger files: `inscore fit-sensor FILE.csv`.",
-            sizing_mode="stretch_width")
+        self.fit_out = pn.pane.HTML(
+            _sentence("", f"Upload a still recording: phyphox's or Sensor Logger's export (the "
+                          f"zip, or its Accelerometer and Gyroscope CSV), or columns t,a,omega, up "
+                          f"to {UPLOAD_LIMIT_BYTES / 1e6:g} MB; longer ones: inscore fit-sensor "
+                          f"FILE."), sizing_mode="stretch_width")
         return pn.Column(pn.Row(self.length, self.summary, sizing_mode="stretch_width"),
                          pn.FlexBox(*figs, sizing_mode="stretch_width"),
                          markdown("**Fit a sensor from a recording**"),
                          self.upload, self.fit_out, sizing_mode="stretch_width")
 
+    @staticmethod
+    def _upload_url(session_context) -> str:
+        """The endpoint's path beside the page's own (the server's ``--prefix`` included)."""
+        req = getattr(session_context, "request", None) if session_context is not None else None
+        path = str(getattr(req, "path", "") or "/")
+        return path.rsplit("/", 1)[0] + UPLOAD_PATH
+
     def _on_length(self, event) -> None:
         self._duration = LENGTHS[event.new]
         self._ctx.rerun()
 
-    def _on_upload(self, event) -> None:
-        data = event.new
-        if data is None:
-            return
-        self._upload = (self.upload.filename or "upload.csv", bytes(data))
-        self._ctx.rerun()
+    def receive_upload(self, name: str, data: bytes) -> str:
+        """An upload's bytes (:func:`app.server.upload.accept_uploads`; the event loop's thread in
+        a served page): parse and fit them on the engine's pool (latest upload wins), show
+        "fitting" meanwhile; returns at once with the sentence the uploader shows."""
+        size = len(data)
+        with self._lock:
+            self._gen += 1
+            gen = self._gen
+            self._upload = {"name": name, "size": size, "gen": gen, "state": "fitting"}
+        if size > UPLOAD_LIMIT_BYTES:
+            self._finished(gen, error=f"{name} has {size:,} bytes, over the upload limit of "
+                                      f"{UPLOAD_LIMIT_BYTES:,}; fit it with inscore fit-sensor.")
+            return f"{name} is over the upload limit of {UPLOAD_LIMIT_BYTES / 1e6:g} MB."
+        if self._doc is None:          # a page outside a server (a test): fit here and now
+            self._fit(gen, name, data)
+            return f"{name} was fitted."
+        self._ctx.rerun()              # shows "fitting" at once
+        run_pool().submit(self._fit, gen, name, data)
+        return (f"{name} received ({size / 1e6:.1f} MB): parsing and fitting it; the result "
+                f"appears below.")
+
+    def _fit(self, gen: int, name: str, data: bytes) -> None:
+        """Worker thread: the fit of an upload, then this tab again (unless a newer upload came)."""
+        try:
+            self._finished(gen, fits=_fit_upload(name, data))
+        except inscore.InscoreValueError as e:
+            self._finished(gen, error=str(e))
+        except Exception as e:  # never a traceback in the page: one sentence, the log has it
+            log.exception("allan: fitting the upload %s failed", name)
+            self._finished(gen, error=f"{name} could not be fitted ({type(e).__name__}).")
+
+    def _finished(self, gen: int, fits=None, error: str | None = None) -> None:
+        with self._lock:
+            if gen != self._gen:
+                return                 # overtaken by a newer upload
+            self._upload = {**self._upload, "state": "error" if error else "done",
+                            "fits": fits, "error": error}
+        if self._doc is not None:
+            self._ctx.rerun()
 
     # ------------------------------------------------------------------ worker thread
     def prepare(self, run: RunLike) -> dict:
@@ -192,26 +282,20 @@ class AllanView(TabView):
                 "one": {"tau": [1.0], "adev": [n_read]},
                 "ds": {"tau": ds_tau, "adev": ds_val, "label": labels},
                 "region": inscore.bias_instability_region(qw, qb, T, tau_max=c.tau[-1]),
-                "read": n_read}
+                "read": n_read, "ieee": inscore.ieee_readings(c)}
         out["summary"] = (f"{duration / 3600:g} h still at h = {sc.h:g} s: read at 1 s, "
                           f"VRW {out['sensors']['accel']['read'] * 60:.3g} m/s/√h "
                           f"(set {fig.vrw:.3g}), ARW {out['sensors']['gyro']['read'] * 60 / _DEG:.3g} "
                           f"°/√h (set {fig.arw:.3g}); bias σ {fig.accel_bias:.3g} µg, "
-                          f"{fig.gyro_bias:.3g} °/h")
-        if self._upload is not None:
-            name, data = self._upload
-            if len(data) > UPLOAD_LIMIT_BYTES:
-                out["fit_error"] = (f"{name} has {len(data):,} bytes, over the upload limit of "
-                                    f"{UPLOAD_LIMIT_BYTES:,}; use inscore fit-sensor for it.")
-            else:
-                try:
-                    rec, fits = _fit_upload(name, data)
-                    out["fit"] = {k: {"rec": {"tau": f.curve.tau, "adev": f.curve.adev},
-                                      "fit": {"tau": f.curve.tau, "adev": f.model(f.curve.tau)},
-                                      "text": inscore.fit_text(f), "fields": f.fields()}
-                                  for k, f in fits.items()}
-                except inscore.InscoreValueError as e:
-                    out["fit_error"] = str(e)
+                          f"{fig.gyro_bias:.3g} °/h. {_bias_instability(out['sensors'])}")
+        out["upload"] = up = dict(getattr(self, "_upload", None) or {})
+        if up.get("state") == "done":
+            out["fit"] = {k: {"rec": {"tau": f.curve.tau, "adev": f.curve.adev},
+                              "fit": {"tau": f.curve.tau, "adev": f.model(f.curve.tau)},
+                              "text": f"{f.source}\n{inscore.fit_text(f)}", "fields": f.fields()}
+                          for k, f in up["fits"].items()}
+        elif up.get("state") == "error":
+            out["fit_error"] = up["error"]
         return out
 
     # ------------------------------------------------------------------ document thread
@@ -229,12 +313,18 @@ class AllanView(TabView):
                 src[k].data = ({c: np.asarray(v) for c, v in fit[k].items()} if fit
                                else {"tau": [], "adev": []})
         self.summary.object = payload["summary"]
+        up = payload.get("upload") or {}
         if payload["fit_error"]:
-            self.fit_out.object = f"**The upload was not fitted:** {payload['fit_error']}"
+            self.fit_out.object = _sentence("The upload was not fitted:", payload["fit_error"])
         elif payload["fit"]:
             fields = {}
             for f in payload["fit"].values():
                 fields.update(f["fields"])
-            body = "\n\n".join(f"```\n{f['text']}\n```" for f in payload["fit"].values())
             items = ", ".join(f"{k} = {v:.4g}" for k, v in fields.items())
-            self.fit_out.object = f"{body}\n\nScenario fields: {items}"
+            self.fit_out.object = (_sentence("Fitted:", up.get("name", ""))
+                                   + "".join(_pre(f["text"]) for f in payload["fit"].values())
+                                   + _sentence("Scenario fields:", items))
+        elif up.get("state") == "fitting":
+            self.fit_out.object = _sentence("Fitting:", f"{up['name']} ({up['size'] / 1e6:.1f} MB): "
+                                                        f"parsing it and computing its Allan "
+                                                        f"deviation; the page keeps answering.")

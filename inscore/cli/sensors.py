@@ -124,11 +124,11 @@ class FitProgress:
     def __init__(self, stream=None):
         from tqdm import tqdm  # imported here: start-up time (inscore/__init__.py)
 
-        from .sweep import _Lines  # the sweep's: each redraw a line of its own off a terminal
+        from .sweep import LineStream  # the sweep's: each redraw a line of its own off a terminal
 
         stream = stream or sys.stderr
         tty = getattr(stream, "isatty", lambda: False)()
-        self._bar = tqdm(total=100, desc="reading", file=stream if tty else _Lines(stream),
+        self._bar = tqdm(total=100, desc="reading", file=stream if tty else LineStream(stream),
                          dynamic_ncols=tty,
                          ascii=not tty, mininterval=0.1 if tty else 0.0, miniters=1 if tty else 10,
                          bar_format="{desc}: {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]")

@@ -17,10 +17,10 @@ from ..sweep.grid import parse_grid, parse_set
 from ..sweep.plan import SweepPlan, describe, plan_sweep
 from ..sweep.store import open_output, read_sweep, row_key
 
-__all__ = ["ProgressBar", "build_parser", "main"]
+__all__ = ["LineStream", "ProgressBar", "build_parser", "main"]
 
 
-class _Lines:
+class LineStream:
     """A stream for tqdm that is not a terminal: each redraw becomes a line of its own."""
 
     def __init__(self, stream):
@@ -50,7 +50,7 @@ class ProgressBar:
         stream = stream or sys.stderr
         tty = getattr(stream, "isatty", lambda: False)()
         self.failed = 0
-        self._bar = tqdm(total=total, file=stream if tty else _Lines(stream), dynamic_ncols=tty,
+        self._bar = tqdm(total=total, file=stream if tty else LineStream(stream), dynamic_ncols=tty,
                          ascii=not tty, mininterval=0.1 if tty else 0.0,
                          miniters=1 if tty else max(1, total // 10), smoothing=0.1,
                          bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} points{postfix} "

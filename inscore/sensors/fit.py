@@ -104,6 +104,8 @@ class SensorFit:
     """The IEEE readings of :attr:`curve` (:func:`inscore.sensors.allan.ieee_readings`)."""
     tau_min: float | None = None
     """Shortest ``tau`` fitted (s); ``None``: the curve's first."""
+    source: str = ""
+    """Where the samples came from (file and column; :attr:`inscore.sensors.Series.source`)."""
 
     def fields(self, T_default: float = 100.0) -> dict[str, float]:
         """The Scenario fields (``q1, q2, T1`` or ``q3, q4, T2``); with no bias detected the
@@ -381,7 +383,7 @@ def fit_recording(rec: dict, tau_max: float | None = None, progress: Progress | 
             progress((i + 0.6) / len(keys), f"{key} ADEV")
         readings = ieee_readings(curve)
         fit = fit_allan(curve, key, tau_max=top, tau_min=readings.bent_below)
-        out[key] = replace(fit, ieee=readings)
+        out[key] = replace(fit, ieee=readings, source=s.source)
         if progress is not None:
             progress((i + 1) / len(keys), f"{key} fit")
     return out
