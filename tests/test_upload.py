@@ -140,3 +140,26 @@ def test_the_registry_keeps_nothing_alive():
 ])
 def test_the_router_finds_an_uploads_session(head, sid):
     assert session_of_upload(head) == sid
+
+
+class TestUploadReachesTheAllanTab(AsyncHTTPTestCase):
+    """The endpoint hands a real recording to the Allan tab's receiver: the tab fits it."""
+
+    def get_app(self):
+        from app.views.allan import AllanView
+
+        self.view = AllanView()
+        self.view.build(SimpleNamespace(rerun=lambda: None))
+        self.doc = Doc()
+        accept_uploads(self.doc, self.view.receive_upload)
+        return Sessions([(UPLOAD_PATH, upload_handler())], {"s1": SimpleNamespace(document=self.doc)})
+
+    def test_a_real_export_is_fitted_by_the_tab(self):
+        from pathlib import Path
+
+        data = (Path(__file__).parent / "data" / "sensor-logger" / "Gyroscope.csv").read_bytes()
+        r = self.fetch(f"{UPLOAD_PATH}?session=s1&name=Gyroscope.csv", method="POST", body=data,
+                       raise_error=False)
+        assert r.code == 202 and "Gyroscope.csv" in r.body.decode()
+        up = self.view._upload
+        assert up["name"] == "Gyroscope.csv" and up["state"] == "done" and set(up["fits"]) == {"gyro"}
