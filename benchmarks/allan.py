@@ -189,7 +189,7 @@ def main(argv=None) -> int:
         if ns.write_results:
             machine = (f"- machine: {platform.node() or 'this machine'}, {os.cpu_count()} cores, "
                        f"Python {platform.python_version()}, numpy {np.__version__}; "
-                       f"{speed_line()}")
+                       f"{speed_line().removeprefix('machine: ')}")
             write_results(SECTION, [f"- date: {datetime.date.today().isoformat()}", machine, *lines])
             print(f"wrote its section of {RESULTS}")
     return 0 if ok else 1
