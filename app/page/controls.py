@@ -32,6 +32,7 @@ from inscore import InscoreValueError, snap_aid_interval, step_count
 from inscore.fields import FIELDS, GROUPS, MODE_CHOICES, PROFILE_USES, Field
 
 from ..server.internals import no_debounce, not_busy
+from ..views.messages import not_allowed
 
 __all__ = ["DASHBOARD_MODES", "GROUP_TITLES", "WIDGET_NAMES", "Sidebar", "choices", "coerce", "control_spec",
            "control_state",
@@ -184,7 +185,8 @@ def coerce(name: str, value: Any, bounds: tuple | None = None) -> Any:
     """``value`` for dashboard field ``name`` checked against its bounds or choices.
 
     Returns the value in the parameter's type; raises :class:`inscore.InscoreValueError` with one
-    sentence naming the control, the value and the allowed range otherwise.
+    sentence naming the control, the value (quoted short: :func:`app.views.messages.quote`) and
+    the allowed range otherwise.
     """
     f = FIELDS[name]
     title = f.label
@@ -194,20 +196,19 @@ def coerce(name: str, value: Any, bounds: tuple | None = None) -> Any:
             return bool(value)
         if value in (0, 1, "0", "1", "true", "false", "True", "False") and not isinstance(value, float):
             return value in (1, "1", "true", "True")  # a link may say ?smooth=1
-        raise InscoreValueError(f"{title} = {value!r} is not allowed: it is on (true) or off (false).", name)
+        raise InscoreValueError(not_allowed(title, value, "it is on (true) or off (false)."), name)
     if f.kind == "str":
         allowed = choices(name)
         if isinstance(value, str) and value in allowed:
             return value
-        raise InscoreValueError(
-            f"{title} = {value!r} is not allowed: choose one of {', '.join(map(repr, allowed))}.", name)
+        rule = f"choose one of {', '.join(map(repr, allowed))}."
+        raise InscoreValueError(not_allowed(title, value, rule), name)
     lo, hi = bounds or f.bounds
     if f.kind == "range":
         try:
             a, b = (float(v) for v in value)
         except (TypeError, ValueError):
-            raise InscoreValueError(f"{title} = {value!r} is not allowed: give (start, end) in s.",
-                                    name) from None
+            raise InscoreValueError(not_allowed(title, value, "give (start, end) in s."), name) from None
         if not (math.isfinite(a) and math.isfinite(b) and lo <= a < b <= hi):
             raise InscoreValueError(f"{title} = ({a:g}, {b:g}) s is not allowed: it needs "
                                     f"{lo:g} <= start < end <= {hi:g} s.", name)
@@ -218,12 +219,12 @@ def coerce(name: str, value: Any, bounds: tuple | None = None) -> Any:
         v = math.nan
     if f.kind == "int":
         if not math.isfinite(v) or v != int(v) or isinstance(value, bool):
-            raise InscoreValueError(f"{title} = {value!r} is not allowed: it must be a whole number "
-                                    f"from {lo} to {hi}.", name)
+            rule = f"it must be a whole number from {lo} to {hi}."
+            raise InscoreValueError(not_allowed(title, value, rule), name)
         v = int(v)
     elif isinstance(value, bool) or not math.isfinite(v):
-        raise InscoreValueError(f"{title} = {value!r} is not allowed: it must be a finite number "
-                                f"from {lo:g} to {hi:g}{unit}.", name)
+        raise InscoreValueError(not_allowed(title, value, f"it must be a finite number from {lo:g} to "
+                                            f"{hi:g}{unit}."), name)
     if not lo <= v <= hi:
         g = (lambda x: f"{x:,}") if f.kind == "int" else (lambda x: f"{x:g}")
         raise InscoreValueError(f"{title} = {g(v)}{unit} is not allowed: the dashboard accepts "

@@ -11,6 +11,9 @@ Panel's ``pn.state.location.sync(obj)`` writes parameters to the query and reads
 but without validation (a bad link must open the page with one sentence per bad value) or
 the short number format, and with no place for the extras; :class:`UrlState` therefore reads
 and writes ``pn.state.location.search`` itself, through the same validation as the controls.
+It reads the values as typed (strings), not Panel's ``query_params``, which silently drops a
+value that starts with ``[`` or ``{`` and is not JSON. A refused value is quoted short
+(:func:`app.views.messages.quote`) and shown as text.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import inscore
 from inscore import InscoreValueError
 from inscore.fields import FIELDS
 
+from ..views.messages import not_allowed
 from .controls import coerce
 
 __all__ = ["URL_EXTRAS", "URL_PARAMS", "UrlState", "parse_extras", "parse_pair", "read_query", "url_query"]
@@ -35,13 +39,12 @@ _DURATION_MAX = FIELDS["duration"].bounds[1]
 
 def parse_pair(raw: Any) -> tuple[float, float]:
     """``"40,60"``, ``[40, 60]`` or ``"[40, 60]"`` -> ``(40.0, 60.0)`` (InscoreValueError otherwise)."""
-    if isinstance(raw, str):
-        raw = raw.strip("[]() ").split(",")
+    parts = raw.strip("[]() ").split(",") if isinstance(raw, str) else raw
     try:
-        a, b = raw
+        a, b = parts
         return float(a), float(b)
     except (TypeError, ValueError):
-        raise InscoreValueError(f"outage window = {raw!r} is not allowed: give start,end in s.",
+        raise InscoreValueError(not_allowed(FIELDS["outage_window"].label, raw, "give start,end in s."),
                                 "outage_window") from None
 
 
@@ -94,7 +97,7 @@ def parse_extras(query: dict[str, str]) -> tuple[dict[str, Any], list[str]]:
         except InscoreValueError as exc:
             errors.append(f"{key}: {exc}")
         except (TypeError, ValueError):
-            errors.append(f"{key} = {raw[:40]!r} is not allowed: give {n} numbers ({what}), comma-separated.")
+            errors.append(not_allowed(key, raw, f"give {n} numbers ({what}), comma-separated."))
     if "more_outages" in query:
         raw = str(query["more_outages"])
         try:
@@ -103,8 +106,8 @@ def parse_extras(query: dict[str, str]) -> tuple[dict[str, Any], list[str]]:
                 raise ValueError
             good["more_outages"] = wins
         except (TypeError, ValueError):
-            errors.append(f"more_outages = {raw[:40]!r} is not allowed: give start-end windows in s, "
-                          f"comma-separated, with 0 <= start < end <= {_DURATION_MAX:g}.")
+            errors.append(not_allowed("more_outages", raw, f"give start-end windows in s, comma-separated, "
+                                      f"with 0 <= start < end <= {_DURATION_MAX:g}."))
     return good, errors
 
 
@@ -123,7 +126,7 @@ def read_query(query: dict[str, str]) -> tuple[dict[str, Any], dict[str, Any], l
         except InscoreValueError as exc:
             errors.append(str(exc))
         except Exception:  # whatever a link holds, the page opens
-            errors.append(f"{FIELDS[name].label} = {str(raw)[:40]!r} is not allowed: it could not be read.")
+            errors.append(not_allowed(FIELDS[name].label, raw, "it could not be read."))
     extras, bad = parse_extras(query)
     return good, extras, errors + bad
 
@@ -141,8 +144,8 @@ class UrlState:
         """``(values, extras, errors)`` of the session's query (see :func:`read_query`)."""
         if self.location is None:
             return {}, {}, []
-        try:
-            query = dict(self.location.query_params)
+        try:  # the values as typed: Panel's query_params drops a value it cannot parse as JSON
+            query = dict(urllib.parse.parse_qsl((self.location.search or "").lstrip("?")))
         except Exception:
             return {}, {}, ["the query could not be read."]
         return read_query(query)
