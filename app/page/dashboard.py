@@ -16,6 +16,8 @@ patch, the URL or :meth:`Dashboard.load`). A change runs the engine on a worker 
 filter-only change reuses the simulation), prepares the open tab's data there, and draws it
 on the document's thread inside one ``hold`` (one message), with the side texts and the URL.
 A bad value or combination shows one sentence in the alert and keeps the last good plots.
+Every message (the alert, the note and status lines) is a :class:`app.views.messages.MessagePane`:
+what came from outside is shown as escaped text, never as markup.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from inscore.fields import FIELDS
 from ..figures import plots
 from ..server.scheduler import LatestWins
 from ..server.session import register, set_nodelay
+from ..views import messages
 from ..views.registry import make_tabs
 from .controls import WIDGET_NAMES, Sidebar, coerce, control_state, from_field, side_labels
 from .grades import datasheet_texts, grade_texts, with_grades
@@ -101,14 +104,13 @@ class Dashboard(LinkState, TabHost, _Parameters):
         self.npz_button = pn.widgets.FileDownload(callback=partial(self.download, "npz"),
                                                   filename="inscore-run.npz", label="Download NPZ",
                                                   sizing_mode="stretch_width", margin=(2, 8))
-        self.alert = pn.pane.Alert("", alert_type="danger", visible=False, sizing_mode="stretch_width",
-                                   name="alert", margin=(4, 8))
-        self.note = pn.pane.HTML("", sizing_mode="stretch_width", name="note", styles={"font-size": "13px"},
-                                 margin=(0, 10))
-        self.status = pn.pane.HTML("", sizing_mode="stretch_width", name="status", margin=(0, 10),
-                                   styles={"font-size": "12px", "color": "#4a4a4a"})
-        self.download_note = pn.pane.HTML("", styles={"font-size": "11px", "color": "#4a4a4a"},
-                                          margin=(0, 12))
+        self.alert = messages.alert_pane(name="alert", margin=(4, 8))
+        self.note = messages.message_pane(name="note", styles={"font-size": "13px"}, margin=(0, 10))
+        self.status = messages.message_pane(name="status", margin=(0, 10),
+                                            styles={"font-size": "12px", "color": "#4a4a4a"})
+        self.download_note = messages.message_pane(name="download_note", margin=(0, 12),
+                                                   styles={"font-size": "11px", "color": "#4a4a4a"},
+                                                   sizing_mode=None)
         url_errors = self._apply_link()
         self.param.watch(self._on_params, list(URL_PARAMS))
         self.runs = LatestWins(self._doc if served else None, self._work, self._finish)
@@ -258,9 +260,9 @@ class Dashboard(LinkState, TabHost, _Parameters):
         self.status.object = r.status
         small = r.scenario.n_steps <= DOWNLOAD_MAX_STEPS
         self.csv_button.disabled = self.npz_button.disabled = not small
-        self.download_note.object = "" if small else (
+        self.download_note.object = "" if small else messages.html(
             f"Downloads are offered up to {DOWNLOAD_MAX_STEPS:,} steps; this run has "
-            f"{r.scenario.n_steps:,}. Use <code>inscore run</code> for it.")
+            f"{r.scenario.n_steps:,}. Use ", messages.code("inscore run"), " for it.")
         self.error = ""
         self.alert.visible = False
 
@@ -278,7 +280,7 @@ class Dashboard(LinkState, TabHost, _Parameters):
         def on_doc():
             try:
                 with self._held():
-                    self._show_error(f"A value sent to the page is not allowed: {exc}")
+                    self._show_error(f"A value sent to the page is not allowed: {messages.clip(exc)}")
                     self._sync_controls(list(URL_PARAMS))
             except Exception:  # the handler of a handler: log, never raise into Bokeh
                 log.exception("dashboard: showing a refused value failed")
@@ -289,8 +291,9 @@ class Dashboard(LinkState, TabHost, _Parameters):
             self._doc.add_next_tick_callback(on_doc)
 
     def _show_error(self, message: str) -> None:
+        """Show sentence ``message`` (plain text: escaped) in the alert; :attr:`error` keeps it."""
         self.error = message
-        self.alert.object = message + " The plots show the last valid run."
+        self.alert.object = messages.alert(message)
         self.alert.visible = True
 
     # ------------------------------------------------------------------ actions

@@ -20,6 +20,7 @@ import inscore
 from inscore import InscoreValueError
 
 from ..figures import plots
+from ..views import messages
 from ..views.texts import COMPARE_EXPLANATION
 
 __all__ = ["DASHBOARD_MAX_STEPS", "DOWNLOAD_MAX_STEPS", "NEES_SAMPLES", "RunResult", "build", "compute",
@@ -61,8 +62,8 @@ class RunResult:
     est: Any
     ests: dict = field(default_factory=dict)
     data: dict = field(default_factory=dict)
-    note: str = ""
-    status: str = ""
+    note: str = ""      # markup (app.views.messages): the discretization line
+    status: str = ""    # plain text: the run's size and mode
     values: dict = field(default_factory=dict)
     serial: int = field(default_factory=lambda: next(_SERIALS))
     texts: dict = field(default_factory=dict, repr=False)
@@ -260,23 +261,26 @@ def build(values: dict[str, Any], base: inscore.Scenario | None = None,
     return sc, tuning
 
 
-def discretization_note(sc: inscore.Scenario) -> str:
+def discretization_note(sc: inscore.Scenario) -> messages.Markup:
     """One line on the discretization (Euler's variance inflation ``1/(1 - h/2T)`` at this h/T),
-    followed by the scenario's own notes (:meth:`inscore.Scenario.notes`)."""
+    followed by the scenario's own notes (:meth:`inscore.Scenario.notes`), as markup of
+    :mod:`app.views.messages` (the texts escaped, the app's bold kept)."""
     i1 = inscore.euler_variance_inflation(sc.h, sc.T1)
     i2 = inscore.euler_variance_inflation(sc.h, sc.T2)
     pct = lambda i: "unstable" if math.isinf(i) else f"+{100 * (i - 1):.1f}%"  # noqa: E731
     if sc.discretization == "euler":
-        line = (f"<b>Discretization:</b> forward Euler at h = {sc.h:g} s inflates the bias variances by "
+        text = (f" forward Euler at h = {sc.h:g} s inflates the bias variances by "
                 f"1/(1 - h/2T): b1 {pct(i1)} (h/T1 = {sc.h / sc.T1:.3g}), b2 {pct(i2)} "
                 f"(h/T2 = {sc.h / sc.T2:.3g}); truth and filter share it, so the filter stays consistent.")
     else:
-        line = (f"<b>Discretization:</b> exact (the exact step of an IMU that samples: each reading "
+        text = (f" exact (the exact step of an IMU that samples: each reading "
                 f"held over the step, biases exp(-h/T)): no variance inflation; "
                 f"Euler at this h would inflate b1 by {pct(i1)} and b2 by {pct(i2)}.")
+    line = messages.html(messages.strong("Discretization:"), text)
     notes = sc.notes()
     if notes:
-        line += " <b>Note: " + " ".join(n[:1].upper() + n[1:] for n in notes) + "</b>"
+        line = messages.html(line, " ", messages.strong(
+            "Note: " + " ".join(n[:1].upper() + n[1:] for n in notes)))
     return line
 
 
