@@ -25,6 +25,7 @@ import inscore
 from ..figures.specs import OKABE_ITO
 from . import RunLike, TabContext, TabView
 from .common import markdown
+from .messages import QUOTE_LIMIT, clip, code, html, message_pane, pre, strong
 
 __all__ = ["FINE_FRACTION", "LENGTHS", "UPLOAD_LIMIT_BYTES", "AllanView"]
 
@@ -144,10 +145,10 @@ class AllanView(TabView):
             accept=".csv,.txt", multiple=False)
         self.upload.param.watch(self._on_upload, "value")
         self.summary = markdown("", sizing_mode="stretch_width")
-        self.fit_out = markdown(
-            f"Upload a still recording (phyphox CSV export, or columns `t,a,omega`), up to "
-            f"{UPLOAD_LIMIT_BYTES // 1000} kB; larger files: `inscore fit-sensor FILE.csv`.",
-            sizing_mode="stretch_width")
+        self.fit_out = message_pane(html(  # the upload's name and contents: escaped text
+            "Upload a still recording (phyphox CSV export, or columns ", code("t,a,omega"),
+            f"), up to {UPLOAD_LIMIT_BYTES // 1000} kB; larger files: ", code("inscore fit-sensor FILE.csv"),
+            "."), name="upload")
         return pn.Column(pn.Row(self.length, self.summary, sizing_mode="stretch_width"),
                          pn.FlexBox(*figs, sizing_mode="stretch_width"),
                          markdown("**Fit a sensor from a recording**"),
@@ -200,6 +201,7 @@ class AllanView(TabView):
                           f"{fig.gyro_bias:.3g} °/h")
         if self._upload is not None:
             name, data = self._upload
+            name = clip(name, QUOTE_LIMIT)  # the messages quote a short name
             if len(data) > UPLOAD_LIMIT_BYTES:
                 out["fit_error"] = (f"{name} has {len(data):,} bytes, over the upload limit of "
                                     f"{UPLOAD_LIMIT_BYTES:,}; use inscore fit-sensor for it.")
@@ -211,7 +213,7 @@ class AllanView(TabView):
                                       "text": inscore.fit_text(f), "fields": f.fields()}
                                   for k, f in fits.items()}
                 except inscore.InscoreValueError as e:
-                    out["fit_error"] = str(e)
+                    out["fit_error"] = clip(e)  # it may echo the file's header
         return out
 
     # ------------------------------------------------------------------ document thread
@@ -230,11 +232,11 @@ class AllanView(TabView):
                                else {"tau": [], "adev": []})
         self.summary.object = payload["summary"]
         if payload["fit_error"]:
-            self.fit_out.object = f"**The upload was not fitted:** {payload['fit_error']}"
+            self.fit_out.object = html(strong("The upload was not fitted:"), " ", payload["fit_error"])
         elif payload["fit"]:
             fields = {}
             for f in payload["fit"].values():
                 fields.update(f["fields"])
-            body = "\n\n".join(f"```\n{f['text']}\n```" for f in payload["fit"].values())
             items = ", ".join(f"{k} = {v:.4g}" for k, v in fields.items())
-            self.fit_out.object = f"{body}\n\nScenario fields: {items}"
+            self.fit_out.object = html(*(pre(f["text"]) for f in payload["fit"].values()),
+                                       f"Scenario fields: {items}")

@@ -30,6 +30,7 @@ from inscore.sweep import FIELDS
 
 from ...figures.common import ROW_CSS
 from ..inputs import CheckBox, NumberBox, bind
+from ..messages import bind_pane
 
 __all__ = ["CELL_KEYS", "CONSISTENCY", "SweepHeatmaps", "empty_cells", "explore_layout", "field_label",
            "short"]
@@ -209,7 +210,7 @@ def explore_layout(view):
                pn.widgets.Select.from_param(view.param.consistency, width=220)),
         pn.FlexBox(pn.pane.Bokeh(maps.rmse_figure), pn.pane.Bokeh(maps.consistency_figure),
                    flex_wrap="wrap", stylesheets=[ROW_CSS], sizing_mode="stretch_width"),
-        bar, pn.pane.Markdown(view.param.status, sizing_mode="stretch_width"),
+        bar, bind_pane(view, "status", name="explore-status"),  # escaped text: it may quote an error
         styles={"flex": "1 1 600px"})  # beside the controls on a laptop, below them on a tablet
     # Wraps: the controls above the heatmaps, and one heatmap per row, on a phone or tablet.
     layout = pn.FlexBox(controls, views, flex_wrap="wrap", sizing_mode="stretch_width")

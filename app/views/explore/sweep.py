@@ -31,6 +31,7 @@ import inscore
 from inscore.sweep import FIELDS, parse_grid, plan_sweep, run_sweep
 
 from ...server import scheduler
+from ..messages import clip
 from .heatmaps import CONSISTENCY, SweepHeatmaps, explore_layout, short
 
 __all__ = ["CONSISTENCY", "MAX_POINTS_PER_AXIS", "MAX_RUN_STEPS", "NUMERIC_FIELDS", "ExploreView",
@@ -185,7 +186,7 @@ class ExploreView(pn.viewable.Viewer):
             try:
                 plan = self.make_plan()
             except inscore.InscoreValueError as exc:
-                self.status = f"Not run: {exc}"
+                self.status = f"Not run: {clip(exc)}"
                 return False
             slots = scheduler.sweep_slots()
             if not slots.acquire(blocking=False):
@@ -248,7 +249,7 @@ class ExploreView(pn.viewable.Viewer):
         try:
             res = run_sweep(plan, workers=1, progress=progress, cancel=cancel)
         except Exception as exc:  # shown to the user, never a traceback in the browser
-            error = f"{type(exc).__name__}: {exc}"
+            error = f"{type(exc).__name__}: {clip(exc)}"
         finally:
             self._slots.release()
         elapsed = time.monotonic() - t0
@@ -342,7 +343,7 @@ class ExploreView(pn.viewable.Viewer):
         try:
             self.on_load(p.scenario, p.tuning)
         except Exception as exc:  # the dashboard refused it: say so, keep going
-            self.status = f"Could not load {what}: {exc}"
+            self.status = f"Could not load {what}: {clip(exc)}"
             return
         self.status = f"Loaded {what} ({p.mode}) into the main view."
 
