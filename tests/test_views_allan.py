@@ -105,7 +105,7 @@ def test_upload_is_fitted_and_bad_uploads_are_one_sentence(view):
     v.upload.value = b"time,x\n0,1\n"
     v.show(v.prepare(run_like(inscore.Scenario(duration=5.0))))
     assert "not fitted" in v.fit_out.object and "no time column" in v.fit_out.object
-    assert "\n" not in v.fit_out.object.split("not fitted:** ")[1]
+    assert "\n" not in v.fit_out.object.split("not fitted:</b> ")[1]  # one sentence
     v.upload.filename = "big.csv"
     v.upload.value = b"t,a\n" + b"0,0\n" * (UPLOAD_LIMIT_BYTES // 4)
     v.show(v.prepare(run_like(inscore.Scenario(duration=5.0))))
