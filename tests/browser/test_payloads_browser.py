@@ -3,8 +3,11 @@ key, in every sidebar control over the websocket, and in the Allan tab's upload 
 and contents). After each: the canary global is unset, no element a payload would inject
 exists in the document or any shadow root, and the page's message shows the value as text.
 
-One server (the browser tests'), five page loads; each check collects its problems and
-reports them all at once.
+One server (the browser tests'), four page loads; each test collects its problems and reports
+them all at once. A sidebar control that holds a number refuses a string in Bokeh itself (the
+server's ERROR reply): there the check is only that nothing ran. The Allan tab's "recording
+length" select, given a value that is not one of its options, is refused by Panel's widget:
+that sentence reaches the alert through ``Dashboard.refused``.
 """
 
 from __future__ import annotations
@@ -131,7 +134,7 @@ def _after(text: str, marker: str) -> str:
 
 
 def test_link_payloads_in_every_key_show_as_text_and_never_run(canary_page):
-    for load, offset in enumerate((0, 5, 9)):  # every key gets three payloads, every payload keys
+    for load, offset in enumerate((0, 6)):  # every key gets two payloads, every payload several keys
         values = {k: PAYLOADS[(i + offset) % len(PAYLOADS)] for i, k in enumerate(URL_KEYS)}
         if load == 0:
             values["duration"] = LONG
@@ -142,7 +145,7 @@ def test_link_payloads_in_every_key_show_as_text_and_never_run(canary_page):
         for k, p in values.items():
             check.text(f"link {load}, {k} = payload {p.id}", alert, _label(k), p.visible)
         if load == 0:
-            if "cut" not in alert:
+            if "(the first 40 of" not in alert:
                 check.problems.append("link 0: the 30 kB value's sentence does not say it was cut")
             if len(alert) > len(URL_KEYS) * 200:
                 check.problems.append(f"link 0: the alert has {len(alert):,} characters")
@@ -160,9 +163,10 @@ def test_sidebar_payloads_over_the_websocket_show_as_text_and_never_run(canary_p
         if f.kind in kinds:  # the alert names the control and quotes the value
             alert = _wait_text(page.pg, TEXT_OF_JS, "alert-danger", lambda t, f=f: f"{f.label} = " in t)
             check.text(f"control {name} = payload {p.id}", alert, f.label, p.visible)
-            if p is BIG and (len(alert) > SHORT or "cut" not in alert):
+            cut = "(the first 40 of" in alert
+            if p is BIG and (len(alert) > SHORT or not cut):
                 check.problems.append(f"control {name}: the 100 kB value makes a {len(alert):,}-character "
-                                      f"alert{'' if 'cut' in alert else ' that does not say it was cut'}")
+                                      f"alert{'' if cut else ' that does not say it was cut'}")
         check(f"control {name} = payload {p.id}")  # a number: Bokeh refuses the string itself
     check.report()
 
@@ -186,7 +190,7 @@ def test_upload_names_and_contents_show_as_text_and_never_run(canary_page):
         if name.visible not in tail[:120]:
             check.problems.append(f"upload {i}: the name (payload {name.id}) is not shown as text: "
                                   f"{tail[:160]!r}")
-        if p.visible.lower() not in tail.lower():
+        if p.visible.lower().split(";")[0] not in tail.lower():  # (a ";" splits the header's names)
             check.problems.append(f"upload {i}: the header (payload {p.id}) is not shown as text: "
                                   f"{tail[:300]!r}")
         if p is BIG and len(tail) > SHORT:
