@@ -14,8 +14,10 @@ when the view asks with ``ctx.rerun()``; a payload overtaken by a newer run is d
 
 The tabs are listed, in order, in :mod:`app.views.registry`. What they share: the base of the
 figure tabs (:mod:`~app.views.figures`), Markdown and equations (:mod:`~app.views.common`),
-small native inputs for their own controls (:mod:`~app.views.inputs`) and the paragraphs a
-student reads (:mod:`~app.views.texts`, the page's introduction too).
+small native inputs for their own controls (:mod:`~app.views.inputs`), the paragraphs a
+student reads (:mod:`~app.views.texts`, the page's introduction too) and the messages of the
+page, where anything from outside is escaped text (:mod:`~app.views.messages`, which the
+dashboard's alert and status lines use too).
 
 Above :mod:`app.figures` and :mod:`app.server`, which it imports, and below :mod:`app.page`:
 a tab never imports the page, it gets what it needs of the dashboard through its context.
