@@ -17,6 +17,7 @@ import urllib.parse
 
 import pytest
 from conftest import Page
+from offline import axe_source
 from support.payloads import (
     BIG,
     CANARY_INIT_JS,
@@ -38,6 +39,13 @@ URL_KEYS = (*FIELDS, "Q", "R", "more_outages")
 LONG = long_payload(30_000)
 #: Characters of a message that quotes one long value: a short prefix, never the value.
 SHORT = 2_000
+
+#: JavaScript: axe-core's colour-contrast violations (after :func:`offline.axe_source`).
+CONTRAST_JS = """async () => {
+  const r = await axe.run(document, {runOnly: {type: 'rule', values: ['color-contrast']},
+                                     resultTypes: ['violations']});
+  return r.violations.map(v => `${v.impact} ${v.id}: ${v.nodes.map(n => n.target.flat().slice(-1)[0])}`);
+}"""
 
 #: JavaScript: set the ``value`` of the Bokeh ``Select`` titled ``title`` (a Panel widget) in the page.
 SELECT_JS = """([title, value]) => {
@@ -144,7 +152,9 @@ def test_link_payloads_in_every_key_show_as_text_and_never_run(canary_page):
         check(f"link {load}")
         for k, p in values.items():
             check.text(f"link {load}, {k} = payload {p.id}", alert, _label(k), p.visible)
-        if load == 0:
+        if load == 0:  # the alert in full is readable (axe-core's contrast rule; the whole page:
+            page.pg.add_script_tag(content=axe_source())  # test_viewports.py)
+            check.problems += [f"link 0: axe {v}" for v in page.pg.evaluate(CONTRAST_JS)]
             if "(the first 40 of" not in alert:
                 check.problems.append("link 0: the 30 kB value's sentence does not say it was cut")
             if len(alert) > len(URL_KEYS) * 200:
