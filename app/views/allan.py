@@ -16,7 +16,6 @@ page keeps answering; its name and anything echoed from it are shown as escaped 
 from __future__ import annotations
 
 import hashlib
-import html
 import logging
 import math
 import threading
@@ -34,6 +33,7 @@ from ..server.scheduler import run_pool
 from ..server.upload import MAX_UPLOAD_BYTES, UPLOAD_PATH, accept_uploads
 from . import RunLike, TabContext, TabView
 from .common import markdown
+from .messages import QUOTE_LIMIT, clip, html, message_pane, pre, strong
 from .upload import UploadInput
 
 __all__ = ["FINE_FRACTION", "LENGTHS", "UPLOAD_LIMIT_BYTES", "AllanView"]
@@ -106,16 +106,6 @@ def _bias_instability(sensors: dict) -> str:
         word = "" if r.bias_is_floor else "below "
         parts.append(f"{key} {word}{r.bias_instability * scale:.3g} {unit} at tau {r.bias_tau:.3g} s")
     return ("IEEE bias instability (flat minimum / 0.664): " + ", ".join(parts) + ".") if parts else ""
-
-
-def _pre(text: str) -> str:
-    """Text from an upload (its name, its header, the fit's lines) as escaped preformatted HTML."""
-    return f'<pre style="white-space: pre-wrap; font-size: 13px; margin: 4px 0">{html.escape(text)}</pre>'
-
-
-def _sentence(label: str, text: str) -> str:
-    """A bold label of the app's own and an escaped sentence from outside, as one paragraph."""
-    return f"<p><strong>{html.escape(label)}</strong> {html.escape(text)}</p>"
 
 
 class AllanView(TabView):
@@ -193,11 +183,10 @@ class AllanView(TabView):
         if self._doc is not None:
             accept_uploads(self._doc, self.receive_upload)
         self.summary = markdown("", sizing_mode="stretch_width")
-        self.fit_out = pn.pane.HTML(
-            _sentence("", f"Upload a still recording: phyphox's or Sensor Logger's export (the "
-                          f"zip, or its Accelerometer and Gyroscope CSV), or columns t,a,omega, up "
-                          f"to {UPLOAD_LIMIT_BYTES / 1e6:g} MB; longer ones: inscore fit-sensor "
-                          f"FILE."), sizing_mode="stretch_width")
+        self.fit_out = message_pane(html(  # the upload's name and contents: escaped text
+            "Upload a still recording: phyphox's or Sensor Logger's export (the zip, or its "
+            "Accelerometer and Gyroscope CSV), or columns t,a,omega, up to "
+            f"{UPLOAD_LIMIT_BYTES / 1e6:g} MB; longer ones: inscore fit-sensor FILE."), name="upload")
         return pn.Column(pn.Row(self.length, self.summary, sizing_mode="stretch_width"),
                          pn.FlexBox(*figs, sizing_mode="stretch_width"),
                          markdown("**Fit a sensor from a recording**"),
@@ -219,20 +208,21 @@ class AllanView(TabView):
         a served page): parse and fit them on the engine's pool (latest upload wins), show
         "fitting" meanwhile; returns at once with the sentence the uploader shows."""
         size = len(data)
+        shown = clip(name, QUOTE_LIMIT)  # the messages quote a short name; the parser reads it all
         with self._lock:
             self._gen += 1
             gen = self._gen
-            self._upload = {"name": name, "size": size, "gen": gen, "state": "fitting"}
+            self._upload = {"name": shown, "size": size, "gen": gen, "state": "fitting"}
         if size > UPLOAD_LIMIT_BYTES:
-            self._finished(gen, error=f"{name} has {size:,} bytes, over the upload limit of "
+            self._finished(gen, error=f"{shown} has {size:,} bytes, over the upload limit of "
                                       f"{UPLOAD_LIMIT_BYTES:,}; fit it with inscore fit-sensor.")
-            return f"{name} is over the upload limit of {UPLOAD_LIMIT_BYTES / 1e6:g} MB."
+            return f"{shown} is over the upload limit of {UPLOAD_LIMIT_BYTES / 1e6:g} MB."
         if self._doc is None:          # a page outside a server (a test): fit here and now
             self._fit(gen, name, data)
-            return f"{name} was fitted."
+            return f"{shown} was fitted."
         self._ctx.rerun()              # shows "fitting" at once
         run_pool().submit(self._fit, gen, name, data)
-        return (f"{name} received ({size / 1e6:.1f} MB): parsing and fitting it; the result "
+        return (f"{shown} received ({size / 1e6:.1f} MB): parsing and fitting it; the result "
                 f"appears below.")
 
     def _fit(self, gen: int, name: str, data: bytes) -> None:
@@ -240,10 +230,11 @@ class AllanView(TabView):
         try:
             self._finished(gen, fits=_fit_upload(name, data))
         except inscore.InscoreValueError as e:
-            self._finished(gen, error=str(e))
+            self._finished(gen, error=clip(e))  # it may echo the file's header
         except Exception as e:  # never a traceback in the page: one sentence, the log has it
-            log.exception("allan: fitting the upload %s failed", name)
-            self._finished(gen, error=f"{name} could not be fitted ({type(e).__name__}).")
+            log.exception("allan: fitting the upload %r failed", name)
+            self._finished(gen, error=f"{clip(name, QUOTE_LIMIT)} could not be fitted "
+                                      f"({type(e).__name__}).")
 
     def _finished(self, gen: int, fits=None, error: str | None = None) -> None:
         with self._lock:
@@ -315,16 +306,16 @@ class AllanView(TabView):
         self.summary.object = payload["summary"]
         up = payload.get("upload") or {}
         if payload["fit_error"]:
-            self.fit_out.object = _sentence("The upload was not fitted:", payload["fit_error"])
+            self.fit_out.object = html(strong("The upload was not fitted:"), " ", payload["fit_error"])
         elif payload["fit"]:
             fields = {}
             for f in payload["fit"].values():
                 fields.update(f["fields"])
             items = ", ".join(f"{k} = {v:.4g}" for k, v in fields.items())
-            self.fit_out.object = (_sentence("Fitted:", up.get("name", ""))
-                                   + "".join(_pre(f["text"]) for f in payload["fit"].values())
-                                   + _sentence("Scenario fields:", items))
+            self.fit_out.object = html(strong("Fitted:"), " ", up.get("name", ""),
+                                       *(pre(f["text"]) for f in payload["fit"].values()),
+                                       strong("Scenario fields:"), " ", items)
         elif up.get("state") == "fitting":
-            self.fit_out.object = _sentence("Fitting:", f"{up['name']} ({up['size'] / 1e6:.1f} MB): "
-                                                        f"parsing it and computing its Allan "
-                                                        f"deviation; the page keeps answering.")
+            self.fit_out.object = html(strong("Fitting:"), " ",
+                                       f"{up['name']} ({up['size'] / 1e6:.1f} MB): parsing it and "
+                                       f"computing its Allan deviation; the page keeps answering.")
