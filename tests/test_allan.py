@@ -268,3 +268,22 @@ def test_the_fit_says_what_its_chi2_means():
     bad = chi2_text(971, 12)
     assert "about 9 times their own scatter" in bad and "12 ± 4.9" in bad
     assert "no degrees of freedom" in chi2_text(0.0, 0)
+
+
+def test_the_fit_says_where_the_model_holds_and_what_lies_beyond():
+    """White noise and a flicker floor: the white + Gauss-Markov model follows the curve up to
+    some tens of seconds, and the text says the flicker floor beyond is what it cannot follow."""
+    h, n, N, B = 0.1, 2 ** 19, 2e-4, 2e-4
+    rng = np.random.default_rng(3)
+    y = N / math.sqrt(h) * rng.standard_normal(n) + _flicker(n, h, B, rng)
+    fit = inscore.fit_recording({"gyro": inscore.sensors.Series("gyro", np.arange(n) * h, y, "g")})["gyro"]
+    lo, hi = fit.agreement()
+    assert lo == pytest.approx(h) and 10 <= hi <= 300
+    model, measured = fit.model(fit.curve.tau), fit.curve.adev
+    inside = (fit.curve.tau >= lo) & (fit.curve.tau <= hi)
+    assert np.all(np.abs(model[inside] / measured[inside] - 1) <= 0.25)
+    assert abs(model[fit.curve.tau > hi][0] / measured[fit.curve.tau > hi][0] - 1) > 0.25
+    text = inscore.fit_text(fit)
+    assert f"beyond {hi:.3g} s the recording shows a flicker floor the Gauss-Markov model cannot " \
+           "follow: a run longer than that underestimates the bias wander." in text
+    assert "times their own scatter away from the model" in text      # chi2 >> dof, in words

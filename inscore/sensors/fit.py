@@ -166,10 +166,16 @@ class SensorFit:
             measured, model = ad[after], self.model(tau[after])
             if np.mean(np.log(measured / model)) > 0:
                 k = int(np.nonzero(after)[0][0])
-                rise = float(np.log(ad[-1] / ad[k - 1]) / np.log(tau[-1] / tau[k - 1]))
-                what = "a rising random walk" if rise >= 0.25 else "a flicker floor"
-                out.append(f"beyond {hi:.3g} s the recording shows {what} the Gauss-Markov model "
-                           f"cannot follow: a run longer than that underestimates the bias wander.")
+                rise = float(np.median(np.diff(np.log(ad[k - 1:])) / np.diff(np.log(tau[k - 1:]))))
+                if rise > 0.75:
+                    out.append(f"beyond {hi:.3g} s the curve rises faster than a random walk (a "
+                               f"drift, or the sensor moved): the Gauss-Markov model cannot follow "
+                               f"it, and a run longer than that underestimates the bias wander.")
+                else:
+                    what = "a rising random walk" if rise >= 0.25 else "a flicker floor"
+                    out.append(f"beyond {hi:.3g} s the recording shows {what} the Gauss-Markov "
+                               f"model cannot follow: a run longer than that underestimates the "
+                               f"bias wander.")
             else:
                 out.append(f"beyond {hi:.3g} s the measured curve falls below the model: the "
                            f"fitted bias wanders more than this recording shows at those taus "
@@ -304,8 +310,8 @@ def readings_text(r: IEEEReadings, sensor: str) -> list[str]:
         def k_units(k):
             return f"{k:.3g} rad/s·√Hz = {k / _DEG * 3600 * 60:.3g} °/h/√h"
     if r.noise_density is None:
-        lines.append("  noise density: the curve has no -1/2 slope anywhere (no white-noise region "
-                     "to read)")
+        lines.append("  noise density: the curve has no -1/2 slope at its short taus (no white-noise "
+                     "region to read)")
     else:
         lo, hi = r.white_taus
         lines.append(f"  noise density {nd_units(r.noise_density)} (the -1/2 line fitted over tau "
