@@ -11,6 +11,8 @@
 - :mod:`~app.server.compression`, :mod:`~app.server.banner`, :mod:`~app.server.hooks` (metrics,
   the test fault hook), :mod:`~app.server.session` (per-session hooks, the document -> page
   registry);
+- :mod:`~app.server.upload`: a recording's streamed HTTP upload, authorised by the page's
+  session and handed to what that session's page registered (the document -> receiver registry);
 - :mod:`~app.server.internals`: every use of a library's private names.
 
 The bottom layer of :mod:`app`: it imports nothing of :mod:`app.figures`, :mod:`app.views` or
