@@ -1,9 +1,11 @@
-# The inscore dashboard for a class: one worker process per core, non-root, pinned dependencies.
+# The inscore dashboard for a class: one worker process per core, non-root, pinned dependencies
+# (constraints/py3.11.txt: install.sh takes the pins of the image's Python).
 #   docker build -t inscore .
 #   docker run --rm -p 5006:5006 -e INSCORE_ALLOW_WEBSOCKET_ORIGIN=localhost:5006 inscore
 # Settings come from the environment (see the README, "Running it for a class").
 # CI runs the same install command and the same serve command (tests/test_deploy_image.py
-# checks that these lines match .ci/run and the README).
+# checks that these lines match .ci/run and the README), and scripts/docker-smoke.sh builds
+# and runs this image when a Docker daemon is there.
 FROM python:3.11-slim
 
 ENV PYTHONUNBUFFERED=1 \
@@ -16,14 +18,16 @@ ENV PYTHONUNBUFFERED=1 \
 RUN useradd --create-home --uid 10001 --shell /usr/sbin/nologin inscore
 
 WORKDIR /app
-COPY pyproject.toml constraints.txt README.md ./
+COPY pyproject.toml README.md ./
+COPY constraints/ constraints/
 COPY scripts/ scripts/
 COPY inscore/ inscore/
 COPY app/ app/
 
-# The same install as CI and the README (pip -c constraints.txt into /app/.venv); it also
-# compiles the numba kernels once. Run it as the server's user so the numba cache is theirs;
-# the code itself stays root-owned (read-only for the server).
+# The same install as CI and the README (pip -c constraints/py3.11.txt into /app/.venv: the
+# runtime only, no test or documentation tools); it also compiles the numba kernels once. Run
+# it as the server's user so the numba cache is theirs; the code itself stays root-owned
+# (read-only for the server).
 RUN install -d -o inscore -g inscore /app/.venv /home/inscore/.cache /home/inscore/.cache/numba \
     && chown inscore:inscore /app
 USER inscore

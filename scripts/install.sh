@@ -1,27 +1,61 @@
 #!/usr/bin/env bash
-# Set up ./.venv with inscore and its pinned dependencies (constraints.txt).
+# Set up ./.venv with inscore and its pinned dependencies (constraints/py3.X.txt, one file per
+# Python minor version, written by scripts/lock.sh).
 #   bash scripts/install.sh          the engine and the dashboard
 #   bash scripts/install.sh --test   also the test tools, Debian's chromium and axe-core (browser tests)
+#   PYTHON=python3.12 bash scripts/install.sh   that Python (3.11, 3.12 or 3.13); by default the
+#                                    existing .venv's, else the newest found (on PATH, or pyenv's)
+#   VENV=.venv313 bash scripts/install.sh       another environment directory than .venv
 # The Dockerfile runs this same script; CI runs it through the README's commands.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/pythons.sh
 extras=""
 if [ "${1:-}" = "--test" ]; then extras="[test,sweep]"; fi
+venv="${VENV:-.venv}"
 
 py="${PYTHON:-}"
-if [ -z "$py" ]; then
-  for c in python3.11 python3; do
-    if command -v "$c" >/dev/null 2>&1; then py="$c"; break; fi
-  done
+if [ -z "$py" ] && [ -x "$venv/bin/python" ] && supported "$(minor_of "$venv/bin/python")"; then
+  py="$venv/bin/python"   # keep the environment's Python: pip installs into it as it is
 fi
-if ! "$py" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
-  echo "install.sh: inscore is pinned to Python 3.11 (found $("$py" --version 2>&1)); set PYTHON=" >&2
+if [ -z "$py" ]; then
+  for v in $SUPPORTED; do
+    if py="$(find_python "$v")"; then break; fi
+    py=""
+  done
+  if [ -z "$py" ]; then py=python3; fi   # refused just below, naming what it is
+fi
+ver="$(minor_of "$py")"
+if [ -z "$ver" ] && [[ "$py" =~ ^python(3\.[0-9]+)$ ]] && alt="$(find_python "${BASH_REMATCH[1]}")"; then
+  py="$alt" && ver="$(minor_of "$py")"   # PYTHON=python3.13 where that is only a pyenv shim
+fi
+if ! supported "$ver"; then
+  echo "install.sh: inscore needs Python 3.11, 3.12 or 3.13, but $py is ${ver:+Python }${ver:-not a Python that runs}; set PYTHON= to one of those." >&2
   exit 1
 fi
-if [ ! -x .venv/bin/python ]; then
-  "$py" -m venv .venv
+constraints="constraints/py$ver.txt"
+if [ -x "$venv/bin/python" ] && [ "$(minor_of "$venv/bin/python")" != "$ver" ]; then
+  echo "install.sh: $venv is Python $(minor_of "$venv/bin/python"), not the $ver asked for; remove it or set VENV= to another directory." >&2
+  exit 1
 fi
-.venv/bin/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e ".${extras}"
+if [ ! -x "$venv/bin/python" ]; then
+  "$py" -m venv "$venv"
+fi
+vpy="$venv/bin/python"
+pip=("$vpy" -m pip install --quiet --disable-pip-version-check -c "$constraints")
+if [ -n "$extras" ]; then
+  "${pip[@]}" -e ".${extras}"
+else
+  # The runtime: allantools without the tools it declares but inscore never reaches through it
+  # (matplotlib for allantools.Plot, numpydoc with Sphinx, pytest), so the dashboard and the
+  # Docker image carry no test or documentation tools. inscore's other dependencies as declared.
+  "${pip[@]}" --no-deps -e . allantools
+  mapfile -t deps < <("$vpy" -c 'import importlib.metadata as m, re
+for r in m.requires("inscore"):
+    if "extra ==" not in r and re.match(r"[A-Za-z0-9_.-]+", r).group().lower() != "allantools":
+        print(r)')
+  "${pip[@]}" "${deps[@]}"
+fi
 
 if [ -n "$extras" ] && [ ! -x /usr/bin/chromium ]; then
   echo "install.sh: installing Debian's chromium for the browser tests" >&2
@@ -30,7 +64,8 @@ if [ -n "$extras" ] && [ ! -x /usr/bin/chromium ]; then
 fi
 if [ -n "$extras" ] && [ ! -f .venv/node/node_modules/axe-core/axe.min.js ]; then
   # axe-core (the accessibility engine) for tests/browser/test_a11y.py: read from disk and
-  # injected into the page, so the browser tests fetch nothing from the network.
+  # injected into the page, so the browser tests fetch nothing from the network. It is the
+  # same for every Python, so it lives in .venv/node whichever VENV this installs.
   if ! command -v npm >/dev/null 2>&1; then
     echo "install.sh: installing Debian's npm for axe-core" >&2
     export DEBIAN_FRONTEND=noninteractive
@@ -38,5 +73,6 @@ if [ -n "$extras" ] && [ ! -f .venv/node/node_modules/axe-core/axe.min.js ]; the
   fi
   npm install --silent --no-save --no-audit --no-fund --prefix .venv/node axe-core@4.10.3
 fi
+echo "install.sh: $venv is Python $ver with $constraints${extras:+ and the test tools}" >&2
 # Compile the numba kernels once, so the first request does not pay for it.
-.venv/bin/python -c "import inscore; inscore.warm_up()"
+"$vpy" -c "import inscore; inscore.warm_up()"

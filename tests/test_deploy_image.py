@@ -98,11 +98,12 @@ def test_dockerfile_image_rules():
     user_at_install = [a for i, a in ins[:idx_install] if i == "USER"][-1]
     assert user_at_install == users[-1]
     assert any(i == "RUN" and cache in a and f"-o {users[-1]}" in a for i, a in ins[:idx_install])
-    # The install script compiles the kernels (numba cache warmed at build time) from the pins.
+    # The install script compiles the kernels (numba cache warmed at build time) from the pins
+    # of the Python it runs on (constraints/py3.X.txt).
     script = (ROOT / "scripts" / "install.sh").read_text()
-    assert "-c constraints.txt" in script
+    assert 'constraints="constraints/py$ver.txt"' in script and '-c "$constraints"' in script
     last = [ln for ln in script.splitlines() if ln.strip() and not ln.startswith("#")][-1]
-    assert last.startswith(".venv/bin/python -c") and "import inscore" in last, last
+    assert last.startswith('"$vpy" -c') and "import inscore" in last, last
     health = [a for i, a in ins if i == "HEALTHCHECK"]
     assert len(health) == 1
     hc = exec_form(health[0].split("CMD", 1)[1].strip())
@@ -132,7 +133,8 @@ def _version(text: str) -> tuple[int, ...]:
 
 
 def test_bokeh_is_pinned_with_the_origin_check_fix():
-    pins = dict(ln.split("==") for ln in (ROOT / "constraints.txt").read_text().split() if "==" in ln)
+    lock = ROOT / "constraints" / f"py{sys.version_info.major}.{sys.version_info.minor}.txt"
+    pins = dict(ln.split("==") for ln in lock.read_text().split() if "==" in ln)
     assert _version(pins["bokeh"]) >= MIN_BOKEH, pins["bokeh"]
     pyproject = (ROOT / "pyproject.toml").read_text()
     m = re.search(r'"bokeh>=([\d.]+)[,"]', pyproject)
