@@ -6,6 +6,7 @@
 #   PYTHON=python3.12 bash scripts/install.sh   that Python (3.11, 3.12 or 3.13); by default the
 #                                    existing .venv's, else the newest found (on PATH, or pyenv's)
 #   VENV=.venv313 bash scripts/install.sh       another environment directory than .venv
+#   INSCORE_SLIM=1 bash scripts/install.sh      (the Dockerfile) also drop the libraries' own test suites
 # The Dockerfile runs this same script; CI runs it through the README's commands.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -43,9 +44,18 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 vpy="$venv/bin/python"
 pip=("$vpy" -m pip install --quiet --disable-pip-version-check -c "$constraints")
-if [ -n "$extras" ]; then
+# What this environment was last installed with (the pins, pyproject.toml, the extras and this
+# checkout, which the editable install points at): the same again skips pip. Remove the file to
+# make pip check everything.
+stamp="$venv/.inscore-installed"
+want="$(cat "$constraints" pyproject.toml | sha256sum | cut -c1-32) ${extras:-runtime} $PWD"
+if [ "$(cat "$stamp" 2>/dev/null)" = "$want" ]; then
+  echo "install.sh: $venv already holds these pins (${extras:-runtime}); pip skipped" >&2
+elif [ -n "$extras" ]; then
+  rm -f "$stamp"
   "${pip[@]}" -e ".${extras}"
 else
+  rm -f "$stamp"
   # The runtime: allantools without the tools it declares but inscore never reaches through it
   # (matplotlib for allantools.Plot, numpydoc with Sphinx, pytest), so the dashboard and the
   # Docker image carry no test or documentation tools. inscore's other dependencies as declared.
@@ -55,7 +65,14 @@ for r in m.requires("inscore"):
     if "extra ==" not in r and re.match(r"[A-Za-z0-9_.-]+", r).group().lower() != "allantools":
         print(r)')
   "${pip[@]}" "${deps[@]}"
+  if [ "${INSCORE_SLIM:-0}" = 1 ]; then
+    # (the Docker image) Drop the test suites the libraries ship inside their packages
+    # (pandas/tests, numba/tests, scipy's, numpy's...: ~100 MB), which nothing imports to run.
+    site="$("$vpy" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+    find "$site" -mindepth 2 -type d -name tests -prune -exec rm -rf {} +
+  fi
 fi
+echo "$want" >"$stamp"
 
 if [ -n "$extras" ] && [ ! -x /usr/bin/chromium ]; then
   echo "install.sh: installing Debian's chromium for the browser tests" >&2
