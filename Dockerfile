@@ -13,7 +13,8 @@ ENV PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     NUMBA_CACHE_DIR=/home/inscore/.cache/numba \
     INSCORE_ADDRESS=0.0.0.0 \
-    INSCORE_PORT=5006
+    INSCORE_PORT=5006 \
+    INSCORE_SLIM=1
 
 RUN useradd --create-home --uid 10001 --shell /usr/sbin/nologin inscore
 
@@ -25,7 +26,8 @@ COPY inscore/ inscore/
 COPY app/ app/
 
 # The same install as CI and the README (pip -c constraints/py3.11.txt into /app/.venv: the
-# runtime only, no test or documentation tools); it also compiles the numba kernels once. Run
+# runtime only, no test or documentation tools, and with INSCORE_SLIM=1 without the test
+# suites the libraries ship); it also compiles the numba kernels once. Run
 # it as the server's user so the numba cache is theirs; the code itself stays root-owned
 # (read-only for the server).
 RUN install -d -o inscore -g inscore /app/.venv /home/inscore/.cache /home/inscore/.cache/numba \
