@@ -44,13 +44,17 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 vpy="$venv/bin/python"
 pip=("$vpy" -m pip install --quiet --disable-pip-version-check -c "$constraints")
-# What this environment was last installed with (the pins, pyproject.toml, the extras and this
-# checkout, which the editable install points at): the same again skips pip. Remove the file to
-# make pip check everything.
+# What this environment was last installed with (the pins, pyproject.toml and the extras; then
+# the checkout the editable install points at): the same pins again skip pip, and only inscore
+# itself is installed again from another checkout. Remove the file to make pip check everything.
 stamp="$venv/.inscore-installed"
-want="$(cat "$constraints" pyproject.toml | sha256sum | cut -c1-32) ${extras:-runtime} $PWD"
-if [ "$(cat "$stamp" 2>/dev/null)" = "$want" ]; then
-  echo "install.sh: $venv already holds these pins (${extras:-runtime}); pip skipped" >&2
+want="$(cat "$constraints" pyproject.toml | sha256sum | cut -c1-32) ${extras:-runtime}"
+if [ "$(head -1 "$stamp" 2>/dev/null)" = "$want" ]; then
+  if [ "$(sed -n 2p "$stamp")" = "$PWD" ]; then
+    echo "install.sh: $venv already holds these pins (${extras:-runtime}); pip skipped" >&2
+  else
+    "${pip[@]}" --no-deps -e .
+  fi
 elif [ -n "$extras" ]; then
   rm -f "$stamp"
   "${pip[@]}" -e ".${extras}"
@@ -72,7 +76,7 @@ for r in m.requires("inscore"):
     find "$site" -mindepth 2 -type d -name tests -prune -exec rm -rf {} +
   fi
 fi
-echo "$want" >"$stamp"
+printf '%s\n%s\n' "$want" "$PWD" >"$stamp"
 
 if [ -n "$extras" ] && [ ! -x /usr/bin/chromium ]; then
   echo "install.sh: installing Debian's chromium for the browser tests" >&2

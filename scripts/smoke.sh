@@ -16,7 +16,10 @@ py="${1:?usage: scripts/smoke.sh PYTHON (e.g. python3.12)}"
 if [[ "$py" =~ ^3\.[0-9]+$ ]]; then py="python$py"; fi
 v="$(minor_of "$py")"
 if [ -z "$v" ] && [[ "$py" =~ ^python(3\.[0-9]+)$ ]]; then v="${BASH_REMATCH[1]}"; fi
-# The engine's tests: no server, no browser, no sweep cluster.
+# The engine's tests: no server, no browser, no sweep cluster; without the three that take most
+# of their time (~55 s: the smoother against a batch least squares, the datasheet ADEV's
+# simulation), which the whole suite runs.
+ENGINE_SKIP="not test_equals_batch_least_squares and not test_adev_reads_the_datasheet"
 ENGINE_TESTS=(tests/test_allan.py tests/test_analysis.py tests/test_discretize.py tests/test_engine_layout.py
               tests/test_fields.py tests/test_filters.py tests/test_io.py tests/test_kalman.py
               tests/test_metrics.py tests/test_scenario.py tests/test_sensors.py tests/test_simulate.py
@@ -33,7 +36,7 @@ t0=$SECONDS
 PYTHON="$py" VENV="$venv" bash scripts/install.sh --test
 t_install=$((SECONDS - t0))
 t0=$SECONDS
-"$venv/bin/python" -m pytest -q -p no:cacheprovider -m "not slow" "${ENGINE_TESTS[@]}"
+"$venv/bin/python" -m pytest -q -p no:cacheprovider -m "not slow" -k "$ENGINE_SKIP" "${ENGINE_TESTS[@]}"
 t_tests=$((SECONDS - t0))
 t0=$SECONDS
 page=0
