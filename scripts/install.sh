@@ -60,15 +60,9 @@ elif [ -n "$extras" ]; then
   "${pip[@]}" -e ".${extras}"
 else
   rm -f "$stamp"
-  # The runtime: allantools without the tools it declares but inscore never reaches through it
-  # (matplotlib for allantools.Plot, numpydoc with Sphinx, pytest), so the dashboard and the
-  # Docker image carry no test or documentation tools. inscore's other dependencies as declared.
-  "${pip[@]}" --no-deps -e . allantools
-  mapfile -t deps < <("$vpy" -c 'import importlib.metadata as m, re
-for r in m.requires("inscore"):
-    if "extra ==" not in r and re.match(r"[A-Za-z0-9_.-]+", r).group().lower() != "allantools":
-        print(r)')
-  "${pip[@]}" "${deps[@]}"
+  # The runtime: inscore's own dependencies only (allantools, the Allan deviation's reference,
+  # is a test extra), so the dashboard and the Docker image carry no test or documentation tools.
+  "${pip[@]}" -e .
   if [ "${INSCORE_SLIM:-0}" = 1 ]; then
     # (the Docker image) Drop the test suites the libraries ship inside their packages
     # (pandas/tests, numba/tests, scipy's, numpy's...: ~100 MB), which nothing imports to run.

@@ -7,7 +7,7 @@ __all__ = ["CHECKED_AGAINST", "InternalsChanged"]
 
 #: The library versions every internal of :mod:`app.server.internals` was read against (``pip show``),
 #: and is tested on.
-CHECKED_AGAINST = {"bokeh": "3.9.2", "panel": "1.9.4", "tornado": "6.6.2"}
+CHECKED_AGAINST = {"bokeh": "3.9.2", "panel": "1.9.6", "tornado": "6.6.2"}
 
 
 class InternalsChanged(RuntimeError):
