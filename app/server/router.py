@@ -19,11 +19,12 @@ How this works instead (Linux, no bytes are copied):
 - The router accepts a connection, peeks (``MSG_PEEK``) at its first request's headers and
   hands the socket itself to a worker (``socket.send_fds``), which serves it with Tornado's
   ``HTTPServer.handle_stream``. A websocket upgrade goes to the worker that created the
-  session named in its Bokeh token (``bokeh.util.token.get_session_id``); a page to the least
-  busy worker; anything else (static files, ``/liveness``) to the next worker in turn that is
-  not building a page (a build holds its event loop for about a second). TCP_NODELAY is set on
-  every connection. The origin checks, size limits and signed sessions are the workers'
-  own, unchanged: they see the client's own socket and headers.
+  session named in its Bokeh token (``bokeh.util.token.get_session_id``), and so does a
+  recording's upload (its ``session`` query, :mod:`app.server.upload`); a page goes to the
+  least busy worker; anything else (static files, ``/liveness``) to the next worker in turn
+  that is not building a page (a build holds its event loop for about a second). TCP_NODELAY
+  is set on every connection. The origin checks, size limits and signed sessions are the
+  workers' own, unchanged: they see the client's own socket and headers.
 - Pages are admitted a few at a time per worker (:data:`PAGES_PER_WORKER`): a worker's event
   loop builds a page's document in the GET and serializes it in the websocket's pull, and
   Tornado serves ready requests in turn, so 30 GETs taken at once make every one of the 30
@@ -90,6 +91,7 @@ import time
 from collections.abc import Sequence
 
 from .activity import ACTIVITY_FILE_ENV, create_shared_file
+from .upload import session_of_upload
 
 __all__ = ["DEFAULT_PEEK_TIMEOUT", "Router", "run"]
 
@@ -578,6 +580,16 @@ class Router:
                 return
         elif self._is_page(head):
             self._hold(conn, head, addr)
+            return
+        elif (sid := session_of_upload(head)) is not None:  # its session's worker (app.server.upload)
+            for w in self.workers:
+                self._drain(w)
+            idx = self.sessions.get(sid, (None, ""))[0]
+            turn = self._in_turn()
+            first = next((w for w in turn if w.index == idx), None)
+            if first is not None:  # (else a worker answers it: the upload handler's own refusal)
+                turn = [first] + [w for w in turn if w is not first]
+            self._hand_over(conn, head, turn)
             return
         self._hand_over(conn, head, self._in_turn())
 

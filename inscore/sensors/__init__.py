@@ -13,10 +13,12 @@ from .allan import (
     GM_PEAK_TAU,
     AllanCurve,
     AllanResult,
+    IEEEReadings,
     adev_closed_form,
     allan_deviation,
     allan_of_series,
     bias_instability_region,
+    ieee_readings,
     read_white_noise,
     still_error,
     still_errors,
@@ -33,7 +35,7 @@ from .grades import (
     datasheet_figures,
     sensor_grade,
 )
-from .recording import AXES, Series, parse_recording, read_recording
+from .recording import AXES, Series, parse_export, parse_recording, read_recording
 
 __all__ = [
     "AIDING_GRADES",
@@ -41,6 +43,7 @@ __all__ = [
     "G0",
     "GM_PEAK_RATIO",
     "GM_PEAK_TAU",
+    "IEEEReadings",
     "SENSOR_GRADES",
     "AidingGrade",
     "AllanCurve",
@@ -59,6 +62,8 @@ __all__ = [
     "fit_allan",
     "fit_recording",
     "fit_text",
+    "ieee_readings",
+    "parse_export",
     "parse_recording",
     "read_recording",
     "read_white_noise",
