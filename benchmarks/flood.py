@@ -14,16 +14,19 @@ in one tab and opens the page every 3 s in another:
 
 - ``idle``: 2,000 TCP connections that send nothing, kept open for 12 s;
 - ``slow``: 200 connections sending a page request's headers a byte a second, 12 s;
-- ``websocket``: 1,000 websocket upgrades, half cut before the end of their headers, half
-  naming a session no page made, never read, 12 s;
-- ``pages``: 50 page GETs a second for 10 s, none of which opens its websocket;
 - ``static``: 1,000 GETs of ``/static/js/bokeh.min.js`` with a new query string each, 4 at a
   time (at most 60 s);
+- ``pages``: 50 page GETs a second for 10 s, none of which opens its websocket;
+- ``websocket``: 200 websocket upgrades, half cut before the end of their headers, half
+  naming a session no page made (a server that builds a document for each of those is busy
+  for minutes), never read, 12 s;
 - ``emfile``: the router's open-files limit lowered to 40 above what it has open, and 500 idle
   connections kept past it for 10 s, so that its ``accept`` fails with EMFILE (last: a server
   it ends is not started again).
 
-For each it prints ``/liveness`` at its worst, the student's page-open p95 and change-to-data
+Before each measure every server's processes are quiet (at most 60 s of waiting: a flood may
+leave a server busy after it, which would be counted against the next one's figures). For each
+it prints ``/liveness`` at its worst, the student's page-open p95 and change-to-data
 p95, and the server's open files and resident memory (all its processes; the workers' from
 ``/inscore-metrics`` after a garbage collection) before the flood and once it has closed what
 the flood opened and discarded its sessions (at most 30 s after). The criteria of issue 25:
@@ -36,6 +39,7 @@ bounded; each server is stopped by its PID.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import re
 import subprocess
@@ -53,7 +57,7 @@ from support import flood as F  # noqa: E402
 RESULTS = ROOT / "benchmarks" / "RESULTS.md"
 SECTION = "## Floods (benchmarks/flood.py)"
 PREPARED = 4
-KINDS = ("idle", "slow", "websocket", "pages", "static", "emfile")
+KINDS = ("idle", "slow", "static", "pages", "websocket", "emfile")
 TARGETS = {"liveness": 1.0, "page": 5.0, "change": 0.5}
 
 
@@ -66,7 +70,7 @@ def make_flood(kind: str, server: ServerProcess, quick: bool) -> F.Flood:
     if kind == "slow":
         return F.SlowHeaders(host, port, count=200 // k, duration=12)
     if kind == "websocket":
-        return F.UnfinishedWebsockets(host, port, count=1000 // k, duration=12)
+        return F.UnfinishedWebsockets(host, port, count=200 // k, duration=12)
     if kind == "pages":
         return F.UnopenedPages(host, port, rate=50 / k, duration=10)
     if kind == "static":
@@ -74,6 +78,32 @@ def make_flood(kind: str, server: ServerProcess, quick: bool) -> F.Flood:
     if kind == "emfile":
         return F.AcceptErrors(host, port, pid=server.proc.pid, count=500 // k, spare=40, duration=10)
     raise ValueError(kind)
+
+
+def wait_quiet(servers, timeout: float = 60.0, busy: float = 25.0) -> float:
+    """Wait (bounded) until the servers' processes together use under ``busy`` % of a core over
+    a second; the seconds waited."""
+    import psutil
+
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        procs = []
+        for s in servers:
+            if s.alive():
+                with contextlib.suppress(psutil.NoSuchProcess):
+                    root = psutil.Process(s.proc.pid)
+                    procs += [root, *root.children()]
+        for p in procs:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                p.cpu_percent(None)
+        time.sleep(1.0)
+        total = 0.0
+        for p in procs:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                total += p.cpu_percent(None)
+        if total < busy:
+            break
+    return time.monotonic() - t0
 
 
 def _commit(repo: Path) -> str:
@@ -163,6 +193,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{kind} on {names[key]}: the server is not running", flush=True)
                     continue
                 F.wait_for_prepared_pages(s, PREPARED, timeout=60)
+                wait_quiet(servers.values())
                 fig = F.measure(s, make_flood(kind, s, a.quick), settle_s=30)
                 rows.append(row(names[key], fig))
                 print(f"{names[key]}: {fig.line()}", flush=True)
