@@ -13,6 +13,8 @@
   registry);
 - :mod:`~app.server.upload`: a recording's streamed HTTP upload, authorised by the page's
   session and handed to what that session's page registered (the document -> receiver registry);
+- :mod:`~app.server.proxy` (who the client is behind a trusted reverse proxy, and whether it came
+  over HTTPS) and :mod:`~app.server.login` (the class password asked for over HTTPS only);
 - :mod:`~app.server.internals`: every use of a library's private names.
 
 The bottom layer of :mod:`app`: it imports nothing of :mod:`app.figures`, :mod:`app.views` or

@@ -44,9 +44,11 @@ How this works instead (Linux, no bytes are copied):
   only one once more of its pages were never shown than shown lately (:data:`BAD_STANDING`);
   after :data:`UNSHOWN_LIMIT` such pages within :data:`UNSHOWN_WINDOW` s its page requests are
   answered ``429``. A classroom behind
-  one address (a NAT, or the reverse proxy: the router then sees only the proxy, whose own
-  limits must tell clients apart) opens its pages as before; a script that fetches pages and
-  never opens them gets a few.
+  one address (a NAT) opens its pages as before; a script that fetches pages and never opens
+  them gets a few. Behind a reverse proxy every connection comes from the proxy: with the proxy
+  named by ``--trusted-proxy``, the client address is the one it forwards (``X-Forwarded-For``,
+  ``X-Real-IP``: :func:`app.server.proxy.client_address`, the same that the workers report), and
+  a header from any other peer is ignored; the limits on connections (below) stay per peer.
 - Limits, so that a flood does not stop the class (``tests/test_deploy_floods.py``,
   ``benchmarks/flood.py``): the serve command raises ``RLIMIT_NOFILE`` to its hard limit; an
   accept error (EMFILE, ENFILE, ENOBUFS, ...) never ends the router: out of descriptors it
@@ -91,6 +93,7 @@ import time
 from collections.abc import Sequence
 
 from .activity import ACTIVITY_FILE_ENV, create_shared_file
+from .proxy import TrustedProxies, client_address, head_headers
 from .upload import session_of_upload
 
 __all__ = ["DEFAULT_PEEK_TIMEOUT", "Router", "run"]
@@ -214,11 +217,14 @@ class _Worker:
 
 class Router:
     """The parent process of ``--num-procs N`` (see the module docstring); ``worker_command``
-    is a worker's whole command line but its ``--worker-fd``."""
+    is a worker's whole command line but its ``--worker-fd``; ``trusted``: the proxies whose
+    forwarded client address is believed (``--trusted-proxy``)."""
 
     def __init__(self, address: str, port: int, n: int, worker_command: Sequence[str],
-                 peek_timeout: float = DEFAULT_PEEK_TIMEOUT, prefix: str = ""):
+                 peek_timeout: float = DEFAULT_PEEK_TIMEOUT, prefix: str = "",
+                 trusted: TrustedProxies | None = None):
         self.n, self.worker_command, self.peek_timeout = n, list(worker_command), peek_timeout
+        self.trusted = trusted if trusted is not None else TrustedProxies()
         self.page_paths = {prefix.encode() + b"/"}
         family = socket.AF_INET6 if ":" in (address or "") else socket.AF_INET
         self.listener = socket.create_server((address or "0.0.0.0", port), family=family, backlog=1024)
@@ -534,7 +540,7 @@ class Router:
             return
         if b"\r\n\r\n" in head or len(head) >= MAX_HEADER_BYTES:
             self._forget(conn)
-            self._admit(conn, head, p.addr)
+            self._admit(conn, head, self._client(p.addr, head))
         elif time.monotonic() > p.deadline:
             self._close_pending(conn, "header deadline")
         else:  # headers not complete: look again later (the data stays readable meanwhile)
@@ -556,6 +562,13 @@ class Router:
                 self._peek(conn)
 
     # -- admission ----------------------------------------------------------------------------
+    def _client(self, peer: str, head: bytes) -> str:
+        """The client address of a request from ``peer`` with ``head``: ``peer``, or the client a
+        trusted proxy forwards (:func:`app.server.proxy.client_address`, as the workers report)."""
+        if not self.trusted:
+            return peer
+        return client_address(peer, head_headers(head), self.trusted)
+
     def _is_page(self, head: bytes) -> bool:
         method, _, rest = head.partition(b" ")
         path = rest.split(b" ", 1)[0].split(b"?", 1)[0]
@@ -856,12 +869,13 @@ class Router:
 
 
 def run(address: str, port: int, n: int, worker_command: Sequence[str], announce, prefix: str = "",
-        header_timeout: float = DEFAULT_PEEK_TIMEOUT) -> int:
+        header_timeout: float = DEFAULT_PEEK_TIMEOUT, trusted: TrustedProxies | None = None) -> int:
     """Serve with ``n`` worker processes, each started as ``worker_command`` (a whole
     ``inscore dashboard`` command line, e.g. ``python -m app --num-procs 1 ...``), until
     SIGTERM/SIGINT; ``announce(port)`` prints the URL. ``header_timeout``: s a new connection
-    may take to send its first request's headers."""
-    router = Router(address, port, n, worker_command, peek_timeout=header_timeout, prefix=prefix)
+    may take to send its first request's headers; ``trusted``: ``--trusted-proxy``."""
+    router = Router(address, port, n, worker_command, peek_timeout=header_timeout, prefix=prefix,
+                    trusted=trusted)
 
     def stop(*_):
         router.stopping = True

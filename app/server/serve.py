@@ -21,6 +21,8 @@ flag                                environment variable                      de
 ``--unused-session-lifetime``       ``INSCORE_UNUSED_SESSION_LIFETIME``       60000 ms
 ``--websocket-max-message-size``    ``INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE``    262144 bytes
 ``--prefix``                        ``INSCORE_PREFIX``                        (none)
+``--trusted-proxy``                 ``INSCORE_TRUSTED_PROXY``                 none (forwarded headers ignored)
+``--plain-http-password``           ``INSCORE_PLAIN_HTTP_PASSWORD``           loopback
 ``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                20 (per process)
 ``--memory-budget``                 ``INSCORE_MEMORY_BUDGET``                 memory / processes - 512M
 ``--header-timeout``                ``INSCORE_HEADER_TIMEOUT``                10 s
@@ -64,6 +66,16 @@ out the count of documents, whose garbage collection holds the event loop for mo
 with the prepared pages: the snapshot to poll. With several processes each request is answered
 by one worker.
 
+``--trusted-proxy`` (comma-separated addresses or networks, e.g. ``172.16.0.0/12``) names the
+reverse proxies whose ``X-Forwarded-For``/``X-Real-IP`` and ``X-Forwarded-Proto`` headers are
+believed (:mod:`app.server.proxy`): the router admits pages per client address as the proxy
+forwards it, and a request the proxy received over HTTPS counts as encrypted. Anyone else's such
+headers are ignored. With ``INSCORE_PASSWORD`` set, the login page is shown only over an
+encrypted connection (:mod:`app.server.login`); over plain HTTP ``--plain-http-password`` says
+what happens: ``loopback`` (default) shows it to a browser on this machine only, ``refuse`` to
+nobody, ``allow`` to anyone (every other request gets one sentence saying to open the
+``https://`` address).
+
 The server never runs in development (autoreload) mode.
 """
 
@@ -81,6 +93,7 @@ from typing import NoReturn
 
 from .banner import DISCONNECT_MESSAGE, session_app
 from .hooks import install_fault_hook, metrics_handler, metrics_snapshot
+from .proxy import PLAIN_HTTP_PASSWORD_MODES, TrustedProxies
 
 __all__ = ["MEMORY_HEADROOM", "Settings", "SettingsError", "build_parser", "default_memory_budget",
            "healthcheck", "install_fault_hook", "main", "memory_limit", "metrics_snapshot", "prepare_panel",
@@ -125,6 +138,12 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
     "websocket-max-message-size": ("INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE", int, DEFAULT_MAX_MESSAGE_BYTES,
                                    "largest websocket message a browser may send, bytes"),
     "prefix": ("INSCORE_PREFIX", str, "", "URL prefix when served under a sub-path, e.g. /ins"),
+    "trusted-proxy": ("INSCORE_TRUSTED_PROXY", str, None,
+                      "comma-separated addresses or networks of the reverse proxies whose X-Forwarded-For, "
+                      "X-Real-IP and X-Forwarded-Proto are believed, e.g. 172.16.0.0/12 (default: none)"),
+    "plain-http-password": ("INSCORE_PLAIN_HTTP_PASSWORD", str, "loopback",
+                            "with INSCORE_PASSWORD, whether the login page is shown over plain HTTP: "
+                            "loopback (a browser on this machine only), refuse, or allow"),
     "prepared-pages": ("INSCORE_PREPARED_PAGES", int, DEFAULT_PREPARED_PAGES,
                        "pages built ahead while idle, per process, for a class opening the link at once "
                        "(0: build each page in its request)"),
@@ -150,6 +169,8 @@ class Settings(argparse.Namespace):
     unused_session_lifetime: int
     websocket_max_message_size: int
     prefix: str
+    trusted_proxy: TrustedProxies
+    plain_http_password: str
     prepared_pages: int
     header_timeout: int
     memory_budget: int
@@ -260,6 +281,14 @@ def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> 
     if "*" in ns.allow_websocket_origin:
         print("inscore dashboard: warning: allow-websocket-origin '*' lets any web site open "
               "sessions on this server; give the public HOST[:PORT] instead.", file=sys.stderr)
+    try:
+        ns.trusted_proxy = TrustedProxies(ns.trusted_proxy or "")
+    except ValueError as exc:
+        raise SettingsError(f"trusted-proxy: {exc}.") from None
+    ns.plain_http_password = ns.plain_http_password.strip().lower()
+    if ns.plain_http_password not in PLAIN_HTTP_PASSWORD_MODES:
+        raise SettingsError(f"plain-http-password = {ns.plain_http_password!r} is not allowed: it must be "
+                            f"one of {', '.join(PLAIN_HTTP_PASSWORD_MODES)}.")
     if ns.prefix and not ns.prefix.startswith("/"):
         ns.prefix = "/" + ns.prefix
     ns.prefix = ns.prefix.rstrip("/")
@@ -462,7 +491,8 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
         worker = [*worker_command, *argv, "--num-procs", "1", "--memory-budget", str(s.memory_budget)]
         _exit_without_teardown(router.run(s.address, s.port, s.num_procs, worker,
                                           lambda port: _announce(s, port), prefix=s.prefix,
-                                          header_timeout=float(s.header_timeout)))
+                                          header_timeout=float(s.header_timeout),
+                                          trusted=s.trusted_proxy))
 
     import panel as pn
 
@@ -484,14 +514,18 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
     from .upload import UPLOAD_PATH, upload_handler  # the recordings' streamed upload
 
     kw["extra_patterns"] = [(UPLOAD_PATH, upload_handler(several_processes=s.worker_fd is not None))]
+    if s.password:  # before Panel's own login route, which Bokeh's server appends after these
+        from .login import login_pattern
+
+        kw["extra_patterns"].insert(0, login_pattern(s.plain_http_password, s.trusted_proxy, s.prefix))
     if s.metrics:
         kw["extra_patterns"].append((METRICS_PATH, metrics_handler(server_ref)))
     kw["start"] = False
     if s.worker_fd is not None:
         from .worker import page_log_function, report_sessions, serve_handed_connections
 
-        chan = report_sessions(s.worker_fd)
-        kw["log_function"] = page_log_function(chan, s.prefix)
+        chan = report_sessions(s.worker_fd, s.trusted_proxy)
+        kw["log_function"] = page_log_function(chan, s.prefix, s.trusted_proxy)
     else:
         chan = None
     from .pool import dashboard_applications

@@ -7,7 +7,9 @@ was created for a client at that address, before its page is written), ``g <addr
 connections the router hands over (``socket.send_fds``) with ``[address, port, once]``: a
 connection marked ``once`` (all but websocket upgrades) serves one request, without keep-alive,
 so that every request, a page's above all, comes through the router, which admits pages
-(:mod:`app.server.router`).
+(:mod:`app.server.router`). The address a worker reports is the client's as the router sees it
+(:func:`app.server.proxy.client_address`): the connection's peer, or the client a peer named by
+``--trusted-proxy`` forwards.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from __future__ import annotations
 import copy
 import json
 import socket
+
+from .proxy import TrustedProxies, client_address, lower_headers
 
 __all__ = ["page_log_function", "report_sessions", "serve_handed_connections", "worker_channel"]
 
@@ -24,9 +28,19 @@ def worker_channel(fd: int) -> socket.socket:
     return socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET, fileno=fd)
 
 
-def report_sessions(fd: int) -> socket.socket:
+def _client(request, trusted: TrustedProxies) -> bytes:
+    """The client's address of ``request`` (Tornado's, or Bokeh's proxy of it) as the router
+    sees it, for a report."""
+    peer = str(getattr(request, "remote_ip", None) or "")
+    headers = getattr(request, "headers", None) or {}
+    who = client_address(peer, lower_headers(headers), trusted) if trusted else peer
+    return who.encode("ascii", "replace")
+
+
+def report_sessions(fd: int, trusted: TrustedProxies | None = None) -> socket.socket:
     """A worker's socket pair to the router: it reports each new session (before its page is
-    written) so that the session's websocket is handed to this process."""
+    written) so that the session's websocket is handed to this process; the client's address
+    is the one a proxy in ``trusted`` forwards, if any."""
     import panel as pn
 
     chan = worker_channel(fd)
@@ -39,7 +53,7 @@ def report_sessions(fd: int) -> socket.socket:
 
     def report(session_context):  # Panel runs it with the new session's document as curdoc
         sid = session_context.id.encode("ascii")
-        address = str(getattr(session_context.request, "remote_ip", None) or "").encode("ascii", "replace")
+        address = _client(session_context.request, trusted)
         send(b"s " + sid + b" " + address)
         pn.state.onload(lambda: send(b"d " + address + b" " + sid))  # runs on the page's document_ready
 
@@ -47,10 +61,11 @@ def report_sessions(fd: int) -> socket.socket:
     return chan
 
 
-def page_log_function(chan: socket.socket, prefix: str = ""):
+def page_log_function(chan: socket.socket, prefix: str = "", trusted: TrustedProxies | None = None):
     """Tornado's ``log_function`` setting for a worker: logs each request as Tornado does and
-    reports each page request's answer with the client's address: ``g`` (the page was sent) or
-    ``p`` (a redirect, an error: that page's place in the router is free at once)."""
+    reports each page request's answer with the client's address (the one a proxy in
+    ``trusted`` forwards, if any): ``g`` (the page was sent) or ``p`` (a redirect, an error:
+    that page's place in the router is free at once)."""
     import logging
 
     from tornado.log import access_log
@@ -61,7 +76,7 @@ def page_log_function(chan: socket.socket, prefix: str = ""):
         status, req = handler.get_status(), handler.request
         if req.method == "GET" and req.path == page:
             try:
-                who = str(req.remote_ip or "").encode("ascii", "replace")
+                who = _client(req, trusted)
                 chan.send((b"g " if status == 200 else b"p ") + who)
             except OSError:
                 pass
