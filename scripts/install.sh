@@ -2,7 +2,8 @@
 # Set up ./.venv with inscore and its pinned dependencies (constraints/py3.X.txt, one file per
 # Python minor version, written by scripts/lock.sh).
 #   bash scripts/install.sh          the engine and the dashboard
-#   bash scripts/install.sh --test   also the test tools, Debian's chromium and axe-core (browser tests)
+#   bash scripts/install.sh --test   also the test tools, Debian's chromium and axe-core (browser
+#                                    tests) and Debian's nginx (the reverse-proxy test)
 #   PYTHON=python3.12 bash scripts/install.sh   that Python (3.11, 3.12 or 3.13); by default the
 #                                    existing .venv's, else the newest found (on PATH, or pyenv's)
 #   VENV=.venv313 bash scripts/install.sh       another environment directory than .venv
@@ -76,6 +77,13 @@ if [ -n "$extras" ] && [ ! -x /usr/bin/chromium ]; then
   echo "install.sh: installing Debian's chromium for the browser tests" >&2
   export DEBIAN_FRONTEND=noninteractive
   apt-get update -qq && apt-get install -y -qq chromium >/dev/null
+fi
+if [ -n "$extras" ] && [ ! -x /usr/sbin/nginx ]; then
+  # Debian's nginx for tests/test_deploy_nginx.py (deploy/nginx.conf in front of two servers);
+  # the test runs it as the current user with a prefix of its own, never as the system service.
+  echo "install.sh: installing Debian's nginx for the reverse-proxy test" >&2
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq && apt-get install -y -qq nginx >/dev/null
 fi
 if [ -n "$extras" ] && [ ! -f .venv/node/node_modules/axe-core/axe.min.js ]; then
   # axe-core (the accessibility engine) for tests/browser/test_a11y.py: read from disk and
