@@ -52,6 +52,9 @@ def test_headers_of_a_raw_head_and_of_a_mapping_agree():
     (NGINX, {"x-forwarded-for": "bad value, 198.51.100.7"}, "198.51.100.7"),
     (NGINX, {"x-forwarded-for": "198.51.100.7, evil with spaces"}, "127.0.0.1"),  # stops at a non-address
     (NGINX, {"x-real-ip": "198.51.100.8"}, "198.51.100.8"),
+    # X-Real-IP (nginx's own peer) first: a student inside a trusted range cannot push a forged entry
+    (NGINX, {"x-forwarded-for": "6.6.6.6, 172.18.0.9", "x-real-ip": "172.18.0.9"}, "6.6.6.6"),
+    (NGINX, {"x-forwarded-for": "6.6.6.6, 10.1.2.3", "x-real-ip": "10.1.2.3"}, "10.1.2.3"),
     (NGINX, {"x-real-ip": "a b c"}, "127.0.0.1"),
     (NGINX, {"x-forwarded-for": "[2001:db8::1]:443"}, "2001:db8::1"),
     (NGINX, {"x-forwarded-for": "198.51.100.7:5555"}, "198.51.100.7"),

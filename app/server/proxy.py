@@ -120,14 +120,18 @@ def _normal(address: str) -> str:
 
 def client_address(peer: str, headers: Mapping[str, str], trusted: TrustedProxies) -> str:
     """The client's address: ``peer`` (the TCP peer), unless ``peer`` is in ``trusted`` and
-    forwards one. Then the nearest address of ``X-Forwarded-For`` that is not itself a trusted
-    proxy (the chain is read from its end, the proxy's own entry, towards the client, and stops
-    at an entry that is not an address), else ``X-Real-IP``. ``headers`` has lower-case names
-    (:func:`lower_headers`, :func:`head_headers`). Always an address in its normal form (an
-    IPv4-mapped IPv6 address as IPv4), or ``peer`` as given if it is not an address.
+    forwards one. Then ``X-Real-IP`` (nginx's own peer, which a client cannot forge) unless it
+    is itself a trusted proxy; else the nearest address of ``X-Forwarded-For`` that is not a
+    trusted proxy (the chain is read from its end, the nearest proxy's entry, towards the
+    client, and stops at an entry that is not an address); else ``X-Real-IP``. ``headers`` has
+    lower-case names (:func:`lower_headers`, :func:`head_headers`). Always an address in its
+    normal form (an IPv4-mapped IPv6 address as IPv4), or ``peer`` as given if it is not one.
     """
     if not trusted or peer not in trusted:
         return _normal(peer)
+    real = _ip(headers.get("x-real-ip"))
+    if real is not None and str(real) not in trusted:
+        return str(real)
     chain = [e.strip() for e in headers.get("x-forwarded-for", "").split(",") if e.strip()]
     found = None
     for entry in reversed(chain):
@@ -137,8 +141,7 @@ def client_address(peer: str, headers: Mapping[str, str], trusted: TrustedProxie
         found = ip
         if str(ip) not in trusted:
             break
-    if found is None:
-        found = _ip(headers.get("x-real-ip"))
+    found = found if found is not None else real
     return str(found) if found is not None else _normal(peer)
 
 
