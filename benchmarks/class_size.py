@@ -1,18 +1,19 @@
 """How many students a core serves: a class opens the link at the same instant, then moves sliders.
 
-    .venv/bin/python benchmarks/class_size.py                   # 1 core: 15, 30; 2 cores: 30, 60
-    .venv/bin/python benchmarks/class_size.py --sizes 1:30 2:60 2:100
+    .venv/bin/python benchmarks/class_size.py                   # the default rows (below)
+    .venv/bin/python benchmarks/class_size.py --rows 1:30 2:60 2:100:50
     .venv/bin/python benchmarks/class_size.py --write-results   # and rewrite its RESULTS.md section
 
-For each number of cores C (the server process's CPU affinity, which its children inherit: the
-serve command's defaults then run one worker per core, each keeping its 20 prepared pages) one
-server is started; for each class size N of that C, once the server is at rest (every prepared
-page ready, as for a server started before the class):
+A row is ``CORES:STUDENTS[:PREPARED]``. For each CORES and PREPARED one server is started with
+the serve command's defaults but its CPU affinity (CORES cores, which its children inherit: one
+worker per core) and ``--prepared-pages PREPARED`` (default: the server's own, 20 per worker);
+for each row of it, once the server is at rest (every prepared page ready, as for a server
+started before the class):
 
-1. N Bokeh-protocol clients are released at the same instant: each GETs the page, opens the
-   websocket, pulls the document and says ``document_ready`` (30 s limit, as a browser tab);
+1. STUDENTS Bokeh-protocol clients are released at the same instant: each GETs the page, opens
+   the websocket, pulls the document and says ``document_ready`` (30 s limit, as a browser tab);
    the time to document is measured from the release;
-2. the N students then each make ``--changes`` slider releases with a random think time of
+2. the students then each make ``--changes`` slider releases with a random think time of
    1-4 s, every one waiting for its plot data: change-to-data.
 
 It prints, per row, the open p50/p95/max, the change-to-data p50/p95, the errors, the prepared
@@ -53,7 +54,7 @@ from machine import speed_line
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 SECTION = "## Class size per core (benchmarks/class_size.py)"
 TARGET_OPEN_S, TARGET_CHANGE_S = 5.0, 0.5
-DEFAULT_SIZES = ("1:15", "1:30", "2:30", "2:60")
+DEFAULT_ROWS = ("1:15", "1:30", "2:30", "2:60", "1:40:50", "2:80:50", "2:100:50")
 
 
 def _pools(server: ServerProcess) -> list[dict]:
@@ -121,7 +122,7 @@ async def _class(server: ServerProcess, n: int, changes: int, seed: int, timeout
             "processes": max(1, len(pool0))}
 
 
-def _row(cores: int, n: int, r: dict) -> tuple[list[str], bool]:
+def _row(cores: int, n: int, prepared: int | None, r: dict) -> tuple[list[str], bool]:
     o, ch = r["opened"], r["changes"]
     ok = (not r["errors"] and len(o) == n and percentile(o, 95) <= TARGET_OPEN_S
           and bool(ch) and percentile(ch, 95) <= TARGET_CHANGE_S)
@@ -132,12 +133,14 @@ def _row(cores: int, n: int, r: dict) -> tuple[list[str], bool]:
     def ms(xs, q):
         return f"{1e3 * percentile(xs, q):.0f}" if xs else "-"
 
-    return [str(cores), str(r["processes"]), str(n), f"{r['taken']} / {r['missed']}",
+    return [str(cores), str(r["processes"]), str(20 if prepared is None else prepared), str(n),
+            f"{r['taken']} / {r['missed']}",
             f"{s(o, 50)} / {s(o, 95)} / {max(o):.2f}" if o else "-",
             f"{ms(ch, 50)} / {ms(ch, 95)} (n={len(ch)})", str(len(r["errors"])), "yes" if ok else "no"], ok
 
 
-HEADER = ["cores", "processes", "students at once", "prepared taken / built in request",
+HEADER = ["cores", "processes", "prepared pages per process", "students at once",
+          "prepared taken / built in request",
           "open p50 / p95 / max (s)", "change-to-data p50 / p95 (ms)", "errors", "meets target"]
 
 
@@ -153,39 +156,43 @@ def write_results(text: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--sizes", nargs="+", default=list(DEFAULT_SIZES), metavar="CORES:STUDENTS",
-                   help=f"the rows (default {' '.join(DEFAULT_SIZES)})")
+    p.add_argument("--rows", nargs="+", default=list(DEFAULT_ROWS), metavar="CORES:STUDENTS[:PREPARED]",
+                   help=f"the rows (default {' '.join(DEFAULT_ROWS)})")
     p.add_argument("--changes", type=int, default=5, help="slider releases per student (default 5)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--write-results", action="store_true",
                    help=f"rewrite this benchmark's section of {RESULTS}")
     a = p.parse_args(argv)
-    rows_wanted: dict[int, list[int]] = {}
+    servers: dict[tuple[int, int | None], list[int]] = {}  # (cores, prepared) -> class sizes
     all_cores = sorted(os.sched_getaffinity(0))
-    for item in a.sizes:
+    for item in a.rows:
         try:
-            c, n = (int(x) for x in item.split(":"))
+            parts = [int(x) for x in item.split(":")]
+            if len(parts) not in (2, 3):
+                raise ValueError
         except ValueError:
-            p.error(f"--sizes: {item!r} is not CORES:STUDENTS")
-        if not (1 <= c <= len(all_cores) and 1 <= n <= 200):
-            p.error(f"--sizes: {item!r}: cores 1..{len(all_cores)}, students 1..200")
-        rows_wanted.setdefault(c, []).append(n)
+            p.error(f"--rows: {item!r} is not CORES:STUDENTS[:PREPARED]")
+        c, n, prepared = parts[0], parts[1], (parts[2] if len(parts) == 3 else None)
+        if not (1 <= c <= len(all_cores) and 1 <= n <= 200 and (prepared is None or 0 <= prepared <= 200)):
+            p.error(f"--rows: {item!r}: cores 1..{len(all_cores)}, students 1..200, prepared 0..200")
+        servers.setdefault((c, prepared), []).append(n)
     if not 1 <= a.changes <= 50:
         p.error("--changes 1..50")
     machine = speed_line()
     print(machine, flush=True)
     rows, t0 = [], time.perf_counter()
-    for cores, sizes in rows_wanted.items():
+    for (cores, prepared), sizes in servers.items():
         server_cpus = set(all_cores[:cores])
         os.sched_setaffinity(0, server_cpus)  # inherited by the server and its workers
-        s = ServerProcess(startup_timeout=240, prepared=None)  # the serve command's defaults
+        flags = [] if prepared is None else ["--prepared-pages", str(prepared)]
+        s = ServerProcess(*flags, startup_timeout=240, prepared=None)  # the serve command's defaults
         try:
             s.start()
             rest = set(all_cores) - server_cpus
             os.sched_setaffinity(0, rest or set(all_cores))  # the clients on the other cores, if any
             for n in sizes:
                 r = run(_class(s, n, a.changes, a.seed), timeout=900)
-                cells, _ = _row(cores, n, r)
+                cells, _ = _row(cores, n, prepared, r)
                 rows.append(cells)
                 print(" | ".join(f"{h}: {c}" for h, c in zip(HEADER, cells, strict=True)), flush=True)
                 for e in r["errors"][:3]:
@@ -199,13 +206,13 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join([
         SECTION, "",
         f"{datetime.date.today().isoformat()}; {machine}; {wall:.0f} s in all. "
-        f"`python benchmarks/class_size.py --sizes {' '.join(a.sizes)} --changes {a.changes}`: "
-        "a server with the serve command's defaults "
-        "given that many cores (one worker each, 20 prepared pages each, at rest before each row); the "
-        "students open the page at the same instant (30 s limit), then make "
-        f"{a.changes} slider releases each, 1-4 s apart. Target: open p95 <= {TARGET_OPEN_S:g} s, "
-        f"change-to-data p95 <= {1e3 * TARGET_CHANGE_S:.0f} ms, 0 errors. The clients share the machine: "
-        "with 1 core for the server they run on the other one, with 2 on the same ones.", "",
+        f"`python benchmarks/class_size.py --rows {' '.join(a.rows)} --changes {a.changes}`: a server "
+        "with the serve command's defaults given that many cores (one worker each) and that many prepared "
+        "pages per worker (default 20), at rest before each row; the students open the page at the same "
+        f"instant (30 s limit), then make {a.changes} slider releases each, 1-4 s apart. Target: open p95 "
+        f"<= {TARGET_OPEN_S:g} s, change-to-data p95 <= {1e3 * TARGET_CHANGE_S:.0f} ms, 0 errors. The "
+        "clients share the machine: with 1 core for the server they run on the other one, with 2 on the "
+        "same ones.", "",
         *table])
     print("\n" + text)
     if a.write_results:
