@@ -83,8 +83,7 @@ def served(d: Dashboard):
     :class:`LoopDoc`. On leaving, the pool's jobs are waited for."""
     scheduler.configure(2)
     try:
-        doc = LoopDoc()
-        d._doc = d.runs.doc = doc  # (main: private)
+        d.runs.doc = LoopDoc()
         yield
     finally:
         scheduler.run_pool().shutdown(wait=True)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import logging
 import tempfile
 import threading
@@ -85,9 +86,13 @@ class Dashboard(LinkState, TabHost, _Parameters):
         self._url_ready = not served  # served: the URL is written once the page has loaded
         self.last: RunResult | None = None    # last good run (on screen)
         self.error = ""                       # message of the alert, "" when none
-        self.runs_drawn = 0
+        self.runs_drawn = 0                   # runs drawn (a new serial on screen)
         self._active = 0
         self._shows: dict[str, int] = {}      # source -> serial of the run it shows
+        self._drawn: dict[int, int] = {}      # tab -> ticket of the request whose payload it shows
+        self._pending: dict[int, Any] = {}    # tab -> content built, appended with its first payload
+        self._tickets = itertools.count()
+        self._latest: RunResult | None = None  # the newest run computed (drawn, or about to be)
         self._built: set[int] = set()
         self._build_lock = threading.Lock()
         self.figs = plots.Figures(nees_bounds=inscore.chi2_bounds(5), nis_bounds=inscore.chi2_bounds(2))
@@ -205,48 +210,50 @@ class Dashboard(LinkState, TabHost, _Parameters):
 
     def _job(self):
         with self._lock:
-            return self.values(), self._base, self._tuning_base, self._active
+            return self.values(), self._base, self._tuning_base, next(self._tickets)
 
     def _request(self) -> None:
+        """Bring the page in line with the values (a change, a tab opened or refreshed): one
+        job, latest wins."""
         self.runs.request(self._job())
 
     def _work(self, job):
-        """Worker thread: the run and the open tab's payload; or the error's sentence."""
-        values, base, tuning_base, active = job
+        """Worker thread: the run for the values (the newest run again when they did not change)
+        and the open tab's payload; on an error, its sentence and the payload of the run on screen."""
+        values, base, tuning_base, ticket = job
+        active = self._active
+        r, error = None, None
         try:
-            r = compute(values, base, tuning_base, previous=self.last)
-            payload = self.views[active].prepare(r) if active in self._built else None
-            return r, active, payload, None
+            r = self._latest = compute(values, base, tuning_base, previous=self._latest or self.last)
         except InscoreValueError as exc:
-            return None, active, None, str(exc)
+            error = str(exc)
         except MemoryError:
-            return None, active, None, ("The run needs more memory than the server has: shorten duration "
-                                        "or raise h.")
+            error = "The run needs more memory than the server has: shorten duration or raise h."
         except Exception as exc:  # a bug: one sentence for the user, the traceback in the log
             log.exception("dashboard: run failed")
-            return None, active, None, f"The run failed ({type(exc).__name__}); the last good plots stay."
+            error = f"The run failed ({type(exc).__name__}); the last good plots stay."
+        payload = self._prepare_tab(active, r if r is not None else self.last)
+        return r, active, payload, error, ticket
 
     def _held(self):
         """``pn.io.hold`` on the session's document (a no-op context without one)."""
         return pn.io.hold(self._doc) if self._doc is not None else contextlib.nullcontext()
 
     def _finish(self, result) -> None:
-        """Document thread: draw a run or show its error, with the side texts and the URL, in
-        one hold (one message to the browser)."""
-        r, active, payload, error = result
+        """Document thread: draw a run or show its error, the open tab's payload, the side texts
+        and the URL, in one hold (one message to the browser)."""
+        r, active, payload, error, ticket = result
         try:
             with self._held():
                 if error is None:
+                    new = self.last is None or r.serial != self.last.serial
                     self.last = r
                     self.figs.update({}, r.scenario.outages)
-                    if active == self._active and payload is not None:
-                        self.views[active].show(payload)
-                    elif self._active in self._built:
-                        self.views[self._active].show(self.views[self._active].prepare(r))
                     self._draw_texts(r)
-                    self.runs_drawn += 1
+                    self.runs_drawn += new
                 else:
                     self._show_error(error)
+                self._show_tab(active, ticket, payload)
                 self._refresh_controls()
                 if self._url_ready:
                     self.write_url()

@@ -4,14 +4,10 @@ first opens, prepare it off the event loop, show it on the document's thread."""
 from __future__ import annotations
 
 import logging
-from functools import partial
 from typing import Any, Protocol
-
-import panel as pn
 
 import inscore
 
-from ..server.scheduler import run_pool
 from ..views.common import markdown
 
 __all__ = ["TabHost", "ViewContext"]
@@ -60,16 +56,17 @@ class ViewContext:
 
 class TabHost:
     """Mixin of :class:`app.page.dashboard.Dashboard`: its tabs. Expects ``views``, ``tabs``,
-    ``figs``, ``last``, ``_contexts``, ``_built``, ``_build_lock``, ``_shows``, ``_active``,
-    ``_doc`` and ``_held()``."""
+    ``figs``, ``_contexts``, ``_built``, ``_build_lock``, ``_shows``, ``_drawn``, ``_pending``,
+    ``_active``, ``_doc`` and ``_request()``."""
 
     def _served(self) -> bool:
         """Whether this page is a server's session (else: a test, a notebook)."""
         return self._doc is not None and self._doc.session_context is not None
 
     def push(self, serial: int, data: dict) -> None:
-        """Document thread: swap ``data`` into the sources that do not show run ``serial`` yet."""
-        stale = {k: v for k, v in data.items() if self._shows.get(k) != serial}
+        """Document thread: swap ``data`` into the sources that show a run older than ``serial``
+        (or none): a source never goes back to an older run (serials grow with every run)."""
+        stale = {k: v for k, v in data.items() if self._shows.get(k, -1) < serial}
         self.figs.update(stale)
         for k in stale:
             self._shows[k] = serial
@@ -103,37 +100,37 @@ class TabHost:
         return content
 
     def _on_tab(self, event) -> None:
-        """Another tab opens: prepare it here (a Panel callback thread when served) and, the
-        first time, build it; then, on the document's thread, show the data and append the
-        content (so a figure arrives with the current run's data, never empty). An error is
-        logged in a served page, raised outside a server."""
+        """Another tab opens: build it the first time (here: a Panel callback thread when
+        served) and ask for its payload like any change (latest wins); the content is appended
+        with its first payload, so a figure arrives with the current run's data, never empty."""
         i = self._active = int(event.new)
-        try:
-            new = self._build_tab(i)
-            r = self.last
-            payload = self.views[i].prepare(r) if r is not None else None
-        except Exception:
-            if not self._served():
-                raise
-            log.exception("dashboard: preparing a tab failed")
-            return
-        show = partial(self._show_tab, i, new, payload)
-        if self._doc is None:
-            show()
-        else:
-            pn.state.execute(show)
+        new = self._build_tab(i)
+        if new is not None:
+            self._pending[i] = new
+        self._request()
 
-    def _show_tab(self, i: int, new, payload) -> None:
+    def _prepare_tab(self, i: int, run):
+        """Worker thread: tab ``i``'s payload for ``run`` (None: not built, or no run). An error
+        is logged in a served page, raised outside a server."""
+        if run is None or i not in self._built:
+            return None
         try:
-            with self._held():
-                if payload is not None:
-                    self.views[i].show(payload)
-                if new is not None:
-                    self.tabs[i].append(new)
+            return self.views[i].prepare(run)
         except Exception:
             if not self._served():
                 raise
-            log.exception("dashboard: showing a tab failed")
+            log.exception("dashboard: preparing tab %d failed", i)
+            return None
+
+    def _show_tab(self, i: int, ticket: int, payload) -> None:
+        """Document thread: show tab ``i``'s ``payload`` of request ``ticket`` unless the tab
+        shows a newer request's already; append its content the first time."""
+        if payload is not None and ticket > self._drawn.get(i, -1):
+            self._drawn[i] = ticket
+            self.views[i].show(payload)
+        new = self._pending.pop(i, None)
+        if new is not None:
+            self.tabs[i].append(new)
 
     def open_tab(self, title_or_index) -> None:
         """Open a tab by title or index (test hook: what a click on the tab does)."""
@@ -142,16 +139,7 @@ class TabHost:
         self.tabs.active = i
 
     def refresh_tab(self, i: int) -> None:
-        """Prepare tab ``i`` again on a worker thread and show it on the document's thread."""
-        r = self.last
-        if r is None or i not in self._built:
-            return
-        if self._doc is None:
-            self.views[i].show(self.views[i].prepare(r))
-            return
-
-        def work():
-            payload = self.views[i].prepare(r)
-            self._doc.add_next_tick_callback(partial(self._show_tab, i, None, payload))
-
-        run_pool().submit(work)
+        """Prepare the open tab again (on a worker thread, latest wins with the runs) and show it
+        on the document's thread; tab ``i`` is the caller's (the open one)."""
+        if i in self._built:
+            self._request()
