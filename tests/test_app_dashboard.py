@@ -19,7 +19,6 @@ from app.figures import plots
 from app.page import dashboard as dmod
 from app.page.controls import Sidebar
 from app.page.dashboard import WIDGET_NAMES, Dashboard, create_app
-from app.page.urlstate import UrlState
 from app.server import scheduler
 from app.views.figures import FigureView
 from inscore.fields import FIELDS, PROFILE_USES
@@ -49,7 +48,7 @@ def ydata(d: Dashboard, key: str = "est_x") -> np.ndarray:
 def at_url(search: str) -> Dashboard:
     """A dashboard that reads ``search`` as its page's URL (what a served session does)."""
     d = Dashboard()
-    d.url = UrlState(Location(search=search))
+    d.link.location = Location(search=search)
     return d
 
 
@@ -118,7 +117,7 @@ def test_controls_run_top_down_as_the_lab_is_taught():
 def test_bounds_are_the_control_range(dash):
     spec = {f["name"]: f for g in dash.controls.spec for f in g["fields"]}
     for name in ("h", "T1", "q1", "r2", "q_scale", "duration"):
-        assert (spec[name]["lo"], spec[name]["hi"]) == dash.param[name].bounds == FIELDS[name].bounds
+        assert (spec[name]["lo"], spec[name]["hi"]) == dash.state.param[name].bounds == FIELDS[name].bounds
     assert spec["q1"]["scale"] == "log" and spec["duration"]["scale"] == "linear"
 
 
@@ -154,7 +153,7 @@ def test_each_other_control_changes_the_run(dash, name, value):
     key = "est_x" if name == "profile" else "err_x"  # a linear filter's error ignores the motion
     before = ydata(dash, key)
     release(dash, name, value)
-    assert getattr(dash, name) == value and dash.error == ""
+    assert getattr(dash.state, name) == value and dash.error == ""
     assert not np.array_equal(before, ydata(dash, key))
 
 
@@ -175,17 +174,17 @@ def test_invalid_combination_shows_the_engine_message_and_keeps_the_plots(dash):
                                         ("duration", -3.0), ("seed", 2**40), ("seed", 2.5),
                                         ("profile", "orbit"), ("mode", 42), ("outage", "maybe")])
 def test_out_of_range_values_are_refused_with_a_sentence_and_put_back(dash, name, raw):
-    before = getattr(dash, name)
+    before = getattr(dash.state, name)
     good = ydata(dash)
     release(dash, name, raw)
-    assert getattr(dash, name) == before
+    assert getattr(dash.state, name) == before
     assert dash.alert.visible and "not allowed" in dash.alert.object
     assert FIELDS[name].label in dash.alert.object and "Traceback" not in dash.alert.object
     assert np.array_equal(good, ydata(dash))
     shown = getattr(dash.controls, name)
     assert (tuple(shown) if isinstance(before, tuple) else shown) == before  # the control put back
     release(dash, "T1", 1.0)  # the session keeps working
-    assert not dash.alert.visible and dash.T1 == 1.0
+    assert not dash.alert.visible and dash.state.T1 == 1.0
 
 
 def test_run_size_is_limited_for_a_shared_server(dash):
@@ -225,7 +224,7 @@ def test_lab_values_resets_everything(dash):
     release(dash, "mode", "compare")
     release(dash, "seed", 3)
     dash.controls.press_reset()
-    assert (dash.h, dash.mode, dash.seed) == (0.01, "direct", 0)
+    assert (dash.state.h, dash.state.mode, dash.state.seed) == (0.01, "direct", 0)
     assert (dash.controls.h, dash.controls.mode, dash.controls.seed) == (0.01, "direct", 0)
     assert dash.last.scenario == inscore.Scenario()
 
@@ -235,13 +234,13 @@ def test_load_sets_every_parameter_from_a_scenario(dash):
                           profile="step", amplitude=1.2, rate_amplitude=-0.1, step_time=4.0,
                           outages=((5.0, 10.0), (20.0, 22.0)), discretization="exact")
     dash.load(sc, inscore.Tuning(q_scale=4.0, R=(0.002, 1e-4)))
-    assert (dash.h, dash.duration, dash.T1, dash.profile, dash.discretization) == (0.005, 30, 2.0, "step",
-                                                                                   "exact")
-    assert (dash.amplitude, dash.rate_amplitude, dash.step_time) == (1.2, -0.1, 4.0)
-    assert dash.outage and dash.outage_window == (5.0, 10.0) and dash.tuning == "mistuned"
+    s = dash.state
+    assert (s.h, s.duration, s.T1, s.profile, s.discretization) == (0.005, 30, 2.0, "step", "exact")
+    assert (s.amplitude, s.rate_amplitude, s.step_time) == (1.2, -0.1, 4.0)
+    assert s.outage and s.outage_window == (5.0, 10.0) and s.tuning == "mistuned"
     assert dash.last.scenario == sc and dash.last.tuning.q_scale == 4.0
     assert dash.last.tuning.R == (0.002, 1e-4)
-    q = dash.query()
+    q = dash.state.query()
     assert q["more_outages"] == "20-22" and q["R"] == "0.002,0.0001" and q["step_time"] == "4"
     assert dash.controls.h == 0.005
 
@@ -293,18 +292,19 @@ def test_summary_table_has_rmse_and_sigma_per_state(dash):
 def test_url_query_round_trip_and_bad_link_values():
     d = at_url("?h=0.005&duration=1e9&mode=compare&outage=true&outage_window=10,20&seed=abc")
     errors = d.read_url()
-    assert (d.h, d.mode, d.outage, d.outage_window) == (0.005, "compare", True, (10.0, 20.0))
-    assert d.duration == 100.0 and len(errors) == 2
+    s = d.state
+    assert (s.h, s.mode, s.outage, s.outage_window) == (0.005, "compare", True, (10.0, 20.0))
+    assert d.state.duration == 100.0 and len(errors) == 2
     assert any("duration" in e for e in errors) and any("seed" in e for e in errors)
     d.write_url()
-    q = d.url.location.query_params
+    q = d.link.location.query_params
     assert float(q["h"]) == 0.005 and q["mode"] == "compare"
     release(d, "T1", 1.0)
-    assert float(d.url.location.query_params["T1"]) == 1.0
+    assert float(d.link.location.query_params["T1"]) == 1.0
 
 
 def test_every_field_is_a_url_key():
-    q = Dashboard().query()
+    q = Dashboard().state.query()
     assert set(FIELDS) <= set(q)
     # One page with every key (a page per key took ~20 s). Every key is read: each one's
     # value is taken, and a value it refuses is named by its label (an unknown key is ignored).
@@ -356,18 +356,18 @@ def test_url_holds_profile_parameters_and_the_extras_of_load():
     assert sc.outages == ((10.0, 20.0), (70.0, 80.0))
     assert "its own (0.02, 0.16, 0.0025, 0.1)" in d.controls.state["side"]["q_scale"]
     d.write_url()
-    q = d.url.location.query_params
+    q = d.link.location.query_params
     assert q["Q"] == "0.02,0.16,0.0025,0.1" and q["more_outages"] == "70-80" and float(q["amplitude"]) == 1.5
     assert q["foo"] == "bar"  # not ours: kept
     d.reset()  # Lab values: the extras leave the URL; the lab frequency 1/(2 pi) is written in full
-    q = d.url.location.query_params
+    q = d.link.location.query_params
     assert "Q" not in q and "more_outages" not in q and float(q["frequency"]) == inscore.Scenario().frequency
     assert d.last.scenario == inscore.Scenario() and d.last.tuning == inscore.Tuning()
-    d.url = UrlState(Location(search="?Q=1,2&R=a,b&more_outages=5-3&frequency=-1"))
+    d.link.location = Location(search="?Q=1,2&R=a,b&more_outages=5-3&frequency=-1")
     errors = d.read_url()
     assert len(errors) == 4 and "Q = '1,2' is not allowed: give 4 numbers" in errors[1]
     assert any("more_outages" in e and "start < end" in e for e in errors)
-    assert "Q" not in d.query() and d.frequency == inscore.Scenario().frequency
+    assert "Q" not in d.state.query() and d.state.frequency == inscore.Scenario().frequency
 
 
 def test_downloads_give_the_engines_csv_and_npz(dash, tmp_path):
@@ -393,14 +393,14 @@ def test_two_sessions_are_isolated():
     before = ydata(b)
     release(a, "seed", 9)
     release(a, "h", 10 ** -2.5)
-    assert b.seed == 0 and b.h == 0.01 and np.array_equal(before, ydata(b))
+    assert b.state.seed == 0 and b.state.h == 0.01 and np.array_equal(before, ydata(b))
     assert b.controls is not a.controls and b.controls.seed == 0
 
 
 def test_a_value_from_the_page_commits_at_once_without_a_server_timer(dash):
     threads = threading.active_count()
     dash.controls.send("T1", 2.0)  # the browser debounces; the server commits what it gets
-    assert dash.T1 == 2.0 and dash.last.scenario.T1 == 2.0
+    assert dash.state.T1 == 2.0 and dash.last.scenario.T1 == 2.0
     assert threading.active_count() == threads  # no timer thread per drag
     assert isinstance(dash.controls, Sidebar)
 
@@ -576,5 +576,5 @@ def test_a_change_in_another_thread_while_the_controls_sync_is_not_lost():
     threading.Timer(0.5, release.set).start()  # the second change waits for the lock, not forever
     d.set("T1", 1.5)
     first.join(10)
-    assert (d.q1, d.sensor, d.T1) == (0.02, "custom", 1.5)
+    assert (d.state.q1, d.state.sensor, d.state.T1) == (0.02, "custom", 1.5)
     assert d.last.values["T1"] == 1.5  # ... and it ran

@@ -13,7 +13,6 @@ from panel.io.state import set_curdoc
 import inscore
 from app.figures import plots
 from app.page.dashboard import Dashboard
-from app.page.urlstate import UrlState
 from inscore.fields import FIELDS
 
 OVERLAY_TABS = ("Estimates", "Errors", "INS drift")
@@ -40,7 +39,7 @@ def spec(d: Dashboard, key: str):
 
 def at_url(search: str) -> Dashboard:
     d = Dashboard()
-    d.url = UrlState(Location(search=search))
+    d.link.location = Location(search=search)
     return d
 
 
@@ -81,7 +80,7 @@ def test_on_the_payload_carries_the_smoothers_arrays_and_the_figures_draw_them(t
     v = open_view(d, title)
     serial = d.last.serial
     d.set("smooth", True)
-    assert d.smooth is True and d.last.serial == serial  # only a view setting changed: nothing resent
+    assert d.state.smooth is True and d.last.serial == serial  # only a view setting changed: nothing resent
     payload = v.prepare(d.last)
     assert payload["smooth"] is True
     sim, sm = d.last.sim, inscore.smooth(d.last.est)
@@ -154,16 +153,16 @@ def test_a_tab_opened_with_the_switch_on_gets_the_overlay_at_once():
 
 def test_url_round_trip_of_smooth():
     d = at_url("?smooth=1&outage=true")
-    assert d.read_url() == [] and d.smooth is True and d.outage is True
-    q = d.query()
+    assert d.read_url() == [] and d.state.smooth is True and d.state.outage is True
+    q = d.state.query()
     assert q["smooth"] == "true"
     again = at_url(f"?smooth={q['smooth']}")
-    assert again.read_url() == [] and again.smooth is True
+    assert again.read_url() == [] and again.state.smooth is True
     off = at_url("?smooth=0")
-    assert off.read_url() == [] and off.smooth is False
+    assert off.read_url() == [] and off.state.smooth is False
     bad = at_url("?smooth=maybe")
     errors = bad.read_url()
-    assert len(errors) == 1 and FIELDS["smooth"].label in errors[0] and bad.smooth is False
+    assert len(errors) == 1 and FIELDS["smooth"].label in errors[0] and bad.state.smooth is False
 
 
 def test_a_new_page_without_the_switch_has_no_overlay_model():

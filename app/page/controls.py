@@ -34,8 +34,7 @@ from inscore.fields import FIELDS, GROUPS, MODE_CHOICES, PROFILE_USES, Field
 from ..server.internals import no_debounce, not_busy
 
 __all__ = ["DASHBOARD_MODES", "GROUP_TITLES", "WIDGET_NAMES", "Sidebar", "choices", "coerce", "control_spec",
-           "control_state",
-           "from_field", "side_labels"]
+           "control_state", "from_field", "side_labels", "wire_values"]
 
 #: The dashboard's modes: the three filters, and "compare" (all three on the same data).
 DASHBOARD_MODES = (*MODE_CHOICES, "compare")
@@ -73,6 +72,11 @@ def _wire(f: Field) -> param.Parameter:
     if f.kind in ("float", "int"):
         return param.Number(f.default, allow_None=True)
     return param.Parameter(list(f.default) if f.kind == "range" else f.default)
+
+
+def wire_values(values: dict[str, Any]) -> dict[str, Any]:
+    """The controls' values for field ``values``: a range as a list, as JSON has it."""
+    return {n: list(v) if isinstance(v, tuple) else v for n, v in values.items() if n in FIELDS}
 
 
 def control_spec() -> list[dict]:
@@ -169,6 +173,11 @@ class Sidebar(_Base):
         """A message from the browser: ``{"action": "reset"}`` (the "Lab values" button)."""
         if isinstance(data, dict) and data.get("action") == "reset" and self._on_reset is not None:
             self._on_reset()
+
+    def show_values(self, values: dict[str, Any]) -> None:
+        """Put ``values`` (field name -> the session's value) on the controls, as the wire holds
+        them (a range as a list)."""
+        self.param.update(wire_values(values))
 
     def send(self, name: str, value: Any) -> None:
         """Set control ``name`` to ``value`` as a change from the browser would (test hook)."""

@@ -1,21 +1,26 @@
-"""The live dashboard: one :class:`Dashboard` per browser session, wiring the parts together.
+"""The live dashboard: one :class:`Dashboard` per browser session, composed of its parts.
 
-* :mod:`app.page.controls` -- the sidebar (one component of native inputs) and the validation;
-* :mod:`app.page.urlstate` -- the URL query <-> the parameters;
-* :mod:`app.server.scheduler` -- latest-wins runs off the event loop, on one pool sized by one setting;
+* :class:`app.page.state.SessionState` -- the session's values, in one place: every field of
+  :data:`inscore.fields.FIELDS` as a ``param`` parameter, and what a link or the Explore tab
+  brings beyond the controls; every change goes through its one writer;
+* :class:`app.page.controls.Sidebar` -- the sidebar (one component of native inputs); its values
+  are validated (:func:`app.page.controls.coerce`) and written into the state, and the state's
+  values are put back on it;
+* :class:`app.page.links.Link` -- the URL query into the state (validated) and back;
+* :class:`app.page.tabs.TabSet` -- the tabs (:class:`app.views.TabView`, listed in
+  :mod:`app.views.registry`): built when opened, prepared off the loop, shown in place;
+* :class:`app.server.scheduler.LatestWins` -- the session's jobs off the event loop, on one pool;
 * :mod:`app.page.results` -- a run and its series (:class:`RunResult`, :func:`build`, :func:`compute`);
-* :mod:`app.views` -- the tabs (:class:`app.views.TabView`), listed in :mod:`app.views.registry`,
-  hosted by :mod:`app.page.tabs` (built when opened, prepared off the loop, shown in place);
 * :mod:`app.server.session` -- per-session server hooks (TCP_NODELAY, Panel's exception handler);
 * :mod:`app.page.layout` -- where everything sits on the page.
 
-Every control is a ``param`` parameter of :class:`Dashboard`, generated from
-:data:`inscore.fields.FIELDS`; its bounds are the control's range and, through
-:func:`app.page.controls.coerce`, the validation of every value (from the page, a raw websocket
-patch, the URL or :meth:`Dashboard.load`). A change runs the engine on a worker thread (a
-filter-only change reuses the simulation), prepares the open tab's data there, and draws it
-on the document's thread inside one ``hold`` (one message), with the side texts and the URL.
-A bad value or combination shows one sentence in the alert and keeps the last good plots.
+A change of the state (from the page, the URL, :meth:`Dashboard.load`, "Lab values") asks for
+one job, and so do a tab that opens and a view's own control (``ctx.rerun()``): the job runs
+the engine on a worker thread for a snapshot of the state (a filter-only change reuses the
+simulation; unchanged values reuse the run), prepares the open tab there, and draws it on the
+document's thread inside one ``hold`` (one message), with the side texts and the URL. Only the
+newest job is drawn. A bad value or combination shows one sentence in the alert and keeps the
+last good plots.
 """
 
 from __future__ import annotations
@@ -25,13 +30,11 @@ import io
 import itertools
 import logging
 import tempfile
-import threading
 from functools import partial
 from pathlib import Path
 from typing import Any
 
 import panel as pn
-import param
 
 import inscore
 from inscore import InscoreValueError
@@ -41,12 +44,14 @@ from ..figures import plots
 from ..server.scheduler import LatestWins
 from ..server.session import register, set_nodelay
 from ..views.registry import make_tabs
-from .controls import WIDGET_NAMES, Sidebar, coerce, control_state, from_field, side_labels
-from .grades import datasheet_texts, grade_texts, with_grades
-from .links import LinkState
+from .controls import WIDGET_NAMES, Sidebar, coerce, control_state, side_labels, wire_values
+from .grades import datasheet_texts, grade_texts
+from .layout import make_layout
+from .links import Link
 from .results import DASHBOARD_MAX_STEPS, DOWNLOAD_MAX_STEPS, RunResult, build, compute
-from .tabs import TabHost, ViewContext
-from .urlstate import URL_EXTRAS, URL_PARAMS, UrlState, parse_extras, parse_pair, url_query
+from .state import EXTRAS, SessionState
+from .tabs import TabSet
+from .urlstate import URL_EXTRAS, URL_PARAMS, parse_extras, parse_pair, url_query
 
 __all__ = ["DASHBOARD_MAX_STEPS", "DOWNLOAD_MAX_STEPS", "URL_EXTRAS", "URL_PARAMS", "WIDGET_NAMES",
            "Dashboard", "RunResult", "build", "compute", "create_app", "parse_extras", "parse_pair",
@@ -54,51 +59,44 @@ __all__ = ["DASHBOARD_MAX_STEPS", "DOWNLOAD_MAX_STEPS", "URL_EXTRAS", "URL_PARAM
 
 log = logging.getLogger(__name__)
 
-_Parameters = param.parameterized_class(
-    "DashboardParameters", {f.name: from_field(f) for f in FIELDS.values()}, bases=pn.viewable.Viewer)
 
+class Dashboard(pn.viewable.Viewer):
+    """One session's dashboard: its state, the engine runs, the tabs.
 
-class Dashboard(LinkState, TabHost, _Parameters):
-    """One session's dashboard: the lab's parameters, the engine runs, the tabs.
+    Parameters
+    ----------
+    tabs : list of TabView, optional
+        The views, instead of :func:`app.views.registry.make_tabs`.
+    location : panel.io.location.Location, optional
+        The page's location, whose query sets the values (validated) before the first run and
+        shows the state after every run; default: ``pn.state.location`` when served, else none.
+    state : SessionState, optional
+        The values to start from (default: the lab's, then the link's).
 
-    Create with no arguments for the lab's values (URL query parameters, when served,
-    override them after validation); ``tabs``: TabView instances instead of
-    :func:`app.views.registry.make_tabs`. ``load(scenario, tuning)`` sets every parameter
-    from an engine scenario (the Explore tab). Test hooks: :meth:`set` (a value as the page
-    sends it), :meth:`open_tab`, :meth:`download`, :attr:`url`.
+    ``load(scenario, tuning)`` sets the state from an engine scenario (the Explore tab). Test
+    hooks: :meth:`set` (a value as the page sends it), :meth:`open_tab`, :meth:`download`.
     """
 
-    def __init__(self, tabs=None, **params):
-        super().__init__(**params)
-        self._lock = threading.RLock()
-        self._doc = pn.state.curdoc
-        served = self._doc is not None and self._doc.session_context is not None
-        self.url = UrlState(pn.state.location if served else None)
-        self._base = inscore.Scenario()       # fields without a control (kept from load())
-        self._tuning_base = inscore.Tuning()  # the same for the tuning
-        self._more_outages: tuple = ()        # outage windows after the first (load(), URL)
-        # The thread that is putting the controls in line with the values (their echo is not a
-        # change from the page); per thread: Panel may process the page's next change in another
-        # callback thread meanwhile, and that one must not be dropped.
-        self._syncing: int | None = None
-        self._adopting: int | None = None  # the thread setting a link's values: it runs once (adopt)
-        self._linked = False
-        self._url_ready = not served  # served: the URL is written once the page has loaded
-        self.last: RunResult | None = None    # last good run (on screen)
-        self.error = ""                       # message of the alert, "" when none
-        self.runs_drawn = 0                   # runs drawn (a new serial on screen)
-        self._active = 0
-        self._shows: dict[str, int] = {}      # source -> serial of the run it shows
-        self._drawn: dict[int, int] = {}      # tab -> ticket of the request whose payload it shows
-        self._pending: dict[int, Any] = {}    # tab -> content built, appended with its first payload
-        self._tickets = itertools.count()
+    def __init__(self, tabs=None, *, location=None, state: SessionState | None = None):
+        super().__init__()
+        doc = pn.state.curdoc
+        served = doc is not None and doc.session_context is not None
+        self._doc = doc if served else None
+        self.state = SessionState() if state is None else state
+        self.link = Link(self.state, pn.state.location if served and location is None else location,
+                         ready=not served)  # served: the URL is written once the page has loaded
+        self.last: RunResult | None = None    # the run on screen
         self._latest: RunResult | None = None  # the newest run computed (drawn, or about to be)
-        self._built: set[int] = set()
-        self._build_lock = threading.Lock()
+        self._requests = itertools.count()     # numbers the jobs, in the order they are asked for
+        self.error = ""                        # message of the alert, "" when none
+        self.runs_drawn = 0                    # runs drawn (a new serial on screen)
         self.figs = plots.Figures(nees_bounds=inscore.chi2_bounds(5), nis_bounds=inscore.chi2_bounds(2))
         self.views = list(make_tabs() if tabs is None else tabs)
-        self._contexts = [ViewContext(self, i) for i in range(len(self.views))]
-        self.controls = Sidebar(on_reset=self.reset, **self._wire(list(URL_PARAMS)))
+        self.tabset = TabSet(self.views, self.figs, refresh=self._request, load=self.load,
+                             current=self.current, served=served)
+        self.tabs = self.tabset.widget
+        _, url_errors = self.link.apply()  # no watcher yet: the first run below is the one
+        self.controls = Sidebar(on_reset=self.reset, **wire_values(self.state.values()))
         self.controls.param.watch(self._on_control, list(URL_PARAMS))
         self.csv_button = pn.widgets.FileDownload(callback=partial(self.download, "csv"),
                                                   filename="inscore-run.csv", label="Download CSV",
@@ -114,17 +112,13 @@ class Dashboard(LinkState, TabHost, _Parameters):
                                    styles={"font-size": "12px", "color": "#4a4a4a"})
         self.download_note = pn.pane.HTML("", styles={"font-size": "11px", "color": "#4a4a4a"},
                                           margin=(0, 12))
-        url_errors = self._apply_link()
-        self.param.watch(self._on_params, list(URL_PARAMS))
-        self.runs = LatestWins(self._doc if served else None, self._work, self._finish)
-        from .layout import make_layout
-
+        self.state.param.watch(self._on_state, [*URL_PARAMS, *EXTRAS])
+        self.runs = LatestWins(self._doc, self._work, self._finish)
         self._layout = make_layout(self)
-        self._build_tab(0)
+        self.tabset.build_first()
         self.runs.request(self._job(), sync=True)  # fills the first tab (the others: when opened)
         if url_errors:
             self._show_error("The link's parameters were not all usable: " + " ".join(url_errors))
-        self.tabs.param.watch(self._on_tab, "active")
         if served:
             pn.state.onload(self._on_load)
             register(self._doc, self)  # Panel's refusals of a value reach this alert
@@ -132,32 +126,25 @@ class Dashboard(LinkState, TabHost, _Parameters):
     def _on_load(self) -> None:
         """The page has loaded: write the URL (the browser applies location changes only now)
         and send this session's small messages without Nagle's delay."""
-        self._url_ready = True
+        self.link.ready = True
         self.write_url()
         set_nodelay(self._doc)
 
-    # ------------------------------------------------------------------ controls
-    def _wire(self, names) -> dict[str, Any]:
-        """The controls' values for parameters ``names`` (a range as a list, as JSON has it)."""
-        return {n: list(v) if isinstance(v := getattr(self, n), tuple) else v for n in names}
-
-    def _sync_controls(self, names) -> None:
-        with self._lock:
-            outer, self._syncing = self._syncing, threading.get_ident()
-            try:
-                self.controls.param.update(self._wire(names))
-            finally:
-                self._syncing = outer
+    # ------------------------------------------------------------------ the state
+    def _show_values(self, names) -> None:
+        """Put the state's values of fields ``names`` on the controls."""
+        with self.state.lock:
+            self.controls.show_values({n: getattr(self.state, n) for n in names})
 
     def _on_control(self, *events) -> None:
-        """Values from the page: validate each, set the good ones, put the refused ones back."""
-        if self._syncing == threading.get_ident():  # our own echo
-            return
+        """Values from the page: validate each, write the good ones into the state (one change),
+        put the refused ones back. The state's own values coming back from the controls are
+        equal to it and change nothing."""
         good, bad = {}, []
         for e in events:
             try:
                 value = coerce(e.name, e.new)
-                if value != getattr(self, e.name):
+                if value != getattr(self.state, e.name):
                     good[e.name] = value
             except InscoreValueError as exc:
                 bad.append(e.name)
@@ -166,30 +153,28 @@ class Dashboard(LinkState, TabHost, _Parameters):
                 log.exception("dashboard: refused a value for %s", e.name)
                 bad.append(e.name)
                 self._show_error(f"{FIELDS[e.name].label}: that value could not be used.")
-        if good:  # a grade and its values (or "custom" and the moved value): one update, one run
-            self.param.update(with_grades(self.param.values(), good))
+        if good:  # a grade and its values (or "custom" and the moved value): one change, one run
+            self.state.change(good)
         if bad:
-            self._sync_controls(bad)
+            self._show_values(bad)
+
+    def _on_state(self, *events) -> None:
+        """The state changed (inside its writer, under its lock): a job, then the controls."""
+        self._request()  # first: the run starts; the controls and URL follow with its drawing
+        self._show_values([e.name for e in events if e.name in FIELDS])
 
     def set(self, name: str, value: Any) -> None:
         """Set control ``name`` to ``value`` as the page does (test hook; validated, may alert)."""
         self.controls.send(name, value)
 
-    def _on_params(self, *events) -> None:
-        if self._adopting == threading.get_ident():
-            return
-        self._request()  # first: the run starts; the controls and URL follow with its drawing
-        self._sync_controls([e.name for e in events])
-
     def _refresh_controls(self) -> None:
         """The side texts and the disabled/hidden controls for the current values."""
-        v = self.param.values()
+        v, _, tuning_base = self.state.snapshot()
         texts = {**side_labels(v, DASHBOARD_MAX_STEPS), **grade_texts(v)}
-        mistuned = self.tuning == "mistuned"
-        for key, own, scale in (("q_scale", self._tuning_base.Q, self.q_scale),
-                                ("r_scale", self._tuning_base.R, self.r_scale)):
+        mistuned = v["tuning"] == "mistuned"
+        for key, own in (("q_scale", tuning_base.Q), ("r_scale", tuning_base.R)):
             if own is not None:  # from the Explore tab or the link: the filter has its own Q/R
-                f = scale if mistuned else 1.0
+                f = v[key] if mistuned else 1.0
                 texts[key] = (f"filter {key[0].upper()} = {f:.3g} x its own "
                               f"({', '.join(f'{x:.3g}' for x in own)}), not the truth's")
         state = {"side": texts, "datasheet": datasheet_texts(v), **control_state(v)}
@@ -197,31 +182,35 @@ class Dashboard(LinkState, TabHost, _Parameters):
             self.controls.state = state
 
     # ------------------------------------------------------------------ runs
-    def values(self) -> dict[str, Any]:
-        """The current parameter values (a snapshot), with the outage windows after the first."""
-        out = {k: getattr(self, k) for k in URL_PARAMS}
-        out["more_outages"] = self._more_outages
-        return out
-
     def current(self) -> tuple[inscore.Scenario, inscore.Tuning]:
         """The scenario and tuning on screen (the lab's before the first run)."""
         r = self.last
         return (r.scenario, r.tuning) if r is not None else (inscore.Scenario(), inscore.Tuning())
 
+    def shows(self, key: str) -> int | None:
+        """The serial of the run figure source ``key`` shows (None: never filled)."""
+        return self.tabset.shows(key)
+
+    def open_tab(self, title_or_index) -> None:
+        """Open a tab by title or index (test hook: what a click on the tab does)."""
+        self.tabset.open(title_or_index)
+
     def _job(self):
-        with self._lock:
-            return self.values(), self._base, self._tuning_base, next(self._tickets)
+        """The state's snapshot and the job's number (taken with the request, under the lock)."""
+        with self.state.lock:
+            return (*self.state.snapshot(), next(self._requests))
 
     def _request(self) -> None:
-        """Bring the page in line with the values (a change, a tab opened or refreshed): one
-        job, latest wins."""
-        self.runs.request(self._job())
+        """Bring the page in line with the state (a change, a tab opened or refreshed): one job,
+        latest wins."""
+        with self.state.lock:  # the jobs' numbers in the order of their requests
+            self.runs.request(self._job())
 
     def _work(self, job):
-        """Worker thread: the run for the values (the newest run again when they did not change)
-        and the open tab's payload; on an error, its sentence and the payload of the run on screen."""
-        values, base, tuning_base, ticket = job
-        active = self._active
+        """Worker thread: the run for the values (the newest run again, shared, when they did not
+        change) and the open tab's payload; on an error, its sentence and the payload of the run
+        on screen."""
+        values, base, tuning_base, number = job
         r, error = None, None
         try:
             r = self._latest = compute(values, base, tuning_base, previous=self._latest or self.last)
@@ -232,8 +221,8 @@ class Dashboard(LinkState, TabHost, _Parameters):
         except Exception as exc:  # a bug: one sentence for the user, the traceback in the log
             log.exception("dashboard: run failed")
             error = f"The run failed ({type(exc).__name__}); the last good plots stay."
-        payload = self._prepare_tab(active, r if r is not None else self.last)
-        return r, active, payload, error, ticket
+        active, payload = self.tabset.prepare(r if r is not None else self.last)
+        return r, active, payload, error, number
 
     def _held(self):
         """``pn.io.hold`` on the session's document (a no-op context without one)."""
@@ -242,7 +231,7 @@ class Dashboard(LinkState, TabHost, _Parameters):
     def _finish(self, result) -> None:
         """Document thread: draw a run or show its error, the open tab's payload, the side texts
         and the URL, in one hold (one message to the browser)."""
-        r, active, payload, error, ticket = result
+        r, active, payload, error, number = result
         try:
             with self._held():
                 if error is None:
@@ -253,10 +242,9 @@ class Dashboard(LinkState, TabHost, _Parameters):
                     self.runs_drawn += new
                 else:
                     self._show_error(error)
-                self._show_tab(active, ticket, payload)
+                self.tabset.show(active, number, payload)
                 self._refresh_controls()
-                if self._url_ready:
-                    self.write_url()
+                self.write_url()
         except Exception:
             log.exception("dashboard: drawing failed")
 
@@ -273,8 +261,34 @@ class Dashboard(LinkState, TabHost, _Parameters):
 
     @property
     def runs_skipped(self) -> int:
-        """Runs overtaken by a newer value (not drawn)."""
+        """Jobs overtaken by a newer one (not drawn)."""
         return self.runs.skipped
+
+    # ------------------------------------------------------------------ the link
+    def read_url(self) -> list[str]:
+        """Apply the URL query's values that pass validation (a run follows, as for any change);
+        one sentence per other part."""
+        return self.link.apply()[1]
+
+    def write_url(self) -> None:
+        """Put the state into the page's URL (after every drawn run, once loaded)."""
+        try:
+            self.link.write()
+        except Exception:
+            log.exception("dashboard: URL update failed")
+
+    def adopt(self, request=None) -> None:
+        """This page was built ahead (:mod:`app.server.pool`) on an empty URL query and now goes to
+        the session whose HTTP ``request`` asked for it: apply that link's query as a new page
+        does (the values, one run drawn before the page is sent, the alert for refused
+        parts). Document thread."""
+        self.link.take(request)
+        linked, url_errors = self.link.apply(quiet=True)  # the run below is the one
+        if linked:
+            self._show_values(URL_PARAMS)
+            self.runs.request(self._job(), sync=True)
+        if url_errors:
+            self._show_error("The link's parameters were not all usable: " + " ".join(url_errors))
 
     # ------------------------------------------------------------------ errors
     def refused(self, exc: BaseException) -> None:
@@ -286,7 +300,7 @@ class Dashboard(LinkState, TabHost, _Parameters):
             try:
                 with self._held():
                     self._show_error(f"A value sent to the page is not allowed: {exc}")
-                    self._sync_controls(list(URL_PARAMS))
+                    self._show_values(URL_PARAMS)
             except Exception:  # the handler of a handler: log, never raise into Bokeh
                 log.exception("dashboard: showing a refused value failed")
 
@@ -302,50 +316,16 @@ class Dashboard(LinkState, TabHost, _Parameters):
 
     # ------------------------------------------------------------------ actions
     def reset(self) -> None:
-        """Set every parameter back to the lab's values ("Lab values")."""
-        with self._lock:
-            self._base = inscore.Scenario()
-            self._tuning_base = inscore.Tuning()
-            self._more_outages = ()
-        changed = {k: self.param[k].default for k in URL_PARAMS if getattr(self, k) != self.param[k].default}
-        if changed:
-            self.param.update(**changed)
-        else:
-            self._request()
+        """Set every value back to the lab's ("Lab values")."""
+        self.state.reset()
 
     def load(self, scenario: inscore.Scenario, tuning: inscore.Tuning | None = None) -> None:
-        """Set every parameter from an engine ``scenario`` and ``tuning`` (the Explore tab).
+        """Set the state from an engine ``scenario`` and ``tuning`` (the Explore tab).
 
         Fields without a control (x0, P0, further outages, the tuning's own Q/R) are kept and
         used; values outside the dashboard's ranges are refused with a message.
         """
-        tuning = inscore.Tuning() if tuning is None else tuning
-        sc = scenario
-        fields = {n: getattr(sc, n) for n, f in FIELDS.items() if f.target == "scenario"}
-        fields.update(q_scale=tuning.q_scale, r_scale=tuning.r_scale, p0_scale=tuning.p0_scale,
-                      outage=bool(sc.outages))
-        own = tuning.Q is not None or tuning.R is not None
-        fields["tuning"] = "mistuned" if (tuning.q_scale != 1 or tuning.r_scale != 1 or own) else "matched"
-        if sc.outages:
-            fields["outage_window"] = tuple(sc.outages[0])
-        new, errors = {}, []
-        for k, v in fields.items():
-            try:
-                new[k] = coerce(k, v)
-            except InscoreValueError as exc:
-                errors.append(str(exc))
-        if self.mode == "compare":
-            new["mode"] = "direct"
-        with self._lock:
-            self._base = sc
-            self._more_outages = tuple(sc.outages[1:])
-            self._tuning_base = inscore.Tuning(Q=tuning.Q, R=tuning.R, P0=tuning.P0, x0=tuning.x0)
-        new = with_grades(self.param.values(), new)  # the grades these values are, or "custom"
-        changed = {k: v for k, v in new.items() if getattr(self, k) != v}
-        if changed:
-            self.param.update(**changed)
-        else:
-            self._request()
+        errors = self.state.load(scenario, tuning)
         if errors:
             self._show_error("Loaded with changes: " + " ".join(errors))
 

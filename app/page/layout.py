@@ -14,7 +14,7 @@ from ..views.common import markdown
 from ..views.texts import INTRO
 from .lazymath import load_when_opened
 
-__all__ = ["PAGE_CSS", "PAGE_TEMPLATE", "SIDEBAR_CSS", "TABS_CSS", "make_layout", "tab_text"]
+__all__ = ["PAGE_CSS", "PAGE_TEMPLATE", "SIDEBAR_CSS", "TABS_CSS", "make_layout", "tab_text", "tab_widget"]
 
 #: The page: a row on wide screens, one column below 900 px (no horizontal scrolling).
 PAGE_CSS = """
@@ -119,24 +119,26 @@ def tab_text(text: str) -> pn.pane.Markdown:
                             styles={"font-size": "13px", "background": "#f6f8fa", "border-radius": "4px"})
 
 
+def tab_widget(views) -> pn.Tabs:
+    """The tab strip of ``views`` (:class:`app.views.TabView`): every tab a Column holding its
+    text, to which the view's content is appended when the tab first opens
+    (:class:`app.page.tabs.TabSet`). The headers wrap into rows (:data:`TABS_CSS`), none hidden
+    to the side; the tabs of equations load MathJax when they first open."""
+    tabs = pn.Tabs(*(pn.Column(tab_text(v.text), sizing_mode="stretch_width", name=v.title, margin=0)
+                     for v in views), dynamic=True, sizing_mode="stretch_width", stylesheets=[TABS_CSS])
+    load_when_opened(tabs, [i for i, v in enumerate(views) if getattr(v, "math", False)])
+    return tabs
+
+
 def make_layout(dash) -> pn.viewable.Viewable:
-    """The page of one :class:`~app.page.dashboard.Dashboard`; sets ``dash.tabs``.
-
-    The tab headers wrap into rows (:data:`TABS_CSS`), none hidden to the side.
-
-    Every tab is a Column holding its text; the dashboard appends the view's content when
-    the tab first opens (the first tab's at once).
-    """
+    """The page of one :class:`~app.page.dashboard.Dashboard`: its sidebar (controls, downloads)
+    beside its messages and its tab strip (``dash.tabs``, :func:`tab_widget`)."""
     sidebar = pn.Column(
         dash.controls,
         pn.pane.HTML("<h2 style='font-size:13px;margin:8px 0 2px 0'>Download this run</h2>", margin=(0, 8)),
         dash.csv_button, dash.npz_button, dash.download_note,
         width=330, sizing_mode="stretch_height", scroll=True, stylesheets=[SIDEBAR_CSS],
     )
-    dash.tabs = pn.Tabs(*(pn.Column(tab_text(v.text), sizing_mode="stretch_width", name=v.title, margin=0)
-                          for v in dash.views), dynamic=True, sizing_mode="stretch_width",
-                        stylesheets=[TABS_CSS])
-    load_when_opened(dash.tabs, [i for i, v in enumerate(dash.views) if getattr(v, "math", False)])
     header = pn.Column(
         pn.pane.HTML(_HEADER, margin=(4, 10)),
         markdown(INTRO, sizing_mode="stretch_width", styles={"font-size": "13px"}, margin=(0, 10)),

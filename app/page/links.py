@@ -1,85 +1,85 @@
-"""The page's link, for :class:`app.page.dashboard.Dashboard`: the URL query in (validated, with
-its errors as sentences) and out (after every drawn run), and the adoption of a page built
-ahead (:mod:`app.server.pool`) by the session whose link asked for it."""
+"""The page's link: :class:`Link` reads the URL query into the session's state and writes the
+state back into the query.
+
+Reading validates every key as the controls do (:func:`app.page.urlstate.read_query`): the
+usable values and extras are set in one :meth:`~app.page.state.SessionState.change`, and each
+unusable part comes back as one sentence. Writing puts the state's query
+(:func:`app.page.urlstate.url_query`) into ``location.search``, keeping the keys that are not
+ours. A page built ahead (:mod:`app.server.pool`) takes the location of the request that
+opens it (:meth:`Link.take`) before it reads it.
+"""
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import logging
-import threading
+import urllib.parse
+from typing import Any
 
 from ..server.internals import take_request_location
-from .grades import with_grades
-from .urlstate import url_query
+from .state import SessionState
+from .urlstate import URL_EXTRAS, URL_PARAMS, read_query
 
-__all__ = ["LinkState"]
-
-log = logging.getLogger(__name__)
+__all__ = ["Link"]
 
 
-class LinkState:
-    """Mixin of :class:`app.page.dashboard.Dashboard`: its link. Expects ``url`` (an
-    :class:`app.page.urlstate.UrlState`), ``param``, ``runs``, ``_lock``, ``_base``,
-    ``_tuning_base``, ``_more_outages``, ``_adopting``, ``_linked``, ``values()``, ``_job()``,
-    ``_sync_controls()`` and ``_show_error()``."""
+class Link:
+    """The URL query of one session's page and its :class:`~app.page.state.SessionState`.
 
-    def _apply_link(self, quiet: bool = True) -> list[str]:
-        """Set the parameters from the page's URL query (validated); returns the sentences
-        about the parts that could not be used. Whether anything was set: :attr:`_linked`.
-        ``quiet``: the change starts no run by itself (the caller runs once)."""
-        values, extras, url_errors = self.url.read()
-        self._apply_extras(extras)
-        self._linked = bool(values or extras)
-        if values:
-            values = with_grades(self.param.values(), values)  # ?sensor=tactical: its values
-            with self._quiet_params() if quiet else contextlib.nullcontext():
-                self.param.update(**values)
-            self._sync_controls(list(values))
-        return url_errors
+    Parameters
+    ----------
+    state : SessionState
+        The values the link sets and shows.
+    location : panel.io.location.Location or None
+        The page's location (``pn.state.location`` when served); ``None``: nothing is read or
+        written.
+    ready : bool
+        Whether the page applies location changes yet (a served page: only once it has
+        loaded; until then :meth:`write` does nothing).
+    """
 
-    @contextlib.contextmanager
-    def _quiet_params(self):
-        """Parameter changes that do not start a run by themselves (the caller runs once)."""
-        outer, self._adopting = self._adopting, threading.get_ident()  # per thread, as _syncing
+    def __init__(self, state: SessionState, location: Any = None, ready: bool = True):
+        self.state = state
+        self.location = location
+        self.ready = ready
+
+    def read(self) -> tuple[dict[str, Any], dict[str, Any], list[str]]:
+        """``(values, extras, errors)`` of the page's query (:func:`~app.page.urlstate.read_query`)."""
+        if self.location is None:
+            return {}, {}, []
         try:
-            yield
-        finally:
-            self._adopting = outer
-
-    def adopt(self, request=None) -> None:
-        """This page was built ahead (:mod:`app.server.pool`) on an empty URL query and now goes to
-        the session whose HTTP ``request`` asked for it: apply that link's query as a new page
-        does (the values, one run drawn before the page is sent, the alert for refused
-        parts). Document thread."""
-        if request is not None and self.url.location is not None:
-            take_request_location(self.url.location, request)
-        url_errors = self._apply_link()
-        if self._linked:
-            self.runs.request(self._job(), sync=True)
-        if url_errors:
-            self._show_error("The link's parameters were not all usable: " + " ".join(url_errors))
-
-    def _apply_extras(self, extras: dict) -> None:
-        with self._lock:
-            tq = {k: extras[k] for k in ("Q", "R") if k in extras}
-            if tq:
-                self._tuning_base = dataclasses.replace(self._tuning_base, **tq)
-            if "more_outages" in extras:
-                self._more_outages = extras["more_outages"]
-
-    def read_url(self) -> list[str]:
-        """Apply the URL query's parameters that pass validation (a run follows, as for any
-        change); one sentence per other one."""
-        return self._apply_link(quiet=False)
-
-    def query(self) -> dict[str, str]:
-        """The URL query of the current state (parameters and extras)."""
-        return url_query(self.values(), self._base, self._tuning_base)
-
-    def write_url(self) -> None:
-        """Put the current state into the page's URL (after every drawn run, once loaded)."""
-        try:
-            self.url.write(self.values(), self._base, self._tuning_base)
+            query = dict(self.location.query_params)
         except Exception:
-            log.exception("dashboard: URL update failed")
+            return {}, {}, ["the query could not be read."]
+        return read_query(query)
+
+    def apply(self, quiet: bool = False) -> tuple[bool, list[str]]:
+        """Set the state from the query: ``(whether it set anything, one sentence per part that
+        could not be used)``. ``quiet``: the state's watchers are not told (the caller runs)."""
+        values, extras, errors = self.read()
+        with self.state.lock:
+            more: dict[str, Any] = {}
+            own = {k: extras[k] for k in ("Q", "R") if k in extras}
+            if own:
+                more["tuning_base"] = dataclasses.replace(self.state.tuning_base, **own)
+            if "more_outages" in extras:
+                more["more_outages"] = extras["more_outages"]
+            self.state.change(values, quiet=quiet, **more)
+        return bool(values or extras), errors
+
+    def take(self, request) -> None:
+        """Give the location the query of the HTTP ``request`` that opens this page (a page built
+        ahead was made for an empty one)."""
+        if request is not None and self.location is not None:
+            take_request_location(self.location, request)
+
+    def write(self) -> None:
+        """Put the state into the query (once the page is :attr:`ready`), keeping the keys that
+        are not ours."""
+        if self.location is None or not self.ready:
+            return
+        query = {k: v for k, v in self.location.query_params.items()
+                 if k not in URL_PARAMS and k not in URL_EXTRAS}
+        query.update(self.state.query())
+        search = "?" + urllib.parse.urlencode(query, safe=",")
+        if search != self.location.search:
+            self.location.search = search

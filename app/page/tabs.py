@@ -1,145 +1,179 @@
-"""The dashboard's half of the tab protocol (:class:`app.views.TabView`): build a tab when it
-first opens, prepare it off the event loop, show it on the document's thread."""
+"""The session's tabs: :class:`TabSet`, the page's half of the tab protocol (:mod:`app.views`).
+
+A tab is built when it first opens (any thread: its objects are not in the document yet),
+prepared on a worker thread and shown on the document's thread. The TabSet does not run
+anything itself: opening a tab, or a view's ``ctx.rerun()``, calls ``refresh`` -- the
+session's latest-wins request (:class:`app.server.scheduler.LatestWins`), which prepares the
+open tab (:meth:`TabSet.prepare`) and shows it (:meth:`TabSet.show`). Two rules keep the
+screen from going back in time: a tab shows a payload only if its request is newer than the
+one it shows, and a figure source takes a run's series only if that run is newer than the one
+it shows (:meth:`TabSet.push`; run serials grow with every run).
+
+Each view gets a :class:`Context` (:class:`app.views.TabContext`): the session's figures,
+``push``, ``rerun``, and the session's ``load`` and ``current`` (the Explore tab).
+"""
 
 from __future__ import annotations
 
 import logging
-from typing import Any, Protocol
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import inscore
 
+from ..figures.plots import Figures
+from ..views import RunLike, TabView
 from ..views.common import markdown
+from .layout import tab_widget
 
-__all__ = ["TabHost", "ViewContext"]
+__all__ = ["Context", "TabSet"]
 
 log = logging.getLogger(__name__)
 
 
-class _Host(Protocol):
-    """What a :class:`ViewContext` calls of its dashboard (:class:`app.page.dashboard.Dashboard`)."""
+class Context:
+    """What the session offers one view (it meets :class:`app.views.TabContext`)."""
 
-    figs: Any
-
-    def refresh_tab(self, i: int) -> None: ...
-
-    def push(self, serial: int, data: dict) -> None: ...
-
-    def load(self, scenario: inscore.Scenario, tuning: inscore.Tuning | None = None) -> None: ...
-
-    def current(self) -> tuple[inscore.Scenario, inscore.Tuning]: ...
-
-
-class ViewContext:
-    """What the dashboard offers one tab (see :class:`app.views.TabContext`)."""
-
-    def __init__(self, dash: _Host, index: int):
-        self._dash, self._index = dash, index
-        self.figs = dash.figs
+    def __init__(self, tabs: TabSet, load: Callable[..., None],
+                 current: Callable[[], tuple[inscore.Scenario, inscore.Tuning]]):
+        self._tabs = tabs
+        self._load = load
+        self._current = current
+        self.figs: Figures = tabs.figs
 
     def rerun(self) -> None:
-        """Prepare (worker thread) and show (document thread) this tab again for the run on screen."""
-        self._dash.refresh_tab(self._index)
+        """Prepare the open tab again for the run on screen and show it (latest wins)."""
+        self._tabs.refresh()
 
-    def push(self, serial: int, data: dict) -> None:
-        """Put ``data`` into the sources that do not show run ``serial`` yet (document thread)."""
-        self._dash.push(serial, data)
+    def push(self, serial: int, data: dict[str, dict]) -> None:
+        """Put ``data`` into the sources that show a run older than ``serial`` (document thread)."""
+        self._tabs.push(serial, data)
 
     def load(self, scenario: inscore.Scenario, tuning: inscore.Tuning | None = None) -> None:
-        """Load a scenario into the main view (:meth:`Dashboard.load`)."""
-        self._dash.load(scenario, tuning)
+        """Set the session's values from a scenario (:meth:`app.page.dashboard.Dashboard.load`)."""
+        self._load(scenario, tuning)
 
     def current(self) -> tuple[inscore.Scenario, inscore.Tuning]:
-        """The scenario and tuning on screen (:meth:`Dashboard.current`)."""
-        return self._dash.current()
+        """The scenario and tuning on screen."""
+        return self._current()
 
 
+class TabSet:
+    """The views of one session as the page's tabs.
 
-class TabHost:
-    """Mixin of :class:`app.page.dashboard.Dashboard`: its tabs. Expects ``views``, ``tabs``,
-    ``figs``, ``_contexts``, ``_built``, ``_build_lock``, ``_shows``, ``_drawn``, ``_pending``,
-    ``_active``, ``_doc`` and ``_request()``."""
+    Parameters
+    ----------
+    views : sequence of TabView
+        The tabs, left to right (:func:`app.views.registry.make_tabs`).
+    figs : Figures
+        The session's figures and their sources.
+    refresh : callable
+        Asks for the open tab to be prepared and shown again: the session's latest-wins
+        request (called when a tab opens and by a view's ``ctx.rerun()``).
+    load, current : callable
+        The session's ``load(scenario, tuning)`` and ``current() -> (scenario, tuning)``,
+        offered to the views.
+    served : bool
+        A server's session: a tab whose build or prepare raises is logged (its build shows one
+        sentence instead) and never takes the page down; outside a server (a test) it raises.
 
-    def _served(self) -> bool:
-        """Whether this page is a server's session (else: a test, a notebook)."""
-        return self._doc is not None and self._doc.session_context is not None
+    Attributes
+    ----------
+    widget : panel.Tabs
+        The tab strip; each tab a column holding its text, the view's content appended with
+        its first payload (the first tab's at :meth:`build_first`).
+    active : int
+        The open tab.
+    """
 
-    def push(self, serial: int, data: dict) -> None:
+    def __init__(self, views: Sequence[TabView], figs: Figures, *, refresh: Callable[[], None],
+                 load: Callable[..., None], current: Callable[[], tuple[inscore.Scenario, inscore.Tuning]],
+                 served: bool = False):
+        self.views = list(views)
+        self.figs = figs
+        self.refresh = refresh
+        self.served = served
+        self.widget = tab_widget(self.views)
+        self.active = 0
+        self.contexts = [Context(self, load, current) for _ in self.views]
+        self._built: set[int] = set()
+        self._build_lock = threading.Lock()
+        self._pending: dict[int, Any] = {}  # tab -> its content, appended with its first payload
+        self._drawn: dict[int, int] = {}    # tab -> the request whose payload it shows
+        self._shows: dict[str, int] = {}    # source -> serial of the run it shows
+        self.widget.param.watch(self._on_tab, "active")
+
+    # ------------------------------------------------------------------ building
+    def _build(self, i: int):
+        """Tab ``i``'s content the first time (None afterwards); see ``served``."""
+        with self._build_lock:
+            if i in self._built:
+                return None
+            try:
+                content = self.views[i].build(self.contexts[i])
+            except Exception as exc:
+                if not self.served:
+                    raise
+                log.exception("dashboard: building tab %d failed", i)
+                content = markdown(f"This tab could not be built ({type(exc).__name__}).")
+            self._built.add(i)
+            return content
+
+    def build_first(self) -> None:
+        """Build the first tab and put its content in place (the first run fills it)."""
+        content = self._build(0)
+        if content is not None:
+            self.widget[0].append(content)
+
+    def _on_tab(self, event) -> None:
+        """Another tab opens: build it the first time (a Panel callback thread when served) and
+        ask for its payload; its content follows with that payload, never empty."""
+        i = self.active = int(event.new)
+        content = self._build(i)
+        if content is not None:
+            self._pending[i] = content
+        self.refresh()
+
+    def open(self, title_or_index: str | int) -> None:
+        """Open a tab by title or index, as a click on its header does."""
+        i = title_or_index if isinstance(title_or_index, int) else \
+            [v.title for v in self.views].index(title_or_index)
+        self.widget.active = i
+
+    # ------------------------------------------------------------------ drawing
+    def prepare(self, run: RunLike | None) -> tuple[int, Any]:
+        """Worker thread: ``(open tab, its payload for run)``; the payload is None when the tab
+        is not built or there is no run (see ``served`` for an error)."""
+        i = self.active
+        if run is None or i not in self._built:
+            return i, None
+        try:
+            return i, self.views[i].prepare(run)
+        except Exception:
+            if not self.served:
+                raise
+            log.exception("dashboard: preparing tab %d failed", i)
+            return i, None
+
+    def show(self, i: int, request: int, payload: Any) -> None:
+        """Document thread: show tab ``i``'s ``payload`` of ``request`` (a number that grows with
+        each request) unless the tab shows a newer request's; the tab's content the first time."""
+        if payload is not None and request > self._drawn.get(i, -1):
+            self._drawn[i] = request
+            self.views[i].show(payload)
+        content = self._pending.pop(i, None)
+        if content is not None:
+            self.widget[i].append(content)
+
+    def push(self, serial: int, data: dict[str, dict]) -> None:
         """Document thread: swap ``data`` into the sources that show a run older than ``serial``
-        (or none): a source never goes back to an older run (serials grow with every run)."""
+        (or none): a source never goes back to an older run."""
         stale = {k: v for k, v in data.items() if self._shows.get(k, -1) < serial}
         self.figs.update(stale)
         for k in stale:
             self._shows[k] = serial
 
     def shows(self, key: str) -> int | None:
-        """The serial number of the run source ``key`` shows (None: never filled)."""
+        """The serial of the run source ``key`` shows (None: never filled)."""
         return self._shows.get(key)
-
-    # ------------------------------------------------------------------ tabs
-    def _build_tab(self, i: int):
-        """Tab ``i``'s content the first time (None afterwards). Any thread: the objects are
-        not in the document yet.
-
-        In a served page a tab whose build raises shows one sentence (the traceback goes to the
-        log): it never takes a student's page down. Outside a server (a test, a notebook) the
-        error is raised."""
-        with self._build_lock:
-            if i in self._built:
-                return None
-            try:
-                content = self.views[i].build(self._contexts[i])
-            except Exception as exc:
-                if not self._served():
-                    raise
-                log.exception("dashboard: building tab %d failed", i)
-                content = markdown(f"This tab could not be built ({type(exc).__name__}).")
-            self._built.add(i)
-        if i == 0:
-            self.tabs[0].append(content)
-            return None
-        return content
-
-    def _on_tab(self, event) -> None:
-        """Another tab opens: build it the first time (here: a Panel callback thread when
-        served) and ask for its payload like any change (latest wins); the content is appended
-        with its first payload, so a figure arrives with the current run's data, never empty."""
-        i = self._active = int(event.new)
-        new = self._build_tab(i)
-        if new is not None:
-            self._pending[i] = new
-        self._request()
-
-    def _prepare_tab(self, i: int, run):
-        """Worker thread: tab ``i``'s payload for ``run`` (None: not built, or no run). An error
-        is logged in a served page, raised outside a server."""
-        if run is None or i not in self._built:
-            return None
-        try:
-            return self.views[i].prepare(run)
-        except Exception:
-            if not self._served():
-                raise
-            log.exception("dashboard: preparing tab %d failed", i)
-            return None
-
-    def _show_tab(self, i: int, ticket: int, payload) -> None:
-        """Document thread: show tab ``i``'s ``payload`` of request ``ticket`` unless the tab
-        shows a newer request's already; append its content the first time."""
-        if payload is not None and ticket > self._drawn.get(i, -1):
-            self._drawn[i] = ticket
-            self.views[i].show(payload)
-        new = self._pending.pop(i, None)
-        if new is not None:
-            self.tabs[i].append(new)
-
-    def open_tab(self, title_or_index) -> None:
-        """Open a tab by title or index (test hook: what a click on the tab does)."""
-        i = title_or_index if isinstance(title_or_index, int) else \
-            [v.title for v in self.views].index(title_or_index)
-        self.tabs.active = i
-
-    def refresh_tab(self, i: int) -> None:
-        """Prepare the open tab again (on a worker thread, latest wins with the runs) and show it
-        on the document's thread; tab ``i`` is the caller's (the open one)."""
-        if i in self._built:
-            self._request()

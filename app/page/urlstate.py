@@ -9,13 +9,13 @@ are keys too (``?sensor=tactical&aiding=gnss``): the dashboard expands a grade i
 
 Panel's ``pn.state.location.sync(obj)`` writes parameters to the query and reads them back,
 but without validation (a bad link must open the page with one sentence per bad value) or
-the short number format, and with no place for the extras; :class:`UrlState` therefore reads
-and writes ``pn.state.location.search`` itself, through the same validation as the controls.
+the short number format, and with no place for the extras; the page's
+:class:`app.page.links.Link` therefore reads and writes ``pn.state.location.search`` itself,
+through these functions and the same validation as the controls.
 """
 
 from __future__ import annotations
 
-import urllib.parse
 from typing import Any
 
 import inscore
@@ -24,7 +24,7 @@ from inscore.fields import FIELDS
 
 from .controls import coerce
 
-__all__ = ["URL_EXTRAS", "URL_PARAMS", "UrlState", "parse_extras", "parse_pair", "read_query", "url_query"]
+__all__ = ["URL_EXTRAS", "URL_PARAMS", "parse_extras", "parse_pair", "read_query", "url_query"]
 
 #: The URL keys of the controls, in order (the fields' names).
 URL_PARAMS = tuple(FIELDS)
@@ -126,35 +126,3 @@ def read_query(query: dict[str, str]) -> tuple[dict[str, Any], dict[str, Any], l
             errors.append(f"{FIELDS[name].label} = {str(raw)[:40]!r} is not allowed: it could not be read.")
     extras, bad = parse_extras(query)
     return good, extras, errors + bad
-
-
-class UrlState:
-    """Reads the session's URL once and writes it after every drawn run.
-
-    ``location`` is ``pn.state.location`` when served (``None``: nothing is read or written).
-    """
-
-    def __init__(self, location):
-        self.location = location
-
-    def read(self) -> tuple[dict[str, Any], dict[str, Any], list[str]]:
-        """``(values, extras, errors)`` of the session's query (see :func:`read_query`)."""
-        if self.location is None:
-            return {}, {}, []
-        try:
-            query = dict(self.location.query_params)
-        except Exception:
-            return {}, {}, ["the query could not be read."]
-        return read_query(query)
-
-    def write(self, values: dict[str, Any], base=None, tuning_base=None) -> None:
-        """Put ``values`` (and the extras) into the query, keeping keys that are not ours."""
-        if self.location is None:
-            return
-        ours = url_query(values, base, tuning_base)
-        query = {k: v for k, v in self.location.query_params.items()
-                 if k not in URL_PARAMS and k not in URL_EXTRAS}
-        query.update(ours)
-        search = "?" + urllib.parse.urlencode(query, safe=",")
-        if search != self.location.search:
-            self.location.search = search

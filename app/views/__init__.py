@@ -9,8 +9,10 @@ A tab is built when it first opens and redrawn only while it is open:
 3. :meth:`TabView.show` (document thread): put the payload into the figures' sources and
    panes, in place.
 
-The dashboard calls ``prepare`` then ``show`` for the open tab after every run, and again
-when the view asks with ``ctx.rerun()``; a payload overtaken by a newer run is dropped.
+The dashboard calls ``prepare`` then ``show`` for the open tab after every run, when the tab
+opens, and when the view asks with ``ctx.rerun()``: each is one request of the session's
+latest-wins queue, so a payload overtaken by a newer request is not drawn, and a payload older
+than the one on screen never replaces it.
 
 The tabs are listed, in order, in :mod:`app.views.registry`. What they share: the base of the
 figure tabs (:mod:`~app.views.figures`), Markdown and equations (:mod:`~app.views.common`),
@@ -23,29 +25,41 @@ a tab never imports the page, it gets what it needs of the dashboard through its
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
+
+if TYPE_CHECKING:
+    from ..figures.plots import Figures
 
 __all__ = ["Run", "RunLike", "TabContext", "TabView"]
 
 
 class RunLike(Protocol):
-    """What a view may read of one engine run."""
+    """What a view may read of one engine run (:class:`app.page.results.RunResult` is one)."""
 
     scenario: Any   #: inscore.Scenario
     tuning: Any     #: inscore.Tuning
     mode: str       #: the selected filter mode ("compare": the view shows the direct filter)
     sim: Any        #: inscore.Simulation
     est: Any        #: inscore.Estimate of the selected mode (direct when comparing)
-    values: dict    #: the dashboard's current parameter values by name (inscore.fields)
-    smoothed: Any   #: inscore.Smoothed of ``est`` (the RTS smoother, run on first read, then kept)
+    values: dict    #: the session's values the run was made from, by field name (inscore.fields)
+    serial: int     #: the run's number: a later run has a larger one (a payload carries it)
+
+    @property
+    def smoothed(self) -> Any:
+        """inscore.Smoothed of ``est`` (the RTS smoother, run on first read, then kept)."""
+
+    def series(self, keys: Sequence[str]) -> dict[str, dict]:
+        """``{source key: columns}`` of the figure sources ``keys`` (:mod:`app.figures.specs`)."""
 
 
 @dataclass
 class Run:
     """A plain :class:`RunLike`: one run's parts, for a view shown outside the dashboard (tests,
-    benchmarks, a standalone page)."""
+    benchmarks, a standalone page). It has no figure series: the tabs of figures
+    (:class:`app.views.figures.FigureView`) draw :class:`app.page.results.RunResult`'s."""
 
     scenario: Any
     tuning: Any
@@ -53,6 +67,7 @@ class Run:
     sim: Any
     est: Any
     values: dict = field(default_factory=dict)
+    serial: int = 0
 
     @cached_property
     def smoothed(self):
@@ -61,12 +76,29 @@ class Run:
 
         return inscore.smooth(self.est)
 
+    def series(self, keys: Sequence[str]) -> dict[str, dict]:
+        """Not offered: raises NotImplementedError (see the class docstring)."""
+        raise NotImplementedError("a plain Run has no figure series; use app.page.results.RunResult")
+
 
 class TabContext(Protocol):
-    """What the dashboard offers a view."""
+    """What the session offers a view (:class:`app.page.tabs.Context` is one)."""
+
+    #: The session's figures and their sources (:class:`app.figures.plots.Figures`).
+    figs: Figures
 
     def rerun(self) -> None:
-        """Prepare and show this view again (off the event loop, latest wins)."""
+        """Prepare and show the open view again (off the event loop, latest wins)."""
+
+    def push(self, serial: int, data: dict[str, dict]) -> None:
+        """Put ``data`` (source key -> columns) into the sources that show a run older than
+        ``serial`` (document thread)."""
+
+    def load(self, scenario: Any, tuning: Any = None) -> None:
+        """Set the session's values from an ``inscore.Scenario`` and ``inscore.Tuning``."""
+
+    def current(self) -> tuple[Any, Any]:
+        """The ``(inscore.Scenario, inscore.Tuning)`` on screen."""
 
 
 class TabView:

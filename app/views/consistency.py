@@ -13,7 +13,7 @@ import inscore
 
 from ..figures.common import OKABE_ITO, STATE_COLORS, STATE_LABELS, break_gaps, decimate, figure_for
 from ..figures.plots import set_data
-from . import TabView
+from . import RunLike, TabContext, TabView
 from .common import markdown
 from .inputs import RangeInput
 
@@ -46,7 +46,7 @@ class ConsistencyView(TabView):
         self._cache: tuple | None = None
         self._lock = threading.Lock()
 
-    def build(self, ctx):
+    def build(self, ctx: TabContext):
         import panel as pn
         from bokeh.models import ColumnDataSource
 
@@ -109,7 +109,7 @@ class ConsistencyView(TabView):
             self._cache = (key, mc)
         return mc
 
-    def prepare(self, run) -> dict:
+    def prepare(self, run: RunLike) -> dict:
         runs = int(np.clip(self.runs, 1, 200))
         i = int(np.clip(self.state, 0, 4))
         mc = self.monte_carlo(run, runs)

@@ -7,7 +7,7 @@ from typing import Any
 import panel as pn
 
 from ..figures.common import ROW_CSS, figure_pane
-from . import TabView
+from . import RunLike, TabContext, TabView
 
 __all__ = ["FigureView", "note_pane"]
 
@@ -23,15 +23,17 @@ class FigureView(TabView):
     keys of :mod:`app.figures.plots`), and may add text panes by overriding :meth:`extras` and
     :meth:`texts`.
 
-    The context must offer ``figs`` (the session's :class:`app.figures.plots.Figures`) and
-    ``push(serial, data)`` (put series into the sources that do not show run ``serial`` yet).
+    It draws through its context's ``figs`` (the session's :class:`app.figures.plots.Figures`)
+    and ``push(serial, data)``, and reads the run's ``series`` and ``serial``
+    (:class:`app.views.RunLike`).
     """
 
     #: Rows of figure keys (each row wraps on narrow screens).
     rows: tuple[tuple[str, ...], ...] = ()
+    #: The session's context (set by :meth:`build`).
+    ctx: TabContext
 
     def __init__(self) -> None:
-        self.ctx = None
         self.panes: dict[str, Any] = {}
 
     def figure_keys(self) -> list[str]:
@@ -46,18 +48,18 @@ class FigureView(TabView):
         """Objects shown after the figures (made in :meth:`build`); none by default."""
         return []
 
-    def texts(self, run) -> dict[str, str]:
+    def texts(self, run: RunLike) -> dict[str, str]:
         """``{pane name: text}`` for the panes of :meth:`extras` (on the worker thread)."""
         return {}
 
-    def build(self, ctx) -> pn.viewable.Viewable:
+    def build(self, ctx: TabContext) -> pn.viewable.Viewable:
         """The tab's figures, row by row (each row a wrapping flex box), then :meth:`extras`."""
         self.ctx = ctx
         rows = [pn.Row(*(figure_pane(ctx.figs.figure(k)) for k in row), sizing_mode="stretch_width",
                        margin=0, stylesheets=[ROW_CSS]) for row in self.rows]
         return pn.Column(*rows, *self.extras(), sizing_mode="stretch_width", margin=0)
 
-    def prepare(self, run) -> dict:
+    def prepare(self, run: RunLike) -> dict:
         """The run's series of this tab's sources and its texts (worker thread); with the
         ``smooth`` switch on (``run.values``), the smoother overlay's series too (the smoother
         runs once per run, :attr:`app.page.results.RunResult.smoothed`; off, it does not run)."""

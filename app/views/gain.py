@@ -10,7 +10,7 @@ import inscore
 
 from ..figures.common import OKABE_ITO, STATE_COLORS, STATE_LABELS, break_gaps, decimate, figure_for
 from ..figures.plots import set_data
-from . import TabView
+from . import RunLike, TabContext, TabView
 from .common import markdown
 
 __all__ = ["GainView"]
@@ -40,7 +40,7 @@ class GainView(TabView):
     title = "Gain and covariance"
     text = TEXT
 
-    def build(self, ctx):
+    def build(self, ctx: TabContext):
         import panel as pn
         from bokeh.models import ColumnDataSource
 
@@ -77,7 +77,7 @@ class GainView(TabView):
                          *(pn.pane.Bokeh(f, sizing_mode="stretch_width") for f in figs),
                          sizing_mode="stretch_width")
 
-    def prepare(self, run) -> dict:
+    def prepare(self, run: RunLike) -> dict:
         gh = inscore.gain_history(run.est)
         t = gh.t_aid
         M = t.shape[0]

@@ -10,7 +10,7 @@ import inscore
 
 from ..figures.common import OKABE_ITO, break_gaps, decimate, figure_for
 from ..figures.plots import set_data
-from . import TabView
+from . import RunLike, TabContext, TabView
 from .common import markdown
 
 __all__ = ["InnovationsView"]
@@ -35,7 +35,7 @@ class InnovationsView(TabView):
     title = "Innovations"
     text = TEXT
 
-    def build(self, ctx):
+    def build(self, ctx: TabContext):
         import panel as pn
         from bokeh.models import ColumnDataSource
 
@@ -68,7 +68,7 @@ class InnovationsView(TabView):
                          *(pn.pane.Bokeh(g, sizing_mode="stretch_width") for g in figs),
                          sizing_mode="stretch_width")
 
-    def prepare(self, run) -> dict:
+    def prepare(self, run: RunLike) -> dict:
         est = run.est
         M = est.aid_index.shape[0]
         cols: dict[str, dict] = {}

@@ -11,7 +11,7 @@ import numpy as np
 
 import inscore
 
-from . import TabView
+from . import RunLike, TabContext, TabView
 from .common import MATRIX_CSS, equation, markdown, matrix_tex
 
 __all__ = ["ModelView"]
@@ -59,7 +59,7 @@ class ModelView(TabView):
     text = TEXT
     math = True
 
-    def build(self, ctx):
+    def build(self, ctx: TabContext):
         import panel as pn
         from bokeh.models import Div
 
@@ -79,7 +79,7 @@ class ModelView(TabView):
             markdown("### Exact minus Euler"), pn.pane.Bokeh(self.diff),
             sizing_mode="stretch_width")
 
-    def prepare(self, run) -> dict:
+    def prepare(self, run: RunLike) -> dict:
         sc, tuning = run.scenario, run.tuning
         mats = _matrices(sc, tuning)
         d = 4

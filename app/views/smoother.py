@@ -12,7 +12,7 @@ from ..figures.common import OKABE_ITO, STATE_LABELS, envelope, figure_for, line
 from ..figures.plots import set_data
 from ..figures.specs import SMOOTH_COLOR as SMOOTH
 from ..figures.specs import SMOOTHED
-from . import TabView
+from . import RunLike, TabContext, TabView
 from .common import markdown
 
 __all__ = ["SmootherView", "rmse_table"]
@@ -54,7 +54,7 @@ class SmootherView(TabView):
     def __init__(self) -> None:
         self.state = 0  # read by prepare (worker thread)
 
-    def build(self, ctx):
+    def build(self, ctx: TabContext):
         import panel as pn
         from bokeh.models import ColumnDataSource
 
@@ -97,7 +97,7 @@ class SmootherView(TabView):
         self.state = int(event.new)
         self.ctx.rerun()
 
-    def prepare(self, run) -> dict:
+    def prepare(self, run: RunLike) -> dict:
         sim, est = run.sim, run.est
         sm = run.smoothed  # shared with the other tabs and the summary table
         i = int(np.clip(self.state, 0, 4))

@@ -8,7 +8,7 @@ import numpy as np
 
 import inscore
 
-from . import TabView
+from . import RunLike, TabContext, TabView
 from .common import MATRIX_CSS, equation, markdown, matrix_tex, vector_tex
 from .inputs import RangeInput
 
@@ -59,7 +59,7 @@ class StepView(TabView):
     def __init__(self) -> None:
         self.epoch = 0  # read by prepare (worker thread); set on the document thread
 
-    def build(self, ctx):
+    def build(self, ctx: TabContext):
         import panel as pn
         from bokeh.models import Div
 
@@ -81,7 +81,7 @@ class StepView(TabView):
         self.epoch = int(event.new)
         self.ctx.rerun()
 
-    def prepare(self, run) -> dict:
+    def prepare(self, run: RunLike) -> dict:
         est = run.est
         M = est.aid_index.shape[0]
         if M == 0:

@@ -9,7 +9,7 @@ scenario and tuning, and load a clicked cell back into it.
 
 from __future__ import annotations
 
-from .. import TabView
+from .. import RunLike, TabContext, TabView
 from .sweep import ExploreView
 
 __all__ = ["ExploreTab", "ExploreView"]
@@ -27,12 +27,12 @@ class ExploreTab(TabView):
     def __init__(self) -> None:
         self.view: ExploreView | None = None
 
-    def build(self, ctx):
+    def build(self, ctx: TabContext):
         """The sweep view, starting from ``ctx.current()``."""
         self.view = ExploreView(on_load=ctx.load, base=ctx.current)
         return self.view
 
-    def prepare(self, run):
+    def prepare(self, run: RunLike):
         """Nothing per run: a sweep starts from the current view when it starts."""
         return None
 
