@@ -7,29 +7,11 @@ several cores) a router (:mod:`app.server.router`) listens on the port and hands
 connection to a worker process, keeping a session's websocket on the process that built its
 page. Pages and static files are gzipped and websocket messages use permessage-deflate
 (:mod:`app.server.compression`). Every setting has a safe default, can be set by an
-environment variable (what the Docker image uses) and is overridden by its flag:
-
-==================================  ========================================  ================================
-flag                                environment variable                      default
-==================================  ========================================  ================================
-``--port``                          ``INSCORE_PORT``                          5006
-``--address``                       ``INSCORE_ADDRESS``                       127.0.0.1 (the image: 0.0.0.0)
-``--allow-websocket-origin``        ``INSCORE_ALLOW_WEBSOCKET_ORIGIN``        localhost:PORT,127.0.0.1:PORT
-``--num-threads``                   ``INSCORE_NUM_THREADS``                   4 (per process)
-``--num-procs``                     ``INSCORE_NUM_PROCS``                     0: one per core
-``--check-unused-sessions``         ``INSCORE_CHECK_UNUSED_SESSIONS``         10000 ms
-``--unused-session-lifetime``       ``INSCORE_UNUSED_SESSION_LIFETIME``       60000 ms
-``--websocket-max-message-size``    ``INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE``    262144 bytes
-``--prefix``                        ``INSCORE_PREFIX``                        (none)
-``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                20 (per process)
-``--metrics``                       ``INSCORE_METRICS=1``                     off
-``--healthcheck``                                                             (do not serve: check /liveness)
-``--no-compression``                ``INSCORE_COMPRESSION=0``                 on (gzip, permessage-deflate)
-(secret, no flag)                   ``BOKEH_SECRET_KEY``                      unset: unsigned session ids
-(secret, no flag)                   ``INSCORE_PASSWORD``                      unset: no login page
-(secret, no flag)                   ``INSCORE_COOKIE_SECRET``                 derived from the secret key
-(tests only)                        ``INSCORE_FAULT_FILE``                    unset (see install_fault_hook)
-==================================  ========================================  ================================
+environment variable (what the Docker image uses) and is overridden by its flag; the
+secrets are environment variables only. ``inscore dashboard --help`` describes every flag,
+and :func:`flag_table` gives the table of all the settings (flag, environment variable,
+default, what), both from the definitions here (:data:`_OPTIONS`, :data:`_SWITCHES`,
+:data:`_ENV_ONLY`).
 
 ``BOKEH_SECRET_KEY`` (at least 32 characters) turns on signed session ids: a session id
 or token not signed with it is refused. ``INSCORE_PASSWORD`` turns on Panel's basic-auth
@@ -64,8 +46,8 @@ from typing import NoReturn
 from .banner import DISCONNECT_MESSAGE, session_app
 from .hooks import install_fault_hook, metrics_handler, metrics_snapshot
 
-__all__ = ["Settings", "SettingsError", "build_parser", "healthcheck", "install_fault_hook", "main",
-           "metrics_snapshot", "prepare_panel", "resolve_settings", "server_kwargs", "session_app",
+__all__ = ["Settings", "SettingsError", "build_parser", "flag_table", "healthcheck", "install_fault_hook",
+           "main", "metrics_snapshot", "prepare_panel", "resolve_settings", "server_kwargs", "session_app",
            "DISCONNECT_MESSAGE"]
 
 DEFAULT_PORT = 5006
@@ -103,6 +85,26 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
     "prepared-pages": ("INSCORE_PREPARED_PAGES", int, DEFAULT_PREPARED_PAGES,
                        "pages built ahead while idle, per process, for a class opening the link at once "
                        "(0: build each page in its request)"),
+}
+#: switch flag -> (environment variable, default, help)
+_SWITCHES: dict[str, tuple[str, str, str]] = {
+    "metrics": ("INSCORE_METRICS=1", "off",
+                f"serve {METRICS_PATH} (session/document counts, memory; ?documents=0 without the "
+                "document count, the snapshot to poll)"),
+    "no-compression": ("INSCORE_COMPRESSION=0", "compressed",
+                       "send pages, static files and websocket messages uncompressed"),
+    "healthcheck": ("", "off", "do not serve: exit 0 if the server with these settings answers /liveness "
+                               "on 127.0.0.1 within 5 s, else 1 (the Docker HEALTHCHECK)"),
+}
+#: settings read from the environment only (secrets stay out of ``ps``): variable -> (default, what)
+_ENV_ONLY: dict[str, tuple[str, str]] = {
+    "BOKEH_SECRET_KEY": ("unset: unsigned session ids",
+                         "at least 32 characters: session ids are signed, others refused"),
+    "INSCORE_PASSWORD": ("unset: no login page", "a login page (any user name, this password)"),
+    "INSCORE_COOKIE_SECRET": ("derived from the secret key",
+                              "signs the login cookie (else random per start)"),
+    "INSCORE_FAULT_FILE": ("unset",
+                           "tests only: the engine fails while this file exists (install_fault_hook)"),
 }
 
 
@@ -142,16 +144,38 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, (env, typ, default, help_) in _OPTIONS.items():
         p.add_argument(f"--{flag}", type=typ if typ is not int else _int_flag(flag), default=None,
                        metavar="X", help=f"{help_} [env {env}; default {default}]")
-    p.add_argument("--metrics", action="store_true", default=None,
-                   help=f"serve {METRICS_PATH} (session/document counts, memory) [env INSCORE_METRICS=1]")
-    p.add_argument("--no-compression", dest="compression", action="store_false", default=None,
-                   help="send pages, static files and websocket messages uncompressed "
-                        "[env INSCORE_COMPRESSION=0; default compressed]")
+    for flag, (env, default, help_) in _SWITCHES.items():
+        where = f" [env {env}; default {default}]" if env else ""
+        if flag == "no-compression":
+            p.add_argument("--no-compression", dest="compression", action="store_false", default=None,
+                           help=help_ + where)
+        else:
+            p.add_argument(f"--{flag}", action="store_true", default=None if env else False,
+                           help=help_ + where)
     p.add_argument("--worker-fd", type=int, default=None, help=argparse.SUPPRESS)  # the router's workers
-    p.add_argument("--healthcheck", action="store_true",
-                   help="do not serve: exit 0 if the server with these settings answers /liveness "
-                        "on 127.0.0.1 within 5 s, else 1 (the Docker HEALTHCHECK)")
     return p
+
+
+def flag_table() -> str:
+    """Every setting of ``inscore dashboard`` as a Markdown table: flag, environment variable,
+    default and what it does, from the definitions the parser is built of (:func:`build_parser`)."""
+
+    def cell(text) -> str:
+        return str(text).replace("|", "\\|")
+
+    def default_text(flag: str, default) -> str:
+        if default is None or default == "":
+            return "(none)" if flag == "prefix" else "(see what)"
+        return f"{default}"
+
+    rows = ["| flag | environment variable | default | what |", "| --- | --- | --- | --- |"]
+    for flag, (env, _, default, help_) in _OPTIONS.items():
+        rows.append(f"| `--{flag}` | `{env}` | {cell(default_text(flag, default))} | {cell(help_)} |")
+    for flag, (env, default, help_) in _SWITCHES.items():
+        rows.append(f"| `--{flag}` | {f'`{env}`' if env else ''} | {cell(default)} | {cell(help_)} |")
+    for env, (default, what) in _ENV_ONLY.items():
+        rows.append(f"| | `{env}` | {cell(default)} | {cell(what)} |")
+    return "\n".join(rows) + "\n"
 
 
 def _int_flag(flag: str) -> Callable[[str], int]:
