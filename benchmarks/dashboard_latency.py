@@ -10,7 +10,7 @@ scenario and a 1e6-step scenario (duration 1000 s, h = 1 ms):
   frames later), p50 and p95. (A run sends only the sources that changed: a move of the angle
   channel alone -- q3, q4, T2 -- leaves the position estimate as it was, so T1 is the move timed.)
 
-The sidebar skips Panel's 50 ms change debounce (it sends once per release). Targets (2 cores, server and
+The sidebar skips Panel's change debounce (it sends once per release). Targets (2 cores, server and
 browser sharing them): lab p50 <= 150 ms, p95 <= 300 ms; 1e6 steps p95 <= 500 ms; first
 render <= 3 s. Options: ``--moves N`` (default 20); ``--tabs ROUNDS``: also the latency of opening
 a tab of figures again (its content built on the first visit; Panel's dynamic tabs send it again);
@@ -20,23 +20,22 @@ are sent with the estimates'), and the latency of switching the overlay on (the 
 figure models are made; then shown again in place) and off, until the page has painted it;
 ``--each-tab``: the T1 move with each tab open in turn (Explore aside: a move draws nothing
 there), done when the move's patch is applied (a tab of equations is typeset then), with the
-targets of the new views (issue 10: the lab's p50 <= 150 ms, p95 <= 300 ms for the tab open).
+targets of the mathematics and smoother views (the lab's p50 <= 150 ms, p95 <= 300 ms for the
+tab open).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import signal
-import socket
-import subprocess
 import sys
 import time
-import urllib.request
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import numpy as np
 from machine import speed_line
+from support.server import ServerProcess
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -205,7 +204,7 @@ TABS_MODEL = ("[...Bokeh.documents[0]._all_models.values()]"
               ".find(m => m.tabs !== undefined && m.active !== undefined)")
 #: Tabs whose content a T1 move does not change (no run is drawn there).
 STILL_TABS = ("Explore",)
-#: The tabs of issue 10's new views, which keep the lab's change-to-painted targets when open.
+#: The mathematics and smoother tabs, which keep the lab's change-to-painted targets when open.
 NEW_VIEWS = ("Model", "One step", "Gain and covariance", "Innovations", "Consistency", "Smoother")
 
 
@@ -238,37 +237,6 @@ def each_tab(browser, url: str, moves: int) -> dict:
               f"{np.percentile(r[:, 0], 95):6.0f} ms | change-to-painted p50 {out[title][0]:6.0f} ms "
               f"p95 {out[title][1]:6.0f} ms", flush=True)
     return out
-
-
-def free_port() -> int:
-    """A TCP port free on 127.0.0.1."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def start_server(port: int, repo: Path | None = None) -> subprocess.Popen:
-    """``inscore dashboard --port PORT``, once it answers; with ``repo``, that checkout's
-    ``app`` and ``inscore`` (``python -m app``, or ``app.server.serve`` in a checkout from before app's
-    packages; the directory first on ``PYTHONPATH``)."""
-    exe = Path(sys.executable).parent / "inscore"
-    cmd, env = [str(exe), "dashboard"], None
-    if repo is not None:
-        module = "app" if (repo / "app" / "__main__.py").exists() else "app.server.serve"
-        cmd = [sys.executable, "-m", module]
-        path = os.pathsep.join(filter(None, [str(repo), os.environ.get("PYTHONPATH")]))
-        env = {**os.environ, "PYTHONPATH": path}
-    proc = subprocess.Popen([*cmd, "--port", str(port)], cwd=repo or ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    deadline = time.time() + 60
-    while time.time() < deadline:
-        try:
-            with urllib.request.urlopen(f"http://127.0.0.1:{port}/liveness", timeout=2):
-                return proc
-        except OSError:
-            time.sleep(0.3)
-    os.killpg(proc.pid, signal.SIGTERM)
-    raise SystemExit("inscore dashboard did not start")
 
 
 def measure(browser, url: str, moves: int, label: str) -> dict:
@@ -312,34 +280,29 @@ def main(argv=None) -> int:
     from playwright.sync_api import sync_playwright
 
     print(speed_line(), flush=True)  # (the benchmarks' machine.py: compare figures of the same hour)
-    port = free_port()
-    proc = start_server(port, ns.repo)
-    base = f"http://localhost:{port}/"
-    try:
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
-            measure(browser, base, 2, "(warm-up)")
-            lab = measure(browser, base, ns.moves, "lab (10,001 steps)")
-            big = measure(browser, base + "?duration=1000&h=0.001", ns.moves, "1e6 steps (1,000,001)")
-            sm = None
-            if ns.smooth:
-                sm = measure(browser, base + "?smooth=1", ns.moves, "lab, smoother overlay on")
-                measure(browser, base + "?smooth=1&duration=1000&h=0.001", ns.moves, "1e6 steps, smoother on")
-                toggles(browser, base, max(3, ns.moves // 2))
-            if ns.tabs:
-                tab_switches(browser, base, ns.tabs)
-            tabs = each_tab(browser, base, ns.moves) if ns.each_tab else {}
-            browser.close()
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        proc.wait(10)
+    with ServerProcess(repo=ns.repo, metrics=False, prepared=None, startup_timeout=60) as server, \
+            sync_playwright() as p:
+        base = f"http://localhost:{server.port}/"
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
+        measure(browser, base, 2, "(warm-up)")
+        lab = measure(browser, base, ns.moves, "lab (10,001 steps)")
+        big = measure(browser, base + "?duration=1000&h=0.001", ns.moves, "1e6 steps (1,000,001)")
+        sm = None
+        if ns.smooth:
+            sm = measure(browser, base + "?smooth=1", ns.moves, "lab, smoother overlay on")
+            measure(browser, base + "?smooth=1&duration=1000&h=0.001", ns.moves, "1e6 steps, smoother on")
+            toggles(browser, base, max(3, ns.moves // 2))
+        if ns.tabs:
+            tab_switches(browser, base, ns.tabs)
+        tabs = each_tab(browser, base, ns.moves) if ns.each_tab else {}
+        browser.close()
     ok = lambda c: "ok" if c else "MISSED"  # noqa: E731
     print(f"targets: lab p50 <= 150 ms: {lab['paint_p50']:.0f} ms {ok(lab['paint_p50'] <= 150)}; "
           f"lab p95 <= 300 ms: {lab['paint_p95']:.0f} ms {ok(lab['paint_p95'] <= 300)}; "
           f"1e6 p95 <= 500 ms: {big['paint_p95']:.0f} ms {ok(big['paint_p95'] <= 500)}; "
           f"first render <= 3 s: {lab['load_s']:.2f} s {ok(lab['load_s'] <= 3)} "
           f"(1e6: {big['load_s']:.2f} s)")
-    if sm is not None:  # issue 10: the new views keep the lab's targets
+    if sm is not None:  # the overlay keeps the lab's targets
         print(f"targets, smoother overlay on: lab p50 <= 150 ms: {sm['paint_p50']:.0f} ms "
               f"{ok(sm['paint_p50'] <= 150)}; lab p95 <= 300 ms: {sm['paint_p95']:.0f} ms "
               f"{ok(sm['paint_p95'] <= 300)}")

@@ -4,7 +4,7 @@
     .venv/bin/python benchmarks/deploy_load.py --sessions 60 --changes 20 --think 0.5 2
 
 Starts the real serve command (``inscore dashboard``) on a free loopback port, connects the
-students a few at a time (page, token, websocket, document pull), lets them all move sliders
+students a few at a time (page, token, websocket, document pull), lets them all change values
 with random think time, and prints p50/p95/max of change-to-data, of the connection and of
 ``/liveness`` during the run, and the server's memory before and after. Every loop is
 bounded in count and time; the server is stopped by PID at the end.
@@ -19,7 +19,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from deploy_helpers import LivenessProbe, ServerProcess, class_load, figures, percentile, run
+from load import LivenessProbe, class_load, figures, percentile
+from support.client import run
+from support.server import ServerProcess
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"errors: {len(log.errors)}")
     for e in log.errors[:10]:
         print("  ", e)
-    # The targets for sessions already open (measured here, not in a timed unit test).
+    # The targets for sessions already open (checked by this benchmark, not by a timed unit test).
     p95 = percentile(log.latencies, 95) if log.latencies else float("inf")
     live = probe.between(log.t_sliders)
     live95 = percentile(live, 95) if live else float("inf")

@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/page_cost.py                       # this checkout
     .venv/bin/python benchmarks/page_cost.py --both                # pages built in the request, then prepared
-    git worktree add --detach /tmp/before f6c3bb2                  # main before issue 8
+    git worktree add --detach /tmp/before REV                      # an older commit
     .venv/bin/python benchmarks/page_cost.py --repo /tmp/before --repo .   # before and after
 
 For each checkout (``--repo DIR``, served as ``python -m app`` with DIR first on
@@ -21,7 +21,7 @@ its default settings plus ``ARGS`` (``--args``), then:
 4. prints the bytes of a first visit (the page and every JS/CSS file it and its document
    name) with and without ``Accept-Encoding: gzip``.
 
-The target of issue 8 (this 2-core machine): p95 <= 5 s with 0 errors, ``/liveness`` <= 1 s,
+The target (a 2-core server): p95 <= 5 s with 0 errors, ``/liveness`` <= 1 s,
 open sessions' change-to-data p95 <= 500 ms. ``--check`` makes the exit code 1 when the last
 checkout misses it. Every wait is bounded; each server is stopped by PID.
 """
@@ -38,32 +38,29 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from deploy_helpers import (
-    BokehClient,
+from load import (
     LivenessProbe,
-    ServerProcess,
     StudentLog,
     figures,
     first_visit_bytes,
-    http_get,
     move_sliders,
     open_burst,
     open_student,
     percentile,
-    run,
     server_cpu_seconds,
-    worker_processes,
 )
 from machine import speed_line
+from support.client import BokehClient, run
+from support.server import ServerProcess, http_get, worker_processes
 
 TARGET_P95_S, TARGET_LIVENESS_S, TARGET_CHANGE_S = 5.0, 1.0, 0.5
 
 
 def _prepared(server: ServerProcess) -> list[dict]:
     """Each server process's prepared pages (``app.server.pool.stats``; none for an older checkout).
-    The cheap snapshot: the full one's garbage collection would stall the server's event loop
-    (~0.8 s), which the open sessions' changes measured as theirs (an older checkout ignores
-    the query and answers the full one)."""
+    The cheap snapshot: the full one's garbage collection would stall the server's event loop,
+    which the open sessions' changes would measure as theirs (an older checkout ignores the
+    query and answers the full one)."""
     ports = [port for _, port in worker_processes(server)] or [server.port]
     out = []
     for port in ports:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import fcntl
 import os
 import shutil
+import sys
 import tempfile
 import warnings
 from pathlib import Path
@@ -12,6 +13,13 @@ from pathlib import Path
 import pytest
 
 import inscore
+
+#: The repository, on the path after the installed packages: the load tests import the
+#: benchmarks' load harness as ``benchmarks.load`` (``tests/`` itself is on the path for
+#: :mod:`support`).
+_REPO = str(Path(__file__).resolve().parents[1])
+if _REPO not in sys.path:
+    sys.path.append(_REPO)
 
 
 @pytest.fixture(autouse=True)
@@ -26,9 +34,9 @@ def pytest_collection_modifyitems(config, items):
     """One pytest-xdist group per test module, and one for all browser tests: a module's tests
     share its server (a module-scoped fixture), and the browser tests share one dashboard and
     chromium per worker, so splitting them would start those again on the other worker.
-    xdist's own order of the groups (most tests first) is kept: running the longest first was
-    no faster here (547 s, against 520 and 550 s in xdist's order: on two cores the heavy
-    groups then overlap and slow each other down)."""
+    xdist's own order of the groups (most tests first) is kept: running the longest first does
+    not finish sooner on two cores, where the heavy groups then overlap and slow each other
+    down."""
     for item in items:
         path = Path(str(item.path))
         group = "browser" if "browser" in path.parent.parts else path.stem

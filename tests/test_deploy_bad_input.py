@@ -1,8 +1,8 @@
 """Bad input straight from the wire (a raw websocket client, not the page): values outside a
-slider's bounds, the wrong type, NaN, infinities, a huge duration, oversized and malformed
+control's bounds, the wrong type, NaN, infinities, a huge duration, oversized and malformed
 messages. Each is clamped or refused (Bokeh's ERROR reply, or the dashboard's alert naming
 the control and its range); the server stays up; no traceback reaches the client; the
-session then still computes. About 40 s.
+session then still computes.
 """
 
 from __future__ import annotations
@@ -12,7 +12,10 @@ import html
 import json
 
 import pytest
-from deploy_helpers import ONE_PROCESS, BokehClient, ProtocolError, ServerProcess, json_number, run
+from support.client import BokehClient, ProtocolError, json_number, run
+from support.server import ONE_PROCESS, ServerProcess
+
+from inscore.fields import FIELDS
 
 LAB_STEPS = "10,001 steps"  # the status line of the lab scenario (duration 100 s, h 0.01 s)
 
@@ -24,41 +27,40 @@ def server():
 
 
 async def _valid_change_works(c: BokehClient) -> str:
-    """A good slider release still brings data; the page's status line after it."""
-    current = c.widget("r1 (m^2 s)").attributes.get("value")
-    await c.change_and_wait_data("r1 (m^2 s)", -4.0 if current != -4.0 else -3.0, timeout=30)
+    """A good change still brings data; the page's status line after it."""
+    await c.change_and_wait_data("r1", 1e-4 if c.field("r1") != 1e-4 else 1e-3, timeout=30)
     status = [html.unescape(str(m.attributes.get("text"))) for m in c.models.values()
               if "aiding epochs" in str(m.attributes.get("text"))]
     assert len(status) == 1, status
     return status[0]
 
 
-# (widget title, raw value on the wire, words of the dashboard's alert)
+# (field, raw value on the wire, words of the dashboard's alert)
 ALERT_CASES = [
-    ("duration (s)", 5000.0, ["duration (s)", "not allowed", "1 to 1000"]),
-    ("duration (s)", 1e300, ["duration (s)", "not allowed"]),
-    ("duration (s)", json_number(float("inf")), ["duration (s)", "not allowed"]),
-    ("duration (s)", json_number(float("nan")), ["duration (s)", "not allowed"]),
-    ("duration (s)", -1.0, ["duration (s)", "not allowed"]),
-    ("r1 (m^2 s)", 50.0, ["r1", "not allowed"]),           # a log10 slider: 10^50
-    ("h (s)", json_number(float("nan")), ["h (s)", "not allowed"]),
+    ("duration", 5000.0, ["duration (s)", "not allowed", "1 to 1000"]),
+    ("duration", 1e300, ["duration (s)", "not allowed"]),
+    ("duration", json_number(float("inf")), ["duration (s)", "not allowed"]),
+    ("duration", json_number(float("nan")), ["duration (s)", "not allowed"]),
+    ("duration", -1.0, ["duration (s)", "not allowed"]),
+    ("r1", 1e50, ["r1", "not allowed"]),
+    ("h", json_number(float("nan")), ["h (s)", "not allowed"]),
     ("seed", -5, ["seed", "not allowed"]),
-    ("outage window (s)", [60.0, 40.0], ["outage window", "not allowed"]),
+    ("outage_window", [60.0, 40.0], ["outage window", "not allowed"]),
 ]
 # Values of the wrong type for the Bokeh property: Bokeh refuses them (ERROR reply).
 BOKEH_CASES = [
-    ("duration (s)", "abc"),
-    ("duration (s)", [1, 2, 3]),
-    ("duration (s)", {"type": "object", "name": "Slider", "id": "p-evil"}),
+    ("duration", "abc"),
+    ("duration", [1, 2, 3]),
+    ("duration", {"type": "object", "name": "Slider", "id": "p-evil"}),
     ("seed", "1; DROP TABLE"),
 ]
-# Values Bokeh takes but Panel's widget refuses before the dashboard sees them (its param
+# Values Bokeh takes but Panel's component refuses before the dashboard sees them (its param
 # validation raises and is logged on the server; the client gets OK).
 PANEL_CASES = [
     ("seed", 2.5),
     ("mode", 42),
     ("mode", "evil"),
-    ("motion profile", "../../etc/passwd"),
+    ("profile", "../../etc/passwd"),
 ]
 
 
@@ -66,39 +68,35 @@ def _ids(cases):
     return [f"{c[0]}={json.dumps(c[1])[:24]}" for c in cases]
 
 
-async def _send_bad(server: ServerProcess, title: str, raw) -> dict:
-    """Open a session, patch ``title``'s value with ``raw``, then make a good change."""
+async def _send_bad(server: ServerProcess, name: str, raw) -> dict:
+    """Open a session, patch field ``name`` with ``raw``, then make a good change."""
     async with BokehClient(server.url) as c:
         await c.pull()
-        w = c.widget(title)
-        before = w.attributes.get("value")
-        changes = {"value": raw}
-        if w.type in ("Slider", "RangeSlider", "Spinner"):
-            changes["value_throttled"] = raw
-        msgid, n = await c.patch(w.id, changes)
+        before = c.field(name)
+        msgid, n = await c.patch(c.sidebar().id, {name: raw})  # (the client's copy keeps ``before``)
         reply = await c.reply_to(msgid, n)
-        await asyncio.sleep(0.6)  # the dashboard's debounce and alert
+        await asyncio.sleep(0.6)  # the dashboard's alert
         alerts = c.alerts_since(n)
-        synced = c.models[w.id].attributes.get("value")
+        synced = c.field(name)
         status = await _valid_change_works(c)
         c.check_no_traceback()
         return {"reply": reply, "alerts": alerts, "before": before, "synced": synced, "status": status}
 
 
-@pytest.mark.parametrize("title, raw, words", ALERT_CASES, ids=_ids(ALERT_CASES))
-def test_out_of_range_value_gets_the_alert_and_is_set_back(server, title, raw, words):
-    r = run(_send_bad(server, title, raw), 90)
+@pytest.mark.parametrize("name, raw, words", ALERT_CASES, ids=_ids(ALERT_CASES))
+def test_out_of_range_value_gets_the_alert_and_is_set_back(server, name, raw, words):
+    r = run(_send_bad(server, name, raw), 90)
     assert server.alive()
     assert r["reply"].msgtype == "OK", r["reply"].content
-    assert r["alerts"], f"no alert for {title} = {raw!r}"
+    assert r["alerts"], f"no alert for {name} = {raw!r}"
     assert all(w in r["alerts"][-1] for w in words), r["alerts"]
-    assert r["synced"] == r["before"], f"{title}: the widget shows {r['synced']!r}, not {r['before']!r}"
+    assert r["synced"] == r["before"], f"{name}: the control shows {r['synced']!r}, not {r['before']!r}"
     assert LAB_STEPS in r["status"], f"the refused value changed the run: {r['status']}"
 
 
-@pytest.mark.parametrize("title, raw", BOKEH_CASES, ids=_ids(BOKEH_CASES))
-def test_wrong_type_is_refused_by_bokeh_in_one_sentence(server, title, raw):
-    r = run(_send_bad(server, title, raw), 90)
+@pytest.mark.parametrize("name, raw", BOKEH_CASES, ids=_ids(BOKEH_CASES))
+def test_wrong_type_is_refused_by_bokeh_in_one_sentence(server, name, raw):
+    r = run(_send_bad(server, name, raw), 90)
     assert server.alive()
     assert r["reply"].msgtype == "ERROR", r["reply"].content
     assert r["reply"].content.get("traceback") is None
@@ -106,22 +104,22 @@ def test_wrong_type_is_refused_by_bokeh_in_one_sentence(server, title, raw):
     assert LAB_STEPS in r["status"]
 
 
-@pytest.mark.parametrize("title, raw", PANEL_CASES, ids=_ids(PANEL_CASES))
-def test_value_panel_refuses_is_not_applied_and_the_session_goes_on(server, title, raw):
-    r = run(_send_bad(server, title, raw), 90)
+@pytest.mark.parametrize("name, raw", PANEL_CASES, ids=_ids(PANEL_CASES))
+def test_value_panel_refuses_is_not_applied_and_the_session_goes_on(server, name, raw):
+    r = run(_send_bad(server, name, raw), 90)
     assert server.alive()
     assert r["reply"].msgtype in ("OK", "ERROR")
     assert LAB_STEPS in r["status"] and "seed 0" in r["status"] and "mode direct" in r["status"]
 
 
-@pytest.mark.parametrize("title, raw", PANEL_CASES, ids=_ids(PANEL_CASES))
-def test_value_panel_refuses_gets_the_alert(server, title, raw):
-    """Panel's widget refuses the value in its own validation; the dashboard's exception
-    handler turns that into the page's alert and puts the control back."""
-    r = run(_send_bad(server, title, raw), 90)
-    assert r["alerts"], f"no alert for {title} = {raw!r}"
-    assert f"{title} = " in r["alerts"][-1] and "Traceback" not in r["alerts"][-1]
-    assert r["synced"] == r["before"], f"{title}: the widget shows {r['synced']!r}, not {r['before']!r}"
+@pytest.mark.parametrize("name, raw", PANEL_CASES, ids=_ids(PANEL_CASES))
+def test_value_panel_refuses_gets_the_alert(server, name, raw):
+    """Panel's component refuses the value in its own validation; the dashboard's exception
+    handler turns that into the page's alert (naming the control) and puts the control back."""
+    r = run(_send_bad(server, name, raw), 90)
+    assert r["alerts"], f"no alert for {name} = {raw!r}"
+    assert f"{FIELDS[name].label} = " in r["alerts"][-1] and "Traceback" not in r["alerts"][-1]
+    assert r["synced"] == r["before"], f"{name}: the control shows {r['synced']!r}, not {r['before']!r}"
 
 
 def test_unknown_model_and_malformed_messages_leave_the_server_up(server):

@@ -1,6 +1,6 @@
 """Compression: pages and static files are gzipped for a client that asks, the long cache
 headers of static files stay, and the websocket negotiates permessage-deflate; with
-``--no-compression`` nothing is; nginx's gzip is on. About 30 s."""
+``--no-compression`` nothing is; nginx's gzip is on."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import gzip
 import re
 
 import pytest
-from deploy_helpers import ONE_PROCESS, BokehClient, ServerProcess, http_get, run
+from support.client import BokehClient, run
+from support.server import ONE_PROCESS, ServerProcess, http_get
 
 pytestmark = pytest.mark.slow
 
@@ -69,7 +70,7 @@ def test_no_compression_flag_turns_both_off():
 
 
 def test_nginx_gzips_text_and_still_forwards_the_websocket():
-    from deploy_helpers import ROOT
+    from support.server import ROOT
 
     conf = (ROOT / "deploy" / "nginx.conf").read_text()
     lines = [line.split("#")[0].strip() for line in conf.splitlines()]

@@ -1,6 +1,6 @@
 """Faults: the engine raising inside a session's callback shows the page's alert and the session
 goes on; a server restarted (or killed) mid-session leaves a page that says it lost the
-connection, in a real browser (Playwright + Debian's chromium). About 40 s.
+connection, in a real browser (Playwright + Debian's chromium).
 
 The engine fault is injected with the serve command's documented test hook
 ``INSCORE_FAULT_FILE=PATH`` (app/server/serve.py: while PATH exists, inscore.simulate / run_filter
@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 
 import pytest
-from deploy_helpers import NO_PAGES_AHEAD, ONE_PROCESS, ROOT, BokehClient, ServerProcess, free_port, run
+from support.client import BokehClient, run
+from support.server import NO_PAGES_AHEAD, ONE_PROCESS, ROOT, ServerProcess, free_port
 
 from app.server.serve import DISCONNECT_MESSAGE
 
@@ -31,16 +32,16 @@ def test_engine_fault_shows_the_alert_and_the_session_goes_on(tmp_path):
         async def go():
             async with BokehClient(s.url) as c:
                 await c.pull()
-                await c.change_and_wait_data("r1 (m^2 s)", -4.0)  # healthy
+                await c.change_and_wait_data("r1", 1e-4)  # healthy
                 fault.touch()
-                msgid, n = await c.set_widget("r1 (m^2 s)", -3.0)
+                msgid, n = await c.set_field("r1", 1e-3)
                 deadline = time.monotonic() + 20
                 while not c.alerts_since(n) and time.monotonic() < deadline:
                     await c.wait_for(lambda m: m.msgtype == "PATCH-DOC", since=len(c.messages), timeout=20)
                 alerts = c.alerts_since(n)
                 no_data = not any(c.is_data_patch(m) for m in c.messages[n:])
                 fault.unlink()
-                latency = await c.change_and_wait_data("r1 (m^2 s)", -2.0)  # recovered
+                latency = await c.change_and_wait_data("r1", 1e-2)  # recovered
                 c.check_no_traceback()
                 return alerts, no_data, latency
 

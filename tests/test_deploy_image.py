@@ -3,7 +3,7 @@ compared with .ci/run and the README's first command; the pins carry the bokeh o
 the serve command's settings resolve from environment and flags with safe defaults.
 
 No Docker engine runs here, so the image's steps are proven by CI running the same commands
-(.ci/run starts the README's first command and waits for /liveness). About 5 s.
+(.ci/run starts the README's first command and waits for /liveness).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from deploy_helpers import INSCORE, ONE_PROCESS, ROOT, ServerProcess, free_port, stop_as_docker_does
+from support.server import INSCORE, ONE_PROCESS, ROOT, ServerProcess, free_port, stop_as_docker_does
 
 from app.server import serve
 

@@ -1,12 +1,12 @@
 """A class on one server: 30 pages opened at the same instant, 30 students at once, and one
 slow student among five.
 
-Each student is a browser-equivalent Bokeh websocket client (tests/deploy_helpers.py): it
-fetches the page and its token, opens the websocket, pulls the document, announces
-``document_ready``, then releases a slider (``value`` + ``value_throttled``) and waits
-for the server's patch of the plot data. Everything runs on 127.0.0.1; every loop is
-bounded in count and time. About 2 minutes on 2 cores; the figures are printed (``-s``).
-The server runs its default settings (one process per core).
+Each student is a browser-equivalent Bokeh websocket client (:class:`support.client.BokehClient`,
+driven by the load harness :mod:`benchmarks.load`): it fetches the page and its token, opens
+the websocket, pulls the document, announces ``document_ready``, then changes a field of the
+sidebar and waits for the server's patch of the plot data. Everything runs on 127.0.0.1; every
+loop is bounded in count and time; the figures are printed (``-s``). The server runs its
+default settings (one process per core).
 """
 
 from __future__ import annotations
@@ -16,10 +16,11 @@ import random
 import time
 
 import pytest
-from deploy_helpers import (
-    BokehClient,
+from support.client import BokehClient, run
+from support.server import ServerProcess
+
+from benchmarks.load import (
     LivenessProbe,
-    ServerProcess,
     StudentLog,
     class_load,
     figures,
@@ -27,7 +28,6 @@ from deploy_helpers import (
     open_burst,
     open_student,
     percentile,
-    run,
 )
 
 pytestmark = pytest.mark.slow
@@ -46,9 +46,8 @@ def server():
 
 
 async def _students(url: str, n: int, changes: int, seed: int, log: StudentLog) -> None:
-    # Think time 0.15-0.45 s (was 0.5-1.5 s, then 0.3-0.9 s: the slow-student test, which has
-    # the machine to itself while the other worker waits, took 37 s, then 25 s, now 17 s here;
-    # p95 ratios 1.23, then 0.89 / 1.26 / 0.75, now 1.33 / 0.81, with twice the changes a second).
+    # Brisk think time: the slow-student test has the machine to itself (the other test worker
+    # waits), so its length is the test suite's, and more changes a second sharpen its p95 ratio.
     clients = [await open_student(url, log) for _ in range(n)]
     try:
         await asyncio.gather(*(move_sliders(c, random.Random(seed + i), changes, (0.15, 0.45), log)
@@ -61,7 +60,7 @@ async def _slow_student(url: str, stop: asyncio.Event, log: StudentLog, runs: li
     """One session on a 1e6-step scenario (h = 1e-4 s, 100 s), re-run with a new seed over and over."""
     c = await open_student(url, log)
     try:
-        await c.change_and_wait_data("h (s)", -4.0, timeout=60)  # log10(1e-4): 1,000,001 steps
+        await c.change_and_wait_data("h", 1e-4, timeout=60)  # 1,000,001 steps
         seed = 0
         while not stop.is_set() and len(runs) < 200:
             seed += 1
@@ -73,8 +72,8 @@ async def _slow_student(url: str, stop: asyncio.Event, log: StudentLog, runs: li
 
 
 # First in the module, on the server at rest: after the thirty-page and thirty-student tests the
-# server has ~60 closed sessions to discard and pages to build again, and a run of the whole
-# module with this test last measured a p95 ratio of 7.7 (1.1-1.2 on a server at rest).
+# server still discards their closed sessions and builds pages again, which the loaded p95 would
+# count as the slow student's.
 @pytest.mark.alone  # a p95 ratio: the other test worker's load would be counted as the slow student's
 def test_a_slow_student_does_not_slow_the_others(server):
     async def loaded():
@@ -94,7 +93,7 @@ def test_a_slow_student_does_not_slow_the_others(server):
     run(_students(server.url, 5, 12, seed=100, log=base), timeout=120)
     log, slow_log, runs = run(loaded(), timeout=240)
     p_base, p_load = percentile(base.latencies, 95), percentile(log.latencies, 95)
-    print("\nslow student: one session re-running a 1,000,001-step scenario while 5 others move sliders")
+    print("\nslow student: one session re-running a 1,000,001-step scenario while 5 others change values")
     print(figures("  unloaded change-to-data (5 students)", base.latencies))
     print(figures("  loaded change-to-data (5 students)", log.latencies))
     print(figures("  the slow student's runs (1e6 steps)", runs))
@@ -124,17 +123,16 @@ def test_thirty_pages_at_the_same_instant(server):
 def test_a_change_before_document_ready_is_processed_gets_its_data(server):
     """A page's change gets its data as soon as the page has pulled the document.
 
-    Panel processes a page's ``document_ready`` in its thread pool; until then it took the
-    session for unconnected and dropped the patches of a run drawn meanwhile (a first change
-    in a busy pool: 3 of 60 in a stress beside a CPU hog, and the memory test's CI time-out). A client that
-    never says ``document_ready`` makes that window permanent, so without
-    ``app.server.internals.connected_from_the_pull`` every one of these times out. Four pages: both
-    workers of the default server.
+    Panel processes a page's ``document_ready`` in its thread pool; until then it takes the
+    session for unconnected and drops the patches of a run drawn meanwhile (a first change in a
+    busy pool). A client that never says ``document_ready`` makes that window permanent, so
+    without ``app.server.internals.connected_from_the_pull`` every one of these times out. Four
+    pages: both workers of the default server.
     """
     async def one(k: int) -> float:
         async with BokehClient(server.url, timeout=60) as c:
             await c.pull(ready=False)
-            return await c.change_and_wait_data("r1 (m^2 s)", -3.5 - 0.1 * k, timeout=20)
+            return await c.change_and_wait_data("r1", 10 ** (-3.5 - 0.1 * k), timeout=20)
 
     async def pages():
         return await asyncio.gather(*(one(k) for k in range(4)))
@@ -148,7 +146,7 @@ def test_thirty_students_at_once(server):
         t0 = time.perf_counter()
         log = run(class_load(server.url, SESSIONS, CHANGES, THINK, seed=1), timeout=240)
         wall = time.perf_counter() - t0
-    print(f"\nload: {SESSIONS} sessions x {CHANGES} slider changes, think {THINK[0]:g}-{THINK[1]:g} s, "
+    print(f"\nload: {SESSIONS} sessions x {CHANGES} changes, think {THINK[0]:g}-{THINK[1]:g} s, "
           f"{wall:.1f} s wall")
     live_load = probe.between(log.t_sliders)
     print(figures("  connect (page + websocket + pull)", log.connect))

@@ -1,23 +1,22 @@
 """A day of sessions leaks nothing: 100 sessions opened and closed on a 2-process server
-(some move a slider, some only load the page and never connect); then each worker's count of
+(some change a value, some only load the page and never connect); then each worker's count of
 sessions and of live Bokeh documents (``/inscore-metrics`` on the worker's private port, a
 ``gc`` count of ``bokeh.document.Document`` objects) and its resident memory come back to
 within a bound *per session* of the start; at the end a ``docker stop`` (SIGTERM) ends the
-router and both workers with exit code 0 within its grace period. About 1 minute on a quiet
-2-core machine (the pages cost ~1.1 s of CPU each, built two at a time); its time limits
-allow for a loaded one.
+router and both workers with exit code 0 within its grace period. Its time limits allow for a
+loaded machine.
 
-The bound is per session (see ``RSS_*``), so the test is as sharp as it was with 200
-sessions on one process, while the two processes build the pages in parallel: a leaked
-session document is ~2 MB, many times the bound per session, and a leaked document is
-counted exactly (at most ``DOC_BOUND`` above the start, however many sessions).
+The bound is per session (see ``RSS_*``), so the test stays sharp however many sessions it
+runs, while the two processes build the pages in parallel: a leaked session document (a few
+MB) is many times the bound per session, and a leaked document is counted exactly (at most
+``DOC_BOUND`` above the start, however many sessions).
 
 Each worker keeps ``PREPARED`` pages built ahead (:mod:`app.server.pool`); every snapshot waits until
 they are ready again, so the pool's documents are counted neither as leaks nor as savings, and
 the sessions that took one must free it like any other.
 
 The start is taken after a warm-up that also fills each worker's bounded covariance cache
-(inscore keeps the 16 latest models' covariance sequences, ~2 MB each for the lab scenario):
+(inscore keeps the 16 latest models' covariance sequences, a few MB each for the lab scenario):
 memory that such a cache holds by design is not a leak.
 """
 
@@ -28,15 +27,8 @@ import json
 import time
 
 import pytest
-from deploy_helpers import (
-    BokehClient,
-    ServerProcess,
-    connection_holder,
-    http_get,
-    run,
-    stop_as_docker_does,
-    worker_processes,
-)
+from support.client import BokehClient, run
+from support.server import ServerProcess, connection_holder, http_get, stop_as_docker_does, worker_processes
 
 pytestmark = pytest.mark.slow
 
@@ -45,16 +37,15 @@ WAVE = 6  # sessions open at once (3 per worker)
 LIFETIME_MS = 1500  # unused-session lifetime of this server (the default is 60 s)
 MIB = 2**20
 # Per worker (50 sessions each), start -> end: a one-off growth (allocator arenas, first-use
-# caches; one worker grew +38 MiB over its first 25 sessions and +0.2 MiB over the next 25)
-# plus a bound per session served: 48 + 0.32 x 50 = 64 MiB, the bound the single process had
-# for 200 sessions. The second half (mid -> end, after the one-off growth) is the sharp check:
-# 12 + 0.16 x 25 = 16 MiB, where a leaked ~2 MB document per session would add ~50 MiB (a
-# worker with no leaked document grew +12.5 MiB once over its second 25: allocator arenas).
+# caches, mostly over the first sessions) plus a bound per session served: 48 + 0.32 x 50 =
+# 64 MiB. The second half (mid -> end, after the one-off growth) is the sharp check:
+# 12 + 0.16 x 25 = 16 MiB, where a leaked document per session (a few MB) would add several
+# times that; the fixed part allows for one more step of the allocator's arenas.
 RSS_FIXED = 48 * MIB
 RSS_PER_SESSION = 0.32 * MIB
 RSS_FIXED_HALF = 12 * MIB
 RSS_PER_SESSION_HALF = 0.16 * MIB
-CACHE_MODELS = 20  # distinct slider values per worker in the warm-up (the cache keeps 16)
+CACHE_MODELS = 20  # distinct r1 values per worker in the warm-up (the cache keeps 16)
 DOC_BOUND = 2  # live documents above the start, per worker
 PREPARED = 2  # pages built ahead per worker (app.server.pool): taken by the sessions, built again
 
@@ -66,8 +57,8 @@ async def _session(url: str, k: int) -> None:
         return
     async with BokehClient(url, timeout=60) as c:
         await c.pull()
-        if k % 4 == 0:  # a quarter move a slider and get their data
-            await c.change_and_wait_data("r1 (m^2 s)", -4.0 + 0.01 * (k % 100), timeout=30)
+        if k % 4 == 0:  # a quarter change a value and get their data
+            await c.change_and_wait_data("r1", 10 ** (-4.0 + 0.01 * (k % 100)), timeout=30)
         c.check_no_traceback()
 
 
@@ -77,7 +68,7 @@ async def _sessions(url: str, n: int, start: int) -> None:
 
 
 async def _warm_up(server: ServerProcess, pids: set[int]) -> None:
-    """A session on each worker moves a slider through ``CACHE_MODELS`` values (the workers'
+    """A session on each worker moves r1 through ``CACHE_MODELS`` values (the workers'
     sessions at the same time)."""
     warmed: set[int] = set()
 
@@ -89,7 +80,7 @@ async def _warm_up(server: ServerProcess, pids: set[int]) -> None:
                 return
             warmed.add(pid)
             for i in range(CACHE_MODELS):
-                await c.change_and_wait_data("r1 (m^2 s)", -1.5 - 0.05 * i, timeout=30)
+                await c.change_and_wait_data("r1", 10 ** (-1.5 - 0.05 * i), timeout=30)
 
     for _ in range(4):  # pages are dealt to the workers in turn: one round is enough
         if warmed == pids:
@@ -100,7 +91,7 @@ async def _warm_up(server: ServerProcess, pids: set[int]) -> None:
 
 def _metrics(workers, documents: bool = True) -> dict[int, dict]:
     """Each worker's ``/inscore-metrics``; ``documents=False``: the cheap snapshot, to poll (the
-    full one's garbage collection holds the worker's loop and its page builder ~0.8 s)."""
+    full one's garbage collection holds the worker's loop and its page builder)."""
     out = {}
     for pid, port in workers:
         query = "" if documents else "?documents=0"

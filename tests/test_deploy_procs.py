@@ -1,12 +1,12 @@
 """Several server processes (``--num-procs 2``) on 127.0.0.1: sessions work on both.
 
 Each session is opened as a browser opens it (page, websocket, pull, ``document_ready``),
-then driven (a slider release and its data patch). The test finds, with psutil, which worker
+then driven (a control's change and its data patch). The test finds, with psutil, which worker
 process holds each websocket, and asks each worker (on its private loopback port) how many
 sessions it has: sessions land on both workers, every one computes its data, and the
 websocket always reaches the process that built the page (one session per page, not two).
 Then one worker is killed: the router starts it again (with the shared activity file) and
-pages keep working. Last the router itself is killed: it leaves no file behind. About 90 s.
+pages keep working. Last the router itself is killed: it leaves no file behind.
 """
 
 from __future__ import annotations
@@ -18,15 +18,8 @@ from pathlib import Path
 
 import psutil
 import pytest
-from deploy_helpers import (
-    NO_PAGES_AHEAD,
-    BokehClient,
-    ServerProcess,
-    connection_holder,
-    http_get,
-    run,
-    worker_processes,
-)
+from support.client import BokehClient, run
+from support.server import NO_PAGES_AHEAD, ServerProcess, connection_holder, http_get, worker_processes
 
 pytestmark = pytest.mark.slow
 
@@ -76,7 +69,7 @@ def test_sessions_open_and_compute_on_both_processes():
                     await c.connect()
                     await c.pull()
                     held.append(connection_holder(s, c))
-                    times.append(await c.change_and_wait_data("r1 (m^2 s)", -2.0 - 0.3 * i, timeout=30))
+                    times.append(await c.change_and_wait_data("r1", 10 ** (-2.0 - 0.3 * i), timeout=30))
                     c.check_no_traceback()
                 counts = {}
                 for pid, port in workers:
@@ -119,7 +112,7 @@ def test_sessions_open_and_compute_on_both_processes():
             for i in range(4):
                 async with BokehClient(s.url, timeout=90) as c:
                     await c.pull()
-                    await c.change_and_wait_data("r1 (m^2 s)", -1.5 - 0.1 * i, timeout=60)
+                    await c.change_and_wait_data("r1", 10 ** (-1.5 - 0.1 * i), timeout=60)
 
         run(pages(), timeout=300)
         assert s.alive()

@@ -1,6 +1,6 @@
 """Who may open a session: a page from a foreign Origin gets 403 on the websocket; with
 ``BOKEH_SECRET_KEY`` set a forged (unsigned or re-signed) token is refused; with
-``INSCORE_PASSWORD`` set the page needs the login. Loopback only; about 25 s.
+``INSCORE_PASSWORD`` set the page needs the login. Loopback only.
 """
 
 from __future__ import annotations
@@ -10,15 +10,8 @@ import json
 
 import pytest
 import websockets
-from deploy_helpers import (
-    NO_PAGES_AHEAD,
-    ONE_PROCESS,
-    BokehClient,
-    ServerProcess,
-    http_get,
-    login_cookies,
-    run,
-)
+from support.client import BokehClient, run
+from support.server import NO_PAGES_AHEAD, ONE_PROCESS, ServerProcess, http_get, login_cookies
 
 SECRET = "s3cret-for-tests-only-0123456789abcdef"
 

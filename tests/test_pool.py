@@ -1,7 +1,7 @@
 """Pages prepared ahead (app/server/pool.py): the pool keeps its size and builds only when no page was
 asked for a while; a document's first pull reuses the JSON taken ahead only while nothing has
 changed; and on a served process a prepared page is the same page as one built in its request,
-for a bare link and for a link with its own query (values, data, alert). About 1 minute."""
+for a bare link and for a link with its own query (values, data, alert)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import threading
 import time
 
 import pytest
-from deploy_helpers import BokehClient, ServerProcess, run
+from support.client import BokehClient, run
+from support.server import ServerProcess
 
 from app.server import internals
 from app.server.pool import PagePool
@@ -148,12 +149,12 @@ def _page(url: str, query: str = "") -> dict:
     async def go():
         async with BokehClient(url, query=query, timeout=120) as c:
             await c.pull()
-            side = c._sidebar()
+            side = c.sidebar()
             sizes = sorted(len(str(m.attributes.get("data"))) for m in c.models.values()
                            if m.type == "ColumnDataSource")
             texts = sorted(str(m.attributes["text"]) for m in c.models.values()
                            if isinstance(m.attributes.get("text"), str) and m.attributes["text"])
-            ok = await c.change_and_wait_data("r1 (m^2 s)", -3.5, timeout=60)
+            ok = await c.change_and_wait_data("r1", 10 ** -3.5, timeout=60)
             c.check_no_traceback()
             return {"sidebar": {k: v for k, v in side.attributes.items() if k not in ("name", "tags")},
                     "sources": sizes, "texts": texts, "moved": ok is not None}
@@ -163,8 +164,8 @@ def _page(url: str, query: str = "") -> dict:
 
 def test_the_metrics_to_poll_leave_out_the_garbage_collection(monkeypatch):
     """``/inscore-metrics?documents=0`` answers without a garbage collection and without
-    waiting for a page under way: the full snapshot's held a worker's loop ~0.8 s, and the
-    benchmark's and the tests' polls of the prepared pages paid it every time."""
+    waiting for a page under way: the full snapshot's collection holds a worker's loop, which the
+    benchmark's and the tests' polls of the prepared pages would pay every time."""
     import gc
     import json
     import weakref

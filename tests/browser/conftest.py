@@ -2,17 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import signal
-import socket
-import subprocess
-import sys
-import tempfile
 import time
-import urllib.request
 from pathlib import Path
 
 import pytest
+from support.server import ServerProcess
 
 from inscore.fields import FIELDS
 
@@ -41,62 +35,17 @@ SOURCES_JS = """() => {
 }"""
 
 
-def free_port() -> int:
-    """A TCP port free on 127.0.0.1 now."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 #: Pages each worker of the test server keeps built ahead (``--prepared-pages``; the serve
 #: command's default is 20): the browser tests' pages come from the pool and from their own
 #: request both, and an idle server does not build 40 pages nobody opens.
 PREPARED_PAGES = 4
 
 
-def start_server(port: int) -> subprocess.Popen:
-    """``inscore dashboard --port PORT`` as a subprocess, once it answers HTTP."""
-    exe = Path(sys.executable).parent / "inscore"
-    env = {**os.environ}
-    env.setdefault("INSCORE_PREPARED_PAGES", str(PREPARED_PAGES))
-    log = tempfile.TemporaryFile()  # not a pipe: a pipe nobody reads would stop a chatty server
-    proc = subprocess.Popen([str(exe), "dashboard", "--port", str(port)], cwd=ROOT, env=env,
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    deadline = time.time() + 60
-    with log:  # (the child has its own descriptor)
-        while time.time() < deadline:
-            if proc.poll() is not None:
-                log.seek(0)
-                raise RuntimeError(f"inscore dashboard exited: {log.read().decode()[-2000:]}")
-            try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{port}/liveness", timeout=2):
-                    return proc
-            except OSError:
-                time.sleep(0.3)
-    stop_server(proc)
-    raise RuntimeError("inscore dashboard did not answer within 60 s")
-
-
-def stop_server(proc: subprocess.Popen) -> None:
-    """Stop the server we started, by its PID (its process group)."""
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(5)
-
-
 @pytest.fixture(scope="session")
 def server_url():
-    """Base URL of a dashboard served for this test session."""
-    port = free_port()
-    proc = start_server(port)
-    try:
-        yield f"http://localhost:{port}/"
-    finally:
-        stop_server(proc)
+    """Base URL of a dashboard served for this test session (``inscore dashboard``)."""
+    with ServerProcess(prepared=PREPARED_PAGES, metrics=False, startup_timeout=60) as s:
+        yield f"http://localhost:{s.port}/"
 
 
 @pytest.fixture(scope="module")

@@ -3,17 +3,12 @@ figures drawn), no console error, and no request leaves the server (offline page
 
 from __future__ import annotations
 
-import os
-import signal
-import socket
-import subprocess
 import sys
-import time
 import urllib.parse
-import urllib.request
 from pathlib import Path
 
 import pytest
+from support.server import ServerProcess
 
 pytestmark = pytest.mark.browser
 
@@ -24,32 +19,10 @@ TABS = ("Model", "One step", "Gain and covariance", "Innovations", "Consistency"
 
 @pytest.fixture(scope="module")
 def math_url():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    exe = Path(sys.executable).parent / "panel"
-    proc = subprocess.Popen([str(exe), "serve", str(APP), "--port", str(port), "--liveness"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True,
-                            env={**os.environ, "PYTHONPATH": str(ROOT)})
-    url = f"http://localhost:{port}/{APP.stem}"
-    try:
-        deadline = time.time() + 90
-        while True:
-            try:
-                with urllib.request.urlopen(f"http://localhost:{port}/liveness", timeout=5):
-                    break
-            except OSError:
-                assert proc.poll() is None, proc.stdout.read().decode()[-2000:]
-                assert time.time() < deadline, "the math views app did not answer"
-                time.sleep(0.5)
-        yield url
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(5)
+    panel = Path(sys.executable).with_name("panel")
+    with ServerProcess("--liveness", command=(str(panel), "serve", str(APP)), metrics=False,
+                       env={"PYTHONPATH": str(ROOT)}, startup_timeout=90) as s:
+        yield f"http://localhost:{s.port}/{APP.stem}"
 
 
 @pytest.mark.parametrize("viewport", [(1440, 900), (390, 844)], ids=["desktop", "phone"])
