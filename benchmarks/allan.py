@@ -1,6 +1,6 @@
 """Cost of the Allan view: an hour-long still recording at h and at h/10, ADEV, closed form.
 
-    python benchmarks/allan.py            # 20 repetitions per case (about a minute)
+    python benchmarks/allan.py            # 20 repetitions per case
     python benchmarks/allan.py --quick    # 5 repetitions
 
 Times ``AllanView.prepare`` (the worker-thread part of the tab: two recordings drawn, four

@@ -1,11 +1,11 @@
 """Engine speed: inscore against FilterPy on the same filter, one process, one core.
 
-    python benchmarks/engine.py            # full run (a few minutes)
+    python benchmarks/engine.py            # full run
     python benchmarks/engine.py --quick    # smaller sizes, for a smoke test
     python benchmarks/engine.py --before REV   # "before" = the engine at git REV
 
-"Before" figures come from the engine as it was at ``--before`` (default: the commit
-before issue 9's engine work), extracted from git into a temporary package and run in the
+"Before" figures come from the engine as it was at ``--before`` (default: :data:`BEFORE_REV`,
+the engine with generic loops), extracted from git into a temporary package and run in the
 same process, so before, after and FilterPy are measured under the same load.
 
 Prints steps/s of inscore's run_filter (the lab model, 1e5 steps, covariance
@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 import inscore  # noqa: E402
 
 TARGET_RATIO = 500.0
-#: The engine before issue 9 (eager free INS, generic indirect loops, fresh output arrays).
+#: The engine with generic loops (eager free INS, generic indirect loops, fresh output arrays).
 BEFORE_REV = "f6c3bb2"
 
 
@@ -208,7 +208,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller sizes (a smoke test)")
     ap.add_argument("--before", default=BEFORE_REV, metavar="REV", help=f"git revision of the "
-                    f"'before' engine (default {BEFORE_REV}, before issue 9)")
+                    f"'before' engine (default {BEFORE_REV}: the engine with generic loops)")
     ns = ap.parse_args(argv)
     try:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core

@@ -1,11 +1,9 @@
 """The machine's speed this hour, for the benchmarks' figures: ``python benchmarks/machine.py``.
 
-The 2-core machines these benchmarks run on change speed from hour to hour (the README's
-module-level loop ran at 2.4-5.4 M iterations/s on one of them on 2026-12-17; the loop of
-:func:`loop_rate`, with a local counter, runs ~1.3x that: 6.9 against 5.3 M/s in the same
-minute), and a latency or a test time measured in a slow hour is no measurement of a slower
-program. Each benchmark that times the dashboard prints :func:`speed_line` first, so two
-figures are compared only when their lines agree.
+The shared machines these benchmarks run on change speed from hour to hour (a pure-Python
+loop's rate varies by a factor of two), and a latency or a test time measured in a slow hour
+is no measurement of a slower program. Each benchmark that times the dashboard prints
+:func:`speed_line` first, so two figures are compared only when their lines agree.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ Two figures per size:
   and gain sequence and the smoother its gains and ``P_s`` as well.
 
 Exits 1 if a warm smoother pass on the largest size costs more than 2x a warm filter pass
-(the issue's target; the margin is the target itself, the machine may be busy).
+(the target; the margin is the target itself, the machine may be busy).
 """
 
 from __future__ import annotations

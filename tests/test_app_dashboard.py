@@ -131,7 +131,7 @@ def test_the_sidebar_is_one_model_and_the_page_far_fewer_than_before():
     kinds = [type(m).__name__ for m in doc.models]
     assert kinds.count("Slider") == kinds.count("Select") == 0 and "Sidebar" in " ".join(kinds)
     figure_models = set().union(*(f.references() for f in d.figs.figures.values()))
-    assert len(doc.models) - len(figure_models) < 60  # 390 - 306 = 84 before the sidebar component
+    assert len(doc.models) - len(figure_models) < 60  # a model per control would be more
 
 
 @pytest.mark.parametrize("name, value", [("h", 10 ** -1.5), ("T1", 10 ** 0.5), ("q1", 0.1), ("r1", 0.01),
@@ -306,8 +306,8 @@ def test_url_query_round_trip_and_bad_link_values():
 def test_every_field_is_a_url_key():
     q = Dashboard().state.query()
     assert set(FIELDS) <= set(q)
-    # One page with every key (a page per key took ~20 s). Every key is read: each one's
-    # value is taken, and a value it refuses is named by its label (an unknown key is ignored).
+    # One page with every key. Every key is read: each one's value is taken, and a value it
+    # refuses is named by its label (an unknown key is ignored).
     assert at_url("?" + "&".join(f"{name}={q[name]}" for name in FIELDS)).read_url() == []
     refused = at_url("?" + "&".join(f"{name}=bogus" for name in FIELDS)).read_url()
     assert len(refused) == len(FIELDS), refused
@@ -557,10 +557,10 @@ def test_errors_table_has_the_smoothed_rmse_column():
 
 def test_a_change_in_another_thread_while_the_controls_sync_is_not_lost():
     """Under CPU contention Panel processes a session's next change in a second callback
-    thread while the first is still putting the controls in line with its values. The second
-    change must not be taken for the first's own echo (a class-load run lost one change of
-    300 that way: no run, stale plots). Thread A moves q1, which sets the sensor grade to
-    "custom" on the controls, and is held there; meanwhile T1 comes from the page."""
+    thread while the first is still putting the controls in line with the state. The second
+    change must neither be lost nor taken for the first's own echo. Thread A moves q1, which
+    sets the sensor grade to "custom" on the controls, and is held there; meanwhile T1 comes
+    from the page."""
     d = Dashboard()
     in_sync, release = threading.Event(), threading.Event()
 

@@ -1,4 +1,4 @@
-"""The sensor and aiding grade selects (issue 11): controls, one run, "custom", URL, side texts."""
+"""The sensor and aiding grade selects: controls, one run, "custom", URL, side texts."""
 
 from __future__ import annotations
 

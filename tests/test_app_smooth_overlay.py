@@ -1,4 +1,4 @@
-"""The RTS smoother overlay on the Estimates, Errors and INS tabs (issue 10): one switch
+"""The RTS smoother overlay on the Estimates, Errors and INS tabs: one switch
 (``smooth``, a field of the parameter table), computed only when on, drawn lazily."""
 
 from __future__ import annotations

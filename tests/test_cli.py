@@ -151,8 +151,8 @@ def test_the_engine_imports_nothing_from_app():
 
 
 def test_the_engine_leaves_the_slow_scipy_parts_until_they_are_used():
-    """``import inscore`` (every command, ``--help`` too) leaves out what ~0.9 s of its start
-    went to: scipy.stats, scipy.signal, scipy.optimize and allantools (inscore/__init__.py);
+    """``import inscore`` (every command, ``--help`` too) leaves out the slow imports:
+    scipy.stats, scipy.signal, scipy.optimize and allantools (inscore/__init__.py);
     the functions that use them still work, and the chi-square bounds every page draws come
     from scipy.special (a server process's start)."""
     slow = ("scipy.stats", "scipy.signal", "scipy.optimize", "allantools")

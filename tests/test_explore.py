@@ -1,6 +1,6 @@
 """The Explore tab, server-side: sweep on a thread, heatmaps, click-to-load, cancel, one at a time.
 
-Small sweeps of 5 s scenarios; the whole file (without the browser test) takes ~5 s.
+Small sweeps of 5 s scenarios.
 """
 
 from __future__ import annotations

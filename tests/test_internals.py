@@ -1,6 +1,6 @@
 """Every private internal of Bokeh, Panel, Tornado and CPython that the app uses (app/server/internals/)
 still exists and still does its job on the installed versions; an upgrade that removes one
-fails here, by name, instead of silently in a class. About 2 s."""
+fails here, by name, instead of silently in a class."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """inscore sweep: grid parsing, validation before work, seeds, resume, CSV/Parquet, pool and Dask.
 
-Small sweeps (duration 5-10 s, a handful of runs): the whole file takes ~15 s, most of it
-starting a process pool and a Dask LocalCluster.
+Small sweeps (duration 5-10 s, a handful of runs); most of the file's time goes to starting a
+process pool and a Dask LocalCluster.
 """
 
 from __future__ import annotations
@@ -295,8 +295,8 @@ def test_ctrl_c_keeps_the_finished_points_and_the_same_command_resumes(tmp_path)
     import time
 
     out = tmp_path / "s.csv"
-    # 36 points of 40 runs of 100 s: ~0.2 s each on a 2-core machine, so the sweep is still
-    # running when the signal comes after the first three (at 20 s each it could end first)
+    # 36 points of 40 runs of 100 s each: long enough that the sweep is still running when the
+    # signal comes after the first three points (with short runs it could end first)
     cmd = [sys.executable, "-m", "inscore.cli", "sweep", "--grid", "q_scale=0.01:100:12:log",
            "--grid", "r_scale=0.1,1,10", "--set", "duration=100", "--runs", "40", "--workers", "2",
            "--out", str(out)]

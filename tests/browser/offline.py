@@ -138,8 +138,8 @@ def open_tab(page: Page, title: str, timeout: float = 15.0) -> list[dict]:
 
 
 #: JavaScript: the equations typeset since the marks of ``_MARK_MATH_JS``, 0 while MathJax is still
-#: at work (its last step, ~0.1 s after it draws an equation, hides the drawing from screen readers
-#: in favour of its speech text: ``aria-hidden`` on the svg).
+#: at work (its last step, shortly after it draws an equation, hides the drawing from screen
+#: readers in favour of its speech text: ``aria-hidden`` on the svg).
 _MATH_JS = ("() => {" + DEEP_JS + """ let n = 0, busy = false;
   for (const el of deep(document)) if (el.tagName === 'MJX-CONTAINER' && !el.dataset.seen) {
     n++; const svg = el.querySelector('svg'); if (svg && !svg.hasAttribute('aria-hidden')) busy = true; }

@@ -1,4 +1,4 @@
-"""The sensor and aiding grade selects in a real browser (issue 11): controls, URL, two links.
+"""The sensor and aiding grade selects in a real browser: controls, URL, two links.
 
 Screenshots (look at them): ``artifacts/grades_{consumer,tactical}_{laptop,phone}.png``.
 """
