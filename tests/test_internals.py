@@ -239,8 +239,8 @@ def test_busy_bookkeeping_is_safe_across_callback_threads():
     """Panel's ``state._busy_counter`` (one entry per change being processed, in its thread
     pool) loses entries when threads add and remove at once, and ``state.busy`` then stays
     True; serialized, every entry added is removed and nothing raises. A 0.1 ms GIL switch
-    interval makes the race show within 1200 changes (unserialized, every run here left 2
-    entries, and some raised the read-only error that dropped a student's change)."""
+    interval makes the race show within 1200 changes (unserialized, entries are left, and the
+    read-only error that drops a student's change can be raised)."""
     import sys
     import threading
     import uuid

@@ -184,7 +184,7 @@ def test_the_metrics_to_poll_leave_out_the_garbage_collection(monkeypatch):
         pass
 
     gone = Gone()
-    dead = weakref.proxy(gone)  # a dead proxy among the objects the full count walks (CI met one)
+    dead = weakref.proxy(gone)  # a dead proxy among the objects the full count walks
     del gone
 
     async def go():
