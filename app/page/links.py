@@ -42,12 +42,17 @@ class Link:
         self.location = location
         self.ready = ready
 
+    def _query(self) -> dict[str, str]:
+        """The page's query, the values as typed (Panel's ``query_params`` drops a value it
+        cannot parse as JSON)."""
+        return dict(urllib.parse.parse_qsl((self.location.search or "").lstrip("?")))
+
     def read(self) -> tuple[dict[str, Any], dict[str, Any], list[str]]:
         """``(values, extras, errors)`` of the page's query (:func:`~app.page.urlstate.read_query`)."""
         if self.location is None:
             return {}, {}, []
         try:
-            query = dict(self.location.query_params)
+            query = self._query()
         except Exception:
             return {}, {}, ["the query could not be read."]
         return read_query(query)
@@ -77,8 +82,7 @@ class Link:
         are not ours."""
         if self.location is None or not self.ready:
             return
-        query = {k: v for k, v in self.location.query_params.items()
-                 if k not in URL_PARAMS and k not in URL_EXTRAS}
+        query = {k: v for k, v in self._query().items() if k not in URL_PARAMS and k not in URL_EXTRAS}
         query.update(self.state.query())
         search = "?" + urllib.parse.urlencode(query, safe=",")
         if search != self.location.search:
