@@ -133,10 +133,11 @@ class Dashboard(pn.viewable.Viewer):
         set_nodelay(self._doc)
 
     # ------------------------------------------------------------------ the state
-    def _show_values(self, names) -> None:
-        """Put the state's values of fields ``names`` on the controls."""
-        with self.state.lock:
-            self.controls.show_values({n: getattr(self.state, n) for n in names})
+    def _show_values(self, names, wait: bool = True) -> None:
+        """Put the state's values of fields ``names`` on the controls (``wait``: as
+        :meth:`SessionState.snapshot`)."""
+        values = self.state.values(wait)
+        self.controls.show_values({n: values[n] for n in names})
 
     def _on_control(self, *events) -> None:
         """Values from the page: validate each, write the good ones into the state (one change),
@@ -169,9 +170,8 @@ class Dashboard(pn.viewable.Viewer):
         """Set control ``name`` to ``value`` as the page does (test hook; validated, may alert)."""
         self.controls.send(name, value)
 
-    def _refresh_controls(self) -> None:
-        """The side texts and the disabled/hidden controls for the current values."""
-        v, _, tuning_base = self.state.snapshot()
+    def _refresh_controls(self, v: dict[str, Any], tuning_base: inscore.Tuning) -> None:
+        """The side texts and the disabled/hidden controls for values ``v`` (a snapshot)."""
         texts = {**side_labels(v, DASHBOARD_MAX_STEPS), **grade_texts(v)}
         mistuned = v["tuning"] == "mistuned"
         for key, own in (("q_scale", tuning_base.Q), ("r_scale", tuning_base.R)):
@@ -224,16 +224,17 @@ class Dashboard(pn.viewable.Viewer):
             log.exception("dashboard: run failed")
             error = f"The run failed ({type(exc).__name__}); the last good plots stay."
         active, payload = self.tabset.prepare(r if r is not None else self.last)
-        return r, active, payload, error, number
+        return r, active, payload, error, number, (values, base, tuning_base)
 
     def _held(self):
         """``pn.io.hold`` on the session's document (a no-op context without one)."""
         return pn.io.hold(self._doc) if self._doc is not None else contextlib.nullcontext()
 
     def _finish(self, result) -> None:
-        """Document thread: draw a run or show its error, the open tab's payload, the side texts
-        and the URL, in one hold (one message to the browser)."""
-        r, active, payload, error, number = result
+        """Document thread: draw a run or show its error, the open tab's payload, and the side
+        texts and the URL of the job's values, in one hold (one message to the browser). It does
+        not wait for the state's lock: a change made meanwhile brings its own job."""
+        r, active, payload, error, number, inputs = result
         try:
             with self._held():
                 if error is None:
@@ -245,8 +246,8 @@ class Dashboard(pn.viewable.Viewer):
                 else:
                     self._show_error(error)
                 self.tabset.show(active, number, payload)
-                self._refresh_controls()
-                self.write_url()
+                self._refresh_controls(inputs[0], inputs[2])
+                self.write_url(inputs)
         except Exception:
             log.exception("dashboard: drawing failed")
 
@@ -272,10 +273,11 @@ class Dashboard(pn.viewable.Viewer):
         one sentence per other part."""
         return self.link.apply()[1]
 
-    def write_url(self) -> None:
-        """Put the state into the page's URL (after every drawn run, once loaded)."""
+    def write_url(self, snapshot: tuple | None = None) -> None:
+        """Put the state (or its ``snapshot``) into the page's URL (after every drawn run, once
+        loaded)."""
         try:
-            self.link.write()
+            self.link.write(snapshot)
         except Exception:
             log.exception("dashboard: URL update failed")
 
@@ -302,7 +304,7 @@ class Dashboard(pn.viewable.Viewer):
             try:
                 with self._held():
                     self._show_error(f"A value sent to the page is not allowed: {messages.clip(exc)}")
-                    self._show_values(URL_PARAMS)
+                    self._show_values(URL_PARAMS, wait=False)
             except Exception:  # the handler of a handler: log, never raise into Bokeh
                 log.exception("dashboard: showing a refused value failed")
 

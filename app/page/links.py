@@ -17,7 +17,7 @@ from typing import Any
 
 from ..server.internals import take_request_location
 from .state import SessionState
-from .urlstate import URL_EXTRAS, URL_PARAMS, read_query
+from .urlstate import URL_EXTRAS, URL_PARAMS, read_query, url_query
 
 __all__ = ["Link"]
 
@@ -77,13 +77,14 @@ class Link:
         if request is not None and self.location is not None:
             take_request_location(self.location, request)
 
-    def write(self) -> None:
-        """Put the state into the query (once the page is :attr:`ready`), keeping the keys that
-        are not ours."""
+    def write(self, snapshot: tuple | None = None) -> None:
+        """Put the state's ``snapshot`` (default: the state now, read without waiting for a
+        writer: this runs on the document's thread) into the query, once the page is
+        :attr:`ready`, keeping the keys that are not ours."""
         if self.location is None or not self.ready:
             return
         query = {k: v for k, v in self._query().items() if k not in URL_PARAMS and k not in URL_EXTRAS}
-        query.update(self.state.query())
+        query.update(url_query(*(snapshot or self.state.snapshot(wait=False))))
         search = "?" + urllib.parse.urlencode(query, safe=",")
         if search != self.location.search:
             self.location.search = search

@@ -11,7 +11,9 @@ values already validated (:func:`app.page.controls.coerce`), the grade rule appl
 (:func:`app.page.grades.with_grades`), only what differs set, in one ``param`` update under
 the state's lock, so a watcher (the dashboard: a run, the sidebar) sees one batch per change,
 and two threads' changes never interleave. Every reader takes a :meth:`~SessionState.snapshot`
-(a run's inputs) or the :meth:`~SessionState.query` (the URL) under the same lock.
+(a run's inputs) or the :meth:`~SessionState.query` (the URL) under the same lock; a reader
+on the document's thread (whose wait would hold every session of the process) does not wait
+for it (``wait=False``).
 
 The state holds values only: no Panel object, no run, no thread of its own.
 """
@@ -59,22 +61,31 @@ class SessionState(_Fields):
         self.lock = threading.RLock()
 
     # ------------------------------------------------------------------ readers
-    def values(self) -> dict[str, Any]:
-        """Every field's value, with ``more_outages`` (a snapshot)."""
-        with self.lock:
-            out = {k: getattr(self, k) for k in URL_PARAMS}
-            out["more_outages"] = self.more_outages
-            return out
+    def _read(self) -> tuple[dict[str, Any], inscore.Scenario, inscore.Tuning]:
+        values = {k: getattr(self, k) for k in URL_PARAMS}
+        values["more_outages"] = self.more_outages
+        return values, self.base, self.tuning_base
 
-    def snapshot(self) -> tuple[dict[str, Any], inscore.Scenario, inscore.Tuning]:
-        """``(values, base, tuning_base)``: the inputs of a run
-        (:func:`app.page.results.compute`), taken at once."""
-        with self.lock:
-            return self.values(), self.base, self.tuning_base
+    def snapshot(self, wait: bool = True) -> tuple[dict[str, Any], inscore.Scenario, inscore.Tuning]:
+        """``(values, base, tuning_base)``: the inputs of a run (:func:`app.page.results.compute`),
+        taken at once. ``wait=False`` (a reader on the document's thread): while a writer holds
+        the lock, the values as they are (that writer's change brings its own run, which shows
+        them again)."""
+        if self.lock.acquire(blocking=wait):
+            try:
+                return self._read()
+            finally:
+                self.lock.release()
+        return self._read()
 
-    def query(self) -> dict[str, str]:
-        """The URL query of the values (:func:`app.page.urlstate.url_query`)."""
-        return url_query(*self.snapshot())
+    def values(self, wait: bool = True) -> dict[str, Any]:
+        """Every field's value, with ``more_outages`` (see :meth:`snapshot` for ``wait``)."""
+        return self.snapshot(wait)[0]
+
+    def query(self, wait: bool = True) -> dict[str, str]:
+        """The URL query of the values (:func:`app.page.urlstate.url_query`; ``wait``: as
+        :meth:`snapshot`)."""
+        return url_query(*self.snapshot(wait))
 
     # ------------------------------------------------------------------ the one writer
     def change(self, values: dict[str, Any] | None = None, *, quiet: bool = False,
