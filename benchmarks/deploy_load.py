@@ -17,11 +17,13 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # support (tests/support)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks.load
 
-from load import LivenessProbe, class_load, figures, percentile
 from support.client import run
 from support.server import ServerProcess
+
+from benchmarks.load import LivenessProbe, class_load, figures, percentile
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,9 +12,9 @@ count and time.
 - :func:`figures`, :func:`percentile`, :func:`server_cpu_seconds`, :func:`first_visit_bytes`:
   what the runs print.
 
-Imported as ``benchmarks.load`` by the tests (``tests/conftest.py`` puts the repository on the
-path) and as ``load`` by the benchmark scripts; both need ``tests/`` on ``sys.path`` for
-:mod:`support` (pytest puts it there; the scripts insert it).
+Imported as ``benchmarks.load`` by the tests, :mod:`support.flood` and the benchmark scripts; it
+needs the repository and ``tests/`` (for :mod:`support`) on ``sys.path``: pytest and
+``tests/conftest.py`` put them there, the scripts insert them.
 """
 
 from __future__ import annotations

@@ -36,9 +36,14 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # support (tests/support)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks.load
 
-from load import (
+from machine import speed_line
+from support.client import BokehClient, run
+from support.server import ServerProcess, http_get, worker_processes
+
+from benchmarks.load import (
     LivenessProbe,
     StudentLog,
     figures,
@@ -49,9 +54,6 @@ from load import (
     percentile,
     server_cpu_seconds,
 )
-from machine import speed_line
-from support.client import BokehClient, run
-from support.server import ServerProcess, http_get, worker_processes
 
 TARGET_P95_S, TARGET_LIVENESS_S, TARGET_CHANGE_S = 5.0, 1.0, 0.5
 

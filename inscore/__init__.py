@@ -28,7 +28,7 @@ smoother, the analysis); :mod:`inscore.evaluate` (metrics, consistency, Monte Ca
 panel, bokeh or the dashboard (``app``).
 
 Start-up: ``import inscore`` takes numpy, scipy.linalg and numba, which a run needs.
-scipy.stats, scipy.signal, scipy.optimize and allantools are imported inside the functions
+scipy.stats, scipy.signal and scipy.optimize are imported inside the functions
 that use them (the Allan tools and fits), so every ``inscore`` command, ``--help`` included,
 and every dashboard process starts without them. The chi-square bands and the whiteness
 test's p-value come from scipy.special, with scipy.stats' own formulas, because every
@@ -59,10 +59,12 @@ from .sensors.allan import (
     GM_PEAK_TAU,
     AllanCurve,
     AllanResult,
+    IEEEReadings,
     adev_closed_form,
     allan_deviation,
     allan_of_series,
     bias_instability_region,
+    ieee_readings,
     read_white_noise,
     still_error,
     still_errors,
@@ -78,7 +80,7 @@ from .sensors.grades import (
     datasheet_figures,
     sensor_grade,
 )
-from .sensors.recording import parse_recording, read_recording
+from .sensors.recording import parse_export, parse_recording, read_recording
 from .simulate import Simulation, simulate
 from .warmup import warm_up
 
@@ -88,6 +90,7 @@ __all__ = [
     "AIDING_GRADES",
     "GM_PEAK_RATIO",
     "GM_PEAK_TAU",
+    "IEEEReadings",
     "MAX_STEPS",
     "MODES",
     "PROFILES",
@@ -135,6 +138,7 @@ __all__ = [
     "fit_allan",
     "fit_recording",
     "fit_text",
+    "ieee_readings",
     "fraction_inside",
     "free_ins",
     "gain_history",
@@ -143,6 +147,7 @@ __all__ = [
     "monte_carlo_series",
     "nees",
     "nis",
+    "parse_export",
     "parse_recording",
     "predict",
     "read_recording",

@@ -24,7 +24,7 @@ from app.page.controls import coerce
 from app.page.dashboard import Dashboard
 from app.page.urlstate import read_query
 from app.views import messages
-from app.views.allan import AllanView
+from app.views.allan import UPLOAD_LIMIT_BYTES, AllanView
 from app.views.explore import ExploreView
 from app.views.messages import (
     QUOTE_LIMIT,
@@ -199,13 +199,13 @@ def test_the_upload_output_shows_its_name_and_header_as_text():
     shown(v.fit_out.pane.object)
     for i, p in enumerate(ALL):
         name = PAYLOADS[(i + 3) % len(PAYLOADS)].value
-        v._upload = (name, f"{p.value},b\n1,2\n".encode())
+        v.receive_upload(name, f"{p.value},b\n1,2\n".encode())  # what the upload endpoint hands over
         v.show(v.prepare(run))
         text = shown(v.fit_out.pane.object)
         assert text.startswith("The upload was not fitted: " + name[:QUOTE_LIMIT])
         assert "no time column" in text
         assert len(text) < TEXT_LIMIT + 200
-    v._upload = (BIG.value, b"x" * 200_000)  # over the limit: the name quoted short
+    v.receive_upload(BIG.value, b"x" * (UPLOAD_LIMIT_BYTES + 1))  # over the limit: the name quoted short
     v.show(v.prepare(run))
     text = shown(v.fit_out.pane.object)
     assert "over the upload limit" in text and len(text) < 400
