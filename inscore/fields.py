@@ -33,10 +33,11 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from .model.errors import InscoreValueError
 from .model.profiles import PROFILES
 from .sensors.grades import AIDING_GRADES, SENSOR_GRADES
 
-__all__ = ["FIELDS", "GROUPS", "MODE_CHOICES", "PROFILE_USES", "Field", "cli_flag", "fields_in"]
+__all__ = ["FIELDS", "GROUPS", "MODE_CHOICES", "PROFILE_USES", "Field", "check_value", "cli_flag", "fields_in"]
 
 #: Filter modes offered to a user: the three filters, and "compare" (all three, the dashboard).
 MODE_CHOICES = ("direct", "indirect-feedforward", "indirect-feedback")
@@ -214,3 +215,69 @@ def cli_flag(name: str) -> str:
     if f.flag is None:
         raise KeyError(f"{name} has no command-line flag")
     return f"--{f.flag}"
+
+
+def check_value(name: str, value: Any, choices: tuple[str, ...] | None = None) -> Any:
+    """``value`` for field ``name`` checked against the table: its kind, its bounds or choices.
+
+    The check of a value that comes typed from a file (a lab's TOML, :mod:`inscore.lab`): a
+    ``"float"`` field takes an int or a float (not a bool), finite and inside :attr:`Field.bounds`;
+    an ``"int"`` field a whole number inside them; a ``"str"`` field one of its choices (or of
+    ``choices``, which replaces them: the dashboard's ``mode`` adds "compare"); a ``"bool"`` field
+    true or false; a ``"range"`` field a pair ``[start, end]`` with ``low <= start < end <= high``.
+    It is the engine's twin of the dashboard's check of a control (``app.page.controls.coerce``),
+    which also takes the strings a browser sends.
+
+    Returns
+    -------
+    The value as the field's type (float, int, str, bool, or a tuple of two floats).
+
+    Raises
+    ------
+    InscoreValueError
+        One sentence naming the field, the value and what is allowed (``param`` is ``name``).
+    """
+    f = FIELDS.get(name)
+    if f is None:
+        raise InscoreValueError(f"{name!r} is not a field of the parameter table (inscore.fields.FIELDS).",
+                                name)
+    unit = f" {f.unit}" if f.unit else ""
+
+    def refuse(rule: str):
+        raise InscoreValueError(f"{name} = {value!r} is not allowed: {rule}.", name)
+
+    if f.kind == "bool":
+        if not isinstance(value, bool):
+            refuse("give true or false")
+        return value
+    if f.kind == "str":
+        allowed = f.choices if choices is None else tuple(choices)
+        if not (isinstance(value, str) and value in allowed):
+            refuse("choose one of " + ", ".join(repr(c) for c in allowed))
+        return value
+    lo, hi = f.bounds if f.bounds is not None else (-math.inf, math.inf)
+    if f.kind == "range":
+        ok = (isinstance(value, list | tuple) and len(value) == 2
+              and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value))
+        if not ok:
+            refuse(f"give [start, end] in{unit}")
+        a, b = float(value[0]), float(value[1])
+        if not (math.isfinite(a) and math.isfinite(b) and lo <= a < b <= hi):
+            refuse(f"it needs {lo:g} <= start < end <= {hi:g}{unit}")
+        return (a, b)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        refuse(f"give a number {f.describe_range()}")
+    if f.kind == "int":
+        whole = f"give a whole number from {lo:,} to {hi:,}"
+        if isinstance(value, float) and not (math.isfinite(value) and value == int(value)):
+            refuse(whole)
+        value = int(value)
+        if not lo <= value <= hi:
+            refuse(whole)
+    else:
+        value = float(value)
+        if not math.isfinite(value):
+            refuse(f"give a finite number {f.describe_range()}")
+    if not lo <= value <= hi:
+        refuse(f"give a number {f.describe_range()}")
+    return value
