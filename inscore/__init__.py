@@ -24,7 +24,8 @@ and :data:`__all__` is the public API): :mod:`inscore.arrays` and :mod:`inscore.
 :mod:`inscore.simulate` and :mod:`inscore.io`; :mod:`inscore.kalman` (the filters, the
 smoother, the analysis); :mod:`inscore.evaluate` (metrics, consistency, Monte Carlo);
 :mod:`inscore.sensors` (grades, Allan deviation, recordings, fits); :mod:`inscore.fields`
-(the parameter table); :mod:`inscore.sweep`; :mod:`inscore.cli`. The engine never imports
+(the parameter table); :mod:`inscore.lab` (the guided lab: its file, quantities and checks);
+:mod:`inscore.sweep`; :mod:`inscore.cli`. The engine never imports
 panel, bokeh or the dashboard (``app``).
 
 Start-up: ``import inscore`` takes numpy, scipy.linalg and numba, which a run needs.
@@ -47,6 +48,7 @@ from .kalman.quadratic import nis
 from .kalman.reference import predict, reference_filter, update
 from .kalman.sequence import CovarianceSequence, covariance_sequence
 from .kalman.smoother import Smoothed, smooth
+from .lab.format import LabFileError, default_lab, parse_lab, read_lab
 from .model.errors import InscoreValueError, InscoreWarning
 from .model.profiles import PROFILES
 from .model.scenario import MAX_STEPS, Scenario, euler_variance_inflation, snap_aid_interval, step_count
@@ -108,6 +110,7 @@ __all__ = [
     "GainHistory",
     "InscoreValueError",
     "InscoreWarning",
+    "LabFileError",
     "Model",
     "MonteCarloResult",
     "Scenario",
@@ -131,6 +134,7 @@ __all__ = [
     "continuous_model",
     "covariance_sequence",
     "datasheet_figures",
+    "default_lab",
     "euler",
     "euler_variance_inflation",
     "exact",
@@ -148,8 +152,10 @@ __all__ = [
     "nees",
     "nis",
     "parse_export",
+    "parse_lab",
     "parse_recording",
     "predict",
+    "read_lab",
     "read_recording",
     "read_white_noise",
     "recording",

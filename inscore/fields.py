@@ -37,7 +37,8 @@ from .model.errors import InscoreValueError
 from .model.profiles import PROFILES
 from .sensors.grades import AIDING_GRADES, SENSOR_GRADES
 
-__all__ = ["FIELDS", "GROUPS", "MODE_CHOICES", "PROFILE_USES", "Field", "check_value", "cli_flag", "fields_in"]
+__all__ = ["FIELDS", "GROUPS", "MODE_CHOICES", "PROFILE_USES", "Field", "check_value", "cli_flag",
+           "fields_in"]
 
 #: Filter modes offered to a user: the three filters, and "compare" (all three, the dashboard).
 MODE_CHOICES = ("direct", "indirect-feedforward", "indirect-feedback")

@@ -179,6 +179,7 @@ LAYERS = (
     ("inscore.evaluate", "inscore.warmup"),
     ("inscore.sensors",),
     ("inscore.fields",),
+    ("inscore.lab",),
     ("inscore.sweep",),
     ("inscore.cli", "inscore.__main__"),
 )
