@@ -21,6 +21,12 @@ services:
       # Signed session ids (at least 32 random characters) and an optional class password.
       BOKEH_SECRET_KEY: "${BOKEH_SECRET_KEY:?set BOKEH_SECRET_KEY}"
       INSCORE_PASSWORD: "${INSCORE_PASSWORD:-}"
+      # Your own guided lab instead of the shipped one: mount its folder (volumes, below) and set
+      # INSCORE_LAB=/labs/my-lab.md in deploy/.env. It is checked at start: a bad file stops
+      # the container with its line and field. Empty: the shipped TTK5 lab 2.
+      INSCORE_LAB: "${INSCORE_LAB:-}"
+    # volumes:
+    #   - ./labs:/labs:ro
     expose:
       - "5006"
     # One container, one worker process per core; give it the machine's cores and memory

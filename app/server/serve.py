@@ -22,6 +22,7 @@ flag                                environment variable                      de
 ``--websocket-max-message-size``    ``INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE``    262144 bytes
 ``--prefix``                        ``INSCORE_PREFIX``                        (none)
 ``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                20 (per process)
+``--lab``                           ``INSCORE_LAB``                           the shipped lab (TTK5 lab 2)
 ``--metrics``                       ``INSCORE_METRICS=1``                     off
 ``--healthcheck``                                                             (do not serve: check /liveness)
 ``--no-compression``                ``INSCORE_COMPRESSION=0``                 on (gzip, permessage-deflate)
@@ -37,6 +38,13 @@ login page (any user name, this password); its cookie is signed with
 ``INSCORE_COOKIE_SECRET``, else one derived from ``BOKEH_SECRET_KEY``, else a random one
 per process (a restart then logs everyone out). Secrets are read from the environment
 only, so they never show in ``ps``.
+
+``--lab FILE`` serves the teacher's lab file (Markdown steps with a TOML front matter each,
+:mod:`inscore.lab.format`) in the Lab tab instead of the shipped one. The file is read and
+checked at start, before any server process starts: a bad file stops the command with the
+parser's sentence naming its line and field (exit code 2). Each process that serves reads it
+again (the router's workers get the same flag or environment variable) and the page factory
+takes it from :func:`current_lab`.
 
 ``/liveness`` answers ``{"/liveness": true}`` without a login (for the Docker
 HEALTHCHECK). ``--metrics`` adds ``/inscore-metrics``: JSON with the number of open
@@ -64,9 +72,9 @@ from typing import NoReturn
 from .banner import DISCONNECT_MESSAGE, session_app
 from .hooks import install_fault_hook, metrics_handler, metrics_snapshot
 
-__all__ = ["Settings", "SettingsError", "build_parser", "healthcheck", "install_fault_hook", "main",
-           "metrics_snapshot", "prepare_panel", "resolve_settings", "server_kwargs", "session_app",
-           "DISCONNECT_MESSAGE"]
+__all__ = ["Settings", "SettingsError", "build_parser", "current_lab", "healthcheck", "install_fault_hook",
+           "load_lab", "main", "metrics_snapshot", "prepare_panel", "resolve_settings", "server_kwargs",
+           "session_app", "DISCONNECT_MESSAGE"]
 
 DEFAULT_PORT = 5006
 DEFAULT_ADDRESS = "127.0.0.1"
@@ -103,6 +111,9 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
     "prepared-pages": ("INSCORE_PREPARED_PAGES", int, DEFAULT_PREPARED_PAGES,
                        "pages built ahead while idle, per process, for a class opening the link at once "
                        "(0: build each page in its request)"),
+    "lab": ("INSCORE_LAB", str, "",
+            "a lab file (Markdown steps with TOML front matter) for the Lab tab, checked at start "
+            "(default: the shipped TTK5 lab 2)"),
 }
 
 
@@ -121,6 +132,7 @@ class Settings(argparse.Namespace):
     websocket_max_message_size: int
     prefix: str
     prepared_pages: int
+    lab: str
     metrics: bool
     healthcheck: bool
     secret_key: str | None
@@ -324,9 +336,50 @@ def prepare_panel() -> None:
     pn.config.disconnect_notification = ""
 
 
+#: The lab this process serves (:func:`load_lab` sets it; :func:`current_lab` reads it).
+_LAB: list = []
+
+
+def load_lab(path: str = "", names: Callable[[], tuple | None] | None = None):
+    """Read and check the lab this process serves, keep it for :func:`current_lab` and return it.
+
+    Parameters
+    ----------
+    path : str
+        A lab file (``--lab``, ``INSCORE_LAB``); empty for the shipped lab
+        (:func:`inscore.lab.default_lab`).
+    names : callable, optional
+        Returns ``(tab titles, figure names)`` of the dashboard (or ``None``): the parser then
+        checks a step's ``tab`` and ``figures`` against them (:func:`inscore.lab.parse_lab`).
+        The server does not know the page; the composition root may pass this.
+
+    Raises
+    ------
+    inscore.lab.LabFileError
+        One sentence naming the file, the line and the field.
+    """
+    from inscore.lab import default_lab, read_lab
+
+    known = names() if names is not None else None
+    tabs, figures = known if known is not None else (None, None)
+    lab = read_lab(path, tabs=tabs, figures=figures) if path else default_lab(tabs=tabs, figures=figures)
+    _LAB[:] = [lab]
+    return lab
+
+
+def current_lab():
+    """The :class:`inscore.lab.Lab` this process serves: the one :func:`load_lab` read at start
+    (``--lab``/``INSCORE_LAB``, else the shipped lab); in a process that did not start through
+    :func:`main` (``panel serve app/dashboard.py``, a test) the ``INSCORE_LAB`` file or the shipped
+    lab, read on first call."""
+    if not _LAB:
+        load_lab(os.environ.get("INSCORE_LAB", "").strip())
+    return _LAB[0]
+
+
 def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
-         worker_command: Sequence[str]) -> int:
-    """Run the server until interrupted; returns the exit code (2 for a bad setting).
+         worker_command: Sequence[str], lab_names: Callable[[], tuple | None] | None = None) -> int:
+    """Run the server until interrupted; returns the exit code (2 for a bad setting or lab file).
 
     Parameters
     ----------
@@ -340,6 +393,8 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
     worker_command : sequence of str
         The command line, before its flags, that starts this same server in a new process
         (``python -m app``): the router's workers with ``--num-procs`` above 1.
+    lab_names : callable, optional
+        The dashboard's tab titles and figure names for checking the lab file (:func:`load_lab`).
     """
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
@@ -349,6 +404,13 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
         return 2
     if s.healthcheck:
         return healthcheck(s)
+    from inscore.lab import LabFileError
+
+    try:  # before any server process starts: a bad lab file stops the start (workers read it again)
+        load_lab(s.lab, lab_names)
+    except LabFileError as exc:
+        print(f"inscore dashboard: error: {exc}", file=sys.stderr)
+        return 2
     if s.num_procs > 1 and s.worker_fd is None:
         from . import router
 

@@ -647,13 +647,19 @@ def read_lab(path, tabs=None, figures=None) -> Lab:
     return parse_lab(text, source=source, tabs=tabs, figures=figures)
 
 
+def _shipped_text() -> str:
+    return resources.files("inscore.lab").joinpath("labs", DEFAULT_LAB).read_text(encoding="utf-8")
+
+
 @lru_cache(maxsize=1)
 def _shipped() -> Lab:
-    text = resources.files("inscore.lab").joinpath("labs", DEFAULT_LAB).read_text(encoding="utf-8")
-    return parse_lab(text, source=DEFAULT_LAB)
+    return parse_lab(_shipped_text(), source=DEFAULT_LAB)
 
 
-def default_lab() -> Lab:
+def default_lab(tabs=None, figures=None) -> Lab:
     """The shipped lab, ``labs/ttk5-lab2.md`` (TTK5 lab 2, Tasks 1-5 and the course's next
-    steps), parsed once per process (the same object every call: do not change its dicts)."""
-    return _shipped()
+    steps), parsed once per process (the same object every call: do not change its dicts).
+    With ``tabs`` or ``figures`` (as :func:`parse_lab`) it is parsed again and checked against them."""
+    if tabs is None and figures is None:
+        return _shipped()
+    return parse_lab(_shipped_text(), source=DEFAULT_LAB, tabs=tabs, figures=figures)
