@@ -403,7 +403,10 @@ class _Parser:
         except tomllib.TOMLDecodeError as exc:
             msg = str(exc)
             m = re.search(r"\(at line (\d+), column \d+\)", msg)
-            n = self.first + int(m.group(1)) - 1 if m else block.start
+            if m:
+                n = self.first + int(m.group(1)) - 1
+            else:  # "at end of document": the front matter's closing +++
+                n = block.start + len(block.toml) + 1
             msg = re.sub(r"\s*\(at (line \d+, column \d+|end of document)\)", "", msg).rstrip(".")
             raise LabFileError(f"{self.source} line {n}: {self.context}the front matter is not valid TOML: "
                                f"{msg[:1].lower() + msg[1:]}.", n, "toml") from None
