@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import pathlib
 import re
 import subprocess
 import sys
@@ -616,6 +617,38 @@ def test_the_server_keeps_the_lab_it_read(tmp_path, monkeypatch):
     monkeypatch.setattr(serve, "_LAB", [])
     monkeypatch.delenv("INSCORE_LAB", raising=False)
     assert serve.current_lab() is L.default_lab()
+
+
+def test_inscore_lab_checks_a_file_and_prints_the_expected_values(tmp_path, capsys):
+    from inscore.cli import main
+
+    assert main(["lab", "--answers"]) == 0
+    out = capsys.readouterr().out
+    assert "9 steps" in out and "numeric 'sigma_x': 0.0539782" in out and "'they still agree'" in out
+    bad = tmp_path / "bad.md"
+    bad.write_text(GOOD.replace("seed = 2", "seed = -2"), encoding="utf-8")
+    assert main(["lab", str(bad)]) == 2
+    assert f"inscore lab: error: {bad} line {_line_of('seed = 2')}: step 's1': scenario: seed = -2" in \
+        capsys.readouterr().err
+    no_outage = tmp_path / "no_outage.md"
+    no_outage.write_text(GOOD.replace("outage = true", "outage = false").replace(
+        "sigma('x', 'steady')", "outage_sigma('x')"), encoding="utf-8")
+    assert main(["lab", str(no_outage), "--answers"]) == 1
+    assert "cannot be computed: outage_sigma() needs an outage" in capsys.readouterr().out
+
+
+def test_the_teachers_doc_lists_every_quantity():
+    doc = (pathlib.Path(__file__).parent.parent / "docs" / "lab-files.md").read_text(encoding="utf-8")
+    assert L.quantity_table() in doc  # regenerate the table in docs/lab-files.md when a quantity changes
+
+
+def test_every_public_name_of_the_lab_is_documented():
+    import inspect
+
+    for name in L.__all__:
+        obj = getattr(L, name)
+        if inspect.isclass(obj) or inspect.isfunction(obj):
+            assert (obj.__dict__.get("__doc__") if inspect.isclass(obj) else obj.__doc__), name
 
 
 def test_the_package_data_holds_the_shipped_lab():

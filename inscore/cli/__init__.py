@@ -1,6 +1,6 @@
 """The ``inscore`` command line: ``inscore run`` (batch runs and export), the sensor commands
-(``sensors``, ``allan``, ``fit-sensor``), ``inscore sweep``, and ``inscore dashboard`` through
-the ``inscore.commands`` entry point.
+(``sensors``, ``allan``, ``fit-sensor``), ``inscore lab`` (check a lab file), ``inscore sweep``,
+and ``inscore dashboard`` through the ``inscore.commands`` entry point.
 
 It owns the flags, their parsing and what the commands print and write; it must not hold
 engine logic (every number comes from :mod:`inscore`'s packages below it, which never import

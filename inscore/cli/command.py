@@ -1,10 +1,11 @@
 """The ``inscore`` command: its parser, its dispatcher and the commands other packages add.
 
 ``inscore run`` is :mod:`inscore.cli.run`, ``sensors``, ``allan`` and ``fit-sensor`` are
-:mod:`inscore.cli.sensors`, ``sweep`` is :mod:`inscore.cli.sweep`, and ``dashboard`` comes
-from the ``inscore.commands`` entry point (:func:`plugin_command`), so the engine never
-imports the dashboard. A bad value prints the engine's message and exits with code 2, without
-a traceback; the warnings a run raises are printed once each, after it.
+:mod:`inscore.cli.sensors`, ``lab`` is :mod:`inscore.cli.lab`, ``sweep`` is
+:mod:`inscore.cli.sweep`, and ``dashboard`` comes from the ``inscore.commands`` entry point
+(:func:`plugin_command`), so the engine never imports the dashboard. A bad value prints the
+engine's message and exits with code 2, without a traceback; the warnings a run raises are
+printed once each, after it.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import sys
 import warnings
 
 from ..model.errors import InscoreValueError, InscoreWarning
-from . import run, sensors
+from . import lab, run, sensors
 from .sweep import main as sweep_main
 
 __all__ = ["COMMANDS_GROUP", "build_parser", "main", "plugin_command", "warning_lines"]
@@ -32,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     run.add_parser(sub)
     sensors.register(sub)
+    lab.add_parser(sub)
     d = sub.add_parser("dashboard", help="serve the live dashboard (see the README)",
                        add_help=False)
     d.set_defaults(func=_cmd_dashboard)
