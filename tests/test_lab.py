@@ -656,3 +656,21 @@ def test_the_package_data_holds_the_shipped_lab():
 
     text = resources.files("inscore.lab").joinpath("labs", "ttk5-lab2.md").read_text(encoding="utf-8")
     assert textwrap.dedent(text).startswith("+++\ntitle = ")
+
+
+def test_the_dashboards_run_gives_the_same_answers(shipped):
+    """The dashboard's own run (app.page.results.compute of the step's values) and the engine's
+    (inscore.lab.run_values) are the same run: every answer has the same value on both."""
+    from app.page.results import compute
+
+    for step in shipped.steps:
+        values = step_values(step.scenario)
+        mine, theirs = run_values(values), compute(values)
+        assert theirs.scenario == mine.scenario and theirs.tuning == mine.tuning, step.id
+        for q in step.questions:
+            if q.kind == "numeric":
+                assert evaluate(q.answer, theirs) == evaluate(q.answer, mine), (step.id, q.id)
+            elif q.kind == "prediction":
+                after = step_values(step.scenario, q.change)
+                assert evaluate(q.answer, compute(after), before=theirs) == \
+                    evaluate(q.answer, run_values(after), before=mine), (step.id, q.id)
