@@ -579,6 +579,13 @@ def test_the_reproduce_snippet_recreates_the_run_to_the_last_bit(values, tuning)
         assert f"{f}=" not in snippet.split("tuning =")[0]
 
 
+def test_the_snippet_runs_the_smoother_when_asked():
+    sc = inscore.Scenario(duration=10.0, outages=((3.0, 6.0),))
+    ns = _exec(L.reproduce_snippet(sc, None, "direct", 3, smooth=True))
+    want = inscore.smooth(inscore.run_filter(inscore.simulate(sc, seed=3)))
+    assert np.array_equal(ns["smoothed"].x_s, want.x_s) and "smoothed RMSE" in ns["_printed"]
+
+
 def test_the_snippet_names_only_changed_fields():
     snippet = L.reproduce_snippet(inscore.Scenario(), inscore.Tuning(), "direct", 0)
     assert "scenario = inscore.Scenario()" in snippet and "tuning = inscore.Tuning()" in snippet

@@ -49,7 +49,7 @@ def _call(name: str, pairs: list[tuple[str, Any]], indent: str = "    ") -> str:
 
 
 def reproduce_snippet(scenario: Scenario, tuning: Tuning | None = None, mode: str = "direct",
-                      seed: int = 0) -> str:
+                      seed: int = 0, smooth: bool = False) -> str:
     """Python code of ``inscore`` calls that recreates a run's numbers.
 
     Parameters
@@ -62,12 +62,14 @@ def reproduce_snippet(scenario: Scenario, tuning: Tuning | None = None, mode: st
         A filter mode, or "compare" (all three filters on the same data; ``est`` is the direct one).
     seed : int
         The run's seed.
+    smooth : bool
+        Also run the RTS smoother (the dashboard's smoother overlay): ``smoothed`` and its RMSE.
 
     Returns
     -------
     str
         A script that defines ``scenario``, ``tuning``, ``sim`` and ``est`` (and ``ests`` for
-        "compare") and prints the summary.
+        "compare", ``smoothed`` with ``smooth``) and prints the summary.
     """
     if not isinstance(scenario, Scenario):
         raise InscoreValueError(f"scenario = {scenario!r} is not allowed: give an inscore.Scenario.",
@@ -99,5 +101,10 @@ def reproduce_snippet(scenario: Scenario, tuning: Tuning | None = None, mode: st
         lines += [
             f"est = inscore.run_filter(sim, mode={mode!r}, tuning=tuning)",
             "print(inscore.summarize(est, sim))",
+        ]
+    if smooth:
+        lines += [
+            "smoothed = inscore.smooth(est)",
+            'print("smoothed RMSE:", inscore.rmse(sim.x_true, smoothed.x_s))',
         ]
     return "\n".join(lines) + "\n"
