@@ -353,6 +353,7 @@ def test_a_good_file_is_parsed():
     assert c.options[1].feedback == "no" and n.line == GOOD.splitlines().index("[[question]]") + 1
     assert s2.questions == () and lab.step("s2") is s2
     assert lab.to_dict()["steps"][0]["scenario"]["outage_window"] == [10.0, 20.0]
+    assert parse_lab("\ufeff" + GOOD.replace("\n", "\r\n")).steps[0].questions == s1.questions
 
 
 def _bad(replace: str, with_: str, **kw) -> LabFileError:

@@ -627,7 +627,7 @@ def parse_lab(text: str, source: str = "<lab>", tabs=None, figures=None) -> Lab:
     """
     if not isinstance(text, str):
         raise LabFileError(f"{source}: a lab is text, not {type(text).__name__}.", 0, "file")
-    blocks = _split(text, source)
+    blocks = _split(text.removeprefix("\ufeff"), source)  # (a byte-order mark some editors write)
     return _Parser(source, tabs, figures).lab(blocks)
 
 

@@ -466,8 +466,8 @@ _SER = "the series' unit"
 _TABLE = (
     Quantity("sigma", "The filter's one-sigma of a state: 'steady' is the steady state just after an "
              "update (the Gain and covariance tab's steady posterior sigma, from the Riccati equation), "
-             "'end' the last sample, a number the sample nearest that time (half the width of the "
-             "+-2 sigma band of the Estimates tab).", _S, "sigma(state, at='steady')",
+             "'end' the last sample, a number the sample nearest that time (the Estimates tab's "
+             "band is +-2 sigma: its half-width is 2 sigma).", _S, "sigma(state, at='steady')",
              (_req("state", "state"), _p("at", "at", "steady")), _sigma),
     Quantity("rms_sigma", "The RMS over time of the filter's sigma of a state, from `after` s on (the "
              "Errors tab's 'RMS sigma (filter)' column at after=0).", _S, "rms_sigma(state, after=0)",
