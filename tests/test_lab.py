@@ -159,6 +159,8 @@ def test_every_quantity_is_documented_and_in_the_table():
         assert f"`{q.signature}`" in table
     for _, sig, _ in L.FUNCTIONS.values():
         assert f"`{sig}`" in table
+    rows = [r for r in table.splitlines() if r.startswith("|")]
+    assert all(r.count("|") == 4 for r in rows), [r for r in rows if r.count("|") != 4]  # 3 columns
 
 
 # --------------------------------------------------------------------------- the evaluator's refusals

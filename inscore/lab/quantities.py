@@ -491,7 +491,7 @@ _TABLE = (
     Quantity("chi2_band", "An edge of the 95 % chi-square band of one run's NEES (dof = 5) or NIS "
              "(dof = 2): the dashed lines of the NEES and NIS figures.", "", "chi2_band(dof, side)",
              (_req("dof", "count"), _req("side", "side")), _chi2),
-    Quantity("peak", "The largest magnitude max |y| of a series over after <= t (<= until).", _SER,
+    Quantity("peak", "The largest magnitude, max abs(y), of a series over after <= t (<= until).", _SER,
              "peak(series, after=0, until=None)",
              (_req("series", "series"), _p("after", "time", 0.0), _p("until", "time")), _peak),
     Quantity("mean", "The time mean of a series over after <= t (<= until).", _SER,
@@ -533,7 +533,7 @@ _TABLE = (
              "the run, 'end': the last sample; the Smoother tab's band).", _S,
              "smoothed_sigma(state, at='steady')", (_req("state", "state"), _p("at", "at", "steady")),
              _smoothed_sigma),
-    Quantity("max_diff", "The largest |direct - indirect| difference over every state and time, for "
+    Quantity("max_diff", "The largest difference abs(direct - indirect) over every state and time, for "
              "one indirect mode or both (the Compare tab's text).", "state units", "max_diff(mode=None)",
              (_p("mode", "mode"),), _max_diff),
     Quantity("noise_density", "A sensor's white-noise density, sqrt(q1) (accel) or sqrt(q3) (gyro): the "
@@ -567,15 +567,15 @@ def _fn(f: Callable[..., float], name: str) -> Callable[..., float]:
 
 #: The plain functions an expression may call: ``{name: (function, signature, doc)}``.
 FUNCTIONS: dict[str, tuple[Callable[..., float], str, str]] = {
-    "abs": (_fn(abs, "abs"), "abs(x)", "|x|"),
-    "sqrt": (_fn(math.sqrt, "sqrt"), "sqrt(x)", "the square root"),
-    "exp": (_fn(math.exp, "exp"), "exp(x)", "e to the x"),
-    "log": (_fn(math.log, "log"), "log(x)", "the natural logarithm"),
-    "log10": (_fn(math.log10, "log10"), "log10(x)", "the base-10 logarithm"),
-    "min": (_fn(min, "min"), "min(a, b, ...)", "the smallest argument"),
-    "max": (_fn(max, "max"), "max(a, b, ...)", "the largest argument"),
+    "abs": (_fn(abs, "abs"), "abs(x)", "The absolute value."),
+    "sqrt": (_fn(math.sqrt, "sqrt"), "sqrt(x)", "The square root."),
+    "exp": (_fn(math.exp, "exp"), "exp(x)", "The exponential function."),
+    "log": (_fn(math.log, "log"), "log(x)", "The natural logarithm."),
+    "log10": (_fn(math.log10, "log10"), "log10(x)", "The base-10 logarithm."),
+    "min": (_fn(min, "min"), "min(a, b, ...)", "The smallest argument."),
+    "max": (_fn(max, "max"), "max(a, b, ...)", "The largest argument."),
     "round": (_fn(lambda x, n=0: round(x, int(n)), "round"), "round(x, digits=0)",
-              "x rounded to that many decimals"),
+              "The number rounded to that many decimals."),
 }
 _ARITY = {"abs": (1, 1), "sqrt": (1, 1), "exp": (1, 1), "log": (1, 1), "log10": (1, 1), "min": (1, 20),
           "max": (1, 20), "round": (1, 2)}
@@ -958,7 +958,7 @@ def quantity_table() -> str:
     for q in QUANTITIES.values():
         rows.append(f"| `{q.signature}` | {q.unit or '-'} | {q.doc} |")
     for _, sig, doc in FUNCTIONS.values():
-        rows.append(f"| `{sig}` | - | {doc[:1].upper() + doc[1:]}. |")
+        rows.append(f"| `{sig}` | - | {doc} |")
     rows.append("| `pi` | - | 3.14159... |")
     rows.append("| `h`, `T1`, `q1`, `mode`, `seed`, ... | the field's | The run's value of any field of "
                 "`inscore.fields.FIELDS` (the sidebar's controls). |")
