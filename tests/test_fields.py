@@ -51,3 +51,22 @@ def test_every_sensor_and_aiding_grade_lies_inside_the_control_bounds():
     for a in inscore.AIDING_GRADES.values():
         for k, v in a.fields(h=0.01).items():
             assert FIELDS[k].in_bounds(v), (a.name, k, v)
+
+
+def test_check_value_takes_each_fields_default_and_refuses_values_outside_the_table():
+    from inscore.fields import check_value
+
+    for name, f in FIELDS.items():
+        default = list(f.default) if f.kind == "range" else f.default
+        assert check_value(name, default) == (tuple(f.default) if f.kind == "range" else f.default), name
+    assert check_value("T1", 5) == 5.0 and isinstance(check_value("T1", 5), float)
+    assert check_value("seed", 3.0) == 3 and isinstance(check_value("seed", 3.0), int)
+    assert check_value("mode", "compare", choices=("direct", "compare")) == "compare"
+    for name, value, words in (("mode", "compare", "choose one of"), ("T1", True, "a number"),
+                               ("T1", 1e6, "between 0.01 and 10000 s"), ("seed", -1, "whole number"),
+                               ("seed", 1.5, "whole number"), ("h", float("nan"), "finite"),
+                               ("outage", 1, "true or false"), ("outage_window", [5, 1], "start < end"),
+                               ("outage_window", [1, 2, 3], "[start, end]"), ("nope", 1, "not a field")):
+        with pytest.raises(inscore.InscoreValueError, match=name) as e:
+            check_value(name, value)
+        assert words in str(e.value) and e.value.param == name, str(e.value)

@@ -473,18 +473,6 @@ def test_read_lab_reads_a_file_and_refuses_one_it_cannot_read(tmp_path):
         L.read_lab(binary)
 
 
-def test_field_check_values(tmp_path):
-    from inscore.fields import FIELDS, check_value
-
-    for name, f in FIELDS.items():
-        default = list(f.default) if f.kind == "range" else f.default
-        assert check_value(name, default) == (tuple(f.default) if f.kind == "range" else f.default), name
-    assert check_value("mode", "compare", choices=L.LAB_MODES) == "compare"
-    for name, value in (("mode", "compare"), ("T1", True), ("seed", -1), ("h", float("nan")), ("nope", 1)):
-        with pytest.raises(inscore.InscoreValueError, match=name):
-            check_value(name, value)
-
-
 # --------------------------------------------------------------------------- the shipped lab
 @pytest.fixture(scope="module")
 def shipped():
