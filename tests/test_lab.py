@@ -71,12 +71,30 @@ def test_rmse_and_rms_sigma_are_the_engines(run):
 def test_consistency_quantities_are_the_summary(run):
     for after in (0.0, 5.0):
         s = inscore.summarize(run.est, run.sim, settle=after)
-        assert evaluate(f"nees_mean({after})", run) == s.nees_mean
-        assert evaluate(f"nis_mean(after={after})", run) == s.nis_mean
+        assert evaluate(f"nees_mean({after})", run) == pytest.approx(s.nees_mean, rel=1e-12)
+        assert evaluate(f"nis_mean(after={after})", run) == pytest.approx(s.nis_mean, rel=1e-12)
         assert evaluate(f"inside_nees({after})", run) == s.nees_inside
         assert evaluate(f"inside_nis({after})", run) == s.nis_inside
     assert evaluate("chi2_band(5, 'low')", run) == inscore.chi2_bounds(5)[0]
     assert evaluate("chi2_band(2, 'high')", run) == inscore.chi2_bounds(2)[1]
+
+
+def test_a_long_runs_nees_is_strided_as_the_errors_tab_does_it():
+    """Over 50,000 samples the NEES is the dashboard's: on every k-th sample, P never completed."""
+    from app.page.results import NEES_SAMPLES, compute
+
+    values = step_values({"seed": 2, "duration": 600.0})
+    r = run_values(values)
+    stride = -(-r.est.t.shape[0] // NEES_SAMPLES)
+    assert NEES_SAMPLES == L.quantities.NEES_SAMPLES and stride == 2
+    sub = slice(0, None, stride)
+    want = inscore.nees(r.sim.x_true[sub], r.est.x_hat[sub], r.est.covariance.rows(sub))
+    assert evaluate("nees_mean()", r) == pytest.approx(float(np.mean(want)), rel=1e-12)
+    table = compute(values).table  # "NEES: mean 4.98 (5 if consistent), 95.1% of samples inside"
+    shown = float(re.search(r"NEES: mean ([0-9.]+)", table).group(1))
+    assert evaluate("nees_mean()", r) == pytest.approx(shown, abs=0.006)
+    inside = float(re.search(r"([0-9.]+)% of samples inside", table).group(1))
+    assert 100 * evaluate("inside_nees()", r) == pytest.approx(inside, abs=0.06)
 
 
 def test_series_quantities_read_the_series(run):

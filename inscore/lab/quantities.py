@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from ..discretize import build_model
-from ..evaluate.metrics import chi2_bounds, rmse, summarize
+from ..evaluate.metrics import chi2_bounds, fraction_inside, nees, rmse
 from ..fields import FIELDS
 from ..kalman.analysis import gain_history, steady_state
 from ..kalman.modes import MODES, run_filter
@@ -61,6 +61,9 @@ MAX_LENGTH = 400
 MAX_DEPTH = 12
 #: The most nodes an expression tree may have.
 MAX_NODES = 120
+#: NEES is computed on at most this many samples (evenly strided) per run, as the dashboard's
+#: Errors tab does (``app.page.results.NEES_SAMPLES``): a long run's P is never completed.
+NEES_SAMPLES = 50_000
 #: The largest exponent ``a ** b`` may use (``abs(b)``).
 MAX_EXPONENT = 100.0
 #: The longest string constant accepted (characters).
@@ -119,9 +122,16 @@ class _Run:
             return own(mode)
         return self.memo(("est", mode), lambda: run_filter(self.sim, mode, self.tuning))
 
-    def summary(self, after: float):
-        """:func:`inscore.summarize` of the run from ``after`` s on (the Errors tab's table)."""
-        return self.memo(("summary", after), lambda: summarize(self.est, self.sim, settle=after))
+    def nees(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(t, NEES)`` as the Errors tab computes them: on every sample, or on every k-th one
+        (evenly strided to at most :data:`NEES_SAMPLES`) in a long run, without completing ``P``."""
+        def make():
+            sim, est = self.sim, self.est
+            stride = max(1, -(-self.t.shape[0] // NEES_SAMPLES))
+            sub = slice(0, None, stride)
+            x_true = np.column_stack([getattr(sim, s)[sub] for s in STATE_NAMES])
+            return self.t[sub], nees(x_true, est.x_hat[sub], est.covariance.rows(sub))
+        return self.memo("nees", make)
 
     def index(self, t: float) -> int:
         """The sample nearest time ``t`` (s)."""
@@ -295,9 +305,19 @@ def _rmse(r: _Run, state: str, after: float, until: float | None) -> float:
     return float(rmse(r.sim.x_true[keep, i], r.est.x_hat[keep, i]))
 
 
-def _summary(attr: str) -> Callable[[_Run, float], float]:
+def _consistency(which: str, inside: bool) -> Callable[[_Run, float], float]:
+    """The time mean (or the fraction inside the 95 % band) of the NEES or the NIS from ``after``
+    on: the numbers of the Errors tab's table (:func:`inscore.summarize`'s, on a long run's
+    strided NEES as that table does)."""
     def f(r: _Run, after: float) -> float:
-        return float(getattr(r.summary(after), attr))
+        if which == "nees":
+            t, v = r.nees()
+        else:
+            t, v = r.sim.t_aid, r.est.nis
+        v = np.asarray(v)[np.asarray(t) >= after]
+        if inside:
+            return fraction_inside(v, chi2_bounds(5 if which == "nees" else 2))
+        return float(np.mean(v)) if v.size else math.nan
     return f
 
 
@@ -478,16 +498,16 @@ _TABLE = (
              (_req("state", "state"), _p("after", "time", 0.0), _p("until", "time")), _rmse),
     Quantity("nees_mean", "The time mean of the NEES from `after` s on (5 for a consistent filter; the "
              "Errors tab's table).", "", "nees_mean(after=0)", (_p("after", "time", 0.0),),
-             _summary("nees_mean")),
+             _consistency("nees", inside=False)),
     Quantity("nis_mean", "The mean NIS over the aiding epochs from `after` s on (2 for a consistent "
              "filter; the Errors tab's table).", "", "nis_mean(after=0)", (_p("after", "time", 0.0),),
-             _summary("nis_mean")),
+             _consistency("nis", inside=False)),
     Quantity("inside_nees", "The fraction (0 to 1) of samples from `after` s on whose NEES lies inside "
              "its 95 % chi-square(5) band (0.95 for a consistent filter).", "", "inside_nees(after=0)",
-             (_p("after", "time", 0.0),), _summary("nees_inside")),
+             (_p("after", "time", 0.0),), _consistency("nees", inside=True)),
     Quantity("inside_nis", "The fraction (0 to 1) of aiding epochs from `after` s on whose NIS lies "
              "inside its 95 % chi-square(2) band.", "", "inside_nis(after=0)",
-             (_p("after", "time", 0.0),), _summary("nis_inside")),
+             (_p("after", "time", 0.0),), _consistency("nis", inside=True)),
     Quantity("chi2_band", "An edge of the 95 % chi-square band of one run's NEES (dof = 5) or NIS "
              "(dof = 2): the dashed lines of the NEES and NIS figures.", "", "chi2_band(dof, side)",
              (_req("dof", "count"), _req("side", "side")), _chi2),
