@@ -19,7 +19,6 @@ import hashlib
 import logging
 import math
 import threading
-from functools import lru_cache
 
 import numpy as np
 import panel as pn
@@ -27,6 +26,7 @@ from bokeh.models import BoxAnnotation, ColumnDataSource, HoverTool
 from bokeh.plotting import figure
 
 import inscore
+from inscore.caches import ByteLRU, nbytes_of, sized_lru_cache
 
 from ..figures.specs import OKABE_ITO
 from ..server.scheduler import run_pool
@@ -55,7 +55,7 @@ _SENSORS = (("accel", "accelerometer error a_m - a", "m/s^2"),
             ("gyro", "gyro error omega_m - omega", "rad/s"))
 
 
-@lru_cache(maxsize=32)
+@sized_lru_cache("allan curves", maxsize=32, entry_bytes=2**17)  # two ADEV curves of ~100 points
 def _sensor_curves(sensor: str, fields: tuple, duration: float, seed: int):
     """One sensor's ADEV at h and at h/10 (over FINE_FRACTION of the length), cached on that
     sensor's fields ``(h, q_white, q_bias, T, discretization)`` only: a T1 move leaves the gyro's
@@ -77,23 +77,19 @@ def _curves(key: tuple, duration: float, seed: int) -> dict:
             "gyro": _sensor_curves("gyro", (h, q3, q4, T2, disc), duration, seed)}
 
 
-_FITS: dict[str, dict] = {}
-_FITS_LOCK = threading.Lock()
+#: The fits of the last two distinct uploads (in the process's memory budget, inscore.caches).
+_FITS = ByteLRU(max_bytes=64 * 2**20, max_entries=2, name="allan uploads")
 
 
 def _fit_upload(name: str, data: bytes) -> dict:
     """The fits of an upload (:func:`inscore.parse_export`, :func:`inscore.fit_recording`),
     kept for the last two distinct files (a page that reruns does not parse again)."""
     key = hashlib.sha1(name.encode() + b"\0" + data).hexdigest()
-    with _FITS_LOCK:
-        if key in _FITS:
-            return _FITS[key]
-    fits = inscore.fit_recording(inscore.parse_export(data, name))
-    with _FITS_LOCK:
-        while len(_FITS) >= 2:
-            _FITS.pop(next(iter(_FITS)))
-        _FITS[key] = fits
-    return fits
+    hit = _FITS.get(key)
+    if hit is None:
+        hit = inscore.fit_recording(inscore.parse_export(data, name))
+        _FITS.put(key, hit, nbytes_of(hit))
+    return hit
 
 
 def _bias_instability(sensors: dict) -> str:
