@@ -20,7 +20,7 @@ if [ -z "$v" ] && [[ "$py" =~ ^python(3\.[0-9]+)$ ]]; then v="${BASH_REMATCH[1]}
 # of their time (~55 s: the smoother against a batch least squares, the datasheet ADEV's
 # simulation), which the whole suite runs.
 ENGINE_SKIP="not test_equals_batch_least_squares and not test_adev_reads_the_datasheet"
-ENGINE_TESTS=(tests/test_allan.py tests/test_analysis.py tests/test_discretize.py tests/test_engine_layout.py
+ENGINE_TESTS=(tests/test_allan.py tests/test_analysis.py tests/test_discretize.py tests/test_layout.py
               tests/test_fields.py tests/test_filters.py tests/test_io.py tests/test_kalman.py
               tests/test_metrics.py tests/test_scenario.py tests/test_sensors.py tests/test_simulate.py
               tests/test_smoother.py)

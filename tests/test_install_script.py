@@ -102,3 +102,12 @@ def test_each_constraints_file_pins_it_within_the_range_the_files_span(lib):
     assert Version(lower[0].version) == min(pinned), (req, pinned)
     top = max(pinned)
     assert Version(upper[0].version) == Version(f"{top.major}.{top.minor + 1}"), (req, pinned)
+
+
+def test_the_smoke_runs_test_files_that_exist():
+    """Every test file scripts/smoke.sh names is in tests/: a renamed file fails here, not in CI's smoke."""
+    text = (ROOT / "scripts" / "smoke.sh").read_text()
+    names = re.findall(r"tests/test_\w+\.py", text)
+    assert len(names) >= 10
+    missing = [n for n in names if not (ROOT / n).is_file()]
+    assert not missing, f"scripts/smoke.sh names test files that are not there: {missing}"
