@@ -19,7 +19,6 @@ import pytest
 from panel.io.location import Location
 from support.payloads import BIG, PAYLOADS
 
-import app.page.dashboard as dmod
 import inscore
 from app.page.controls import coerce
 from app.page.dashboard import Dashboard
@@ -150,13 +149,11 @@ def dash():
     return Dashboard()
 
 
-def test_a_link_of_payloads_is_one_escaped_alert(monkeypatch):
+def test_a_link_of_payloads_is_one_escaped_alert():
     values = {k: PAYLOADS[i % len(PAYLOADS)] for i, k in enumerate(URL_KEYS)}
     values["h"] = BIG
     search = "?" + urllib.parse.urlencode({k: p.value for k, p in values.items()})
-    real = dmod.UrlState
-    monkeypatch.setattr(dmod, "UrlState", lambda _loc: real(Location(search=search)))
-    d = Dashboard()
+    d = Dashboard(location=Location(search=search))  # the page's URL, read while it is built
     assert d.alert.visible and isinstance(d.alert, MessagePane)
     text = shown(d.alert.pane.object)
     assert text.count("is not allowed") == len(URL_KEYS) and len(text) < 200 * len(URL_KEYS)
