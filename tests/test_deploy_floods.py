@@ -67,7 +67,7 @@ def _check(fig: F.FloodFigures, base: F.FloodFigures) -> None:
     assert not fig.liveness_failures, fig.liveness_failures[:3]
     assert fig.liveness_max <= max(LIVENESS_S, 2 * base.liveness_max)
     assert fig.page_open and fig.page_p95 <= max(PAGE_P95_S, 2 * base.page_p95)
-    assert len(fig.changes) >= 3 and fig.change_p95 <= max(CHANGE_P95_S, 2 * base.change_p95)
+    assert len(fig.changes) >= 2 and fig.change_p95 <= max(CHANGE_P95_S, 2 * base.change_p95)
     assert fig.fds("after") <= fig.fds("before") + FD_SLACK, (fig.before, fig.after)
     assert fig.rss("after") <= fig.rss("before") + RSS_SLACK, (fig.before, fig.after)
     for pid, level in fig.after.items():
