@@ -37,19 +37,14 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # support (tests/support)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks.load
 
-from deploy_helpers import (
-    BokehClient,
-    ServerProcess,
-    StudentLog,
-    http_get,
-    move_sliders,
-    percentile,
-    run,
-    worker_processes,
-)
 from machine import speed_line
+from support.client import BokehClient, run
+from support.server import ServerProcess, http_get, worker_processes
+
+from benchmarks.load import StudentLog, move_sliders, percentile
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 SECTION = "## Class size per core (benchmarks/class_size.py)"

@@ -23,7 +23,7 @@ import time
 
 import pytest
 import yaml
-from deploy_helpers import ROOT, ServerProcess, StudentLog, free_port, http_get, move_sliders, run
+from support.client import run
 from support.nginx import (
     NGINX_HINT,
     NginxProcess,
@@ -33,6 +33,9 @@ from support.nginx import (
     render_config,
     self_signed,
 )
+from support.server import ROOT, ServerProcess, free_port, http_get
+
+from benchmarks.load import StudentLog, move_sliders
 
 pytestmark = pytest.mark.slow
 

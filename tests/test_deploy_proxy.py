@@ -11,7 +11,8 @@ import urllib.parse
 from http.cookies import SimpleCookie
 
 import pytest
-from deploy_helpers import ONE_PROCESS, BokehClient, ServerProcess, run
+from support.client import BokehClient, run
+from support.server import ONE_PROCESS, ServerProcess
 
 PASSWORD = "lab2-class"
 SECRET = "s3cret-for-tests-only-0123456789abcdef"

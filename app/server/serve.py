@@ -7,33 +7,11 @@ several cores) a router (:mod:`app.server.router`) listens on the port and hands
 connection to a worker process, keeping a session's websocket on the process that built its
 page. Pages and static files are gzipped and websocket messages use permessage-deflate
 (:mod:`app.server.compression`). Every setting has a safe default, can be set by an
-environment variable (what the Docker image uses) and is overridden by its flag:
-
-==================================  ========================================  ================================
-flag                                environment variable                      default
-==================================  ========================================  ================================
-``--port``                          ``INSCORE_PORT``                          5006
-``--address``                       ``INSCORE_ADDRESS``                       127.0.0.1 (the image: 0.0.0.0)
-``--allow-websocket-origin``        ``INSCORE_ALLOW_WEBSOCKET_ORIGIN``        localhost:PORT,127.0.0.1:PORT
-``--num-threads``                   ``INSCORE_NUM_THREADS``                   4 (per process)
-``--num-procs``                     ``INSCORE_NUM_PROCS``                     0: one per core
-``--check-unused-sessions``         ``INSCORE_CHECK_UNUSED_SESSIONS``         10000 ms
-``--unused-session-lifetime``       ``INSCORE_UNUSED_SESSION_LIFETIME``       60000 ms
-``--websocket-max-message-size``    ``INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE``    262144 bytes
-``--prefix``                        ``INSCORE_PREFIX``                        (none)
-``--trusted-proxy``                 ``INSCORE_TRUSTED_PROXY``                 none (forwarded headers ignored)
-``--plain-http-password``           ``INSCORE_PLAIN_HTTP_PASSWORD``           loopback
-``--prepared-pages``                ``INSCORE_PREPARED_PAGES``                20 (per process)
-``--memory-budget``                 ``INSCORE_MEMORY_BUDGET``                 memory / processes - 512M
-``--header-timeout``                ``INSCORE_HEADER_TIMEOUT``                10 s
-``--metrics``                       ``INSCORE_METRICS=1``                     off
-``--healthcheck``                                                             (do not serve: check /liveness)
-``--no-compression``                ``INSCORE_COMPRESSION=0``                 on (gzip, permessage-deflate)
-(secret, no flag)                   ``BOKEH_SECRET_KEY``                      unset: unsigned session ids
-(secret, no flag)                   ``INSCORE_PASSWORD``                      unset: no login page
-(secret, no flag)                   ``INSCORE_COOKIE_SECRET``                 derived from the secret key
-(tests only)                        ``INSCORE_FAULT_FILE``                    unset (see install_fault_hook)
-==================================  ========================================  ================================
+environment variable (what the Docker image uses) and is overridden by its flag; the
+secrets are environment variables only. ``inscore dashboard --help`` describes every flag,
+and :func:`flag_table` gives the table of all the settings (flag, environment variable,
+default, what), both from the definitions here (:data:`_OPTIONS`, :data:`_SWITCHES`,
+:data:`_ENV_ONLY`).
 
 ``BOKEH_SECRET_KEY`` (at least 32 characters) turns on signed session ids: a session id
 or token not signed with it is refused. ``INSCORE_PASSWORD`` turns on Panel's basic-auth
@@ -41,6 +19,13 @@ login page (any user name, this password); its cookie is signed with
 ``INSCORE_COOKIE_SECRET``, else one derived from ``BOKEH_SECRET_KEY``, else a random one
 per process (a restart then logs everyone out). Secrets are read from the environment
 only, so they never show in ``ps``.
+
+``--lab FILE`` serves the teacher's lab file (Markdown steps with a TOML front matter each,
+:mod:`inscore.lab.format`) in the Lab tab instead of the shipped one. The file is read and
+checked at start, before any server process starts: a bad file stops the command with the
+parser's sentence naming its line and field (exit code 2). Each process that serves reads it
+again (the router's workers get the same flag or environment variable) and the page factory
+takes it from :func:`current_lab`.
 
 ``--memory-budget`` (bytes, or with a suffix: ``1.5G``, ``800M``) is what each server process
 may hold in its caches and its sessions' runs (:mod:`inscore.caches`): the caches share it, and a
@@ -95,9 +80,10 @@ from .banner import DISCONNECT_MESSAGE, session_app
 from .hooks import install_fault_hook, metrics_handler, metrics_snapshot
 from .proxy import PLAIN_HTTP_PASSWORD_MODES, TrustedProxies
 
-__all__ = ["MEMORY_HEADROOM", "Settings", "SettingsError", "build_parser", "default_memory_budget",
-           "healthcheck", "install_fault_hook", "main", "memory_limit", "metrics_snapshot", "prepare_panel",
-           "raise_open_files_limit", "resolve_settings", "server_kwargs", "session_app", "DISCONNECT_MESSAGE"]
+__all__ = ["MEMORY_HEADROOM", "Settings", "SettingsError", "build_parser", "current_lab",
+           "default_memory_budget", "flag_table", "healthcheck", "install_fault_hook", "load_lab", "main",
+           "memory_limit", "metrics_snapshot", "prepare_panel", "raise_open_files_limit", "resolve_settings",
+           "server_kwargs", "session_app", "DISCONNECT_MESSAGE"]
 
 DEFAULT_PORT = 5006
 DEFAULT_ADDRESS = "127.0.0.1"
@@ -147,11 +133,34 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
     "prepared-pages": ("INSCORE_PREPARED_PAGES", int, DEFAULT_PREPARED_PAGES,
                        "pages built ahead while idle, per process, for a class opening the link at once "
                        "(0: build each page in its request)"),
+    "lab": ("INSCORE_LAB", str, "",
+            "a lab file (Markdown steps with TOML front matter) for the Lab tab, checked at start "
+            "(default: the shipped TTK5 lab 2)"),
     "header-timeout": ("INSCORE_HEADER_TIMEOUT", int, DEFAULT_HEADER_TIMEOUT_S,
                        "s a new connection may take to send its first request's headers (several processes)"),
     "memory-budget": ("INSCORE_MEMORY_BUDGET", str, None,
                       "bytes each process may hold in caches and runs, e.g. 1.5G (default: the "
                       "container's memory limit, else the machine's, / processes - 512M)"),
+}
+#: switch flag -> (environment variable, default, help)
+_SWITCHES: dict[str, tuple[str, str, str]] = {
+    "metrics": ("INSCORE_METRICS=1", "off",
+                f"serve {METRICS_PATH} (session/document counts, memory; ?documents=0 without the "
+                "document count, the snapshot to poll)"),
+    "no-compression": ("INSCORE_COMPRESSION=0", "compressed",
+                       "send pages, static files and websocket messages uncompressed"),
+    "healthcheck": ("", "off", "do not serve: exit 0 if the server with these settings answers /liveness "
+                               "on 127.0.0.1 within 5 s, else 1 (the Docker HEALTHCHECK)"),
+}
+#: settings read from the environment only (secrets stay out of ``ps``): variable -> (default, what)
+_ENV_ONLY: dict[str, tuple[str, str]] = {
+    "BOKEH_SECRET_KEY": ("unset: unsigned session ids",
+                         "at least 32 characters: session ids are signed, others refused"),
+    "INSCORE_PASSWORD": ("unset: no login page", "a login page (any user name, this password)"),
+    "INSCORE_COOKIE_SECRET": ("derived from the secret key",
+                              "signs the login cookie (else random per start)"),
+    "INSCORE_FAULT_FILE": ("unset",
+                           "tests only: the engine fails while this file exists (install_fault_hook)"),
 }
 
 
@@ -172,6 +181,7 @@ class Settings(argparse.Namespace):
     trusted_proxy: TrustedProxies
     plain_http_password: str
     prepared_pages: int
+    lab: str
     header_timeout: int
     memory_budget: int
     metrics: bool
@@ -195,16 +205,38 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, (env, typ, default, help_) in _OPTIONS.items():
         p.add_argument(f"--{flag}", type=typ if typ is not int else _int_flag(flag), default=None,
                        metavar="X", help=f"{help_} [env {env}; default {default}]")
-    p.add_argument("--metrics", action="store_true", default=None,
-                   help=f"serve {METRICS_PATH} (session/document counts, memory) [env INSCORE_METRICS=1]")
-    p.add_argument("--no-compression", dest="compression", action="store_false", default=None,
-                   help="send pages, static files and websocket messages uncompressed "
-                        "[env INSCORE_COMPRESSION=0; default compressed]")
+    for flag, (env, default, help_) in _SWITCHES.items():
+        where = f" [env {env}; default {default}]" if env else ""
+        if flag == "no-compression":
+            p.add_argument("--no-compression", dest="compression", action="store_false", default=None,
+                           help=help_ + where)
+        else:
+            p.add_argument(f"--{flag}", action="store_true", default=None if env else False,
+                           help=help_ + where)
     p.add_argument("--worker-fd", type=int, default=None, help=argparse.SUPPRESS)  # the router's workers
-    p.add_argument("--healthcheck", action="store_true",
-                   help="do not serve: exit 0 if the server with these settings answers /liveness "
-                        "on 127.0.0.1 within 5 s, else 1 (the Docker HEALTHCHECK)")
     return p
+
+
+def flag_table() -> str:
+    """Every setting of ``inscore dashboard`` as a Markdown table: flag, environment variable,
+    default and what it does, from the definitions the parser is built of (:func:`build_parser`)."""
+
+    def cell(text) -> str:
+        return str(text).replace("|", "\\|")
+
+    def default_text(flag: str, default) -> str:
+        if default is None or default == "":
+            return "(none)" if flag == "prefix" else "(see what)"
+        return f"{default}"
+
+    rows = ["| flag | environment variable | default | what |", "| --- | --- | --- | --- |"]
+    for flag, (env, _, default, help_) in _OPTIONS.items():
+        rows.append(f"| `--{flag}` | `{env}` | {cell(default_text(flag, default))} | {cell(help_)} |")
+    for flag, (env, default, help_) in _SWITCHES.items():
+        rows.append(f"| `--{flag}` | {f'`{env}`' if env else ''} | {cell(default)} | {cell(help_)} |")
+    for env, (default, what) in _ENV_ONLY.items():
+        rows.append(f"| | `{env}` | {cell(default)} | {cell(what)} |")
+    return "\n".join(rows) + "\n"
 
 
 def _int_flag(flag: str) -> Callable[[str], int]:
@@ -458,9 +490,50 @@ def prepare_panel() -> None:
     pn.config.disconnect_notification = ""
 
 
+#: The lab this process serves (:func:`load_lab` sets it; :func:`current_lab` reads it).
+_LAB: list = []
+
+
+def load_lab(path: str = "", names: Callable[[], tuple | None] | None = None):
+    """Read and check the lab this process serves, keep it for :func:`current_lab` and return it.
+
+    Parameters
+    ----------
+    path : str
+        A lab file (``--lab``, ``INSCORE_LAB``); empty for the shipped lab
+        (:func:`inscore.lab.default_lab`).
+    names : callable, optional
+        Returns ``(tab titles, figure names)`` of the dashboard (or ``None``): the parser then
+        checks a step's ``tab`` and ``figures`` against them (:func:`inscore.lab.parse_lab`).
+        The server does not know the page; the composition root may pass this.
+
+    Raises
+    ------
+    inscore.lab.LabFileError
+        One sentence naming the file, the line and the field.
+    """
+    from inscore.lab import default_lab, read_lab
+
+    known = names() if names is not None else None
+    tabs, figures = known if known is not None else (None, None)
+    lab = read_lab(path, tabs=tabs, figures=figures) if path else default_lab(tabs=tabs, figures=figures)
+    _LAB[:] = [lab]
+    return lab
+
+
+def current_lab():
+    """The :class:`inscore.lab.Lab` this process serves: the one :func:`load_lab` read at start
+    (``--lab``/``INSCORE_LAB``, else the shipped lab); in a process that did not start through
+    :func:`main` (``panel serve app/dashboard.py``, a test) the ``INSCORE_LAB`` file or the shipped
+    lab, read on first call."""
+    if not _LAB:
+        load_lab(os.environ.get("INSCORE_LAB", "").strip())
+    return _LAB[0]
+
+
 def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
-         worker_command: Sequence[str]) -> int:
-    """Run the server until interrupted; returns the exit code (2 for a bad setting).
+         worker_command: Sequence[str], lab_names: Callable[[], tuple | None] | None = None) -> int:
+    """Run the server until interrupted; returns the exit code (2 for a bad setting or lab file).
 
     Parameters
     ----------
@@ -474,6 +547,8 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
     worker_command : sequence of str
         The command line, before its flags, that starts this same server in a new process
         (``python -m app``): the router's workers with ``--num-procs`` above 1.
+    lab_names : callable, optional
+        The dashboard's tab titles and figure names for checking the lab file (:func:`load_lab`).
     """
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
@@ -484,6 +559,13 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
     if s.healthcheck:
         return healthcheck(s)
     raise_open_files_limit()
+    from inscore.lab import LabFileError
+
+    try:  # before any server process starts: a bad lab file stops the start (workers read it again)
+        load_lab(s.lab, lab_names)
+    except LabFileError as exc:
+        print(f"inscore dashboard: error: {exc}", file=sys.stderr)
+        return 2
     if s.num_procs > 1 and s.worker_fd is None:
         from . import router
 

@@ -17,8 +17,8 @@ as it would tell a disruptive machine from a classroom. The floods:
   idle connections past it, so that its ``accept`` fails with EMFILE;
 - :class:`NoFlood`: nothing (the student's figures at rest, to compare with).
 
-:func:`measure` runs one flood against a :class:`deploy_helpers.ServerProcess` while a
-:class:`deploy_helpers.LivenessProbe` polls ``/liveness`` and a student opens pages in one tab
+:func:`measure` runs one flood against a :class:`support.server.ServerProcess` while a
+:class:`benchmarks.load.LivenessProbe` polls ``/liveness`` and a student opens pages in one tab
 and moves a slider in another (:func:`student`), and returns a :class:`FloodFigures`:
 ``/liveness`` at its worst, the page-open and change times, and each server process's open files
 and resident memory before and after (the memory read from the workers' ``/inscore-metrics``,
@@ -38,7 +38,10 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from deploy_helpers import BokehClient, LivenessProbe, ServerProcess, http_get, percentile, run
+from benchmarks.load import LivenessProbe, percentile
+
+from .client import BokehClient, run
+from .server import ServerProcess, http_get, worker_processes
 
 __all__ = ["FLOOD_ADDRESS", "AcceptErrors", "Flood", "FloodFigures", "IdleConnections", "NoFlood",
            "SlowHeaders", "StaticQueries", "UnfinishedWebsockets", "UnopenedPages", "measure", "open_files",
@@ -83,8 +86,6 @@ def server_pids(server: ServerProcess) -> list[int]:
 
 
 def _worker_ports(server: ServerProcess) -> dict[int, int]:
-    from deploy_helpers import worker_processes
-
     return dict(worker_processes(server))
 
 
@@ -464,9 +465,9 @@ class StudentLog:
     errors: list[str] = field(default_factory=list)
 
 
-#: Slider values the student cycles through (log10 of r1; each differs from the one before and
-#: from the page's own value, -3).
-_VALUES = (-2.2, -2.6, -1.8, -3.4, -2.4, -1.6)
+#: The r1 values the student cycles through (each differs from the one before and from the
+#: page's own value, 1e-3).
+_VALUES = tuple(10.0 ** e for e in (-2.2, -2.6, -1.8, -3.4, -2.4, -1.6))
 
 
 async def _open_page(url: str, timeout: float) -> tuple[BokehClient, float]:
@@ -524,7 +525,7 @@ async def student(url: str, seconds: float, page_every: float = 3.0, think: floa
                 await asyncio.sleep(think)
                 k += 1
                 try:
-                    log.changes.append(await c.change_and_wait_data("r1 (m^2 s)", _VALUES[k % len(_VALUES)],
+                    log.changes.append(await c.change_and_wait_data("r1", _VALUES[k % len(_VALUES)],
                                                                     timeout=timeout))
                 except Exception as exc:
                     log.errors.append(f"change: {type(exc).__name__}: {exc}"[:300])

@@ -9,7 +9,7 @@ line it expects, so a config that changed shape fails here instead of being test
 off``, its own pid file, logs and temp paths), with an access log that names each request's
 route cookie and the upstream that served it, and stops it by its PID. :func:`self_signed`
 makes the certificate with ``deploy/self-signed-cert.sh``. :class:`TlsClient` is
-:class:`deploy_helpers.BokehClient` over HTTPS with cookies kept like a browser's: the route
+:class:`support.client.BokehClient` over HTTPS with cookies kept like a browser's: the route
 cookie nginx sets, and the login's.
 """
 
@@ -32,7 +32,9 @@ from http.cookies import SimpleCookie
 from pathlib import Path
 
 import websockets
-from deploy_helpers import ROOT, TOKEN_RE, BokehClient, ProtocolError
+
+from support.client import TOKEN_RE, BokehClient, ProtocolError
+from support.server import ROOT
 
 __all__ = ["NGINX_HINT", "AccessLine", "NginxProcess", "TlsClient", "find_nginx", "https_request",
            "render_config", "self_signed"]
@@ -211,7 +213,7 @@ def https_request(base_url: str, context: ssl.SSLContext, method: str, path: str
 
 
 class TlsClient(BokehClient):
-    """:class:`deploy_helpers.BokehClient` over HTTPS (``wss://``) with ``context``; it logs in with
+    """:class:`support.client.BokehClient` over HTTPS (``wss://``) with ``context``; it logs in with
     ``password`` (if given) as a browser does (the page, its redirect to the login, the form)
     and keeps every cookie the answers set (:attr:`cookies`: nginx's route cookie among them)."""
 
