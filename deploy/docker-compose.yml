@@ -31,7 +31,8 @@ services:
       INSCORE_PLAIN_HTTP_PASSWORD: "refuse"
       # Bytes each worker may hold in caches and runs (e.g. 1.5G); empty: from mem_limit below.
       INSCORE_MEMORY_BUDGET: "${INSCORE_MEMORY_BUDGET:-}"
-      INSCORE_PREPARED_PAGES: "${INSCORE_PREPARED_PAGES:-20}"
+      # Pages built ahead per worker; auto: from the memory budget (docs/deploy.md).
+      INSCORE_PREPARED_PAGES: "${INSCORE_PREPARED_PAGES:-auto}"
       # Your own guided lab instead of the shipped one: mount its folder (volumes, below) and set
       # INSCORE_LAB=/labs/my-lab.md in deploy/.env. It is checked at start: a bad file stops
       # the container with its line and field. Empty: the shipped TTK5 lab 2.

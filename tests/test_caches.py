@@ -122,11 +122,31 @@ def test_the_default_budget_follows_the_memory_limit_and_the_processes():
     assert serve.default_memory_budget(2, limit=4 * 2**30) == 2 * 2**30 - serve.MEMORY_HEADROOM
     assert serve.default_memory_budget(64, limit=2**30) == serve.MIN_MEMORY_BUDGET
     assert 0 < serve.memory_limit()
-    s = serve.resolve_settings(["--num-procs", "2"], env={})
+    s = serve.resolve_settings(["--num-procs", "2", "--prepared-pages", "20"], env={})
     assert s.memory_budget == serve.default_memory_budget(2)
-    assert serve.resolve_settings([], env={"INSCORE_MEMORY_BUDGET": "1.5G"}).memory_budget == 3 * 2**29
+    env = {"INSCORE_MEMORY_BUDGET": "1.5G", "INSCORE_PREPARED_PAGES": "20"}
+    assert serve.resolve_settings([], env=env).memory_budget == 3 * 2**29
     with pytest.raises(serve.SettingsError, match="memory-budget"):
         serve.resolve_settings(["--memory-budget", "1M"], env={})
+
+
+def test_auto_prepared_pages_follow_the_budget_and_take_their_memory_from_it():
+    from app.server import serve
+
+    page = serve.PREPARED_PAGE_BYTES
+    assert serve.auto_prepared_pages(serve.MIN_MEMORY_BUDGET) == serve.AUTO_PREPARED_MIN  # never fewer
+    assert serve.auto_prepared_pages(int(1.5 * 2**30)) == int(1.5 * 2**30 / 8) // page == 38
+    assert serve.auto_prepared_pages(64 * 2**30) == serve.AUTO_PREPARED_MAX  # never more
+    two = ["--num-procs", "2", "--memory-budget", "1.5G"]
+    s = serve.resolve_settings(two, env={})  # auto: the default
+    assert s.prepared_pages == 38 and s.memory_budget == int(1.5 * 2**30) - (38 - 20) * page
+    s = serve.resolve_settings(two, env={"INSCORE_PREPARED_PAGES": "7"})
+    assert s.prepared_pages == 7 and s.memory_budget == int(1.5 * 2**30)  # a number leaves the budget
+    small = ["--prepared-pages", "Auto", "--memory-budget", "100M"]
+    assert serve.resolve_settings(small, env={}).prepared_pages == 20
+    for bad, words in (("lots", "auto or a whole number"), ("201", "between 0 and 200")):
+        with pytest.raises(serve.SettingsError, match=words):
+            serve.resolve_settings(["--prepared-pages", bad], env={})
 
 
 @pytest.fixture

@@ -35,6 +35,16 @@ what is free. Its default is the container's memory limit (cgroup v2 ``memory.ma
 :data:`MEMORY_HEADROOM` per process for the interpreter, Panel, the prepared pages and the
 sessions' documents (:func:`default_memory_budget`): a container's ``mem_limit`` sizes it.
 
+``--prepared-pages`` (:mod:`app.server.pool`) is how many pages each process keeps built ahead
+for a class that opens the link at once. Its default, ``auto``, sizes it from the memory budget
+(:func:`auto_prepared_pages`): :data:`PREPARED_PAGE_BYTES` a page, at most an eighth of the
+budget, between :data:`AUTO_PREPARED_MIN` and :data:`AUTO_PREPARED_MAX` pages. The headroom
+already counts :data:`AUTO_PREPARED_MIN` of them; the memory of the pages above that is taken
+from the budget (so a process still holds at most its share of the memory limit): with a
+2 GiB share (a 4 GiB container on 2 cores) that is 38 pages and a budget of 1.41 GiB instead of
+1.5; with a 3 GiB share or more, 64 pages. A number (0: none, every page built in its request)
+leaves the budget as it is.
+
 Each process raises its limit of open files (``RLIMIT_NOFILE``) to the hard limit when it starts:
 a class's connections, and a flood of them, are bounded by the router's own limits
 (:mod:`app.server.router`), not by the soft default of 1024. ``--header-timeout`` is how long
@@ -80,16 +90,26 @@ from .banner import DISCONNECT_MESSAGE, session_app
 from .hooks import install_fault_hook, metrics_handler, metrics_snapshot
 from .proxy import PLAIN_HTTP_PASSWORD_MODES, TrustedProxies
 
-__all__ = ["MEMORY_HEADROOM", "Settings", "SettingsError", "build_parser", "current_lab",
-           "default_memory_budget", "flag_table", "healthcheck", "install_fault_hook", "load_lab", "main",
-           "memory_limit", "metrics_snapshot", "prepare_panel", "raise_open_files_limit", "resolve_settings",
-           "server_kwargs", "session_app", "DISCONNECT_MESSAGE"]
+__all__ = ["MEMORY_HEADROOM", "PREPARED_PAGE_BYTES", "Settings", "SettingsError", "auto_prepared_pages",
+           "build_parser", "current_lab", "default_memory_budget", "flag_table", "healthcheck",
+           "install_fault_hook", "load_lab", "main", "memory_limit", "metrics_snapshot", "prepare_panel",
+           "raise_open_files_limit", "resolve_settings", "server_kwargs", "session_app", "DISCONNECT_MESSAGE"]
 
 DEFAULT_PORT = 5006
 DEFAULT_ADDRESS = "127.0.0.1"
 DEFAULT_NUM_THREADS = 4
 DEFAULT_NUM_PROCS = 0  # one per core
-DEFAULT_PREPARED_PAGES = 20  # app.server.pool.DEFAULT_SIZE (not imported: it loads Panel)
+DEFAULT_PREPARED_PAGES = "auto"  # from the memory budget (auto_prepared_pages)
+#: Memory a prepared page holds (its document, models and JSON): measured ~4.2 MiB each (the
+#: resident memory of a process with 0 and with 60 pages, ``benchmarks/class_size.py``), rounded up.
+PREPARED_PAGE_BYTES = 5 * 2**20
+#: ``--prepared-pages auto``: at least this many (the headroom counts them; app.server.pool.DEFAULT_SIZE) ...
+AUTO_PREPARED_MIN = 20
+#: ... and at most this many per process: two processes then open a class of 100 at once with room
+#: for an uneven split, and the builder refills a process in about half a minute of one core.
+AUTO_PREPARED_MAX = 64
+#: ... using at most this share of the memory budget.
+AUTO_PREPARED_SHARE = 1 / 8
 #: permessage-deflate level of websocket messages: level 1 keeps most of level 6's saving on
 #: the JSON of a tab's figures for about a quarter of the server's CPU.
 WEBSOCKET_COMPRESSION_LEVEL = 1
@@ -99,8 +119,8 @@ DEFAULT_MAX_MESSAGE_BYTES = 256 * 1024
 DEFAULT_HEADER_TIMEOUT_S = 10  # app.server.router.DEFAULT_PEEK_TIMEOUT (not imported: a POSIX-only module)
 METRICS_PATH = "/inscore-metrics"
 #: Memory per server process that the budget leaves for the interpreter, Panel, Bokeh and numba,
-#: the prepared pages and the sessions' documents (an idle worker with 20 prepared pages holds
-#: about 350 MiB).
+#: :data:`AUTO_PREPARED_MIN` prepared pages and the sessions' documents (an idle worker with 20
+#: prepared pages holds about 250 MiB, with 60 about 400 MiB).
 MEMORY_HEADROOM = 512 * 2**20
 #: The smallest budget a process is given (a smaller one would refuse the lab's own run).
 MIN_MEMORY_BUDGET = 64 * 2**20
@@ -130,8 +150,10 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
     "plain-http-password": ("INSCORE_PLAIN_HTTP_PASSWORD", str, "loopback",
                             "with INSCORE_PASSWORD, whether the login page is shown over plain HTTP: "
                             "loopback (a browser on this machine only), refuse, or allow"),
-    "prepared-pages": ("INSCORE_PREPARED_PAGES", int, DEFAULT_PREPARED_PAGES,
-                       "pages built ahead while idle, per process, for a class opening the link at once "
+    "prepared-pages": ("INSCORE_PREPARED_PAGES", str, DEFAULT_PREPARED_PAGES,
+                       "pages built ahead while idle, per process, for a class opening the link at once: "
+                       f"auto (from the memory budget: {PREPARED_PAGE_BYTES >> 20} MiB a page, at most "
+                       f"an eighth of it, {AUTO_PREPARED_MIN} to {AUTO_PREPARED_MAX}) or a number "
                        "(0: build each page in its request)"),
     "lab": ("INSCORE_LAB", str, "",
             "a lab file (Markdown steps with TOML front matter) for the Lab tab, checked at start "
@@ -285,7 +307,7 @@ def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> 
     _check_range("port", ns.port, 1, 65535)
     _check_range("num-threads", ns.num_threads, 0, 64)
     _check_range("num-procs", ns.num_procs, 0, 64)
-    _check_range("prepared-pages", ns.prepared_pages, 0, 200)
+    ns.prepared_pages = _prepared_pages_value(ns.prepared_pages)
     _check_range("header-timeout", ns.header_timeout, 1, 300)
     if ns.num_procs == 0:
         ns.num_procs = core_count()
@@ -301,6 +323,10 @@ def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> 
         if ns.memory_budget < MIN_MEMORY_BUDGET:
             raise SettingsError(f"memory-budget = {ns.memory_budget} bytes is not allowed: it must be at "
                                 f"least {MIN_MEMORY_BUDGET // 2**20}M.")
+    if ns.prepared_pages is None:  # auto: the pages above the headroom's come out of the budget
+        ns.prepared_pages = auto_prepared_pages(ns.memory_budget)
+        ns.memory_budget = max(MIN_MEMORY_BUDGET, ns.memory_budget - PREPARED_PAGE_BYTES * max(
+            0, ns.prepared_pages - AUTO_PREPARED_MIN))
     _check_range("check-unused-sessions", ns.check_unused_sessions, 100, 3_600_000)
     _check_range("unused-session-lifetime", ns.unused_session_lifetime, 100, 86_400_000)
     _check_range("websocket-max-message-size", ns.websocket_max_message_size, 4096, 100 * 2**20)
@@ -387,6 +413,28 @@ def default_memory_budget(processes: int, limit: int | None = None) -> int:
     server processes, less :data:`MEMORY_HEADROOM` each (at least :data:`MIN_MEMORY_BUDGET`)."""
     limit = memory_limit() if limit is None else int(limit)
     return max(MIN_MEMORY_BUDGET, limit // max(1, processes) - MEMORY_HEADROOM)
+
+
+def auto_prepared_pages(budget: int) -> int:
+    """``--prepared-pages auto`` for a process with memory budget ``budget`` (bytes): as many pages
+    of :data:`PREPARED_PAGE_BYTES` as :data:`AUTO_PREPARED_SHARE` of the budget holds, between
+    :data:`AUTO_PREPARED_MIN` and :data:`AUTO_PREPARED_MAX`."""
+    fits = int(budget * AUTO_PREPARED_SHARE) // PREPARED_PAGE_BYTES
+    return max(AUTO_PREPARED_MIN, min(AUTO_PREPARED_MAX, fits))
+
+
+def _prepared_pages_value(raw) -> int | None:
+    """``--prepared-pages``: ``None`` for ``auto``, else its whole number (0..200)."""
+    text = str(raw).strip().lower()
+    if text == "auto":
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        raise SettingsError(f"prepared-pages = {raw!r} is not allowed: give auto or a whole number "
+                            "between 0 and 200.") from None
+    _check_range("prepared-pages", value, 0, 200)
+    return value
 
 
 def raise_open_files_limit() -> int:
@@ -570,7 +618,9 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
         from . import router
 
         # each worker gets this budget (it would derive its own as if it were alone)
-        worker = [*worker_command, *argv, "--num-procs", "1", "--memory-budget", str(s.memory_budget)]
+        # (and this many prepared pages: an auto count has taken its pages' memory from the budget)
+        worker = [*worker_command, *argv, "--num-procs", "1", "--memory-budget", str(s.memory_budget),
+                  "--prepared-pages", str(s.prepared_pages)]
         _exit_without_teardown(router.run(s.address, s.port, s.num_procs, worker,
                                           lambda port: _announce(s, port), prefix=s.prefix,
                                           header_timeout=float(s.header_timeout),
@@ -658,7 +708,8 @@ def _announce(s: Settings, port: int) -> None:
     procs = f"{s.num_procs} processes x " if s.num_procs > 1 else ""
     print(f"inscore dashboard: open http://{host}:{port}{s.prefix}/ "
           f"(websocket origins allowed: {', '.join(s.allow_websocket_origin)}; "
-          f"{procs}{s.num_threads} callback threads; memory budget {s.memory_budget / 2**30:.2f} GiB per "
-          f"process{'; signed sessions' if s.secret_key else ''}"
+          f"{procs}{s.num_threads} callback threads; {s.prepared_pages} prepared pages and a memory "
+          f"budget of {s.memory_budget / 2**30:.2f} GiB per process"
+          f"{'; signed sessions' if s.secret_key else ''}"
           f"{'; password required' if s.password else ''}"
           f"{'; uncompressed' if not s.compression else ''})", flush=True)
