@@ -57,6 +57,28 @@ def test_pool_waits_for_a_quiet_moment_before_building():
         pool.stop()
 
 
+def test_pool_waits_while_the_process_is_busy():
+    built = threading.Event()
+    stop = threading.Event()
+
+    def spin():  # this process uses a whole core (a class's pulls, a run)
+        while not stop.is_set():
+            sum(range(1000))
+
+    pool = PagePool(lambda: (built.set(), None), size=1, quiet_s=0.0)
+    busy = threading.Thread(target=spin, daemon=True)
+    busy.start()
+    pool.start()
+    try:
+        assert not built.wait(1.5), "built while the process was busy"
+        stop.set()
+        busy.join(5)
+        assert built.wait(5), "never built once the process was idle"
+    finally:
+        stop.set()
+        pool.stop()
+
+
 def test_a_run_in_another_worker_of_the_server_is_activity_here(tmp_path):
     """The workers of one server share their last activity (app.server.router makes the file): a
     builder waits while a student moves sliders on another worker of the same cores."""

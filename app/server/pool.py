@@ -14,8 +14,11 @@ ready, each with its pull's JSON serialized too, and hands one to the next new s
    handler, under a placeholder session context without a request, so an empty URL query),
    serializes it once (``Document.to_json``), and queues it. It builds only while no new
    page has been asked for and no session has asked for a run during :data:`QUIET_S` seconds,
-   one document at a time, so it does not compete with a class that is opening the link or
-   moving sliders (a build under way then finishes).
+   and this process's other threads ran or waited to run for less than :data:`IDLE_CPU` of the
+   last :data:`IDLE_PROBE_S` seconds (the pulls and first callbacks of pages taken just before
+   are done; read from Linux's per-thread ``schedstat``, so a machine loaded by others does not
+   make a busy process look idle), one document at a time, so it does not compete with a class
+   that is opening the link or moving sliders (a build under way then finishes).
 2. Bokeh's server creates a session's document through the factory installed here
    (:func:`app.server.internals.install_document_factory`): the oldest prepared document, or a new
    empty one when none is left (then the page is built as before, in the request).
@@ -37,6 +40,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import logging
+import os
 import threading
 import time
 import uuid
@@ -50,24 +54,46 @@ from . import internals
 from .activity import last_activity, note_activity
 from .session import dashboard_of
 
-__all__ = ["DEFAULT_SIZE", "QUIET_S", "PagePool", "PreparedApplication", "dashboard_applications",
-           "no_building", "stats"]
+__all__ = ["DEFAULT_SIZE", "IDLE_CPU", "IDLE_PROBE_S", "QUIET_S", "PagePool", "PreparedApplication",
+           "dashboard_applications", "no_building", "on_ready_change", "stats"]
 
 log = logging.getLogger(__name__)
 
-#: Prepared documents kept ready per server process (``--prepared-pages``): with one process
-#: per core, a two-core server keeps 40, a class of 30 opening the link at once with room for
-#: the router's uneven split (each page holds a few MB of memory).
+#: Prepared documents kept ready per server process when none is said (the serve command's
+#: ``--prepared-pages`` default, ``auto``, sizes it from the memory budget: 20 to 64, each page
+#: holding about 5 MiB; :func:`app.server.serve.auto_prepared_pages`).
 DEFAULT_SIZE = 20
 
 #: Seconds without a new page and without a student's run before the builder starts: long
 #: enough that a class moving sliders every few seconds does not see builds in its short pauses
 #: slow its runs down (``benchmarks/deploy_load.py`` measures it).
 QUIET_S = 5.0
+#: The builder starts a page only when the other threads of this process (the event loop,
+#: Panel's callback threads, the engine's) ran or waited for a core for less than this share of
+#: the last :data:`IDLE_PROBE_S` seconds.
+IDLE_CPU = 0.3
+IDLE_PROBE_S = 0.5
 
 
 #: The pools of this process (one per served application).
 _POOLS: list = []
+#: Functions called with this process's count of ready pages when it changes (any thread).
+_READY_LISTENERS: list = []
+
+
+def on_ready_change(fn) -> None:
+    """Call ``fn(ready)`` (from any thread) whenever the count of this process's ready prepared
+    pages changes: a page was taken or built (a router's worker reports it, :mod:`app.server.worker`)."""
+    _READY_LISTENERS.append(fn)
+
+
+def _ready_changed() -> None:
+    ready = sum(len(p) for p in _POOLS)
+    for fn in list(_READY_LISTENERS):
+        try:
+            fn(ready)
+        except Exception:  # a listener's failure never stops a page
+            log.exception("dashboard: a prepared-pages listener failed")
 
 
 @contextlib.contextmanager
@@ -88,6 +114,27 @@ def stats() -> dict:
         for k in out:
             out[k] += len(p) if k == "ready" else getattr(p, k)
     return out
+
+
+def _cpu_demand_s(exclude: int) -> float | None:
+    """Seconds the threads of this process but the one ``exclude`` (a native thread id) have run
+    on a core or waited in the run queue for one (Linux ``/proc/self/task/*/schedstat``), or
+    ``None`` without it. A thread waiting for the GIL sleeps, so it does not count twice."""
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return None
+    total = 0
+    for tid in tids:
+        if tid == str(exclude):
+            continue
+        try:
+            with open(f"/proc/self/task/{tid}/schedstat") as f:
+                ran, waited = f.read().split()[:2]
+            total += int(ran) + int(waited)
+        except (OSError, ValueError):  # a thread that ended meanwhile
+            continue
+    return total / 1e9
 
 
 class PagePool:
@@ -133,6 +180,7 @@ class PagePool:
             return None
         self.taken += 1
         self._wake.set()
+        _ready_changed()
         return doc
 
     def start(self) -> None:
@@ -149,6 +197,18 @@ class PagePool:
         if self._thread is not None:
             self._thread.join(timeout)
 
+    def _process_idle(self) -> bool:
+        """Whether the other threads of this process wanted a core (ran, or waited in the run
+        queue) for less than :data:`IDLE_CPU` of the next :data:`IDLE_PROBE_S` seconds; without
+        ``/proc``, whether the process used less than that share of a core."""
+        me = threading.get_native_id()
+        d0, c0, t0 = _cpu_demand_s(me), time.process_time(), time.monotonic()
+        if self._stop.wait(IDLE_PROBE_S):
+            return False
+        d1, wall = _cpu_demand_s(me), time.monotonic() - t0
+        used = d1 - d0 if d0 is not None and d1 is not None else time.process_time() - c0
+        return used < IDLE_CPU * wall
+
     def _run(self) -> None:
         # Not niced: a low-priority thread that holds the GIL when the OS parks it would stall
         # the event loop (priority inversion).
@@ -163,10 +223,13 @@ class PagePool:
             if wait > 0:
                 self._stop.wait(wait)
                 continue
+            if not self._process_idle():
+                continue
             try:
                 with self.building:
                     self._ready.append(self._build())
                 self.built += 1
+                _ready_changed()
             except Exception:  # the next page is then built in its request, as without the pool
                 log.exception("dashboard: preparing a page failed")
                 self._stop.wait(30.0)
