@@ -144,6 +144,7 @@ class _FakeWorker:
         self.proc = _Proc()
         self.ready = True
         self.building: list = []
+        self.prepared = 0
 
 
 @pytest.fixture

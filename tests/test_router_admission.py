@@ -31,6 +31,7 @@ class _FakeWorker:
         self.proc = _Proc()
         self.ready = True
         self.building: list = []
+        self.prepared = 0
 
     def handed(self) -> int:
         """Connections handed to this worker so far (read and closed)."""
@@ -96,6 +97,23 @@ def test_a_new_address_has_one_workers_places_then_all(router):
     router._release_held()
     assert _handed(router) == 3  # now all 4 places, 1 still in flight
     assert not any(_answer(c).startswith(b"HTTP/") for c in clients)  # none refused
+
+
+def test_a_worker_with_prepared_pages_ready_takes_more_pages_at_once(router):
+    addr = "10.0.0.7"
+    router.shown[addr] = collections.deque([time.monotonic()])  # a browser's address
+    busy, plain = router.workers
+    busy.peer.send(b"k 20")  # worker 0: 20 prepared pages ready (its report, app.server.worker)
+    assert router._drain(busy) and busy.prepared == 20
+    for _ in range(30):
+        _request(router, addr)
+    assert busy.handed() == R.PREPARED_PLACES and plain.handed() == R.PAGES_PER_WORKER
+    assert router._places(busy) == R.PREPARED_PLACES
+    busy.peer.send(b"k 3")  # fewer ready than the pages it is answering: two places again
+    router._drain(busy)
+    assert router._places(busy) == R.PAGES_PER_WORKER and router._places(plain) == R.PAGES_PER_WORKER
+    router._release_held()
+    assert _handed(router) == 0
 
 
 def test_another_address_is_not_kept_waiting(router):

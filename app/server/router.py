@@ -34,7 +34,11 @@ How this works instead (Linux, no bytes are copied):
   which would let the next build run ahead of that page's pull), or was answered with
   something else than the page (``p``: a redirect to the login, an error), or was sent (``g``)
   :data:`ANSWERED_GRACE` s ago without being shown, or :data:`PAGE_SLOT_TIMEOUT` passed: the
-  first students get their page in a second or two, and no one waits longer than before.
+  first students get their page in a second or two, and no one waits longer than before. A
+  worker that has a prepared page (:mod:`app.server.pool`) ready for each page it is answering
+  (it reports ``k <count>`` as its count changes) has :data:`PREPARED_PLACES` places instead: such
+  a page costs its event loop a few tens of ms, so with two places the worker would wait idle
+  for most of each page's round trip through the browser.
 - Pages are admitted per client address (the workers' reports name it): of the held requests,
   the address with the fewest pages being built goes first (oldest first among equals), so
   one address cannot keep the others waiting. A page sent and not shown yet is in flight for
@@ -96,7 +100,7 @@ from .activity import ACTIVITY_FILE_ENV, create_shared_file
 from .proxy import TrustedProxies, client_address, head_headers
 from .upload import session_of_upload
 
-__all__ = ["DEFAULT_PEEK_TIMEOUT", "Router", "run"]
+__all__ = ["DEFAULT_PEEK_TIMEOUT", "PAGES_PER_WORKER", "PREPARED_PLACES", "Router", "run"]
 
 #: s a new connection may take to send its first request's headers before it is closed.
 DEFAULT_PEEK_TIMEOUT = 10.0
@@ -107,6 +111,9 @@ MAX_RESTARTS_PER_MINUTE = 5
 #: Pages a worker builds at once (the next waits in the router): 2 keeps the worker busy while a
 #: finished page's websocket is on its way.
 PAGES_PER_WORKER = 2
+#: Pages a worker may have in flight while it has a prepared page ready for each one it has not
+#: answered yet: a prepared page's GET and pull take a few tens of ms of its loop.
+PREPARED_PLACES = 8
 #: s after its page was sent within which a page is expected to be shown; then its place is free
 #: (a browser that is slower only has its pull overlap the next page's build).
 ANSWERED_GRACE = 2.0
@@ -213,6 +220,7 @@ class _Worker:
         self.chan.setblocking(False)
         self.ready = False
         self.building: list[_Slot] = []  # its pages, oldest first
+        self.prepared = 0  # its prepared pages ready, as it last reported ("k")
 
 
 class Router:
@@ -308,6 +316,11 @@ class Router:
             elif kind in (b"g", b"p", b"d"):
                 addr, _, sid = rest.decode("ascii", "replace").partition(" ")
                 self._page_report(w, kind, addr, sid)
+            elif kind == b"k":
+                try:
+                    w.prepared = max(0, int(rest))
+                except ValueError:
+                    w.prepared = 0
 
     def _not_in_flight(self, addr: str) -> None:
         """One of ``addr``'s pages is no longer in flight (its websocket came, or it was shown)."""
@@ -606,6 +619,13 @@ class Router:
             return
         self._hand_over(conn, head, self._in_turn())
 
+    @staticmethod
+    def _places(w: _Worker) -> int:
+        """Pages worker ``w`` may have in flight now: :data:`PREPARED_PLACES` while it has a
+        prepared page ready for each page it has not answered yet, else :data:`PAGES_PER_WORKER`."""
+        unanswered = sum(1 for slot in w.building if slot.answered is None)
+        return PREPARED_PLACES if w.prepared > unanswered else PAGES_PER_WORKER
+
     def _in_turn(self) -> list[_Worker]:
         """Live workers in turn, those not building a page first (a build holds a worker's event
         loop for about a second: ``/liveness`` and static files go to another meanwhile)."""
@@ -761,10 +781,10 @@ class Router:
                 self._refuse_unshown(self._pop_held(addr)[0], addr)
         while self.n_held:
             live = self._live()
-            room = [w for w in live if len(w.building) < PAGES_PER_WORKER]
+            room = [w for w in live if len(w.building) < self._places(w)]
             if not room:
                 return
-            addr = self._next_address(now, PAGES_PER_WORKER * len(live))
+            addr = self._next_address(now, sum(self._places(w) for w in live))
             if addr is None:
                 return
             conn, head, _ = self._pop_held(addr)

@@ -3,7 +3,8 @@ started by the router with ``--worker-fd FD``, one end of an ``AF_UNIX``/``SOCK_
 socket pair. Over it the worker reports ``r`` (ready), ``s <session id> <address>`` (a session
 was created for a client at that address, before its page is written), ``g <address>``/``p
 <address>`` (a page request from that address was answered with the page / without it), ``d
-<address> <session id>`` (a page was shown: ``document_ready``), and receives the client
+<address> <session id>`` (a page was shown: ``document_ready``), ``k <count>`` (its prepared pages
+ready now, :mod:`app.server.pool`), and receives the client
 connections the router hands over (``socket.send_fds``) with ``[address, port, once]``: a
 connection marked ``once`` (all but websocket upgrades) serves one request, without keep-alive,
 so that every request, a page's above all, comes through the router, which admits pages
@@ -58,6 +59,9 @@ def report_sessions(fd: int, trusted: TrustedProxies | None = None) -> socket.so
         pn.state.onload(lambda: send(b"d " + address + b" " + sid))  # runs on the page's document_ready
 
     pn.state.on_session_created(report)
+    from .pool import on_ready_change
+
+    on_ready_change(lambda ready: send(b"k %d" % ready))
     return chan
 
 
