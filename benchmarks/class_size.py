@@ -1,14 +1,14 @@
 """How many students a core serves: a class opens the link at the same instant, then moves sliders.
 
     .venv/bin/python benchmarks/class_size.py                   # the default rows (below)
-    .venv/bin/python benchmarks/class_size.py --rows 1:30 2:60 2:100:50
+    .venv/bin/python benchmarks/class_size.py --rows 1:30 2:60 2:100:20
     .venv/bin/python benchmarks/class_size.py --write-results   # and rewrite its RESULTS.md section
 
 A row is ``CORES:STUDENTS[:PREPARED]``. For each CORES and PREPARED one server is started with
 the serve command's defaults but its CPU affinity (CORES cores, which its children inherit: one
-worker per core) and ``--prepared-pages PREPARED`` (default: the server's own, 20 per worker);
-for each row of it, once the server is at rest (every prepared page ready, as for a server
-started before the class):
+worker per core) and ``--prepared-pages PREPARED`` (default: the server's own, ``auto``: from
+the memory budget); for each row of it, once the server is at rest (every prepared page ready,
+as for a server started before the class):
 
 1. STUDENTS Bokeh-protocol clients are released at the same instant: each GETs the page, opens
    the websocket, pulls the document and says ``document_ready`` (30 s limit, as a browser tab);
@@ -17,7 +17,9 @@ started before the class):
    1-4 s, every one waiting for its plot data: change-to-data.
 
 It prints, per row, the open p50/p95/max, the change-to-data p50/p95, the errors, the prepared
-pages taken and the pages built in their request, and whether the row meets the class target:
+pages taken and the pages built in their request, each process's resident memory at rest (and,
+from two servers of one core count with different prepared pages, the memory of one prepared
+page), and whether the row meets the class target:
 open p95 <= 5 s, change p95 <= 500 ms, 0 errors. The clients run in this process: with one
 core for the server, this process runs on another core; with every core for the server it
 shares them (the figures are then the pessimistic ones). Every wait is bounded; each server is
@@ -49,17 +51,22 @@ from benchmarks.load import StudentLog, move_sliders, percentile
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 SECTION = "## Class size per core (benchmarks/class_size.py)"
 TARGET_OPEN_S, TARGET_CHANGE_S = 5.0, 0.5
-DEFAULT_ROWS = ("1:15", "1:30", "2:30", "2:60", "1:40:50", "2:80:50", "2:100:50")
+DEFAULT_ROWS = ("1:30", "1:50", "2:30", "2:60", "2:100", "2:100:20")
 
 
 def _pools(server: ServerProcess) -> list[dict]:
-    """Each server process's prepared pages (the cheap metrics snapshot, which does not stall it)."""
+    """Each server process's prepared pages, with its resident memory as ``rss`` (the cheap metrics
+    snapshot, which does not stall it)."""
     ports = [port for _, port in worker_processes(server)] or [server.port]
     out = []
     for port in ports:
-        status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics?documents=0")
+        try:
+            status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics?documents=0", timeout=30)
+        except OSError:  # a worker busy building (a loaded machine): not at rest yet
+            return []
         if status == 200:
-            out.append(json.loads(body)["prepared"])
+            m = json.loads(body)
+            out.append({**m["prepared"], "rss": m["rss_bytes"]})
     return out
 
 
@@ -114,10 +121,11 @@ async def _class(server: ServerProcess, n: int, changes: int, seed: int, timeout
     return {"opened": opened, "changes": log.latencies, "errors": errors,
             "taken": total(pool1, "taken") - total(pool0, "taken"),
             "missed": total(pool1, "missed") - total(pool0, "missed"),
-            "processes": max(1, len(pool0))}
+            "processes": max(1, len(pool0)), "size": max(p["size"] for p in pool0) if pool0 else 0,
+            "rss": [p["rss"] for p in pool0]}
 
 
-def _row(cores: int, n: int, prepared: int | None, r: dict) -> tuple[list[str], bool]:
+def _row(cores: int, n: int, r: dict) -> tuple[list[str], bool]:
     o, ch = r["opened"], r["changes"]
     ok = (not r["errors"] and len(o) == n and percentile(o, 95) <= TARGET_OPEN_S
           and bool(ch) and percentile(ch, 95) <= TARGET_CHANGE_S)
@@ -128,14 +136,14 @@ def _row(cores: int, n: int, prepared: int | None, r: dict) -> tuple[list[str], 
     def ms(xs, q):
         return f"{1e3 * percentile(xs, q):.0f}" if xs else "-"
 
-    return [str(cores), str(r["processes"]), str(20 if prepared is None else prepared), str(n),
-            f"{r['taken']} / {r['missed']}",
+    rss = " / ".join(f"{x / 2**20:.0f}" for x in r["rss"]) or "-"
+    return [str(cores), str(r["processes"]), str(r["size"]), rss, str(n), f"{r['taken']} / {r['missed']}",
             f"{s(o, 50)} / {s(o, 95)} / {max(o):.2f}" if o else "-",
             f"{ms(ch, 50)} / {ms(ch, 95)} (n={len(ch)})", str(len(r["errors"])), "yes" if ok else "no"], ok
 
 
-HEADER = ["cores", "processes", "prepared pages per process", "students at once",
-          "prepared taken / built in request",
+HEADER = ["cores", "processes", "prepared pages per process", "RSS at rest per process (MiB)",
+          "students at once", "prepared taken / built in request",
           "open p50 / p95 / max (s)", "change-to-data p50 / p95 (ms)", "errors", "meets target"]
 
 
@@ -176,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     machine = speed_line()
     print(machine, flush=True)
     rows, t0 = [], time.perf_counter()
+    at_rest: dict[int, dict[int, float]] = {}  # cores -> prepared pages -> mean RSS at rest
     for (cores, prepared), sizes in servers.items():
         server_cpus = set(all_cores[:cores])
         os.sched_setaffinity(0, server_cpus)  # inherited by the server and its workers
@@ -187,7 +196,9 @@ def main(argv: list[str] | None = None) -> int:
             os.sched_setaffinity(0, rest or set(all_cores))  # the clients on the other cores, if any
             for n in sizes:
                 r = run(_class(s, n, a.changes, a.seed), timeout=900)
-                cells, _ = _row(cores, n, prepared, r)
+                cells, _ = _row(cores, n, r)
+                if r["rss"]:
+                    at_rest.setdefault(cores, {}).setdefault(r["size"], sum(r["rss"]) / len(r["rss"]))
                 rows.append(cells)
                 print(" | ".join(f"{h}: {c}" for h, c in zip(HEADER, cells, strict=True)), flush=True)
                 for e in r["errors"][:3]:
@@ -198,16 +209,24 @@ def main(argv: list[str] | None = None) -> int:
     wall = time.perf_counter() - t0
     table = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
     table += ["| " + " | ".join(r) + " |" for r in rows]
+    page = []
+    for cores, by_size in at_rest.items():
+        if len(by_size) >= 2:
+            (n0, m0), (n1, m1) = min(by_size.items()), max(by_size.items())
+            page.append(f"a prepared page holds {(m1 - m0) / (n1 - n0) / 2**20:.1f} MiB ({cores} cores: "
+                        f"RSS at rest {m0 / 2**20:.0f} MiB with {n0}, {m1 / 2**20:.0f} MiB with {n1} "
+                        "per process)")
     text = "\n".join([
         SECTION, "",
         f"{datetime.date.today().isoformat()}; {machine}; {wall:.0f} s in all. "
         f"`python benchmarks/class_size.py --rows {' '.join(a.rows)} --changes {a.changes}`: a server "
         "with the serve command's defaults given that many cores (one worker each) and that many prepared "
-        "pages per worker (default 20), at rest before each row; the students open the page at the same "
+        "pages per worker (default: auto, from the memory budget), at rest before each row; the students "
+        "open the page at the same "
         f"instant (30 s limit), then make {a.changes} slider releases each, 1-4 s apart. Target: open p95 "
         f"<= {TARGET_OPEN_S:g} s, change-to-data p95 <= {1e3 * TARGET_CHANGE_S:.0f} ms, 0 errors. The "
         "clients share the machine: with 1 core for the server they run on the other one, with 2 on the "
-        "same ones.", "",
+        "same ones." + (" Memory: " + "; ".join(page) + "." if page else ""), "",
         *table])
     print("\n" + text)
     if a.write_results:
