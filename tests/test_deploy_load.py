@@ -6,7 +6,7 @@ driven by the load harness :mod:`benchmarks.load`): it fetches the page and its 
 the websocket, pulls the document, announces ``document_ready``, then changes a field of the
 sidebar and waits for the server's patch of the plot data. Everything runs on 127.0.0.1; every
 loop is bounded in count and time; the figures are printed (``-s``). The server runs its
-default settings (one process per core).
+default settings (one process per core) but 20 prepared pages per process.
 """
 
 from __future__ import annotations
@@ -41,7 +41,9 @@ PAGE_LIMIT = 60.0  # s a page of the burst may take (a browser tab waits; the 5 
 
 @pytest.fixture(scope="module")
 def server():
-    with ServerProcess(prepared=None) as s:  # the serve command's defaults
+    # The serve command's defaults but its prepared pages: 20 a worker cover the 30-page burst
+    # (auto would keep up to 64, ~40 s more of the suite's CPU building pages nobody opens).
+    with ServerProcess(prepared=20) as s:
         yield s
 
 
