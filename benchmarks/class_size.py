@@ -17,9 +17,10 @@ as for a server started before the class):
    1-4 s, every one waiting for its plot data: change-to-data.
 
 It prints, per row, the open p50/p95/max, the change-to-data p50/p95, the errors, the prepared
-pages taken and the pages built in their request, each process's resident memory at rest (and,
-from two servers of one core count with different prepared pages, the memory of one prepared
-page), and whether the row meets the class target:
+pages taken and the pages built in their request, each process's resident memory before the
+row (which holds the previous rows' closed sessions until the server discards them; from the
+first rows of two servers of one core count with different prepared pages, the memory of one
+prepared page), and whether the row meets the class target:
 open p95 <= 5 s, change p95 <= 500 ms, 0 errors. The clients run in this process: with one
 core for the server, this process runs on another core; with every core for the server it
 shares them (the figures are then the pessimistic ones). Every wait is bounded; each server is
@@ -142,7 +143,7 @@ def _row(cores: int, n: int, r: dict) -> tuple[list[str], bool]:
             f"{ms(ch, 50)} / {ms(ch, 95)} (n={len(ch)})", str(len(r["errors"])), "yes" if ok else "no"], ok
 
 
-HEADER = ["cores", "processes", "prepared pages per process", "RSS at rest per process (MiB)",
+HEADER = ["cores", "processes", "prepared pages per process", "RSS before the row per process (MiB)",
           "students at once", "prepared taken / built in request",
           "open p50 / p95 / max (s)", "change-to-data p50 / p95 (ms)", "errors", "meets target"]
 
