@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .download import with_download
 from .specs import OKABE_ITO
 
 __all__ = ["OKABE_ITO", "POINTS", "ROW_CSS", "STATE_COLORS", "STATE_LABELS", "break_gaps", "decimate",
@@ -94,15 +95,16 @@ def outage_cols(outages) -> dict[str, list]:
 
 def figure_for(title: str, y_label: str, x_label: str = "t (s)", y_log: bool = False,
                height: int = 240, x_range=None):
-    """A titled, width-filling Bokeh figure with units on both axes and a hover tool."""
+    """A titled, width-filling Bokeh figure with units on both axes, a hover tool and the
+    download action (:func:`app.figures.download.download_tool`)."""
     from bokeh.plotting import figure
 
     kw = {"x_range": x_range} if x_range is not None else {}
     f = figure(title=title, height=height, sizing_mode="stretch_width", y_axis_type="log" if y_log else
                "linear", x_axis_label=x_label, y_axis_label=y_label,
-               tools="pan,wheel_zoom,box_zoom,reset,save,hover", toolbar_location="above", **kw)
+               tools="pan,wheel_zoom,box_zoom,reset,hover", toolbar_location="above", **kw)
     f.title.text_font_size = "12px"  # as the figures of app.figures.plots; 12pt widened a phone page
-    return f
+    return with_download(f)  # PNG, SVG and the data drawn as CSV (app.figures.download)
 
 
 #: A row of figures: it wraps; a figure takes about a third of a laptop's row, and the full

@@ -72,7 +72,6 @@ from bokeh.models import (
     PanTool,
     Plot,
     ResetTool,
-    SaveTool,
     Scatter,
     Span,
     Title,
@@ -82,6 +81,7 @@ from bokeh.models import (
 )
 
 from ..server.internals import frozen_models
+from .download import download_callback, download_tool
 from .downsample import BAND_BINS, LINE_POINTS, band, empty_columns, line, line_indices
 from .specs import GUIDE, OKABE_ITO, OUTAGE, TEXT, Spec, specs
 
@@ -211,22 +211,38 @@ class Figures:
         self._edges = (Node.frame.top, Node.frame.bottom)
         self._handles = BoxAnnotation().handles  # Bokeh's default handles, made once (never shown)
         self._overlays: dict[str, list[GlyphRenderer]] = {}  # figure key -> its overlay's renderers
-        self.overlay_on: set[str] = set()  #: figure keys whose smoother overlay is shown
+        self.overlay_on: set[str] = set()  #: figure ids whose smoother overlay is shown
+        self._download = download_callback()  # one callback for every figure's download action
 
-    def figure(self, key: str):
-        """The figure ``key``, made on first call (thread-safe; the same object afterwards)."""
+    def figure(self, key: str, copy: str = ""):
+        """The figure ``key``, made on first call (thread-safe; the same object afterwards).
+
+        ``copy``: a second figure of the same spec on the same sources (the Lab tab's, which
+        shows a figure beside its step while the full tab keeps its own), known to the other
+        methods as the figure id ``"<key>@<copy>"`` (:meth:`figure_id`); an update of the
+        sources draws both."""
+        fid = self.figure_id(key, copy)
         with self._lock:
-            fig = self.figures.get(key)
+            fig = self.figures.get(fid)
             if fig is None:
-                fig = self.figures[key] = self._make(self._by_key[key])
+                fig = self.figures[fid] = self._make(self._by_key[key], fid)
             return fig
+
+    @staticmethod
+    def figure_id(key: str, copy: str = "") -> str:
+        """The id of figure ``key``'s ``copy`` (:meth:`figure`): the key itself for the original."""
+        return f"{key}@{copy}" if copy else key
+
+    def _spec(self, fid: str) -> Spec:
+        """The spec of figure id ``fid`` (a key, or a copy's ``"<key>@<copy>"``)."""
+        return self._by_key[fid.partition("@")[0]]
 
     def _axis(self, cls, label: str, ticking) -> LinearAxis:
         return cls(axis_label=label, ticker=ticking[0], formatter=ticking[1], major_label_policy=self._labels,
                    axis_label_text_font_size="11px", axis_label_text_font_style="normal",
                    axis_label_text_color=TEXT, major_label_text_color=TEXT)
 
-    def _make(self, sp: Spec) -> Plot:
+    def _make(self, sp: Spec, fid: str) -> Plot:
         ticking = self._log if sp.y_log else self._linear
         hover = HoverTool(tooltips=[("series", "$name"), ("t", "@t{0.000} s"),
                                     ("value", f"@y{{0.0000[0000]}}{sp.unit_suffix}")])
@@ -234,7 +250,8 @@ class Figures:
                    y_scale=LogScale() if sp.y_log else LinearScale(), height=sp.height,
                    sizing_mode="stretch_width", min_border_left=60, name=f"fig_{sp.key}",
                    title=Title(text=sp.title, text_font_size="12px", text_color=TEXT),
-                   toolbar=Toolbar(tools=[BoxZoomTool(), PanTool(), ResetTool(), SaveTool(), hover],
+                   toolbar=Toolbar(tools=[download_tool(self._download), BoxZoomTool(), PanTool(),
+                                          ResetTool(), hover],
                                    logo=None, active_drag=None))
         fig.add_layout(self._axis(LinearAxis, "t (s)", self._linear), "below")
         fig.add_layout(self._axis(LogAxis if sp.y_log else LinearAxis, sp.ylabel, ticking), "left")
@@ -251,14 +268,14 @@ class Figures:
         for value in sp.spans:
             fig.add_layout(Span(location=value, dimension="width", line_color=GUIDE, line_dash="dashed",
                                 line_width=1))
-        self._boxes[sp.key] = []
-        self._place_boxes(sp.key, fig)
+        self._boxes[fid] = []
+        self._place_boxes(fid, fig)
         # outside the data area ("above"): it never hides a curve
         fig.add_layout(Legend(items=items, click_policy="hide", orientation="horizontal", location="top_left",
                               ncols=_legend_columns(items),
                               label_text_font_size="10px", label_text_color=TEXT, glyph_height=12,
                               glyph_width=16, spacing=8, padding=2, margin=0, border_line_alpha=0), "above")
-        fig.html_attributes = {"role": "figure", "aria-label": self._summary(sp)}
+        fig.html_attributes = {"role": "figure", "aria-label": self._summary(sp, fid)}
         return fig
 
     def _renderer(self, g) -> GlyphRenderer:
@@ -280,7 +297,7 @@ class Figures:
 
     def overlay_sources(self, figure_keys) -> list[str]:
         """The source keys of the smoother overlay of figures ``figure_keys``, in order."""
-        return list(dict.fromkeys(g.source for fk in figure_keys for g in self._by_key[fk].overlay))
+        return list(dict.fromkeys(g.source for fk in figure_keys for g in self._spec(fk).overlay))
 
     def show_overlay(self, figure_keys, on: bool) -> None:
         """Show (``on``) or hide the smoother overlay of figures ``figure_keys`` (made figures
@@ -289,10 +306,10 @@ class Figures:
         band goes after the figure's own bands (under every line), the line on top; the
         figures' text alternatives follow."""
         new = [self.figures[k] for k in figure_keys if on and k in self.figures and k not in self._overlays
-               and self._by_key[k].overlay]
+               and self._spec(k).overlay]
         with self._lock, _frozen(new):  # new models: one recompute of the document's, not one per change
             for key in figure_keys:
-                sp, fig = self._by_key[key], self.figures.get(key)
+                sp, fig = self._spec(key), self.figures.get(key)
                 if fig is None or not sp.overlay or (key in self.overlay_on) == on:
                     continue
                 made = self._overlays.get(key)
@@ -307,7 +324,7 @@ class Figures:
                     self.overlay_on.add(key)
                 else:
                     self.overlay_on.discard(key)
-                fig.html_attributes = {"role": "figure", "aria-label": self._summary(sp)}
+                fig.html_attributes = {"role": "figure", "aria-label": self._summary(sp, key)}
 
     def _add_overlay(self, sp: Spec, fig: Plot) -> list[GlyphRenderer]:
         made = [self._renderer(g) for g in sp.overlay]
@@ -367,9 +384,9 @@ class Figures:
                 for key, fig in self.figures.items():
                     self._place_boxes(key, fig)
             for key, fig in self.figures.items():
-                sp = self._by_key[key]
+                sp = self._spec(key)
                 if outages is not None or any(g.source in changed for g in sp.drawn(key in self.overlay_on)):
-                    text = self._summary(sp)
+                    text = self._summary(sp, key)
                     if fig.html_attributes.get("aria-label") != text:
                         fig.html_attributes = {"role": "figure", "aria-label": text}
 
@@ -380,10 +397,10 @@ class Figures:
         For a screen reader (the figure element's ``aria-label`` already holds it) or a
         visually hidden paragraph beside the figure; plain text, one paragraph.
         """
-        return self._summary(self._by_key[key])
+        return self._summary(self._spec(key), key)
 
-    def _summary(self, sp: Spec) -> str:
-        overlay = sp.key in self.overlay_on
+    def _summary(self, sp: Spec, fid: str) -> str:
+        overlay = fid in self.overlay_on
         parts = [sp.describe(overlay)]
         t_done = False
         for g in sp.drawn(overlay):
@@ -413,6 +430,6 @@ class Figures:
         """The source keys the figures ``figure_keys`` draw, in order, without repeats."""
         out: dict[str, None] = {}
         for fk in figure_keys:
-            for g in self._by_key[fk].glyphs:
+            for g in self._spec(fk).glyphs:
                 out[g.source] = None
         return list(out)

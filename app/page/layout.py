@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import panel as pn
 
+from ..figures.download import DOWNLOAD_SCRIPT
 from ..server.internals import bokehjs_patches
 from ..views.common import markdown
 from ..views.texts import INTRO
@@ -66,6 +67,7 @@ _HEADER = ("<h1 style='margin:4px 0;font-size:1.35em'>inscore: INS + Kalman filt
 #:   or Space opens the focused header and Left/Right move to the next one (WAI-ARIA tabs keys);
 #: - after ``bokeh.min.js``, the page's BokehJS patches (:func:`app.server.internals.bokehjs_patches`),
 #:   which make a slider move paint sooner (``benchmarks/dashboard_latency.py`` measures it).
+#: - the figures' downloads (:data:`app.figures.download.DOWNLOAD_SCRIPT`: PNG, SVG, CSV).
 PAGE_TEMPLATE = """{% block preamble %}{{ super() }}
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <script>
@@ -109,7 +111,7 @@ document.addEventListener("keydown", function (e) {
 </script>
 {% endblock %}
 {% block postamble %}{{ super() }}
-{% raw %}""" + bokehjs_patches() + """{% endraw %}
+{% raw %}""" + bokehjs_patches() + DOWNLOAD_SCRIPT + """{% endraw %}
 {% endblock %}"""
 
 

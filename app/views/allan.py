@@ -28,6 +28,7 @@ from bokeh.plotting import figure
 import inscore
 from inscore.caches import ByteLRU, nbytes_of, sized_lru_cache
 
+from ..figures.download import with_download
 from ..figures.specs import OKABE_ITO
 from ..server.scheduler import run_pool
 from ..server.upload import MAX_UPLOAD_BYTES, UPLOAD_PATH, accept_uploads
@@ -136,7 +137,8 @@ class AllanView(TabView):
             f = figure(title=title, x_axis_type="log", y_axis_type="log", height=400,
                        sizing_mode="stretch_width", min_width=300,
                        x_axis_label="averaging time tau (s)", y_axis_label=f"Allan deviation ({unit})",
-                       tools="pan,wheel_zoom,box_zoom,reset,save")
+                       tools="pan,wheel_zoom,box_zoom,reset")
+            with_download(f)  # PNG, SVG, the data drawn as CSV
             s = {n: ColumnDataSource({"tau": [], "adev": []}) for n in
                  ("sim", "sim10", "cf", "white", "one", "ds", "rec", "fit")}
             s["ds"].data = {"tau": [], "adev": [], "label": []}

@@ -29,6 +29,7 @@ import inscore
 from inscore.sweep import FIELDS
 
 from ...figures.common import ROW_CSS
+from ...figures.download import with_download
 from ..inputs import CheckBox, NumberBox, bind
 from ..messages import bind_pane
 
@@ -114,7 +115,7 @@ class SweepHeatmaps:
         return self.rmse_figure, self.consistency_figure
 
     def _heatmap(self, col: str, mapper, bar_title: str):
-        fig = figure(height=360, sizing_mode="stretch_width", min_width=260, tools="tap,reset,save",
+        fig = figure(height=360, sizing_mode="stretch_width", min_width=260, tools="tap,reset",
                      toolbar_location="right",
                      x_range=(-0.5, 0.5), y_range=(-0.5, 0.5))
         fig.rect(x="i", y="j", width=1, height=1, source=self.source,
@@ -124,6 +125,7 @@ class SweepHeatmaps:
         fig.text(x="i", y="j", text=f"{col}_txt", source=self.source, text_align="center",
                  text_baseline="middle", text_font_size="8pt", text_color=f"{col}_tc")
         fig.add_layout(ColorBar(color_mapper=mapper, title=bar_title, ticker=BasicTicker()), "right")
+        with_download(fig)  # PNG, SVG, the cells drawn as CSV
         fig.add_tools(HoverTool(tooltips=[
             ("x", "@xv"), ("y", "@yv"), ("status", "@state"), ("RMSE", "@rmse{0.000g}"),
             ("NEES mean", "@nees_mean{0.00} (5 when consistent)"),
