@@ -219,8 +219,10 @@ class Figures:
 
         ``copy``: a second figure of the same spec on the same sources (the Lab tab's, which
         shows a figure beside its step while the full tab keeps its own), known to the other
-        methods as the figure id ``"<key>@<copy>"`` (:meth:`figure_id`); an update of the
-        sources draws both."""
+        methods as the figure id ``"<key>@<copy>"`` (:meth:`figure_id`, which ``key`` may be
+        too); an update of the sources draws both."""
+        if "@" in key:  # a figure id
+            key, _, copy = key.partition("@")
         fid = self.figure_id(key, copy)
         with self._lock:
             fig = self.figures.get(fid)

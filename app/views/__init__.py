@@ -83,6 +83,28 @@ class TabView:
     #: tab first opens (:mod:`app.page.lazymath`).
     math: bool = False
 
+    @property
+    def key(self) -> str:
+        """The tab's short name: its module's (``estimates``, ``truth``, ``lab``...), as the lab
+        file's figure names (``"<key>.<figure>"``) and the page's ``?tab=`` key write it."""
+        return type(self).__module__.rsplit(".", 1)[-1]
+
+    def figure_names(self) -> tuple[str, ...]:
+        """The figures of this tab that a lab step may show beside its text (:mod:`app.views.lab`);
+        none by default."""
+        return ()
+
+    def figure_pane(self, name: str) -> Any:
+        """The pane of figure ``name`` (of :meth:`figure_names`), once built; a tab of
+        :mod:`app.figures.plots` figures (:class:`app.views.figures.FigureView`) has none: the
+        lab draws its own copies of them."""
+        raise KeyError(name)
+
+    def lab_build(self, ctx: TabContext) -> Any:
+        """Build what the lab shows of this tab (its figures): :meth:`build` by default; a tab
+        whose build does more than its figures (an upload endpoint) builds less."""
+        return self.build(ctx)
+
     def build(self, ctx: TabContext) -> Any:
         """Make the tab's content (a Panel viewable); called once, on the document thread."""
         raise NotImplementedError

@@ -123,13 +123,58 @@ class AllanView(TabView):
         "phyphox or Sensor Logger, upload the export (its zip, or the Accelerometer and "
         "Gyroscope CSVs) and see which grade it is.")
 
-    def build(self, ctx: TabContext):
+    def figure_names(self) -> tuple[str, ...]:
+        """The lab's names of the two figures: ``accel`` and ``gyro``."""
+        return tuple(key for key, _, _ in _SENSORS)
+
+    def figure_pane(self, name: str):
+        """The pane of figure ``name`` (once built)."""
+        return self._panes[name]
+
+    def lab_build(self, ctx: TabContext):
+        """The two figures only, for a lab step: no recording length (the hour), no upload (the
+        session's uploads stay the tab's)."""
+        self._start(ctx)
+        self._figures()
+        self.summary = self.fit_out = None
+        return None
+
+    def _start(self, ctx: TabContext) -> None:
         self._ctx = ctx
         #: the last upload: {"name", "size", "gen", "state": "fitting"|"done"|"error", "fits", "error"}
         self._upload: dict | None = None
         self._gen = 0
         self._lock = threading.Lock()
         self._duration = LENGTHS["1 hour"]
+
+    def build(self, ctx: TabContext):
+        self._start(ctx)
+        figs = self._figures()
+        self.length = pn.widgets.Select(label="recording length", options=list(LENGTHS),
+                                        value="1 hour", width=160)
+        self.length.param.watch(self._on_length, "value")
+        doc = pn.state.curdoc
+        sc = getattr(doc, "session_context", None) if doc is not None else None
+        self._doc = doc if sc is not None else None
+        self.upload = UploadInput(
+            label=f"Still recording to fit (phyphox or Sensor Logger export: zip or CSV, or "
+                  f"t,a,omega CSV), up to {UPLOAD_LIMIT_BYTES / 1e6:g} MB",
+            accept=".csv,.txt,.zip", limit=UPLOAD_LIMIT_BYTES, url=self._upload_url(sc),
+            session_id=str(sc.id) if sc is not None else "", sizing_mode="stretch_width")
+        if self._doc is not None:
+            accept_uploads(self._doc, self.receive_upload)
+        self.summary = markdown("", sizing_mode="stretch_width")
+        self.fit_out = message_pane(html(  # the upload's name and contents: escaped text
+            "Upload a still recording: phyphox's or Sensor Logger's export (the zip, or its "
+            "Accelerometer and Gyroscope CSV), or columns t,a,omega, up to "
+            f"{UPLOAD_LIMIT_BYTES / 1e6:g} MB; longer ones: inscore fit-sensor FILE."), name="upload")
+        return pn.Column(pn.Row(self.length, self.summary, sizing_mode="stretch_width"),
+                         pn.FlexBox(*figs, sizing_mode="stretch_width"),
+                         markdown("**Fit a sensor from a recording**"),
+                         self.upload, self.fit_out, sizing_mode="stretch_width")
+
+    def _figures(self) -> list:
+        """The two log-log figures and their sources (``_src``, ``_box``, ``_panes``); their panes."""
         self._src: dict[str, ColumnDataSource] = {}
         self._box: dict[str, BoxAnnotation] = {}
         figs = []
@@ -167,28 +212,8 @@ class AllanView(TabView):
             leg.spacing, leg.margin, leg.padding = 0, 4, 4
             self._src[key], self._box[key] = s, box
             figs.append(pn.pane.Bokeh(f, sizing_mode="stretch_width", min_width=300))
-        self.length = pn.widgets.Select(label="recording length", options=list(LENGTHS),
-                                        value="1 hour", width=160)
-        self.length.param.watch(self._on_length, "value")
-        doc = pn.state.curdoc
-        sc = getattr(doc, "session_context", None) if doc is not None else None
-        self._doc = doc if sc is not None else None
-        self.upload = UploadInput(
-            label=f"Still recording to fit (phyphox or Sensor Logger export: zip or CSV, or "
-                  f"t,a,omega CSV), up to {UPLOAD_LIMIT_BYTES / 1e6:g} MB",
-            accept=".csv,.txt,.zip", limit=UPLOAD_LIMIT_BYTES, url=self._upload_url(sc),
-            session_id=str(sc.id) if sc is not None else "", sizing_mode="stretch_width")
-        if self._doc is not None:
-            accept_uploads(self._doc, self.receive_upload)
-        self.summary = markdown("", sizing_mode="stretch_width")
-        self.fit_out = message_pane(html(  # the upload's name and contents: escaped text
-            "Upload a still recording: phyphox's or Sensor Logger's export (the zip, or its "
-            "Accelerometer and Gyroscope CSV), or columns t,a,omega, up to "
-            f"{UPLOAD_LIMIT_BYTES / 1e6:g} MB; longer ones: inscore fit-sensor FILE."), name="upload")
-        return pn.Column(pn.Row(self.length, self.summary, sizing_mode="stretch_width"),
-                         pn.FlexBox(*figs, sizing_mode="stretch_width"),
-                         markdown("**Fit a sensor from a recording**"),
-                         self.upload, self.fit_out, sizing_mode="stretch_width")
+        self._panes = dict(zip(self.figure_names(), figs, strict=True))
+        return figs
 
     @staticmethod
     def _upload_url(session_context) -> str:
@@ -301,6 +326,8 @@ class AllanView(TabView):
             for k in ("rec", "fit"):
                 src[k].data = ({c: np.asarray(v) for c, v in fit[k].items()} if fit
                                else {"tau": [], "adev": []})
+        if self.summary is None:  # the lab's figures only (lab_build)
+            return
         self.summary.object = payload["summary"]
         up = payload.get("upload") or {}
         if payload["fit_error"]:

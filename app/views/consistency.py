@@ -30,6 +30,8 @@ TEXT = (
     "band and the RMSE rises above the predicted σ: the filter is overconfident."
 )
 DEFAULT_RUNS = 50
+#: The figures' names for a lab step (``consistency.nees`` ...).
+FIGURE_NAMES = ("nees", "nis", "rmse")
 #: Seed of the Monte Carlo (run i uses SeedSequence(MC_SEED).spawn(N)[i]).
 MC_SEED = 0
 
@@ -82,9 +84,18 @@ class ConsistencyView(TabView):
         for g in figs:
             g.legend.click_policy = "hide"
         self.summary = markdown("", sizing_mode="stretch_width")
+        self._panes = {n: pn.pane.Bokeh(g, sizing_mode="stretch_width")
+                       for n, g in zip(FIGURE_NAMES, figs, strict=True)}
         return pn.Column(pn.Row(self.runs_slider, self.state_select, sizing_mode="stretch_width"),
-                         self.summary, *(pn.pane.Bokeh(g, sizing_mode="stretch_width") for g in figs),
-                         sizing_mode="stretch_width")
+                         self.summary, *self._panes.values(), sizing_mode="stretch_width")
+
+    def figure_names(self) -> tuple[str, ...]:
+        """The lab's names of the three figures: NEES, NIS, the RMSE against sigma."""
+        return FIGURE_NAMES
+
+    def figure_pane(self, name: str):
+        """The pane of figure ``name`` (once built)."""
+        return self._panes[name]
 
     def _on_runs(self, event) -> None:
         self.runs = int(event.new)

@@ -38,6 +38,10 @@ class FigureView(TabView):
         """Every figure key of this tab, in order."""
         return [k for row in self.rows for k in row]
 
+    def figure_names(self) -> tuple[str, ...]:
+        """The figures a lab step may show: every figure key of the tab."""
+        return tuple(k for row in type(self).rows for k in row)
+
     def source_keys(self) -> list[str]:
         """The source keys this tab's figures draw (available once built)."""
         return self.ctx.figs.sources_of(self.figure_keys())

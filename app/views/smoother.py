@@ -45,6 +45,10 @@ def rmse_table(sim, est, sm) -> str:
     return "\n".join(rows)
 
 
+#: The figures' names for a lab step (``smoother.estimate``, ``smoother.error``).
+FIGURE_NAMES = ("estimate", "error")
+
+
 class SmootherView(TabView):
     """Smoothed estimate and error with +-2 sigma over the filter's, and the RMSE table."""
 
@@ -88,10 +92,19 @@ class SmootherView(TabView):
             f.legend.click_policy = "hide"
             self.figs.append(f)
         self.table = markdown("", sizing_mode="stretch_width")
-        return pn.Column(self.select,
-                         *(pn.pane.Bokeh(f, sizing_mode="stretch_width") for f in self.figs),
+        self._panes = {n: pn.pane.Bokeh(f, sizing_mode="stretch_width")
+                       for n, f in zip(FIGURE_NAMES, self.figs, strict=True)}
+        return pn.Column(self.select, *self._panes.values(),
                          markdown("### RMSE of the filter and of the smoother"), self.table,
                          sizing_mode="stretch_width")
+
+    def figure_names(self) -> tuple[str, ...]:
+        """The lab's names of the two figures: the estimates and the errors."""
+        return FIGURE_NAMES
+
+    def figure_pane(self, name: str):
+        """The pane of figure ``name`` (once built)."""
+        return self._panes[name]
 
     def _on_state(self, event) -> None:
         self.state = int(event.new)
