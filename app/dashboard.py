@@ -19,7 +19,7 @@ import sys
 
 from app.server import serve
 
-__all__ = ["WORKER_COMMAND", "load_app", "main"]
+__all__ = ["WORKER_COMMAND", "lab_names", "load_app", "main"]
 
 #: How a worker of the router is started: this same server in a new interpreter.
 WORKER_COMMAND = (sys.executable, "-m", "app")
@@ -34,10 +34,19 @@ def load_app():
     return create_app
 
 
+def lab_names() -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The dashboard's tab titles and figure names, which the lab file's steps are checked
+    against at start (:func:`app.views.names.lab_names`: a plain table, no Panel)."""
+    from app.views.names import lab_names as names
+
+    return names()
+
+
 def main(argv: list[str] | None = None) -> int:
     """``inscore dashboard [FLAGS]``: run the server until interrupted; returns the exit code
-    (2 for a bad setting). See :mod:`app.server.serve` for the flags."""
-    return serve.main(argv, load_app, WORKER_COMMAND)
+    (2 for a bad setting or lab file: a step naming a tab or figure the dashboard does not
+    have is refused with its line). See :mod:`app.server.serve` for the flags."""
+    return serve.main(argv, load_app, WORKER_COMMAND, lab_names=lab_names)
 
 
 if __name__.startswith("bokeh"):  # pragma: no cover  (panel serve app/dashboard.py)
