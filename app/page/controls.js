@@ -22,12 +22,28 @@ function el(tag, attrs, text) {
 }
 
 export function render({ model }) {
-  const root = el("form", { class: "ic", "aria-label": "Parameters of the lab" });
-  root.addEventListener("submit", (e) => e.preventDefault());
-  const reset = el("button", { type: "button", class: "ic-reset" }, "Lab values");
-  reset.addEventListener("click", () => model.send_msg({ action: "reset" }));
-  root.append(reset);
-  const narrow = window.matchMedia("(max-width: 900px)").matches;
+  // compact: a lab step's few controls (no "Lab values", no sections); else the sidebar, which
+  // on a narrow screen is one closed section ("All controls") until opened: the page's
+  // figures come first on a phone, the controls open on demand.
+  const compact = !!model.compact;
+  const form = el("form", { class: compact ? "ic ic-compact" : "ic",
+    "aria-label": compact ? "This step's controls" : "Parameters of the lab" });
+  form.addEventListener("submit", (e) => e.preventDefault());
+  const wide = window.matchMedia("(min-width: 901px)");
+  const narrow = !wide.matches;
+  let root = form;
+  if (!compact) {
+    const drawer = el("details", { class: "ic-all" });
+    drawer.append(el("summary", { class: "ic-all-summary" }, "All controls"));
+    drawer.open = !narrow;
+    const keepOpen = () => { if (wide.matches) drawer.open = true; };
+    if (wide.addEventListener) wide.addEventListener("change", keepOpen);
+    drawer.append(form);
+    root = drawer;
+    const reset = el("button", { type: "button", class: "ic-reset" }, "Lab values");
+    reset.addEventListener("click", () => model.send_msg({ action: "reset" }));
+    form.append(reset);
+  }
   const rows = {};
 
   function send(name, value) {
@@ -156,9 +172,11 @@ export function render({ model }) {
   }
 
   for (const group of model.spec) {
-    const det = el("details", { class: "ic-group" });
-    det.open = !narrow || group.open_narrow;
-    det.append(el("summary", {}, group.title));
+    const det = el(compact ? "div" : "details", { class: "ic-group" });
+    if (!compact) {
+      det.open = !narrow || group.open_narrow;
+      det.append(el("summary", {}, group.title));
+    }
     for (const f of group.fields) {
       const box = el("div", { class: "ic-row", "data-name": f.name });
       det.append(box);
@@ -168,7 +186,7 @@ export function render({ model }) {
         rows[f.name].set(model[f.name]);
       });
     }
-    root.append(det);
+    form.append(det);
   }
 
   // Apply the server's state (side texts, disabled, hidden, ranges), touching only what

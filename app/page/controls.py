@@ -76,24 +76,26 @@ def _wire(f: Field) -> param.Parameter:
     return param.Parameter(list(f.default) if f.kind == "range" else f.default)
 
 
-def control_spec() -> list[dict]:
-    """The sidebar's sections and controls, from the parameter table (sent once per page)."""
-    out = []
-    for g in GROUPS:
-        fields = []
-        for f in (x for x in FIELDS.values() if x.group == g):
-            lo, hi = f.bounds if f.bounds is not None else (None, None)
-            if f.kind == "float" and f.scale == "log":
-                step = 0.01  # in log10
-            elif f.kind in ("float", "range"):
-                step = f.step if f.step is not None else (hi - lo) / 200
-            else:
-                step = 1
-            fields.append({"name": f.name, "kind": f.kind, "label": f.label, "unit": f.unit, "lo": lo,
-                           "hi": hi, "scale": f.scale, "slider_step": step, "help": f.help,
-                           "choices": list(choices(f.name))})
-        out.append({"name": g, "title": GROUP_TITLES[g], "fields": fields, "open_narrow": g == "imu"})
-    return out
+def _control(f: Field) -> dict:
+    lo, hi = f.bounds if f.bounds is not None else (None, None)
+    if f.kind == "float" and f.scale == "log":
+        step = 0.01  # in log10
+    elif f.kind in ("float", "range"):
+        step = f.step if f.step is not None else (hi - lo) / 200
+    else:
+        step = 1
+    return {"name": f.name, "kind": f.kind, "label": f.label, "unit": f.unit, "lo": lo, "hi": hi,
+            "scale": f.scale, "slider_step": step, "help": f.help, "choices": list(choices(f.name))}
+
+
+def control_spec(names: list[str] | tuple[str, ...] | None = None) -> list[dict]:
+    """The sidebar's sections and controls, from the parameter table (sent once per page);
+    ``names``: those fields only, in that order, as one section (a lab step's controls)."""
+    if names is not None:
+        return [{"name": "step", "title": "", "fields": [_control(FIELDS[n]) for n in names],
+                 "open_narrow": True}]
+    return [{"name": g, "title": GROUP_TITLES[g], "open_narrow": g == "imu",
+             "fields": [_control(f) for f in FIELDS.values() if f.group == g]} for g in GROUPS]
 
 
 _CSS = """
@@ -101,7 +103,11 @@ _CSS = """
 .ic { margin: 0; padding: 0 6px 6px 6px; }
 .ic-reset { width: 100%; min-height: 32px; margin: 6px 0; font: inherit; font-weight: 600; color: #fff;
   background: #0b5cad; border: 1px solid #0b5cad; border-radius: 4px; cursor: pointer; }
+.ic-all > summary { font-weight: 700; min-height: 36px; display: flex; align-items: center; padding: 2px 8px;
+  cursor: pointer; border-bottom: 1px solid #ccc; }
+@media (min-width: 901px) { .ic-all > summary { display: none; } }
 .ic-group { border-top: 1px solid #ccc; padding: 2px 0 4px 0; }
+.ic-compact .ic-group { border-top: 0; }
 .ic-group > summary { font-weight: 600; padding: 4px 0; cursor: pointer; }
 .ic-row { padding: 3px 2px 4px 2px; }
 .ic-head { display: flex; justify-content: space-between; align-items: baseline; gap: 8px; }
@@ -131,6 +137,9 @@ def _sidebar_params() -> dict[str, Any]:
     params: dict[str, Any] = {f.name: _wire(f) for f in FIELDS.values()}
     params.update(
         spec=param.List(default=[], doc="Sections and controls (control_spec()), sent once."),
+        compact=param.Boolean(default=False, constant=True, doc=(
+            "A lab step's few controls: no 'Lab values' button, no sections (control_spec(names)). "
+            "Else the sidebar, one closed section on a narrow screen until opened.")),
         state=param.Dict(default={}, doc=(
             "What follows the values, sent as one property (one patch, one redraw in the page): "
             "side (each control's side text), datasheet (q1..q4 in datasheet units), "
