@@ -1,7 +1,7 @@
 """Cost of the Allan view (an hour-long still recording at h and at h/10, ADEV, closed form) and
 of fitting a long real recording (a 6-hour still recording at 100 Hz, as files).
 
-    python benchmarks/allan.py                   # both parts (a few minutes)
+    python benchmarks/allan.py                   # both parts
     python benchmarks/allan.py --quick           # 5 repetitions of the view
     python benchmarks/allan.py --only recording  # the 6-hour recording alone
     python benchmarks/allan.py --write-results   # and rewrite its section of benchmarks/RESULTS.md

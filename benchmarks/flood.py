@@ -48,11 +48,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]  # benchmarks.load; support (tests/support)
 
-from deploy_helpers import ServerProcess  # noqa: E402
 from machine import speed_line  # noqa: E402
 from support import flood as F  # noqa: E402
+from support.server import ServerProcess  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "RESULTS.md"
 SECTION = "## Floods (benchmarks/flood.py)"

@@ -25,8 +25,8 @@ from __future__ import annotations
 import os
 
 import pytest
-from deploy_helpers import ServerProcess, worker_processes
 from support import flood as F
+from support.server import ServerProcess, worker_processes
 
 pytestmark = pytest.mark.slow
 

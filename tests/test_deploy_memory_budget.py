@@ -16,8 +16,9 @@ import re
 import time
 
 import pytest
-from deploy_helpers import BokehClient, ServerProcess, run, worker_processes
+from support.client import BokehClient, run
 from support.flood import wait_for_prepared_pages
+from support.server import ServerProcess, worker_processes
 
 from app.page.results import DASHBOARD_MAX_STEPS
 
@@ -50,7 +51,7 @@ async def _ask(c: BokehClient, values: dict, timeout: float) -> tuple[str, str]:
     """Send ``values`` as one change of the sidebar; ``("drawn", "")`` once data of it arrive,
     ``("refused", sentence)`` once an alert names the run's memory."""
     n = len(c.messages)
-    await c.patch(c._sidebar().id, values)
+    await c.patch(c.sidebar().id, values)
 
     def outcome(msg):
         return c.is_data_patch(msg) or any(REFUSAL.search(t) for t in c.texts_since(c.messages.index(msg)))
