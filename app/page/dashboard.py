@@ -47,7 +47,7 @@ from ..server.scheduler import LatestWins
 from ..server.session import register, set_nodelay
 from ..views import messages
 from ..views.registry import make_tabs
-from .controls import WIDGET_NAMES, Sidebar, coerce, control_state, side_labels, wire_values
+from .controls import WIDGET_NAMES, Sidebar, coerce, control_spec, control_state, side_labels, wire_values
 from .grades import datasheet_texts, grade_texts
 from .layout import make_layout
 from .links import Link
@@ -95,8 +95,10 @@ class Dashboard(pn.viewable.Viewer):
         self.runs_drawn = 0                    # runs drawn (a new serial on screen)
         self.figs = plots.Figures(nees_bounds=inscore.chi2_bounds(5), nis_bounds=inscore.chi2_bounds(2))
         self.views = list(make_tabs() if tabs is None else tabs)
+        self._step_controls: list[Sidebar] = []  # a lab step's controls (controls_of), kept in line
         self.tabset = TabSet(self.views, self.figs, refresh=self._request, load=self.load,
-                             current=self.current, served=served)
+                             current=self.current, change=self.change, controls=self.controls_of,
+                             served=served)
         self.tabs = self.tabset.widget
         _, url_errors = self.link.apply()  # no watcher yet: the first run below is the one
         self.controls = Sidebar(on_reset=self.reset, **wire_values(self.state.values()))
@@ -138,6 +140,10 @@ class Dashboard(pn.viewable.Viewer):
         :meth:`SessionState.snapshot`)."""
         values = self.state.values(wait)
         self.controls.show_values({n: values[n] for n in names})
+        for c in self._step_controls:
+            mine = [n for n in names if n in c.fields]
+            if mine:
+                c.show_values({n: values[n] for n in mine})
 
     def _on_control(self, *events) -> None:
         """Values from the page: validate each, write the good ones into the state (one change),
@@ -180,8 +186,9 @@ class Dashboard(pn.viewable.Viewer):
                 texts[key] = (f"filter {key[0].upper()} = {f:.3g} x its own "
                               f"({', '.join(f'{x:.3g}' for x in own)}), not the truth's")
         state = {"side": texts, "datasheet": datasheet_texts(v), **control_state(v)}
-        if state != self.controls.state:
-            self.controls.state = state
+        for c in (self.controls, *self._step_controls):
+            if state != c.state:
+                c.state = state
 
     # ------------------------------------------------------------------ runs
     def current(self) -> tuple[inscore.Scenario, inscore.Tuning]:
@@ -323,6 +330,40 @@ class Dashboard(pn.viewable.Viewer):
     def reset(self) -> None:
         """Set every value back to the lab's ("Lab values")."""
         self.state.reset()
+
+    def change(self, values: dict[str, Any], reset: bool = False) -> list[str]:
+        """Set field ``values`` as the sidebar would (each validated with :func:`coerce`, the
+        grade rule applied) in one change, one run; ``reset``: every other field at the lab's
+        value and the extras emptied, in the same change (the Lab tab's "Set up this step").
+        Returns one sentence per value refused (the others are set)."""
+        good, errors = {}, []
+        for k, v in values.items():
+            if k not in FIELDS:
+                errors.append(f"{k} is not a setting of the dashboard.")
+                continue
+            try:
+                good[k] = coerce(k, v)
+            except InscoreValueError as exc:
+                errors.append(str(exc))
+        if reset:
+            defaults = {k: self.state.param[k].default for k in URL_PARAMS}
+            self.state.change({**defaults, **good}, base=inscore.Scenario(), tuning_base=inscore.Tuning(),
+                              more_outages=())
+        elif good:
+            self.state.change(good)
+        return errors
+
+    def controls_of(self, names) -> Sidebar:
+        """The session's controls of fields ``names`` only, beside a lab step: the sidebar's
+        inputs, validation and side texts, kept in line with the state as the sidebar is."""
+        names = [n for n in dict.fromkeys(names) if n in FIELDS]
+        values = self.state.values()
+        c = Sidebar(spec=control_spec(names), compact=True, **wire_values({n: values[n] for n in names}))
+        c.fields = frozenset(names)
+        c.state = self.controls.state
+        c.param.watch(self._on_control, names)
+        self._step_controls.append(c)
+        return c
 
     def load(self, scenario: inscore.Scenario, tuning: inscore.Tuning | None = None) -> None:
         """Set the state from an engine ``scenario`` and ``tuning`` (the Explore tab).

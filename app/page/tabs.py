@@ -10,7 +10,8 @@ one it shows, and a figure source takes a run's series only if that run is newer
 it shows (:meth:`TabSet.push`; run serials grow with every run).
 
 Each view gets a :class:`Context` (:class:`app.views.TabContext`): the session's figures,
-``push``, ``rerun``, and the session's ``load`` and ``current`` (the Explore tab).
+``push``, ``rerun``, the session's ``load`` and ``current`` (the Explore tab), and ``change``,
+``controls`` and ``open`` (the Lab tab).
 """
 
 from __future__ import annotations
@@ -36,10 +37,14 @@ class Context:
     """What the session offers one view (it meets :class:`app.views.TabContext`)."""
 
     def __init__(self, tabs: TabSet, load: Callable[..., None],
-                 current: Callable[[], tuple[inscore.Scenario, inscore.Tuning]]):
+                 current: Callable[[], tuple[inscore.Scenario, inscore.Tuning]],
+                 change: Callable[..., list[str]] | None = None,
+                 controls: Callable[[Sequence[str]], Any] | None = None):
         self._tabs = tabs
         self._load = load
         self._current = current
+        self._change = change
+        self._controls = controls
         self.figs: Figures = tabs.figs
 
     def rerun(self) -> None:
@@ -58,6 +63,25 @@ class Context:
         """The scenario and tuning on screen."""
         return self._current()
 
+    def change(self, values: dict[str, Any], reset: bool = False) -> list[str]:
+        """Set the session's field ``values`` (each validated as the sidebar's; ``reset``: every
+        other value back to the lab's first) in one change, one run; returns a sentence for each
+        value refused (the Lab tab's "Set up this step")."""
+        if self._change is None:
+            raise NotImplementedError("this session offers no change()")
+        return self._change(values, reset=reset)
+
+    def controls(self, names: Sequence[str]) -> Any:
+        """The session's own controls of fields ``names`` (values, validation and side texts as
+        the sidebar's), for a view to show beside its content (a lab step's)."""
+        if self._controls is None:
+            raise NotImplementedError("this session offers no controls()")
+        return self._controls(names)
+
+    def open(self, title: str) -> None:
+        """Open the tab of ``title``, as a click on its header does."""
+        self._tabs.open(title)
+
 
 class TabSet:
     """The views of one session as the page's tabs.
@@ -74,6 +98,9 @@ class TabSet:
     load, current : callable
         The session's ``load(scenario, tuning)`` and ``current() -> (scenario, tuning)``,
         offered to the views.
+    change, controls : callable, optional
+        The session's ``change(values, reset=False) -> [sentence, ...]`` and ``controls(names)``
+        (:meth:`Context.change`, :meth:`Context.controls`: the Lab tab's).
     served : bool
         A server's session: a tab whose build or prepare raises is logged (its build shows one
         sentence instead) and never takes the page down; outside a server (a test) it raises.
@@ -89,14 +116,15 @@ class TabSet:
 
     def __init__(self, views: Sequence[TabView], figs: Figures, *, refresh: Callable[[], None],
                  load: Callable[..., None], current: Callable[[], tuple[inscore.Scenario, inscore.Tuning]],
-                 served: bool = False):
+                 change: Callable[..., list[str]] | None = None,
+                 controls: Callable[[Sequence[str]], Any] | None = None, served: bool = False):
         self.views = list(views)
         self.figs = figs
         self.refresh = refresh
         self.served = served
         self.widget = tab_widget(self.views)
         self.active = 0
-        self.contexts = [Context(self, load, current) for _ in self.views]
+        self.contexts = [Context(self, load, current, change, controls) for _ in self.views]
         self._built: set[int] = set()
         self._build_lock = threading.Lock()
         self._pending: dict[int, Any] = {}  # tab -> its content, appended with its first payload

@@ -16,6 +16,7 @@ __all__ = ["FIGURES", "TAB_TITLES", "figure_names", "lab_names"]
 #: Tab key -> title, in the dashboard's order (:data:`app.views.registry.TABS`).
 TAB_TITLES = {
     "estimates": "Estimates (Fig. 6-9)",
+    "lab": "Lab",
     "truth": "Truth and sensors (Fig. 1-5)",
     "errors": "Errors and consistency",
     "ins": "INS drift and outages",
@@ -28,7 +29,6 @@ TAB_TITLES = {
     "consistency": "Consistency",
     "allan": "Allan deviation",
     "explore": "Explore",
-    "lab": "Lab",
 }
 
 #: Tab key -> the figures of that tab a lab step may show.

@@ -17,6 +17,7 @@ from .explore import ExploreTab
 from .gain import GainView
 from .innovations import InnovationsView
 from .ins import InsView
+from .lab import LabView
 from .model import ModelView
 from .smoother import SmootherView
 from .step import StepView
@@ -27,6 +28,7 @@ __all__ = ["TABS", "make_tabs"]
 #: The tabs of a new dashboard, left to right.
 TABS: tuple[type[TabView], ...] = (
     EstimatesView,
+    LabView,
     TruthView,
     ErrorsView,
     InsView,
