@@ -93,3 +93,100 @@ def test_the_pages_copy_of_the_lab_renders_every_text_and_hides_which_option_is_
     kinds = {q["kind"] for s in model["steps"] for q in s["questions"]}
     assert kinds == {"numeric", "prediction", "choice"}
     assert lab_model(SHIPPED) is model  # made once per lab
+
+
+# --------------------------------------------------------------------------- the tab in a session
+@pytest.fixture(scope="module")
+def session():
+    """A dashboard (no server) with its Lab tab open; the messages it sends to the page."""
+    from app.page.dashboard import Dashboard
+
+    d = Dashboard()
+    i = [v.title for v in d.views].index("Lab")
+    assert i not in d.tabset._built  # a page that does not open the tab does not build it
+    d.open_tab(i)
+    view = d.views[i]
+    sent: list[dict] = []
+    view.panel.send = sent.append
+    return d, view, sent
+
+
+def _answer(view, step_id, question_id, answer, action="check"):
+    view._on_msg({"action": action, "step": step_id, "question": question_id, "answer": answer})
+
+
+def test_set_up_this_step_sets_every_value_of_the_step_in_one_run(session):
+    d, view, _ = session
+    d.set("q1", 0.05)
+    view.panel.step = "task2"
+    drawn = d.runs_drawn
+    view._on_msg({"action": "setup", "step": "task2"})
+    want = L.step_values(SHIPPED.step("task2").scenario)
+    assert d.runs_drawn == drawn + 1
+    assert d.last.values["h"] == want["h"] == 0.05 and d.last.values["q1"] == want["q1"]
+    assert view.panel.run["step"] == "task2" and view.panel.run["changed"] == []
+    assert ["h (s)", "0.05 s"] in view.panel.run["params"]
+    assert "inscore.simulate" in view.panel.run["snippet"]
+
+
+def test_a_numeric_answer_is_checked_against_the_sessions_own_run(session):
+    d, view, sent = session
+    view.panel.step = "task1"
+    view._on_msg({"action": "setup", "step": "task1"})
+    q = SHIPPED.step("task1").questions[1]  # final x: depends on the seed
+    expected = float(L.evaluate(q.answer, d.last))
+    _answer(view, "task1", q.id, f"{expected:.6g}")
+    assert sent[-1]["correct"] is True and sent[-1]["question"] == q.id
+    _answer(view, "task1", q.id, str(expected * 2))
+    assert sent[-1]["correct"] is False and "too high" in sent[-1]["message"]
+    d.set("seed", 7)  # the student's own run: another seed, another right answer
+    other = float(L.evaluate(q.answer, d.last))
+    assert other != pytest.approx(expected, rel=q.tolerance)
+    _answer(view, "task1", q.id, f"{expected:.6g}")
+    assert sent[-1]["correct"] is False
+    _answer(view, "task1", q.id, f"{other:.6g}")
+    assert sent[-1]["correct"] is True
+
+
+def test_a_choice_gets_its_options_feedback(session):
+    _, view, sent = session
+    q = SHIPPED.step("task1").questions[2]
+    for k, o in enumerate(q.options):
+        _answer(view, "task1", q.id, k)
+        assert sent[-1]["correct"] is o.correct and sent[-1]["message"] == o.feedback
+
+
+def test_a_prediction_makes_its_change_and_is_checked_on_the_run_after_it(session):
+    d, view, sent = session
+    view.panel.step = "task3"
+    view._on_msg({"action": "setup", "step": "task3"})
+    assert d.state.T1 == 0.5
+    q = SHIPPED.step("task3").questions[2]
+    _answer(view, "task3", q.id, q.options.index(next(o for o in q.options if o.text == "narrower")),
+            action="predict")
+    assert d.state.T1 == 5.0 and d.last.values["T1"] == 5.0
+    assert sent[-1]["question"] == q.id and sent[-1]["correct"] is False and sent[-1]["expected"] == "wider"
+
+
+def test_the_steps_controls_are_the_sessions(session):
+    d, view, _ = session
+    view.panel.step = "task3"
+    controls = view.control_box.objects[0]
+    assert [f["name"] for f in controls.spec[0]["fields"]] == ["q1", "q2", "T1"] and controls.compact
+    controls.send("q2", 0.32)  # as the page sends it: the state, the run and the sidebar follow
+    assert d.state.q2 == 0.32 and d.last.values["q2"] == 0.32 and d.controls.q2 == 0.32
+    d.set("q2", 0.08)
+    assert controls.q2 == 0.08
+    controls.send("q2", -1.0)  # refused as the sidebar refuses it
+    assert d.state.q2 == 0.08 and "q2" in d.error
+
+
+def test_a_message_the_page_could_not_have_sent_is_ignored(session):
+    d, view, sent = session
+    n, drawn = len(sent), d.runs_drawn
+    for msg in (None, [], "setup", {"action": "setup", "step": "nope"}, {"action": "check", "step": "task1"},
+                {"action": "check", "step": "task1", "question": "peak_a", "answer": {"x": 1}},
+                {"action": "check", "step": "task1", "question": "peak_a", "answer": True},
+                {"action": "predict", "step": "task1", "question": "peak_a", "answer": 0}):
+        view._on_msg(msg)
+    assert len(sent) == n and d.runs_drawn == drawn
