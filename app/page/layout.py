@@ -7,15 +7,18 @@ the controls above the figures (their sections folded, IMU open), each figure fu
 
 from __future__ import annotations
 
+import functools
+import html
+
 import panel as pn
 
 from ..figures.download import DOWNLOAD_SCRIPT
 from ..server.internals import bokehjs_patches
-from ..views.common import markdown
 from ..views.texts import INTRO
 from .lazymath import load_when_opened
 
-__all__ = ["PAGE_CSS", "PAGE_TEMPLATE", "SIDEBAR_CSS", "TABS_CSS", "make_layout", "tab_text", "tab_widget"]
+__all__ = ["FOLD_CSS", "PAGE_CSS", "PAGE_TEMPLATE", "SIDEBAR_CSS", "TABS_CSS", "folded", "make_layout",
+           "tab_text", "tab_widget"]
 
 #: The page: a row on wide screens, one column below 900 px (no horizontal scrolling).
 PAGE_CSS = """
@@ -115,10 +118,47 @@ document.addEventListener("keydown", function (e) {
 {% endblock %}"""
 
 
-def tab_text(text: str) -> pn.pane.Markdown:
-    """A tab's "what am I looking at?" paragraph."""
-    return markdown(text, sizing_mode="stretch_width", margin=(4, 10),
-                            styles={"font-size": "13px", "background": "#f6f8fa", "border-radius": "4px"})
+#: A folded text (:func:`folded`): in full on a wide screen; below 900 px one line, its label,
+#: that opens it (a checkbox and its label: keyboard and screen reader as a checkbox), so a
+#: phone shows the tab's figures first.
+FOLD_CSS = """
+:host { display: block; }
+.fold-toggle, .fold-label { display: none; }
+code { color: #1f4e79; }
+p { margin: 4px 0; }
+@media (max-width: 900px) {
+  .fold-toggle { display: block; position: absolute; opacity: 0; width: 1px; height: 1px; margin: 0; }
+  .fold-label { display: flex; align-items: center; min-height: 32px; font-weight: 600; cursor: pointer; }
+  .fold-label::before { content: "\\25B8\\00a0"; }
+  .fold-toggle:checked + .fold-label::before { content: "\\25BE\\00a0"; }
+  .fold-toggle:not(:checked) ~ .fold-body { display: none; }
+  .fold-toggle:focus-visible + .fold-label { outline: 2px solid #b35900; outline-offset: 1px; }
+}
+"""
+
+
+@functools.lru_cache(maxsize=64)
+def _folded_html(text: str, label: str) -> str:
+    from markdown_it import MarkdownIt
+
+    body = MarkdownIt("commonmark", {"html": False}).enable("table").render(text)
+    return (f'<input type="checkbox" id="fold" class="fold-toggle">'
+            f'<label for="fold" class="fold-label">{html.escape(label)}</label>'
+            f'<div class="fold-body">{body}</div>')
+
+
+def folded(text: str, label: str, **kw) -> pn.pane.HTML:
+    """The app's own Markdown ``text`` in full on a wide screen and folded under ``label`` below
+    900 px (:data:`FOLD_CSS`)."""
+    return pn.pane.HTML(_folded_html(text, label), stylesheets=[FOLD_CSS, *kw.pop("stylesheets", [])],
+                        **kw)
+
+
+def tab_text(text: str) -> pn.pane.HTML:
+    """A tab's "what am I looking at?" paragraph (folded on a phone: :func:`folded`)."""
+    return folded(text, "What am I looking at?", sizing_mode="stretch_width", margin=(4, 10),
+                  styles={"font-size": "13px", "background": "#f6f8fa", "border-radius": "4px",
+                          "padding": "0 4px"})
 
 
 def tab_widget(views) -> pn.Tabs:
@@ -143,7 +183,8 @@ def make_layout(dash) -> pn.viewable.Viewable:
     )
     header = pn.Column(
         pn.pane.HTML(_HEADER, margin=(4, 10)),
-        markdown(INTRO, sizing_mode="stretch_width", styles={"font-size": "13px"}, margin=(0, 10)),
+        folded(INTRO, "About this dashboard", sizing_mode="stretch_width", styles={"font-size": "13px"},
+               margin=(0, 10)),
         dash.alert, dash.note, dash.status,
         sizing_mode="stretch_width", margin=0)
     main = pn.Column(header, dash.tabs, sizing_mode="stretch_width", stylesheets=[_MAIN_CSS], margin=0)

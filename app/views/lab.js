@@ -180,7 +180,7 @@ export function render({ model }) {
   if (lab.text) {
     const intro = el("details", { class: "lab-intro" }, el("summary", { text: "About this lab" }),
       el("div", { class: "md", html: lab.text }));
-    intro.open = !localStorage.getItem(KEY);
+    intro.open = !localStorage.getItem(KEY) && !window.matchMedia("(max-width: 900px)").matches;
     root.append(intro);
   }
   const nav = el("ol", { class: "lab-steps" });
