@@ -190,3 +190,8 @@ def test_a_message_the_page_could_not_have_sent_is_ignored(session):
                 {"action": "predict", "step": "task1", "question": "peak_a", "answer": 0}):
         view._on_msg(msg)
     assert len(sent) == n and d.runs_drawn == drawn
+
+
+def test_the_docs_list_the_figure_names():
+    doc = (pathlib.Path(__file__).parent.parent / "docs" / "lab.md").read_text(encoding="utf-8")
+    assert names.figure_table() in doc  # regenerate the table in docs/lab.md when a figure changes

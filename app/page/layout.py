@@ -178,7 +178,7 @@ def make_layout(dash) -> pn.viewable.Viewable:
     sidebar = pn.Column(
         dash.controls,
         pn.pane.HTML("<h2 style='font-size:13px;margin:8px 0 2px 0'>Download this run</h2>", margin=(0, 8)),
-        dash.csv_button, dash.npz_button, dash.download_note,
+        pn.Row(dash.csv_button, dash.npz_button, sizing_mode="stretch_width", margin=0), dash.download_note,
         width=330, sizing_mode="stretch_height", scroll=True, stylesheets=[SIDEBAR_CSS],
     )
     header = pn.Column(

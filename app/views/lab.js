@@ -467,7 +467,8 @@ export function render({ model }) {
     if (v) v.draw();
     drawNav();
     const hintNow = !a.correct && a.wrong >= 2 && q.hint ? " A hint is shown below." : "";
-    say(`${a.correct ? "Right." : "Not yet."} ${a.message}${hintNow}`);
+    if (!v) say(`${a.correct ? "Right." : "Not yet."} ${a.message}${hintNow}`);  // else: its feedback (live)
+    else if (hintNow) say(hintNow.trim());
     if (m.step === current) void capture(m.step);
   });
 
@@ -611,5 +612,11 @@ ${parts.join("\n")}
   // ---- start: the step of the last visit (local storage), else the server's
   const start = byId.has(progress.step) ? progress.step : (byId.has(model.step) ? model.step : (steps[0] || {}).id);
   go(start || "", false);
+  // A phone: the step (its list, text, figures, controls) is what the tab opens on; the page's
+  // header and the tab headers are a scroll up.
+  if (window.matchMedia("(max-width: 900px)").matches) {
+    const toStep = () => { if (root.isConnected) nav.scrollIntoView({ block: "start" }); };
+    requestAnimationFrame(() => requestAnimationFrame(toStep));
+  }
   return root;
 }

@@ -11,7 +11,7 @@ The server checks a lab file against this table at start (:func:`lab_names`, giv
 
 from __future__ import annotations
 
-__all__ = ["FIGURES", "TAB_TITLES", "figure_names", "lab_names"]
+__all__ = ["FIGURES", "TAB_TITLES", "figure_names", "figure_table", "lab_names"]
 
 #: Tab key -> title, in the dashboard's order (:data:`app.views.registry.TABS`).
 TAB_TITLES = {
@@ -54,3 +54,13 @@ def lab_names() -> tuple[tuple[str, ...], tuple[str, ...]]:
     """``(tab titles, figure names)`` to check a lab file against (:func:`inscore.lab.parse_lab`'s
     ``tabs`` and ``figures``; the Lab tab itself is no step's full tab)."""
     return tuple(t for k, t in TAB_TITLES.items() if k != "lab"), figure_names()
+
+
+def figure_table() -> str:
+    """The figure names as a Markdown table, one row per tab (docs/lab.md holds it; a test keeps
+    it equal)."""
+    rows = ["| tab | `tab` as written in a step | figures (`\"<key>.<figure>\"`) |", "|---|---|---|"]
+    for key, figs in FIGURES.items():
+        title = TAB_TITLES[key]
+        rows.append(f"| {key} | {title} | {', '.join(f'`{key}.{f}`' for f in figs)} |")
+    return "\n".join(rows)

@@ -67,7 +67,7 @@ def _wrong_number(q: L.Question, expected: float) -> float:
     return expected * (1 + 5 * q.tolerance) + (5 * q.tolerance if q.tolerance_kind == "absolute" else 1.0)
 
 
-def test_a_student_walks_the_whole_lab(browser, server_url, tmp_path):
+def test_a_student_walks_the_whole_lab(browser, server_url, artifacts):
     net = Offline(browser, viewport={"width": 1440, "height": 900}, accept_downloads=True)
     try:
         page = net.open(server_url)
@@ -131,6 +131,7 @@ def test_a_student_walks_the_whole_lab(browser, server_url, tmp_path):
         with pg.expect_download(timeout=30000) as got:
             pg.get_by_role("button", name="Download the report (HTML)").click()
         report = pathlib.Path(got.value.path()).read_text(encoding="utf-8")
+        (artifacts / "lab_report.html").write_text(report, encoding="utf-8")  # to look at
         assert f"{right} of {right} questions right" in report
         assert "A. &lt;b&gt;Student&lt;/b&gt;" in report and "<b>Student</b>" not in report
         for step in LAB.steps:
