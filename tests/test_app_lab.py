@@ -171,7 +171,8 @@ def test_a_prediction_makes_its_change_and_is_checked_on_the_run_after_it(sessio
 def test_the_steps_controls_are_the_sessions(session):
     d, view, _ = session
     view.panel.step = "task3"
-    controls = view.control_box.objects[0]
+    controls = view._control_panes["task3"]
+    assert controls.css_classes == ["lab-step-task3"]
     assert [f["name"] for f in controls.spec[0]["fields"]] == ["q1", "q2", "T1"] and controls.compact
     controls.send("q2", 0.32)  # as the page sends it: the state, the run and the sidebar follow
     assert d.state.q2 == 0.32 and d.last.values["q2"] == 0.32 and d.controls.q2 == 0.32

@@ -255,6 +255,8 @@ export function render({ model }) {
   function go(sid, focus) {
     if (!byId.has(sid)) sid = steps.length ? steps[0].id : "";
     current = sid;
+    // the step's figures and controls (made on its first visit, kept in the page) show at once
+    for (const c of [figuresChild, controlsChild]) if (c) c.setAttribute("data-step", sid);
     progress.step = sid;
     save();
     if (model.step !== sid) model.step = sid;

@@ -72,8 +72,29 @@ FIGURE_VIEWS: dict[str, type[TabView]] = {
     "estimates": EstimatesView, "truth": TruthView, "errors": ErrorsView, "ins": InsView,
     "compare": CompareView, "smoother": SmootherView, "consistency": ConsistencyView, "allan": AllanView}
 
-#: The copy name of the lab's figures (:meth:`app.figures.plots.Figures.figure`).
+#: The copy name of the lab's figures (:meth:`app.figures.plots.Figures.figure`), one copy per step.
 COPY = "lab"
+
+
+def _step_class(step_id: str) -> str:
+    """The CSS class of a step's row of figures and of its controls (step ids are letters,
+    digits, ``-`` and ``_``: :mod:`inscore.lab.format`)."""
+    return f"lab-step-{step_id}"
+
+
+def _shown_css(lab: Lab) -> str:
+    """The stylesheet of the steps' figures and controls: a step's row shows only while the page
+    shows that step (``data-step`` on the column, set by ``lab.js`` at once on a click), so going
+    back to a step shows its figures without a message to the server."""
+    rule = ':host(:not([data-step="{0}"])) > .{1} {{ display: none !important; }}'
+    return "\n".join(rule.format(s.id, _step_class(s.id)) for s in lab.steps
+                      if re.fullmatch(r"[A-Za-z0-9_-]+", s.id))
+
+
+def _copy(step: Step) -> str:
+    """The copy name of step ``step``'s run figures (its own: a step's figures stay in the page
+    while another step is shown)."""
+    return f"{COPY}-{step.id}"
 #: Longest answer text the view reads from the browser (a number or an option's text).
 ANSWER_LIMIT = 200
 #: Checks waiting for their verdict at once (a page that floods is cut to the newest).
@@ -249,10 +270,13 @@ class LabView(TabView):
         lab = self.lab
         self._subs: dict[str, TabView] = {}          # tab key -> its private instance (own figures)
         self._figviews: dict[tuple[str, str], FigureView] = {}  # (step, tab key) -> filler of its copies
-        self._panes: dict[str, Any] = {}             # figure name -> its pane
+        self._panes: dict[tuple[str, str], Any] = {}  # (step id, figure name) -> its pane
+        self._rows: dict[str, Any] = {}              # step id -> the row of its figures
+        self._owner: dict[int, str] = {}             # id(pane) of a tab's own figure -> the step holding it
         self._control_panes: dict[str, Any] = {}     # step id -> the session's controls
-        self.figure_row = pn.Row(sizing_mode="stretch_width", margin=0, stylesheets=[ROW_CSS])
-        self.control_box = pn.Column(sizing_mode="stretch_width", margin=0)
+        shown = _shown_css(lab)  # the page shows the step it shows (lab.js): no message, no wait
+        self.figure_row = pn.Column(sizing_mode="stretch_width", margin=0, stylesheets=[shown])
+        self.control_box = pn.Column(sizing_mode="stretch_width", margin=0, stylesheets=[shown])
         first = lab.steps[0].id if lab.steps else ""
         self.panel = LabPanel(receiver=self._on_msg, lab=lab_model(lab), step=first, figures=self.figure_row,
                               controls=self.control_box, sizing_mode="stretch_width", margin=0)
@@ -271,25 +295,43 @@ class LabView(TabView):
         if self._step(event.new) is None:  # not a step of this lab: back to the one shown
             self.panel.step = self.step_id
             return
-        self._show_step(event.new)
+        with pn.io.hold():  # the rows and controls shown and hidden: one message, one layout
+            self._show_step(event.new)
         self.ctx.rerun()
 
     def _show_step(self, step_id: str) -> None:
+        """Show step ``step_id``'s figures and controls, made on its first visit; the other
+        steps' stay in the page, hidden, so going back to a step draws nothing anew."""
         step = self._step(step_id)
         self.step_id = step_id
         if step is None:
             return
+        row = self._rows.get(step_id)
         panes = [p for p in (self._pane(step, name) for name in step.figures) if p is not None]
-        self.figure_row.objects = panes
-        controls = self._control_panes.get(step_id)
-        if controls is None and step.controls:
+        moved = [p for p in panes if self._owner.get(id(p), step_id) != step_id]
+        for p in moved:  # a tab's own figure shown by another step before: it comes here
+            other = self._rows[self._owner[id(p)]]
+            other.objects = [q for q in other.objects if q is not p]
+        for p in panes:
+            if id(p) in self._owner:
+                self._owner[id(p)] = step_id
+        if row is None:
+            row = self._rows[step_id] = pn.Row(*panes, sizing_mode="stretch_width", margin=0,
+                                              stylesheets=[ROW_CSS], css_classes=[_step_class(step_id)])
+            self.figure_row.append(row)
+        elif moved:
+            row.objects = panes
+        if step_id not in self._control_panes and step.controls:
             controls = self._control_panes[step_id] = self.ctx.controls(list(step.controls))
-        self.control_box.objects = [controls] if controls is not None else []
+            controls.css_classes = [_step_class(step_id)]
+            self.control_box.append(controls)
 
     def _pane(self, step: Step, name: str):
-        """The pane of figure ``name`` (``"<tab key>.<figure>"``), made on first use; None for a
-        name no tab offers (a lab file not checked against the dashboard's names)."""
-        pane = self._panes.get(name)
+        """The pane of figure ``name`` (``"<tab key>.<figure>"``) in step ``step``, made on first
+        use (a copy of a run figure per step; a tab's own figure is one pane, in the step shown
+        last); None for a name no tab offers (a lab file not checked against the dashboard's
+        names)."""
+        pane = self._panes.get((step.id, name))
         if pane is not None:
             return pane
         key, _, fig = name.partition(".")
@@ -301,7 +343,7 @@ class LabView(TabView):
             if fig not in FIGURES.get(key, ()):
                 log.warning("lab: step %r names figure %r, which the tab does not draw", step.id, name)
                 return None
-            pane = figure_pane(self.ctx.figs.figure(fig, copy=COPY))
+            pane = figure_pane(self.ctx.figs.figure(fig, copy=_copy(step)))
         else:
             sub = self._subs.get(key)
             if sub is None:
@@ -311,7 +353,8 @@ class LabView(TabView):
                 log.warning("lab: step %r names figure %r, which the tab does not draw", step.id, name)
                 return None
             pane = sub.figure_pane(fig)
-        self._panes[name] = pane
+            self._owner.setdefault(id(pane), step.id)
+        self._panes[(step.id, name)] = pane
         return pane
 
     def _fillers(self, step: Step) -> list[TabView]:
@@ -321,7 +364,7 @@ class LabView(TabView):
         out: list[TabView] = []
         by_key: dict[str, list[str]] = {}
         for name in step.figures:
-            if name in self._panes:
+            if (step.id, name) in self._panes:
                 key, _, fig = name.partition(".")
                 by_key.setdefault(key, []).append(fig)
         for key, figs in by_key.items():
@@ -332,7 +375,7 @@ class LabView(TabView):
             view = self._figviews.get((step.id, key))
             if view is None:
                 view = self._figviews[(step.id, key)] = cls()
-                view.rows = (tuple(self.ctx.figs.figure_id(f, COPY) for f in figs),)
+                view.rows = (tuple(self.ctx.figs.figure_id(f, _copy(step)) for f in figs),)
                 view.ctx = self.ctx
             out.append(view)
         return out
@@ -429,7 +472,7 @@ class LabView(TabView):
                                     smooth=bool(values.get("smooth")))
         figures = []
         for name in step.figures:
-            pane = self._panes.get(name)
+            pane = self._panes.get((step.id, name))
             if pane is not None:
                 fig = pane.object
                 figures.append({"name": name, "id": fig.id, "title": getattr(fig.title, "text", "") or name})
