@@ -481,6 +481,9 @@ export function render({ model }) {
   async function capture(sid) {
     const r = model.run || {};
     if (r.step !== sid || !window.inscoreFigures || !Array.isArray(r.figures)) return;
+    // the run's data arrives with the verdict: let the figures take it and repaint (their
+    // ranges follow the data on the next paint) before they are exported
+    await new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(() => setTimeout(ok, 250))));
     const out = [];
     for (const f of r.figures) {
       try {

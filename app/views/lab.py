@@ -10,12 +10,18 @@ What a step shows, in one component (:class:`LabPanel`, ``lab.js``) with two chi
   no raw HTML, no images, links only to ``http(s)``, ``mailto`` or the page itself), a button
   that sets up its scenario (every field at :func:`inscore.lab.step_values`, through the
   session's own path: one change, one run) and one that opens its full tab;
-* ``figures``: the step's figures, drawn as the full tabs draw them -- a copy of each figure
-  of :mod:`app.figures.plots` on the session's own sources (``figs.figure(key, copy="lab")``,
-  filled by a private :class:`app.views.figures.FigureView` of the step's figure ids), and a
-  private instance of a tab with its own figures (:meth:`app.views.TabView.lab_build`);
-* ``controls``: the step's few controls, the session's own (``ctx.controls(names)``: the same
-  values, validation and side texts as the sidebar).
+* ``figures``: a row of the step's figures per step visited, drawn as the full tabs draw
+  them -- a copy per step of each figure of :mod:`app.figures.plots` on the session's own
+  sources (``figs.figure(key, copy="lab-<step>")``, filled by a private
+  :class:`app.views.figures.FigureView` of the step's figure ids), and a private instance of
+  a tab with its own figures (:meth:`app.views.TabView.lab_build`; such a figure is one pane,
+  in the row of the step that showed it last);
+* ``controls``: each visited step's few controls, the session's own (``ctx.controls(names)``:
+  the same values, validation and side texts as the sidebar).
+
+A visited step's row and controls stay in the page; the page shows those of the step it
+shows by a CSS rule (:func:`_shown_css`, the ``data-step`` attribute ``lab.js`` sets on the
+click), so going back to a step shows its figures at once, without a message to the server.
 
 The questions are checked here against the run on screen (:func:`inscore.lab.check`): the
 browser sends an answer (``model.send_msg``), the view asks for a rerun (``ctx.rerun()``),
