@@ -96,6 +96,15 @@ class Page:
         """The native input labelled ``label`` (a field's label, e.g. ``"T1 (s)"``, or a choice)."""
         return self.pg.get_by_label(label, exact=True)
 
+    def open_controls(self) -> None:
+        """Open the sidebar's "All controls" on a narrow screen (a phone shows it closed; a wide
+        screen has it open, without its summary)."""
+        drawer = self.pg.locator("details.ic-all")
+        drawer.wait_for(state="attached")
+        if not drawer.evaluate("d => d.open"):
+            self.pg.locator("summary.ic-all-summary").click()
+        assert drawer.evaluate("d => d.open")
+
     def value_text(self, label: str) -> str:
         """The value shown beside a slider's label, e.g. ``"0.5"``."""
         name = LABELS[label]

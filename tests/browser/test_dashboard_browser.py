@@ -122,7 +122,8 @@ def test_two_sessions_stay_isolated(open_page):
 @pytest.mark.parametrize("size", [(1440, 900), (768, 1024), (390, 844)], ids=lambda s: f"{s[0]}x{s[1]}")
 def test_layout_fits_the_screen(open_page, artifacts, size):
     """Laptop: the lab's controls visible without scrolling. Tablet and phone: no horizontal
-    scrolling, the controls above the figures, every figure full width, one per row."""
+    scrolling, the controls one closed section above the figures (open: above them too), every
+    figure full width, one per row."""
     w, h = size
     p = open_page(viewport=size)
     p.pg.wait_for_timeout(800)
@@ -134,9 +135,13 @@ def test_layout_fits_the_screen(open_page, artifacts, size):
         for label in LAB_CONTROLS:
             box = p.control(label).bounding_box()
             assert box is not None and 0 <= box["y"] and box["y"] + box["height"] <= h, label
-    else:
+    else:  # the controls are one closed section above the figures, opened on demand
+        assert not p.control("q1 (m^2/s^3)").is_visible()
+        drawer = p.pg.locator("summary.ic-all-summary").bounding_box()
+        assert drawer is not None and all(drawer["y"] < b["y"] for b in boxes)
+        p.open_controls()
         controls = p.control("q1 (m^2/s^3)").bounding_box()
-        assert all(controls["y"] < b["y"] for b in boxes)
+        assert controls is not None and all(controls["y"] < b["y"] for b in boxes)
         assert all(b["width"] >= 0.9 * w for b in boxes)
         assert len({round(b["y"]) for b in boxes}) == 5  # one per row
     p.pg.screenshot(path=str(artifacts / f"dashboard_{w}x{h}.png"), full_page=True)

@@ -59,6 +59,7 @@ def test_two_links_consumer_and_tactical_show_different_values(open_page, artifa
     shown = {}
     for grade in ("consumer", "tactical"):
         p = open_page(f"?sensor={grade}&aiding=gnss", viewport)
+        p.open_controls()  # a phone shows the sidebar closed
         assert p.control("sensor grade").input_value() == grade
         assert p.control("aiding grade").input_value() == "gnss"
         want = engine_sheet(grade)

@@ -3,9 +3,10 @@
 Every step: open it, press "Set up this step", answer its questions as the student's own run
 says (the expected values computed here by the engine, :func:`inscore.lab.run_values`, on the
 same values: the dashboard's run is the engine's). A few answers are wrong first: their
-feedback shows, and the hint with the second wrong one. Then the progress survives a reload,
-the report downloads with its answers, each step's parameter table, figures (PNG data) and
-the Python snippet, and axe-core finds nothing serious on the tab.
+feedback shows, and the hint with the second wrong one. Then the progress survives a reload
+and exports as JSON, the report downloads with its answers, each step's parameter table,
+figures (PNG data) and the Python snippet and opens offline, the cleared progress comes back
+from its file (another lab's is refused), and axe-core finds nothing serious on the tab.
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ def _wrong_number(q: L.Question, expected: float) -> float:
     return expected * (1 + 5 * q.tolerance) + (5 * q.tolerance if q.tolerance_kind == "absolute" else 1.0)
 
 
-def test_a_student_walks_the_whole_lab(browser, server_url, artifacts):
+def test_a_student_walks_the_whole_lab(browser, server_url, artifacts, tmp_path):
     net = Offline(browser, viewport={"width": 1440, "height": 900}, accept_downloads=True)
     try:
         page = net.open(server_url)
@@ -124,6 +125,7 @@ def test_a_student_walks_the_whole_lab(browser, server_url, artifacts):
         progress = json.loads(pathlib.Path(got.value.path()).read_text(encoding="utf-8"))
         assert progress["lab"] == LAB.id and progress["format"] == "inscore-lab-progress"
         assert sum(a["correct"] is True for s in progress["steps"].values() for a in s["q"].values()) == right
+        saved = pathlib.Path(got.value.path())
 
         # the report: one HTML file with the answers, parameter tables, figures and snippets
         pg.get_by_label("Name on the report").fill("A. <b>Student</b>")
@@ -147,6 +149,18 @@ def test_a_student_walks_the_whole_lab(browser, server_url, artifacts):
         view.set_content(report)
         assert view.locator("img").count() == len(figures)
         assert view.evaluate("() => [...document.images].every(i => i.complete && i.naturalWidth > 0)")
+
+        # cleared, then imported back from the exported file (the figures kept for a report go too)
+        pg.once("dialog", lambda d: d.accept())
+        pg.get_by_role("button", name="Clear my answers").click()
+        pg.locator(".lab-score").filter(has_text=f"0 of {right} questions right").wait_for()
+        pg.locator("input#lab-import").set_input_files(str(saved))
+        pg.locator(".lab-score").filter(has_text=f"{right} of {right} questions right").wait_for()
+        assert "Progress imported" in pg.locator(".lab-msg").inner_text()
+        bad = tmp_path / "other.json"
+        bad.write_text(json.dumps({**progress, "lab": "another-lab"}), encoding="utf-8")
+        pg.locator("input#lab-import").set_input_files(str(bad))
+        pg.locator(".lab-msg").filter(has_text="it belongs to another lab").wait_for()
 
         pg.add_script_tag(content=axe_source())
         problems = axe_problems(page, "Lab", [])

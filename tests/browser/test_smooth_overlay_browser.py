@@ -72,6 +72,7 @@ def test_a_link_with_smooth_1_draws_the_overlay_in_every_tab_accessibly(browser,
                           if v["impact"] in FAILING]
         assert page.pg.evaluate("() => document.documentElement.scrollWidth") <= w
         assert all(not b for b in bad.values()), f"serious/critical axe violations: {bad}"
+        page.open_controls()  # a phone shows the sidebar closed
         if not page.control(CHECKBOX).is_visible():  # a phone folds the sections but the IMU's
             page.pg.locator("summary", has_text="Filter").click()
         page.control(CHECKBOX).uncheck()  # the one switch: off hides it, in place
