@@ -38,7 +38,7 @@ from .model.profiles import PROFILES
 from .sensors.grades import AIDING_GRADES, SENSOR_GRADES
 
 __all__ = ["FIELDS", "GROUPS", "MODE_CHOICES", "PROFILE_USES", "Field", "check_value", "cli_flag",
-           "fields_in"]
+           "fields_in", "quote_value"]
 
 #: Filter modes offered to a user: the three filters, and "compare" (all three, the dashboard).
 MODE_CHOICES = ("direct", "indirect-feedforward", "indirect-feedback")
@@ -218,16 +218,56 @@ def cli_flag(name: str) -> str:
     return f"--{f.flag}"
 
 
-def check_value(name: str, value: Any, choices: tuple[str, ...] | None = None) -> Any:
+def quote_value(value: Any, limit: int = 40) -> str:
+    """``value`` as a sentence quotes it: its ``repr``, at most ``limit`` characters of it; a
+    longer one is cut and says so, with the length of the whole.
+
+    >>> quote_value("abc")
+    "'abc'"
+    >>> quote_value("x" * 100, limit=5)
+    "'xxxxx'... (the first 5 of 100 characters)"
+    """
+    if isinstance(value, str):  # the prefix's repr: a 100 kB string is never repr'd whole
+        if len(value) <= limit:
+            return repr(value)
+        return f"{value[:limit]!r}... (the first {limit} of {len(value):,} characters)"
+    try:
+        r = repr(value)
+    except Exception:  # a value whose repr fails is still a sentence
+        r = f"<{type(value).__name__}>"
+    if len(r) <= limit:
+        return r
+    return f"{r[:limit]}... (the first {limit} of {len(r):,} characters)"
+
+
+_TRUE, _FALSE = ("1", "true", "True"), ("0", "false", "False")
+
+
+def check_value(name: str, value: Any, choices: tuple[str, ...] | None = None, *, text: bool = False,
+                title: str | None = None) -> Any:
     """``value`` for field ``name`` checked against the table: its kind, its bounds or choices.
 
-    The check of a value that comes typed from a file (a lab's TOML, :mod:`inscore.lab`): a
-    ``"float"`` field takes an int or a float (not a bool), finite and inside :attr:`Field.bounds`;
-    an ``"int"`` field a whole number inside them; a ``"str"`` field one of its choices (or of
-    ``choices``, which replaces them: the dashboard's ``mode`` adds "compare"); a ``"bool"`` field
-    true or false; a ``"range"`` field a pair ``[start, end]`` with ``low <= start < end <= high``.
-    It is the engine's twin of the dashboard's check of a control (``app.page.controls.coerce``),
-    which also takes the strings a browser sends.
+    The one check of a field's value, for a value that comes typed from a file (a lab's TOML,
+    :mod:`inscore.lab`) and, with ``text=True``, for what a browser or a link sends (the
+    dashboard's ``app.page.controls.coerce``). A ``"float"`` field takes an int or a float (not a
+    bool), finite and inside :attr:`Field.bounds`; an ``"int"`` field a whole number inside them;
+    a ``"str"`` field one of its choices (or of ``choices``, which replaces them: the dashboard's
+    ``mode`` adds "compare"); a ``"bool"`` field true or false; a ``"range"`` field a pair
+    ``[start, end]`` with ``low <= start < end <= high``.
+
+    Parameters
+    ----------
+    name : str
+        The field's name in :data:`FIELDS`.
+    value
+        The value to check.
+    choices : tuple of str, optional
+        The values a ``"str"`` field allows, in place of the table's.
+    text : bool
+        Also take the texts a URL or a widget sends: a number as a string, ``"0"``/``"1"``/
+        ``"true"``/``"false"`` (and 0/1) for a bool, any two numbers for a range.
+    title : str, optional
+        How the sentence names the field (default ``name``; the dashboard gives the control's label).
 
     Returns
     -------
@@ -236,21 +276,26 @@ def check_value(name: str, value: Any, choices: tuple[str, ...] | None = None) -
     Raises
     ------
     InscoreValueError
-        One sentence naming the field, the value and what is allowed (``param`` is ``name``).
+        One sentence naming the field, the value (:func:`quote_value`) and what is allowed
+        (``param`` is ``name``).
     """
     f = FIELDS.get(name)
     if f is None:
-        raise InscoreValueError(f"{name!r} is not a field of the parameter table (inscore.fields.FIELDS).",
-                                name)
+        raise InscoreValueError(f"{quote_value(name)} is not a field of the parameter table "
+                                "(inscore.fields.FIELDS).", name)
+    title = name if title is None else title
     unit = f" {f.unit}" if f.unit else ""
 
-    def refuse(rule: str):
-        raise InscoreValueError(f"{name} = {value!r} is not allowed: {rule}.", name)
+    def refuse(rule: str, shown: str | None = None):
+        raise InscoreValueError(f"{title} = {quote_value(value) if shown is None else shown} is not "
+                                f"allowed: {rule}.", name)
 
     if f.kind == "bool":
-        if not isinstance(value, bool):
-            refuse("give true or false")
-        return value
+        if isinstance(value, bool):
+            return value
+        if text and type(value) is not float and (value in _TRUE or value in _FALSE):
+            return value in _TRUE  # a link may say ?smooth=1
+        refuse("give true or false (on or off)")
     if f.kind == "str":
         allowed = f.choices if choices is None else tuple(choices)
         if not (isinstance(value, str) and value in allowed):
@@ -258,27 +303,38 @@ def check_value(name: str, value: Any, choices: tuple[str, ...] | None = None) -
         return value
     lo, hi = f.bounds if f.bounds is not None else (-math.inf, math.inf)
     if f.kind == "range":
-        ok = (isinstance(value, list | tuple) and len(value) == 2
-              and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value))
+        pair = isinstance(value, list | tuple) and len(value) == 2
+        if text and not pair and not isinstance(value, str):
+            try:
+                pair = len(value) == 2
+            except TypeError:
+                pair = False
+        ok = pair and all(not isinstance(v, bool) and (isinstance(v, int | float) or text) for v in value)
+        try:
+            a, b = (float(v) for v in value) if ok else (math.nan, math.nan)
+        except (TypeError, ValueError, OverflowError):
+            ok = False
         if not ok:
             refuse(f"give [start, end] in{unit}")
-        a, b = float(value[0]), float(value[1])
         if not (math.isfinite(a) and math.isfinite(b) and lo <= a < b <= hi):
-            refuse(f"it needs {lo:g} <= start < end <= {hi:g}{unit}")
+            refuse(f"it needs {lo:g} <= start < end <= {hi:g}{unit}", f"({a:g}, {b:g}){unit}")
         return (a, b)
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    number = isinstance(value, int | float) or (text and isinstance(value, str))
+    if isinstance(value, bool) or not number:
+        refuse(f"give a number {f.describe_range()}")
+    try:
+        v = float(value)
+    except (ValueError, OverflowError):
         refuse(f"give a number {f.describe_range()}")
     if f.kind == "int":
         whole = f"give a whole number from {lo:,} to {hi:,}"
-        if isinstance(value, float) and not (math.isfinite(value) and value == int(value)):
+        if not (math.isfinite(v) and v == int(v)):
             refuse(whole)
-        value = int(value)
-        if not lo <= value <= hi:
-            refuse(whole)
-    else:
-        value = float(value)
-        if not math.isfinite(value):
-            refuse(f"give a finite number {f.describe_range()}")
-    if not lo <= value <= hi:
-        refuse(f"give a number {f.describe_range()}")
-    return value
+        if not lo <= int(v) <= hi:
+            refuse(whole, f"{int(v):,}{unit}")
+        return int(v)
+    if not math.isfinite(v):
+        refuse(f"give a finite number {f.describe_range()}")
+    if not lo <= v <= hi:
+        refuse(f"give a number {f.describe_range()}", f"{v:g}{unit}")
+    return v

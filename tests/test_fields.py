@@ -70,3 +70,17 @@ def test_check_value_takes_each_fields_default_and_refuses_values_outside_the_ta
         with pytest.raises(inscore.InscoreValueError, match=name) as e:
             check_value(name, value)
         assert words in str(e.value) and e.value.param == name, str(e.value)
+
+
+def test_check_value_reads_what_a_link_sends_only_when_asked():
+    from inscore.fields import check_value
+
+    assert check_value("smooth", "1", text=True) is True and check_value("smooth", "false", text=True) is False
+    assert check_value("T1", "5", text=True) == 5.0 and check_value("outage_window", ("1", "2"), text=True) == (1.0, 2.0)
+    for name, value in (("smooth", "1"), ("T1", "5"), ("outage_window", ("1", "2"))):
+        with pytest.raises(inscore.InscoreValueError, match=f"^{name} = "):
+            check_value(name, value)
+    with pytest.raises(inscore.InscoreValueError, match=r"^T1 \(s\) = 'abc' is not allowed: give a number"):
+        check_value("T1", "abc", text=True, title="T1 (s)")
+    with pytest.raises(inscore.InscoreValueError, match="the first 40 of 100,000 characters"):
+        check_value("T1", "x" * 100_000, text=True)

@@ -24,15 +24,13 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import panel as pn
 import param
 
-from inscore import InscoreValueError, snap_aid_interval, step_count
-from inscore.fields import FIELDS, GROUPS, MODE_CHOICES, PROFILE_USES, Field
+from inscore import snap_aid_interval, step_count
+from inscore.fields import FIELDS, GROUPS, MODE_CHOICES, PROFILE_USES, Field, check_value
 
 from ..server.internals import no_debounce, not_busy
-from ..views.messages import not_allowed
 
 __all__ = ["DASHBOARD_MODES", "GROUP_TITLES", "WIDGET_NAMES", "Sidebar", "choices", "coerce", "control_spec",
            "control_state", "from_field", "side_labels", "wire_values"]
@@ -190,55 +188,16 @@ class Sidebar(_Base):
 
 
 # ---------------------------------------------------------------------------- validation
-def coerce(name: str, value: Any, bounds: tuple | None = None) -> Any:
+def coerce(name: str, value: Any) -> Any:
     """``value`` for dashboard field ``name`` checked against its bounds or choices.
 
     Returns the value in the parameter's type; raises :class:`inscore.InscoreValueError` with one
-    sentence naming the control, the value (quoted short: :func:`app.views.messages.quote`) and
-    the allowed range otherwise.
+    sentence naming the control (its label), the value and the allowed range otherwise. It is
+    :func:`inscore.fields.check_value` taking the texts a browser or a link sends, with the
+    dashboard's choices (:func:`choices`).
     """
     f = FIELDS[name]
-    title = f.label
-    unit = f" {f.unit}" if f.unit else ""
-    if f.kind == "bool":
-        if isinstance(value, bool | np.bool_):
-            return bool(value)
-        if value in (0, 1, "0", "1", "true", "false", "True", "False") and not isinstance(value, float):
-            return value in (1, "1", "true", "True")  # a link may say ?smooth=1
-        raise InscoreValueError(not_allowed(title, value, "it is on (true) or off (false)."), name)
-    if f.kind == "str":
-        allowed = choices(name)
-        if isinstance(value, str) and value in allowed:
-            return value
-        rule = f"choose one of {', '.join(map(repr, allowed))}."
-        raise InscoreValueError(not_allowed(title, value, rule), name)
-    lo, hi = bounds or f.bounds
-    if f.kind == "range":
-        try:
-            a, b = (float(v) for v in value)
-        except (TypeError, ValueError):
-            raise InscoreValueError(not_allowed(title, value, "give (start, end) in s."), name) from None
-        if not (math.isfinite(a) and math.isfinite(b) and lo <= a < b <= hi):
-            raise InscoreValueError(f"{title} = ({a:g}, {b:g}) s is not allowed: it needs "
-                                    f"{lo:g} <= start < end <= {hi:g} s.", name)
-        return (a, b)
-    try:
-        v = float(value)
-    except (TypeError, ValueError, OverflowError):
-        v = math.nan
-    if f.kind == "int":
-        if not math.isfinite(v) or v != int(v) or isinstance(value, bool):
-            rule = f"it must be a whole number from {lo} to {hi}."
-            raise InscoreValueError(not_allowed(title, value, rule), name)
-        v = int(v)
-    elif isinstance(value, bool) or not math.isfinite(v):
-        raise InscoreValueError(not_allowed(title, value, f"it must be a finite number from {lo:g} to "
-                                            f"{hi:g}{unit}."), name)
-    if not lo <= v <= hi:
-        g = (lambda x: f"{x:,}") if f.kind == "int" else (lambda x: f"{x:g}")
-        raise InscoreValueError(f"{title} = {g(v)}{unit} is not allowed: the dashboard accepts "
-                                f"{g(lo)} to {g(hi)}{unit}.", name)
-    return v
+    return check_value(name, value, choices(name) if f.kind == "str" else None, text=True, title=f.label)
 
 
 # ---------------------------------------------------------------------------- side texts

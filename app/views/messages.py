@@ -30,6 +30,8 @@ from typing import Any
 import panel as pn
 import param
 
+from inscore.fields import quote_value
+
 __all__ = ["MESSAGE_CSS", "QUOTE_LIMIT", "TEXT_LIMIT", "Markup", "MessagePane", "alert", "alert_pane",
            "bind_pane", "clip", "code", "escape", "html", "message_pane", "not_allowed", "pre", "quote",
            "strong"]
@@ -47,25 +49,13 @@ class Markup(str):
 
 
 def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
-    """``value`` as a sentence quotes it: its ``repr`` (plain text), at most ``limit``
-    characters of it; a longer one is cut and says so, with the length of the whole.
+    """``value`` as a sentence quotes it (plain text): :func:`inscore.fields.quote_value`, the
+    engine's, so a refusal from the engine and one from the page quote alike.
 
-    >>> quote("abc")
-    "'abc'"
     >>> quote("x" * 100, limit=5)
     "'xxxxx'... (the first 5 of 100 characters)"
     """
-    if isinstance(value, str):  # the prefix's repr: a 100 kB string is never repr'd whole
-        if len(value) <= limit:
-            return repr(value)
-        return f"{value[:limit]!r}... (the first {limit} of {len(value):,} characters)"
-    try:
-        r = repr(value)
-    except Exception:  # a value whose repr fails is still a sentence
-        r = f"<{type(value).__name__}>"
-    if len(r) <= limit:
-        return r
-    return f"{r[:limit]}... (the first {limit} of {len(r):,} characters)"
+    return quote_value(value, limit)
 
 
 def clip(text: Any, limit: int = TEXT_LIMIT) -> str:
