@@ -75,8 +75,10 @@ def test_check_value_takes_each_fields_default_and_refuses_values_outside_the_ta
 def test_check_value_reads_what_a_link_sends_only_when_asked():
     from inscore.fields import check_value
 
-    assert check_value("smooth", "1", text=True) is True and check_value("smooth", "false", text=True) is False
-    assert check_value("T1", "5", text=True) == 5.0 and check_value("outage_window", ("1", "2"), text=True) == (1.0, 2.0)
+    assert check_value("smooth", "1", text=True) is True
+    assert check_value("smooth", "false", text=True) is False
+    assert check_value("T1", "5", text=True) == 5.0
+    assert check_value("outage_window", ("1", "2"), text=True) == (1.0, 2.0)
     for name, value in (("smooth", "1"), ("T1", "5"), ("outage_window", ("1", "2"))):
         with pytest.raises(inscore.InscoreValueError, match=f"^{name} = "):
             check_value(name, value)
