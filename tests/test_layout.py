@@ -16,6 +16,7 @@ import inspect
 import pathlib
 
 import pytest
+from support import imports
 
 import inscore
 
@@ -27,116 +28,22 @@ REPO = pathlib.Path(inscore.__file__).resolve().parent.parent
 
 def _modules(package: str) -> dict[str, pathlib.Path]:
     """Every module of ``package`` by dotted name (a package's ``__init__`` under the package's name)."""
-    root = REPO / package.replace(".", "/")
-    out = {}
-    for path in sorted(root.rglob("*.py")):
-        if "__pycache__" in path.parts:
-            continue
-        parts = list(path.relative_to(REPO).with_suffix("").parts)
-        if parts[-1] == "__init__":
-            parts = parts[:-1]
-        out[".".join(parts)] = path
-    return out
-
-
-def _resolve(module: str, is_package: bool, level: int, name: str | None) -> str:
-    """The absolute name of ``from <level dots><name> import ...`` written in ``module``."""
-    if level == 0:
-        return name or ""
-    base = module.split(".") if is_package else module.split(".")[:-1]
-    if level > 1:
-        base = base[: len(base) - (level - 1)]
-    return ".".join(base + ([name] if name else []))
+    return imports.module_names(REPO / package.replace(".", "/"), package)
 
 
 def import_graph(package: str) -> dict[str, set[str]]:
     """``{module: {modules of the package it imports}}`` for every module of ``package``."""
-    modules = _modules(package)
-    graph: dict[str, set[str]] = {}
-    for name, path in modules.items():
-        is_package = path.name == "__init__.py"
-        edges: set[str] = set()
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
-            if isinstance(node, ast.Import):
-                edges.update(alias.name for alias in node.names)
-            elif isinstance(node, ast.ImportFrom):
-                base = _resolve(name, is_package, node.level, node.module)
-                for alias in node.names:
-                    sub = f"{base}.{alias.name}"
-                    edges.add(sub if sub in modules else base)
-        graph[name] = {e for e in edges if e in modules and e != name}
-    return graph
+    graph = imports.import_graph(REPO / package.replace(".", "/"), package)
+    return {m: edges - {m} for m, edges in graph.items()}
 
 
 def package_graph(package: str) -> dict[str, set[str]]:
     """The import graph with each module collapsed to its direct sub-package or top-level module
     of ``package``; the root ``__init__`` (which only re-exports) is left out."""
-    top = lambda m: ".".join(m.split(".")[:2])  # noqa: E731
-    graph: dict[str, set[str]] = {}
-    for mod, edges in import_graph(package).items():
-        if mod == package:
-            continue
-        graph.setdefault(top(mod), set()).update(
-            top(e) for e in edges if e != package and top(e) != top(mod))
-    return graph
+    return imports.package_graph(import_graph(package), package, exclude=[package])
 
 
-def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
-    """One cycle (``[a, b, ..., a]``) per strongly connected component with more than one node
-    (Tarjan's algorithm), each starting at its smallest name; ``[]`` for an acyclic graph."""
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    on_stack: set[str] = set()
-    components: list[set[str]] = []
-
-    def visit(v: str) -> None:
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        on_stack.add(v)
-        for w in sorted(graph.get(v, ())):
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on_stack:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            comp = set()
-            while True:
-                w = stack.pop()
-                on_stack.discard(w)
-                comp.add(w)
-                if w == v:
-                    break
-            if len(comp) > 1:
-                components.append(comp)
-
-    for v in sorted(graph):
-        if v not in index:
-            visit(v)
-    cycles = []
-    for comp in components:  # the shortest way from the smallest name back to itself
-        start = min(comp)
-        parent: dict[str, str] = {}
-        frontier, end = [start], None
-        while frontier and end is None:
-            nxt = []
-            for v in frontier:
-                for w in sorted(graph[v] & comp):
-                    if w == start:
-                        end = v
-                        break
-                    if w not in parent:
-                        parent[w] = v
-                        nxt.append(w)
-                if end is not None:
-                    break
-            frontier = nxt
-        path = [end]
-        while path[-1] != start:
-            path.append(parent[path[-1]])
-        cycles.append(path[::-1] + [start])
-    return sorted(cycles)
+find_cycles = imports.cycle_paths
 
 
 def test_the_cycle_finder_finds_and_names_cycles():

@@ -6,7 +6,8 @@ the other module is still a dependency). ``from pkg import name`` counts as an i
 ``pkg.name`` when that is a module, else of ``pkg`` (its ``__init__``); the parent packages
 that Python initialises on the way are not counted, so a package's ``__init__`` may re-export
 a submodule's names without making a cycle by itself. :func:`cycles` lists the strongly
-connected components of a graph with more than one node (or a node importing itself), and
+connected components of a graph with more than one node (or a node importing itself),
+:func:`cycle_paths` names each by its shortest way round, and
 :func:`package_graph` collapses the modules to their sub-packages of the top package.
 """
 
@@ -16,7 +17,7 @@ import ast
 from collections.abc import Iterable
 from pathlib import Path
 
-__all__ = ["cycles", "import_graph", "module_names", "package_graph"]
+__all__ = ["cycle_paths", "cycles", "import_graph", "module_names", "package_graph"]
 
 
 def module_names(root: Path, package: str) -> dict[str, Path]:
@@ -121,3 +122,31 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
         if v not in index:
             visit(v)
     return sorted(found)
+
+
+def cycle_paths(graph: dict[str, set[str]]) -> list[list[str]]:
+    """One cycle ``[a, b, ..., a]`` per component of :func:`cycles`: the shortest way from its
+    smallest name back to itself; ``[]`` for an acyclic graph."""
+    out = []
+    for comp in map(set, cycles(graph)):
+        start = min(comp)
+        parent: dict[str, str] = {}
+        frontier, end = [start], None
+        while frontier and end is None:
+            nxt = []
+            for v in frontier:
+                for w in sorted(graph[v] & comp):
+                    if w == start:
+                        end = v
+                        break
+                    if w not in parent:
+                        parent[w] = v
+                        nxt.append(w)
+                if end is not None:
+                    break
+            frontier = nxt
+        path = [end]
+        while path[-1] != start:
+            path.append(parent[path[-1]])
+        out.append(path[::-1] + [start])
+    return sorted(out)
