@@ -6,8 +6,9 @@
 Serves the dashboard (``inscore dashboard``, one process, on a free port; stopped by its PID)
 unless ``--url`` names one, opens Debian's chromium at 1440x900 and at 390x844 (a phone: touch,
 mobile viewport), opens the Lab tab, and for steps 1, 4 and 6 presses "Set up this step", waits
-for its figures and writes ``lab_<step>_<width>x<height>.png`` (what the screen shows first,
-the page scrolled to the step) and ``..._full.png`` (the whole page). Prints the files written.
+for its figures and writes ``lab_<step>_<width>x<height>.png`` (what the screen shows first:
+the top of the page on a laptop, the step list at the top on a phone, where the tab opens)
+and ``..._full.png`` (the whole page). Prints the files written.
 """
 
 from __future__ import annotations
@@ -50,7 +51,10 @@ def shoot(url: str, out: Path) -> list[Path]:
                 pg.get_by_role("button", name="Set up this step").click()
                 pg.locator(".lab-run").filter(has_text="Your run: this step's setup.").wait_for()
                 pg.wait_for_timeout(1500)  # the figures drawn
-                pg.evaluate("() => window.scrollTo(0, 0)")
+                if mobile:  # where the tab opens on a phone: its step list at the top
+                    pg.locator(".lab-steps").evaluate("e => e.scrollIntoView({block: 'start'})")
+                else:
+                    pg.evaluate("() => window.scrollTo(0, 0)")
                 first = out / f"lab_{step.id}_{w}x{h}.png"
                 pg.screenshot(path=str(first))
                 full = out / f"lab_{step.id}_{w}x{h}_full.png"
