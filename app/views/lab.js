@@ -142,7 +142,8 @@ async function clearFigures(prefix) {
   d.close();
 }
 
-function isDataPng(s) { return typeof s === "string" && s.startsWith("data:image/png;base64,"); }
+// A PNG data URL and nothing else (it goes into the report's markup as an attribute).
+function isDataPng(s) { return typeof s === "string" && /^data:image\/png;base64,[A-Za-z0-9+/]+=*$/.test(s); }
 
 // ------------------------------------------------------------------------- the component
 export function render({ model }) {
