@@ -1,8 +1,10 @@
 """The dashboard's page: a sidebar of controls and the tabs (no logic here).
 
 Wide screens: the sidebar (330 px) left of the tabs, the lab's controls (q1..q4, T1, T2)
-at its top, visible without scrolling at 1440x900. Below 900 px the page is one column:
-the controls above the figures (their sections folded, IMU open), each figure full width.
+at its top, visible without scrolling at 1440x900. Below 900 px the page is one column and a
+tab's content comes first: the sidebar is one closed section, "All controls", above the tabs
+(opened: its sections folded, IMU open), the page's introduction and each tab's "What am I
+looking at?" fold into one line each (:func:`folded`), and each figure is full width.
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ PAGE_CSS = """
   :host { flex-direction: column !important; height: auto !important; min-height: 0 !important; }
 }
 """
-#: The sidebar: 330 px beside the tabs, full width above them below 900 px.
+#: The sidebar: 330 px beside the tabs, full width above them below 900 px (where its controls
+#: are one closed section, ``controls.js``).
 SIDEBAR_CSS = """
 :host { background: #fafafa; border-right: 1px solid #e0e0e0; flex: 0 0 330px; }
 @media (max-width: 900px) {
