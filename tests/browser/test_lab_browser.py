@@ -16,7 +16,7 @@ import pathlib
 import re
 
 import pytest
-from offline import Offline, axe_problems, axe_source
+from offline import PLOTS_JS, Offline, axe_problems, axe_source
 
 import inscore.lab as L
 
@@ -163,8 +163,9 @@ def test_a_student_walks_the_whole_lab(browser, server_url, artifacts, tmp_path)
         pg.locator(".lab-msg").filter(has_text="it belongs to another lab").wait_for()
 
         pg.add_script_tag(content=axe_source())
-        problems = axe_problems(page, "Lab", [])
-        assert [p for p in problems if "text alternative" not in p] == []
+        shown = [p for p in pg.evaluate(PLOTS_JS) if p["width"] > 0]
+        assert len(shown) == len(last.figures)  # the last step's, the other steps' hidden
+        assert axe_problems(page, "Lab", shown) == []  # every figure has its text alternative too
         assert net.blocked == [] and page.errors == []
         assert view.evaluate("() => performance.getEntriesByType('resource').length") == 0
     finally:
