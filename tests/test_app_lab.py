@@ -196,3 +196,22 @@ def test_a_message_the_page_could_not_have_sent_is_ignored(session):
 def test_the_docs_list_the_figure_names():
     doc = (pathlib.Path(__file__).parent.parent / "docs" / "lab.md").read_text(encoding="utf-8")
     assert names.figure_table() in doc  # regenerate the table in docs/lab.md when a figure changes
+
+
+def test_the_snippet_under_a_step_recreates_the_sessions_run(session):
+    import contextlib
+    import io
+
+    import numpy as np
+
+    d, view, _ = session
+    view.panel.step = "outage"
+    view._on_msg({"action": "setup", "step": "outage"})
+    d.set("seed", 11)  # the student's own change: the snippet follows the run on screen
+    snippet = view.panel.run["snippet"]
+    ns: dict = {}
+    with contextlib.redirect_stdout(io.StringIO()):
+        exec(compile(snippet, "<snippet>", "exec"), ns)  # the test runs the student's snippet
+    assert np.array_equal(ns["sim"].y, d.last.sim.y)
+    assert np.array_equal(ns["est"].x_hat, d.last.est.x_hat)
+    assert np.array_equal(ns["smoothed"].x_s, d.last.smoothed.x_s)  # the step's smoother overlay
