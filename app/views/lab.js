@@ -215,7 +215,7 @@ export function render({ model }) {
     el("div", { class: "lab-row" },
       el("button", { type: "button", class: "primary", onclick: () => void downloadReport(), text: "Download the report (HTML)" }),
       el("button", { type: "button", onclick: exportProgress, text: "Export progress (JSON)" }),
-      el("label", { for: "lab-import", class: "lab-button", text: "Import progress (JSON)" }), fileIn,
+      fileIn, el("label", { for: "lab-import", class: "lab-button", text: "Import progress (JSON)" }),
       el("button", { type: "button", onclick: () => void clearProgress(), text: "Clear my answers" })),
     msg);
   const code = el("code", { id: "lab-snippet" });
