@@ -13,6 +13,7 @@ import panel as pn
 import pytest
 from bokeh.document import Document
 from panel.io.location import Location
+from support.loop import run_callback
 
 import inscore
 from app.figures import plots
@@ -430,7 +431,7 @@ def test_runs_happen_off_the_caller_thread_and_overtaken_runs_are_not_drawn(dash
     assert all(t is not threading.main_thread() for t in doc.threads)  # handed over by workers
     assert dash.runs_drawn == drawn  # nothing drawn off the document's thread
     for cb in doc.pending:
-        cb()
+        run_callback(cb)
     assert dash.runs_drawn == drawn + 1        # only the newest one is drawn
     assert dash.last.sim.seed == 5
     assert dash.runs_skipped >= 1
@@ -438,7 +439,7 @@ def test_runs_happen_off_the_caller_thread_and_overtaken_runs_are_not_drawn(dash
 
 def test_one_setting_sizes_the_run_pool_and_the_sweep_slots():
     cores = os.cpu_count() or 1
-    assert pn.config.nthreads is None and scheduler.compute_threads() == cores  # unset: every core
+    assert scheduler.compute_threads() == cores  # --num-threads 0 (the default): every core
     assert scheduler.compute_threads(64) == cores and scheduler.compute_threads(0) == cores
     try:
         assert scheduler.configure(1) == 1 == scheduler.pool_size()  # e.g. --num-threads 1

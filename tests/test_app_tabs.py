@@ -11,6 +11,7 @@ import threading
 import numpy as np
 import panel as pn
 from bokeh.document import Document
+from support.loop import run_callback
 
 from app.page.dashboard import Dashboard
 from app.server import scheduler
@@ -30,7 +31,7 @@ class LoopDoc(Document):
 
     def add_next_tick_callback(self, callback):
         with self._lock:
-            callback()
+            run_callback(callback)
 
 
 class Gated(TabView):

@@ -12,6 +12,7 @@ import time
 import panel as pn
 import pytest
 from panel.io.state import set_curdoc
+from support.loop import run_callback
 
 import inscore
 from app.server import scheduler
@@ -146,7 +147,7 @@ def test_thread_hands_updates_to_the_event_loop():
     assert from_worker and all(t.name.startswith("inscore-explore-") for t in from_worker)
     assert "ok" not in v.cells["state"] and v.running  # nothing drawn by the thread itself
     for _, cb in scheduled:  # what the event loop would do, in order
-        cb()
+        run_callback(cb)
     assert set(v.cells["state"]) == {"ok"} and not v.running and v.status.startswith("Done")
 
 

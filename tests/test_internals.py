@@ -5,6 +5,7 @@ fails here, by name, instead of silently in a class."""
 from __future__ import annotations
 
 from importlib.metadata import version
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -12,11 +13,73 @@ import pytest
 from app.server import internals
 
 
-def test_installed_versions_are_the_checked_ones():
-    for lib, checked in internals.CHECKED_AGAINST.items():
-        assert version(lib) == checked, (
-            f"{lib} {version(lib)} is installed but app/server/internals/ was checked against {checked}: "
-            "read the new source for every internal listed there, then update CHECKED_AGAINST")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _pins(path: Path) -> dict[str, str]:
+    pins = {}
+    for line in path.read_text().splitlines():
+        name, sep, ver = line.split("#")[0].strip().partition("==")
+        if sep:
+            pins[name.strip().lower()] = ver.strip()
+    return pins
+
+
+def test_the_checked_versions_are_the_ones_ci_installs():
+    """``TESTED`` holds exactly the bokeh/panel/tornado versions of the constraints files
+    (what CI installs on each Python), and each patch names only those."""
+    files = sorted((ROOT / "constraints").glob("py3.*.txt"))
+    assert len(files) >= 2
+    for lib, tested in internals.TESTED.items():
+        assert set(tested) == {_pins(f)[lib] for f in files}, lib
+    for name, libs in internals.CHECKED_AGAINST.items():
+        for lib, versions in libs.items():
+            assert versions and set(versions) <= set(internals.TESTED[lib]), (name, lib)
+
+
+#: The patches that do not apply on a tested Panel, and why (upstream does it there).
+NOT_ON = {"1.9.6": set(), "1.10.2": {"pull_connects", "class_answers"}}
+
+
+def test_every_patch_applies_on_the_installed_versions_but_the_ones_upstream_made_needless():
+    unverified = {n for n in internals.CHECKED_AGAINST if not internals.verified(n)}
+    assert unverified == NOT_ON[version("panel")]
+
+
+def test_a_patch_not_verified_on_the_installed_versions_is_skipped_with_one_log_line(monkeypatch, caplog):
+    from app.server.internals import base
+
+    monkeypatch.setitem(base.CHECKED_AGAINST, "tracebacks", {"bokeh": ("0.0.1",)})
+    monkeypatch.setattr(base, "_said", set())
+    ran = []
+    with caplog.at_level("WARNING", logger="app.server.internals"):
+        assert base.apply_patch("tracebacks", lambda: ran.append(1)) is False
+        assert base.apply_patch("tracebacks", lambda: ran.append(1)) is False
+    assert ran == []
+    lines = [r.getMessage() for r in caplog.records if r.name == "app.server.internals"]
+    assert len(lines) == 1 and "'tracebacks' not applied" in lines[0] and "bokeh 0.0.1" in lines[0]
+    assert f"bokeh {version('bokeh')} is installed" in lines[0]
+
+
+def test_a_patch_whose_internal_is_gone_is_skipped_and_one_switched_off_is_not_applied(monkeypatch, caplog):
+    from app.server.internals import base
+
+    monkeypatch.setattr(base, "_said", set())
+
+    def gone():
+        raise internals.InternalsChanged("panel.something is gone")
+
+    with caplog.at_level("WARNING", logger="app.server.internals"):
+        assert base.apply_patch("css_once", gone) is False
+        monkeypatch.setenv(internals.DISABLE_ENV, "nodelay, json_ahead")
+        ran = []
+        assert base.apply_patch("json_ahead", lambda: ran.append(1)) is False and ran == []
+        assert base.apply_patch("tracebacks", lambda: ran.append(1)) is True and ran == [1]
+        assert internals.set_nodelay(SimpleNamespace(session_context=None)) is False
+    text = "\n".join(r.getMessage() for r in caplog.records)
+    assert "panel.something is gone" in text and f"switched off by {internals.DISABLE_ENV}" in text
+    with pytest.raises(KeyError):
+        base.patch_enabled("no such patch")
 
 
 def test_check_finds_every_internal():
@@ -87,6 +150,7 @@ def test_no_traceback_reaches_a_client():
     assert msg.header["reqid"] == request.header["msgid"]
 
 
+@pytest.mark.skipif(not internals.verified("pull_connects"), reason="Panel 1.10 keeps such changes itself")
 def test_a_pulled_document_counts_as_connected_for_panel():
     import asyncio
 
@@ -156,7 +220,7 @@ def _strand(fixed: bool) -> list:
     finally:
         pd._dispatch_msgs = saved
         del pd.extra_socket_handlers[_QueueSocket]
-        pd._WRITE_MSGS.pop(doc, None)
+        getattr(pd, "_WRITE_EVENTS", getattr(pd, "_WRITE_MSGS", {})).pop(doc, None)
         pd._WRITE_BLOCK.pop(doc, None)
     return written
 
@@ -233,51 +297,6 @@ def test_set_session_prefix_uses_panels_own():
     internals.set_session_prefix(Application(), doc)  # no server context: nothing to set, no error
     with pytest.raises(internals.InternalsChanged, match="_set_session_prefix"):
         internals.set_session_prefix(object(), doc)
-
-
-def test_busy_bookkeeping_is_safe_across_callback_threads():
-    """Panel's ``state._busy_counter`` (one entry per change being processed, in its thread
-    pool) loses entries when threads add and remove at once, and ``state.busy`` then stays
-    True; serialized, every entry added is removed and nothing raises. A 0.1 ms GIL switch
-    interval makes the race show within 1200 changes (unserialized, entries are left, and the
-    read-only error that drops a student's change can be raised)."""
-    import sys
-    import threading
-    import uuid
-
-    from panel.io.state import state
-
-    def hammer() -> tuple[list, list]:
-        errors = []
-
-        def work():
-            for _ in range(300):
-                eid = uuid.uuid4().hex
-                try:
-                    state._add_busy_event(eid)
-                    state._remove_busy_event(eid)
-                except Exception as e:  # the read-only 'busy' error of the race
-                    errors.append(repr(e))
-
-        old = sys.getswitchinterval()
-        sys.setswitchinterval(1e-4)
-        try:
-            threads = [threading.Thread(target=work) for _ in range(4)]
-            for t in threads:
-                t.start()
-            for t in threads:
-                t.join()
-        finally:
-            sys.setswitchinterval(old)
-        left = list(state._busy_counter)
-        state._cleanup_busy_counter(timeout=-1.0)  # drop what the race left
-        return errors, left
-
-    internals.serialize_busy_events()
-    internals.serialize_busy_events()  # idempotent: one lock, not two wrappers
-    assert not getattr(type(state)._add_busy_event.__wrapped__, "_inscore_locked", False)
-    errors, left = hammer()
-    assert errors == [] and left == [] and state.busy is False, (errors[:2], left[:2])
 
 
 def test_the_sidebars_changes_stay_out_of_panels_busy_bookkeeping(monkeypatch):
@@ -552,6 +571,7 @@ def _per_class_models():
 _StableDefault, _UnstableOverride = _per_class_models()
 
 
+@pytest.mark.skipif(not internals.verified("class_answers"), reason="Bokeh 3.10 keeps them itself")
 def test_the_per_class_answers_are_bokehs_for_every_model_and_property_of_a_page(page_models):
     """``remember_class_answers``: for every model of a dashboard page and each of its properties,
     ``has_unstable_default`` answers as Bokeh's own (asked twice: the remembered answer too);

@@ -16,9 +16,11 @@
 
 A change of the state (from the page, the URL, :meth:`Dashboard.load`, "Lab values") asks for
 one job, and so do a tab that opens and a view's own control (``ctx.rerun()``): the job runs
-the engine on a worker thread for a snapshot of the state (a filter-only change reuses the
-simulation; unchanged values reuse the run), prepares the open tab there, and draws it on the
-document's thread inside one ``hold`` (one message), with the side texts and the URL. Only the
+the engine on a worker thread of the engine's pool for a snapshot of the state (a filter-only
+change reuses the simulation; unchanged values reuse the run), builds the open tab there the
+first time and prepares it, and draws it on the event loop inside one ``hold`` (one message),
+with the side texts and the URL. Panel's own callbacks (a change from the page) run on the
+event loop too: the server runs Panel without a thread pool. Only the
 newest job is drawn. A bad value or combination shows one sentence in the alert and keeps the
 last good plots. Every message (the alert, the note and status lines) is a
 :class:`app.views.messages.MessagePane`: what came from outside is shown as escaped text,
@@ -43,7 +45,7 @@ from inscore import InscoreValueError
 from inscore.fields import FIELDS
 
 from ..figures import plots
-from ..server.scheduler import LatestWins
+from ..server.scheduler import LatestWins, on_loop
 from ..server.session import register, set_nodelay
 from ..views import messages
 from ..views.registry import make_tabs
@@ -311,7 +313,7 @@ class Dashboard(pn.viewable.Viewer):
         if self._doc is None:
             on_doc()
         else:
-            self._doc.add_next_tick_callback(on_doc)
+            on_loop(self._doc, on_doc)
 
     def _show_error(self, message: str) -> None:
         """Show sentence ``message`` (plain text: escaped) in the alert; :attr:`error` keeps it."""

@@ -1,7 +1,7 @@
 """The session's tabs: :class:`TabSet`, the page's half of the tab protocol (:mod:`app.views`).
 
-A tab is built when it first opens (any thread: its objects are not in the document yet),
-prepared on a worker thread and shown on the document's thread. The TabSet does not run
+A tab is built when it first opens and prepared, both on a worker thread (the session's job,
+on the engine's pool: its objects are not in the document yet), and shown on the event loop. The TabSet does not run
 anything itself: opening a tab, or a view's ``ctx.rerun()``, calls ``refresh`` -- the
 session's latest-wins request (:class:`app.server.scheduler.LatestWins`), which prepares the
 open tab (:meth:`TabSet.prepare`) and shows it (:meth:`TabSet.show`). Two rules keep the
@@ -127,12 +127,10 @@ class TabSet:
             self.widget[0].append(content)
 
     def _on_tab(self, event) -> None:
-        """Another tab opens: build it the first time (a Panel callback thread when served) and
-        ask for its payload; its content follows with that payload, never empty."""
-        i = self.active = int(event.new)
-        content = self._build(i)
-        if content is not None:
-            self._pending[i] = content
+        """Another tab opens (on the event loop when served): ask for its job, which builds it
+        the first time and prepares its payload; its content follows with that payload, never
+        empty."""
+        self.active = int(event.new)
         self.refresh()
 
     def open(self, title_or_index: str | int) -> None:
@@ -143,10 +141,14 @@ class TabSet:
 
     # ------------------------------------------------------------------ drawing
     def prepare(self, run: RunLike | None) -> tuple[int, Any]:
-        """Worker thread: ``(open tab, its payload for run)``; the payload is None when the tab
-        is not built or there is no run (see ``served`` for an error)."""
+        """Worker thread: ``(open tab, its payload for run)``, the tab built first if it never
+        was (its content shown with the payload); the payload is None when there is no run
+        (see ``served`` for an error)."""
         i = self.active
-        if run is None or i not in self._built:
+        content = self._build(i)
+        if content is not None:
+            self._pending[i] = content
+        if run is None:
             return i, None
         try:
             return i, self.views[i].prepare(run)

@@ -188,9 +188,9 @@ class PreparedApplication(Application):
     def on_server_loaded(self, server_context) -> None:
         """Bokeh: the server is up; start preparing pages for it."""
         super().on_server_loaded(server_context)
-        if self.pool.size:
+        # (not on a Bokeh the document factory was not verified on: each page built in its request)
+        if self.pool.size and internals.install_document_factory(self.document):
             self._server_context = server_context
-            internals.install_document_factory(self.document)
             self.pool.start()
 
     def on_server_unloaded(self, server_context) -> None:

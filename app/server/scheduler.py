@@ -1,16 +1,18 @@
 """The server's compute: one setting sizes it, and each session's runs are latest-wins.
 
 :func:`compute_threads` is the one number: the cores this process may use for engine work,
-``min(os.cpu_count(), pn.config.nthreads)`` (``--num-threads`` of ``inscore dashboard``; 0
-or unset: every core). The engine runs of all sessions share :func:`run_pool` of that many
-threads, and the Explore tab runs at most that many sweeps at once (:func:`sweep_slots`).
-Both are made on first use, after the serve command has set ``pn.config.nthreads``;
-:func:`configure` remakes them (the serve command or a test).
+``min(os.cpu_count(), --num-threads)`` (``inscore dashboard --num-threads``; 0: every core).
+The engine runs and tab builds of all sessions share :func:`run_pool` of that many threads,
+and the Explore tab runs at most that many sweeps at once (:func:`sweep_slots`). Both are made
+on first use; :func:`configure` (the serve command, a test) sets the number and remakes them.
+
+The sessions' own callbacks (Panel's processing of a change from the page, the drawing of a
+run) run on the event loop, one at a time: the server runs Panel without a thread pool.
 
 :class:`LatestWins` runs one session's jobs off the event loop: at most one in flight; a job
 asked for while one runs replaces any waiting one (the values changed again), and a result
-overtaken by a newer request is not delivered; the delivery runs on the document's thread
-(``Document.add_next_tick_callback``), where Bokeh models may change.
+overtaken by a newer request is not delivered; the delivery runs on the event loop, with the
+document locked (:func:`on_loop`), where Bokeh models may change.
 """
 
 from __future__ import annotations
@@ -24,35 +26,33 @@ from typing import Any
 
 from .activity import note_activity
 
-__all__ = ["LatestWins", "compute_threads", "configure", "pool_size", "run_pool", "sweep_slots"]
+__all__ = ["LatestWins", "compute_threads", "configure", "on_loop", "pool_size", "run_pool", "sweep_slots"]
 
 log = logging.getLogger(__name__)
-
-_lock = threading.Lock()
-
 
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
 _slots: threading.BoundedSemaphore | None = None
 _size = 0
+_requested = 0  # the last configure()'s nthreads (--num-threads); 0: every core
 
 
 def compute_threads(nthreads: int | None = None) -> int:
-    """Threads for engine work: the core count, limited by ``nthreads`` (default
-    ``pn.config.nthreads``, the serve command's ``--num-threads``; 0 or None: no limit)."""
+    """Threads for engine work: the core count, limited by ``nthreads`` (default: the number
+    :func:`configure` was last given, the serve command's ``--num-threads``; 0: no limit)."""
     cores = os.cpu_count() or 1
     if nthreads is None:
-        import panel as pn  # here, not at the top: importing this module needs no Panel
-
-        nthreads = pn.config.nthreads
+        nthreads = _requested
     return max(1, min(cores, nthreads)) if nthreads else cores
 
 
 def configure(nthreads: int | None = None) -> int:
-    """(Re)size the run pool and the sweep slots from :func:`compute_threads`; returns the size.
-
-    A running pool finishes its jobs; new jobs go to the new one."""
-    global _pool, _slots, _size
+    """(Re)size the run pool and the sweep slots from :func:`compute_threads` (``nthreads``:
+    the serve command's ``--num-threads``, kept for later calls; None: the last one given);
+    returns the size. A running pool finishes its jobs; new jobs go to the new one."""
+    global _pool, _slots, _size, _requested
+    if nthreads is not None:
+        _requested = nthreads
     n = compute_threads(nthreads)
     with _lock:
         old = _pool
@@ -78,6 +78,19 @@ def sweep_slots() -> threading.BoundedSemaphore:
     return _slots
 
 
+def on_loop(doc, fn: Callable[[], None]) -> None:
+    """Run ``fn()`` on the event loop with ``doc`` locked, next (``doc.add_next_tick_callback``).
+
+    A coroutine function, since Bokeh 3.10 runs a plain function given to a locked callback on a
+    worker thread (``asyncio.to_thread``) and only a coroutine on the loop; Bokeh 3.9 runs both
+    on the loop. Raises what ``add_next_tick_callback`` raises (a closed session)."""
+
+    async def callback() -> None:
+        fn()
+
+    doc.add_next_tick_callback(callback)
+
+
 def pool_size() -> int:
     """The size :func:`configure` chose (after first use)."""
     run_pool()
@@ -86,7 +99,7 @@ def pool_size() -> int:
 
 class LatestWins:
     """One session's runs: ``work(job)`` on :func:`run_pool`, ``deliver(result)`` on the
-    document's thread, and only for the newest request.
+    event loop (:func:`on_loop`), and only for the newest request.
 
     ``doc``: the session's Bokeh document (``None``: run and deliver at once, on the
     caller's thread -- a test, or a page built outside a server). Counters: ``requested``,
@@ -149,7 +162,7 @@ class LatestWins:
             run_pool().submit(self._run, *nxt)
             return
         try:
-            self.doc.add_next_tick_callback(lambda: self._finish(gen, result))
+            on_loop(self.doc, lambda: self._finish(gen, result))
         except Exception:  # the session has closed
             log.debug("scheduler: the session is gone", exc_info=True)
 

@@ -76,7 +76,7 @@ __all__ = ["MEMORY_HEADROOM", "Settings", "SettingsError", "build_parser", "curr
 
 DEFAULT_PORT = 5006
 DEFAULT_ADDRESS = "127.0.0.1"
-DEFAULT_NUM_THREADS = 4
+DEFAULT_NUM_THREADS = 0  # one engine thread per core
 DEFAULT_NUM_PROCS = 0  # one per core
 DEFAULT_PREPARED_PAGES = 20  # app.server.pool.DEFAULT_SIZE (not imported: it loads Panel)
 #: permessage-deflate level of websocket messages: level 1 keeps most of level 6's saving on
@@ -103,7 +103,8 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
                                "comma-separated HOST[:PORT] the browser's page may come from, e.g. "
                                "class.example.org (default localhost:PORT,127.0.0.1:PORT; never *)"),
     "num-threads": ("INSCORE_NUM_THREADS", int, DEFAULT_NUM_THREADS,
-                    "threads that run the sessions' callbacks, per process (0: on the event loop)"),
+                    "threads for the engine's runs and tab builds, per process (0: one per core); "
+                    "the sessions' callbacks run on the event loop"),
     "num-procs": ("INSCORE_NUM_PROCS", int, DEFAULT_NUM_PROCS,
                   "server processes (0: one per core); a session stays on the process that built it"),
     "check-unused-sessions": ("INSCORE_CHECK_UNUSED_SESSIONS", int, DEFAULT_CHECK_UNUSED_MS,
@@ -445,15 +446,14 @@ def prepare_panel() -> None:
         hide_tracebacks_from_clients,
         remember_class_answers,
         send_stranded_patches,
-        serialize_busy_events,
         serialize_set_values_only,
         skip_repeated_css_patch,
         visit_set_references_only,
     )
 
+    # Each is applied only on the versions it was verified against (one log line otherwise).
     hide_tracebacks_from_clients()
-    serialize_busy_events()  # Panel's busy bookkeeping races between its callback threads
-    connected_from_the_pull()  # a change made before Panel has seen document_ready is sent
+    connected_from_the_pull()  # a change made before Panel 1.9 has seen document_ready is sent
     send_stranded_patches()  # a patch queued while another of Panel's writers ends is sent
     skip_repeated_css_patch()  # a page prepared ahead has its stylesheets patched already
     serialize_set_values_only()  # a model's left-out defaults are not made to be dropped
@@ -555,7 +555,12 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
     MEMORY.set_limit(s.memory_budget)  # before the first page: its run counts too
     prepare_panel()
     pn.config.autoreload = False
-    pn.config.nthreads = s.num_threads
+    # Panel's callbacks on the event loop (no thread pool of Panel's); --num-threads sizes the
+    # engine's pool, where the runs and the tabs' builds go (app.server.scheduler).
+    pn.config.nthreads = None
+    from . import scheduler
+
+    scheduler.configure(s.num_threads)
     fault_file = os.environ.get("INSCORE_FAULT_FILE")
     if fault_file:
         print(f"inscore dashboard: warning: test hook INSCORE_FAULT_FILE={fault_file} is set: the engine "
@@ -622,11 +627,14 @@ def _exit_without_teardown(code: int) -> NoReturn:
 
 
 def _announce(s: Settings, port: int) -> None:
+    from .scheduler import compute_threads
+
     host = "localhost" if s.address in ("0.0.0.0", "127.0.0.1", "::", "") else s.address
     procs = f"{s.num_procs} processes x " if s.num_procs > 1 else ""
     print(f"inscore dashboard: open http://{host}:{port}{s.prefix}/ "
           f"(websocket origins allowed: {', '.join(s.allow_websocket_origin)}; "
-          f"{procs}{s.num_threads} callback threads; memory budget {s.memory_budget / 2**30:.2f} GiB per "
-          f"process{'; signed sessions' if s.secret_key else ''}"
+          f"{procs}{compute_threads(s.num_threads)} engine threads; "
+          f"memory budget {s.memory_budget / 2**30:.2f} GiB per process"
+          f"{'; signed sessions' if s.secret_key else ''}"
           f"{'; password required' if s.password else ''}"
           f"{'; uncompressed' if not s.compression else ''})", flush=True)

@@ -1,11 +1,15 @@
 """Every use of a library's private internals, in one place: this package.
 
 Bokeh, Panel, Tornado and CPython have no public API for the few things below; each function here
-names the private attribute it uses, and :data:`CHECKED_AGAINST` the versions it was read
-against. ``tests/test_internals.py`` exercises every one on the installed versions, so an
-upgrade that removes or renames one fails that test loudly (and :func:`check` raises
-:class:`InternalsChanged` naming it) instead of the dashboard silently losing the feature.
-The parts, by what they touch:
+names the private attribute it uses. Each patch of a library's behaviour has a name, and
+:data:`CHECKED_AGAINST` the library versions it was read against and tested on (those the
+``constraints/`` files hold): it is applied only on those versions; on any other it is skipped
+with one log line and the page works without it (:func:`~app.server.internals.base.apply_patch`).
+``INSCORE_INTERNALS_OFF=name,...`` switches named patches off (``benchmarks/page_cost.py``'s
+with/without figures). ``docs/internals.md`` gives each patch's upstream bug or limit, a
+reproducer and a report to file. ``tests/test_internals.py`` exercises every one on the
+installed versions, and :func:`check` raises :class:`InternalsChanged` naming an internal
+that is gone. The parts, by what they touch:
 
 - :mod:`app.server.internals.sessions`: Bokeh's server sessions and Panel's patch path (its
   busy bookkeeping and its debounce of a change from the browser);
@@ -34,8 +38,8 @@ Where a public API exists it is used instead, and not listed here:
 from __future__ import annotations
 
 from . import bokehjs, pages, process, properties, sessions
-from .base import CHECKED_AGAINST, InternalsChanged
-from .bokehjs import BOKEHJS_NAMES, bokehjs_patches
+from .base import CHECKED_AGAINST, DISABLE_ENV, TESTED, InternalsChanged, patch_enabled, verified
+from .bokehjs import BOKEHJS_NAMES, BOKEHJS_PATCHES, bokehjs_patches
 from .pages import (
     install_document_factory,
     patch_css_as_the_page_will,
@@ -62,19 +66,18 @@ from .sessions import (
     no_debounce,
     not_busy,
     send_stranded_patches,
-    serialize_busy_events,
     session_websockets,
     set_nodelay,
 )
 
-__all__ = ["BOKEHJS_NAMES", "CHECKED_AGAINST", "QUERY_NAMES", "REFUSED_TEXT", "STRANDED_SENT",
-           "InternalsChanged", "bokehjs_patches", "check", "connected_from_the_pull", "frozen_models",
-           "hide_tracebacks_from_clients", "http_server", "install_document_factory", "no_debounce",
-           "not_busy", "patch_css_as_the_page_will", "placeholder_session", "remember_class_answers",
-           "run_exit_functions", "send_stranded_patches", "serialize_busy_events",
-           "serialize_set_values_only", "serve_json_once", "session_websockets", "set_nodelay",
-           "set_session_prefix", "skip_repeated_css_patch", "take_request_location",
-           "visit_set_references_only"]
+__all__ = ["BOKEHJS_NAMES", "BOKEHJS_PATCHES", "CHECKED_AGAINST", "DISABLE_ENV", "QUERY_NAMES",
+           "REFUSED_TEXT", "STRANDED_SENT", "TESTED", "InternalsChanged", "bokehjs_patches", "check",
+           "connected_from_the_pull", "frozen_models", "hide_tracebacks_from_clients", "http_server",
+           "install_document_factory", "no_debounce", "not_busy", "patch_css_as_the_page_will",
+           "patch_enabled", "placeholder_session", "remember_class_answers", "run_exit_functions",
+           "send_stranded_patches", "serialize_set_values_only", "serve_json_once", "session_websockets",
+           "set_nodelay", "set_session_prefix", "skip_repeated_css_patch", "take_request_location",
+           "verified", "visit_set_references_only"]
 
 
 def check() -> None:

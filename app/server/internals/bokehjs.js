@@ -1,10 +1,15 @@
 // BokehJS internals the page patches (see app/server/internals/bokehjs.py, ``BOKEHJS_NAMES``), loaded in the
 // page's <head> after bokeh.min.js and before any document is drawn. Checked against BokehJS
-// 3.9.2. Each patch keeps Bokeh's behaviour and skips work whose result is already on the page.
-// If an internal is gone the patch is not made and console.error names it (the browser tests
-// fail on any console error); window.inscorePatched lists the patches made.
+// 3.9.2 and 3.10.2. Each patch keeps Bokeh's behaviour and skips work whose result is already on
+// the page. Only the patches named in window.inscoreApply are made (the server leaves out those
+// not verified on the installed Bokeh). If an internal is gone the patch is not made and
+// console.error names it (the browser tests fail on any console error); window.inscorePatched
+// lists the patches made.
 (function () {
   window.inscorePatched = [];
+  const apply = new Set(window.inscoreApply || []);
+  // Each patch below: if (apply.has(NAME)) if (its internals are there) {...} else missing(...);
+  // the else belongs to the inner if.
   const missing = (what) => console.error(`inscore: BokehJS internal ${what} is gone; ` +
                                           "update app/server/internals/bokehjs.js for this Bokeh version");
   let dom, legend, legend_css, plot, layout_dom, visual, widget;
@@ -26,7 +31,7 @@
   //    every visual then reads a CSS variable (getComputedStyle), so each figure's paint forces a
   //    style recalculation per annotation, a large part of a slider move's repaint.
   const Sheet = dom.InlineStyleSheet;
-  if (Sheet && typeof Sheet.prototype._update === "function") {
+  if (apply.has("stylesheet")) if (Sheet && typeof Sheet.prototype._update === "function") {
     const update = Sheet.prototype._update;
     Sheet.prototype._update = function (css) {
       if (this.el.textContent !== css) update.call(this, css);
@@ -43,7 +48,7 @@
   const View = legend.LegendView;
   const proto = View && View.prototype;
   const has = (name) => proto && name in proto;
-  if (has("_render_items") && has("render") && has("_should_rerender_items") && has("_toggle_inactive")
+  if (apply.has("legend")) if (has("_render_items") && has("render") && has("_should_rerender_items") && has("_toggle_inactive")
       && typeof legend_css.hidden === "string") {
     const render_items = proto._render_items, render = proto.render;
     proto.render = function () {
@@ -76,7 +81,7 @@
   const pv = PlotView && PlotView.prototype, lv = LayoutDOMView && LayoutDOMView.prototype;
   const parts = ["measure_layout", "update_bbox", "_compute_layout", "after_layout", "update_layout",
                  "invalidate_layout", "compute_layout"];
-  if (pv && lv && typeof pv._invalidate_layout_if_needed === "function"
+  if (apply.has("layout")) if (pv && lv && typeof pv._invalidate_layout_if_needed === "function"
       && parts.every((name) => typeof pv[name] === "function")) {
     const fixed_box = (view) => {
       const {height, width, sizing_mode} = view.model;
@@ -112,7 +117,7 @@
   //    laid out and drawn, and part of every repaint. The patch answers "" at once: the model's
   //    value is used, as Bokeh does then.
   const Visuals = visual.VisualProperties;
-  if (Visuals && typeof Visuals.prototype._get_css_value === "function") {
+  if (apply.has("css_values")) if (Visuals && typeof Visuals.prototype._get_css_value === "function") {
     Visuals.prototype._get_css_value = function () { return ""; };
     window.inscorePatched.push("VisualProperties._get_css_value");
   } else missing("core/visuals/visual VisualProperties._get_css_value");
@@ -126,7 +131,7 @@
   //    numbers are HTML grids, app.views.common.equation: what a move sends again is the symbols'
   //    TeX, unchanged, and this patch keeps it from MathJax.)
   const Widget = widget.WidgetView, wp = Widget && Widget.prototype;
-  if (wp && typeof wp.process_tex === "function") {
+  if (apply.has("tex")) if (wp && typeof wp.process_tex === "function") {
     const process_tex = wp.process_tex, kept = new Map(), KEEP = 400;
     const svg = (mj, math, display) => {
       const key = (display ? "D" : "I") + math;

@@ -3,9 +3,12 @@ names they use, found in the installed ``bokeh.js``. Part of :mod:`app.server.in
 
 from __future__ import annotations
 
-from .base import InternalsChanged
+from .base import CHECKED_AGAINST, InternalsChanged, patch_enabled
 
-__all__ = ["BOKEHJS_NAMES", "bokehjs_patches", "check"]
+__all__ = ["BOKEHJS_NAMES", "BOKEHJS_PATCHES", "bokehjs_patches", "check"]
+
+#: The patches of ``bokehjs.js``, by the name the script and :data:`CHECKED_AGAINST` give them.
+BOKEHJS_PATCHES = tuple(name for name in CHECKED_AGAINST if name.startswith("bokehjs."))
 
 
 #: What ``app/server/internals/bokehjs.js`` uses of BokehJS, as written in the installed ``bokeh.js`` (and
@@ -19,7 +22,6 @@ BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet
                  "measure_layout() {", "update_bbox() {", "after_layout() {", "invalidate_layout() {",
                  "this._layout_computed = true;",
                  "/* core/visuals/visual.js */", "class VisualProperties {", "_get_css_value(name) {",
-                 "return style.getPropertyValue(`${this.css_prefix}${name}`);",
                  # (in bokeh-widgets.js)
                  "/* models/widgets/widget.js */", "class WidgetView ", "process_tex(text) {",
                  "const tex_parts = this.provider.MathJax.find_tex(text);",
@@ -31,10 +33,17 @@ def bokehjs_patches() -> str:
     that forces no style recalculation per annotation, a legend not rebuilt for new data, a
     figure whose inside changed laid out alone instead of the whole page, visuals that do not
     ask the browser for CSS variables nothing sets, an equation's SVG kept for its TeX). It must
-    come after ``bokeh.min.js`` and before a document is drawn (the page template's postamble)."""
+    come after ``bokeh.min.js`` and before a document is drawn (the page template's postamble).
+    Only the patches that apply to the installed Bokeh (:func:`app.server.internals.base.patch_enabled`)
+    are made: the script reads their names from ``window.inscoreApply``; none, no script."""
+    import json
     from pathlib import Path
 
-    return "<script>\n" + Path(__file__).with_name("bokehjs.js").read_text() + "</script>"
+    names = [n.removeprefix("bokehjs.") for n in BOKEHJS_PATCHES if patch_enabled(n)]
+    if not names:
+        return ""
+    return (f"<script>\nwindow.inscoreApply = {json.dumps(names)};\n"
+            + Path(__file__).with_name("bokehjs.js").read_text() + "</script>")
 
 
 def check() -> None:

@@ -1,26 +1,39 @@
 """Pages prepared ahead (:mod:`app.server.pool`): Bokeh's document factory, a placeholder session,
 Panel's URL prefix and ``Location``, its stylesheet patch done ahead and skipped when repeated,
-and a prepared page's first pull answered from its serialization. Part of :mod:`app.server.internals`."""
+and a prepared page's first pull answered from its serialization. Part of :mod:`app.server.internals`.
+
+Patches ``prepared_pages`` (the document factory: without it no page is prepared ahead and
+each is built in its request), ``css_once`` and ``json_ahead`` (without them a prepared page's
+stylesheets are patched and its JSON made in its request, as Panel does)."""
 
 from __future__ import annotations
 
 import weakref
 
-from .base import InternalsChanged
+from .base import InternalsChanged, apply_patch, patch_enabled
 
 __all__ = ["check", "install_document_factory", "patch_css_as_the_page_will", "placeholder_session",
            "serve_json_once", "set_session_prefix", "skip_repeated_css_patch", "take_request_location"]
 
 
-def install_document_factory(factory) -> None:
-    """Make Bokeh's server take each new session's document from ``factory()``.
+def install_document_factory(factory) -> bool:
+    """Make Bokeh's server take each new session's document from ``factory()``; returns whether
+    it does (patch ``prepared_pages``: not on versions it was not verified on).
 
-    Internal: ``bokeh.server.contexts.ApplicationContext.create_session_if_needed`` creates the
-    document with the module-level name ``bokeh.server.contexts.Document`` (its only use as a
-    constructor), then sets its session context and calls ``Application.initialize_document``.
+    Internal: ``bokeh.server.contexts.ApplicationContext`` creates a new session's document
+    with the module-level name ``bokeh.server.contexts.Document`` (its only use as a
+    constructor; in ``create_session_if_needed`` in Bokeh 3.9, ``_create_session`` in 3.10),
+    then sets its session context and calls ``Application.initialize_document``.
     :mod:`app.server.pool` returns a document built ahead from ``factory`` (or a new empty one).
     ``factory=None`` puts Bokeh's own class back.
     """
+    if factory is not None:
+        return apply_patch("prepared_pages", lambda: _install_document_factory(factory))
+    _install_document_factory(None)
+    return False
+
+
+def _install_document_factory(factory) -> None:
     from bokeh.document import Document
     from bokeh.server import contexts
 
@@ -104,8 +117,10 @@ def patch_css_as_the_page_will(doc) -> None:
     ``panel.io.resources.patch_model_css`` with ``dist_url`` from the session's
     ``state.rel_path``). Done twice with the same URL, the second changes nothing, so the
     JSON taken ahead stays valid; a page whose URL differs (another ``rel_path``) is changed
-    by the handler and serialized afresh (:func:`serve_json_once`).
+    by the handler and serialized afresh (:func:`serve_json_once`). Patch ``css_once``.
     """
+    if not patch_enabled("css_once"):
+        return
     from panel.io.resources import LOCAL_DIST, patch_model_css
     from panel.io.state import set_curdoc, state
 
@@ -125,8 +140,12 @@ def skip_repeated_css_patch() -> None:
     every model of the page to find its stylesheets (``Model.select``); done again on a page
     whose stylesheets it already set, it changes nothing but holds the event loop, and it is
     the largest part of a prepared page's GET. Any other page, or a changed one, is patched as
-    Panel does. Idempotent.
+    Panel does. Idempotent; patch ``css_once``.
     """
+    apply_patch("css_once", _skip_repeated_css_patch)
+
+
+def _skip_repeated_css_patch() -> None:
     from panel.io import server
 
     original = getattr(server, "patch_model_css", None)
@@ -155,8 +174,11 @@ def serve_json_once(doc, serialized, used=None) -> None:
     every change of a model, a column, a root or the title passes (``notify_change`` and the
     ``Document`` methods call it) before any hold: ``Document.on_change`` would not do, since
     Panel drops the events of a hold that ends before the session connects (they are in the
-    document's state, which it expects to be serialized afresh).
+    document's state, which it expects to be serialized afresh). Patch ``json_ahead``: where it
+    does not apply, nothing is done (the pull serializes the document, as Bokeh does).
     """
+    if not patch_enabled("json_ahead"):
+        return
     from bokeh.document import Document
     from bokeh.document.events import DocumentPatchedEvent, MessageSentEvent
 
@@ -195,8 +217,10 @@ def check() -> None:
     from panel.io import server as panel_server
     from panel.io.application import Application
 
-    if "doc = Document()" not in inspect.getsource(contexts.ApplicationContext.create_session_if_needed):
-        raise InternalsChanged("ApplicationContext.create_session_if_needed no longer calls Document()")
+    ctx = contexts.ApplicationContext
+    creates = getattr(ctx, "_create_session", ctx.create_session_if_needed)  # (3.10; 3.9)
+    if "doc = Document()" not in inspect.getsource(creates):
+        raise InternalsChanged(f"ApplicationContext.{creates.__name__} no longer calls Document()")
     if not hasattr(contexts, "_RequestProxy") or "self._request" not in inspect.getsource(
             contexts.BokehSessionContext.__init__):
         raise InternalsChanged("bokeh.server.contexts._RequestProxy / BokehSessionContext._request are gone")

@@ -1,13 +1,17 @@
 """Bokeh's property system and a document's set of models: serializing a model and walking its
 references without making the default of every property left unset, three per-class answers it
 works out again for every new model, and one recompute of a document's models for many
-additions. Part of :mod:`app.server.internals`."""
+additions. Part of :mod:`app.server.internals`.
+
+Patches ``set_values_only``, ``set_references_only``, ``class_answers`` and ``frozen_models``:
+each only makes Bokeh cheaper, with the same results; where one does not apply, Bokeh's own
+code runs."""
 
 from __future__ import annotations
 
 import contextlib
 
-from .base import InternalsChanged
+from .base import InternalsChanged, apply_patch, patch_enabled
 
 __all__ = ["QUERY_NAMES", "check", "frozen_models", "remember_class_answers", "serialize_set_values_only",
            "visit_set_references_only"]
@@ -19,8 +23,12 @@ def frozen_models(docs):
     end instead of one per addition (a recompute walks every model of the page).
 
     Internal: ``bokeh.document.models.DocumentModelManager.freeze`` (``Document.models`` is
-    public, its ``freeze`` context manager is not in Bokeh's reference documentation).
+    public, its ``freeze`` context manager is not in Bokeh's reference documentation). Patch
+    ``frozen_models``: where it does not apply, one recompute per addition, as Bokeh does.
     """
+    if not patch_enabled("frozen_models"):
+        yield
+        return
     with contextlib.ExitStack() as stack:
         for doc in docs:
             stack.enter_context(doc.models.freeze())
@@ -42,8 +50,12 @@ def serialize_set_values_only() -> None:
     property (no default) left unset still raises ``UnsetValueError``.
     Internal: replaces the method on ``bokeh.core.has_props.HasProps``; reads ``_property_values``,
     ``_unstable_default_values`` and ``Property._default``. ``include_defaults=True`` calls
-    go to Bokeh's own. Idempotent.
+    go to Bokeh's own. Idempotent; patch ``set_values_only``.
     """
+    apply_patch("set_values_only", _serialize_set_values_only)
+
+
+def _serialize_set_values_only() -> None:
     from bokeh.core.has_props import HasProps
     from bokeh.core.property.singletons import Undefined
     from bokeh.core.property.wrappers import PropertyValueContainer
@@ -98,8 +110,12 @@ def visit_set_references_only() -> None:
     model of a page with Bokeh's walk). Internal: replaces that module global, which
     ``collect_filtered_models`` and ``visit_value_and_its_immediate_references`` call; reads
     ``_property_values``, ``properties_with_refs()``, ``_overridden_defaults()`` and
-    ``Property._default``. Idempotent.
+    ``Property._default``. Idempotent; patch ``set_references_only``.
     """
+    apply_patch("set_references_only", _visit_set_references_only)
+
+
+def _visit_set_references_only() -> None:
     import functools
 
     from bokeh.core.has_props import HasProps
@@ -155,8 +171,14 @@ def remember_class_answers() -> None:
     Remembered, they make a new page's build markedly cheaper. Same answers:
     ``tests/test_internals.py`` compares each with Bokeh's on every model and property of a page.
     Internal: replaces the two methods and the classmethod on ``PropertyDescriptor`` and
-    ``HasProps``; reads ``__overridden_defaults__`` and ``__themed_values__``. Idempotent.
+    ``HasProps``; reads ``__overridden_defaults__`` and ``__themed_values__``. Idempotent; patch
+    ``class_answers`` (Bokeh 3.9: Bokeh 3.10 keeps the first two per class itself,
+    ``bokeh.core.has_props._PropertyInfo``).
     """
+    apply_patch("class_answers", _remember_class_answers)
+
+
+def _remember_class_answers() -> None:
     from bokeh.core.has_props import HasProps
     from bokeh.core.property.descriptors import PropertyDescriptor
 
@@ -229,6 +251,10 @@ def check() -> None:
                                "properties_with_refs()")
     from bokeh.core.property.descriptors import PropertyDescriptor
 
+    from .base import verified
+
+    if not verified("class_answers"):
+        return
     sources = {PropertyDescriptor.has_unstable_default: "obj.__overridden_defaults__.get(self.name, None)",
                HasProps.themed_values: "getattr(self, '__themed_values__', None)",
                HasProps._overridden_defaults: 'getattr(c, "__overridden_defaults__", {})',

@@ -1,18 +1,21 @@
 """Bokeh's server sessions and Panel's patch path: the HTTP server, a session's websockets,
-tracebacks kept from clients, three fixes of changes a page could lose (Panel's busy
-bookkeeping, a change before ``document_ready``, a patch left queued), and the sidebar's
-changes kept out of that bookkeeping. Part of :mod:`app.server.internals`."""
+tracebacks kept from clients, two fixes of changes a page could lose (a change before
+``document_ready``, a patch left queued), and the sidebar's changes applied at once and kept
+out of Panel's busy bookkeeping. Part of :mod:`app.server.internals`.
+
+Each patch is applied only where :func:`app.server.internals.base.patch_enabled` says so (the
+versions it was verified against, :data:`~app.server.internals.base.CHECKED_AGAINST`)."""
 
 from __future__ import annotations
 
 import logging
 from typing import Any
 
-from .base import InternalsChanged
+from .base import InternalsChanged, apply_patch, patch_enabled
 
 __all__ = ["REFUSED_TEXT", "STRANDED_SENT", "check", "connected_from_the_pull",
            "hide_tracebacks_from_clients", "http_server", "no_debounce", "not_busy", "send_stranded_patches",
-           "serialize_busy_events", "session_websockets", "set_nodelay"]
+           "session_websockets", "set_nodelay"]
 
 log = logging.getLogger(__name__)
 
@@ -59,8 +62,11 @@ def set_nodelay(doc) -> bool:
     Bokeh sends a patch as many small frames (header, metadata, content, one per buffer);
     with Nagle on, the last frames can wait for the browser's delayed ACK; Tornado
     documents ``WebSocketHandler.set_nodelay(True)`` as the cure. Returns whether a
-    connection was found; a failure is logged and ignored (the page only loses those ms).
+    connection was found; a failure is logged and ignored (the page only loses those ms), and
+    so is a Bokeh or Tornado it was not verified on (patch ``nodelay``).
     """
+    if not patch_enabled("nodelay"):
+        return False
     try:
         session = doc.session_context.session  # public: BokehSessionContext.session
         sockets = session_websockets(session)
@@ -79,8 +85,13 @@ def hide_tracebacks_from_clients() -> None:
     with an ERROR message whose content carries the server's traceback; it has no setting to
     turn that off. Internal: wraps ``bokeh.server.connection.ServerConnection.error`` (a
     public method of a class Bokeh documents as internal) so the content is one sentence.
-    Idempotent.
+    Idempotent; patch ``tracebacks`` (not applied on versions it was not verified on: the
+    browser then gets Bokeh's text, and the page works as before).
     """
+    apply_patch("tracebacks", _hide_tracebacks)
+
+
+def _hide_tracebacks() -> None:
     from bokeh.server.connection import ServerConnection
 
     original = getattr(ServerConnection, "error", None)
@@ -99,64 +110,20 @@ def hide_tracebacks_from_clients() -> None:
     ServerConnection.error = error
 
 
-_BUSY_METHODS = ("_add_busy_event", "_remove_busy_event", "_cleanup_busy_counter", "_update_busy_counter")
-
-
-def _busy_state_class() -> type:
-    """``type(panel.state)``, checked to have every method of :data:`_BUSY_METHODS`."""
-    from panel.io.state import state
-
-    cls = type(state)
-    missing = [m for m in _BUSY_METHODS if not callable(getattr(cls, m, None))]
-    if missing:
-        raise InternalsChanged(f"panel.io.state._state.{missing[0]} is gone")
-    return cls
-
-
-def serialize_busy_events() -> None:
-    """Make Panel's server-wide busy bookkeeping safe for its callback threads.
-
-    With ``--num-threads``, Panel processes each session's change in a thread pool, and every
-    change adds and removes an entry of ``state._busy_counter`` and sets the read-only
-    ``state.busy`` inside ``param.edit_readonly(state)``. Those steps are not atomic: two
-    sessions' changes at once lose entries (``state.busy`` then stays True for the entries'
-    30 s time-out) or one thread's ``edit_readonly`` ends while the other writes, which raises
-    "Read-only parameter 'busy' cannot be modified" and drops that student's change (a few in
-    a class's hundreds, more with Panel's debounce off).
-    Internal: wraps the ``panel.io.state._state`` methods in :data:`_BUSY_METHODS` with one
-    re-entrant lock (the counter's watcher runs inside the add). Idempotent.
-    """
-    import threading
-
-    cls = _busy_state_class()
-    lock = getattr(cls, "_inscore_busy_lock", None) or threading.RLock()
-    cls._inscore_busy_lock = lock
-
-    def locked(original):
-        def method(self, *args, **kwargs):
-            with lock:
-                return original(self, *args, **kwargs)
-        method._inscore_locked = True
-        method.__wrapped__ = original
-        method.__name__ = original.__name__
-        return method
-
-    for name in _BUSY_METHODS:
-        original = getattr(cls, name)
-        if not getattr(original, "_inscore_locked", False):
-            setattr(cls, name, locked(original))
-
-
 def not_busy(names) -> list[str]:
     """The value of a Panel component's ``_busy__ignore`` that keeps changes of ``names`` out
-    of Panel's busy bookkeeping (for its loading indicators: a server-wide counter under the
-    lock of :func:`serialize_busy_events`, a clean-up timer and ``state.busy``'s watchers).
+    of Panel's busy bookkeeping (for its loading indicators: a server-wide counter, a clean-up
+    timer and ``state.busy``'s watchers), which no page here shows.
 
     Internal: ``panel.reactive.Reactive._busy__ignore`` (a class attribute that
     ``Reactive._process_events`` reads). Only the attribute is checked here, at the import of
     a component that uses it; :func:`check` reads the method's source too (which is kept out of
-    every server's start).
+    every server's start). Patch ``not_busy``: where it does not apply, Panel's own value.
     """
+    from panel.reactive import Reactive
+
+    if not patch_enabled("not_busy"):
+        return list(getattr(Reactive, "_busy__ignore", []))
     _busy_ignore_attr(read_source=False)
     return list(names)
 
@@ -172,8 +139,13 @@ def no_debounce() -> int:
 
     Internal: ``panel.reactive.Syncable._debounce`` (a class attribute that
     ``Syncable._server_change`` reads). Only the attribute is checked here, at the import of a
-    component that uses it; :func:`check` reads the method's source too.
+    component that uses it; :func:`check` reads the method's source too. Patch ``no_debounce``:
+    where it does not apply, Panel's own value.
     """
+    from panel.reactive import Syncable
+
+    if not patch_enabled("no_debounce"):
+        return getattr(Syncable, "_debounce", 50)
     _debounce_attr(read_source=False)
     return 0
 
@@ -202,20 +174,24 @@ def connected_from_the_pull() -> None:
     """Send every change made after a page has pulled its document, even before Panel has
     processed that page's ``document_ready``.
 
-    Panel counts a session as connected (``panel.io.state._connected[doc]``) only once it has
-    processed the page's ``document_ready`` (``state._on_load``), which with ``--num-threads``
-    runs in its thread pool, behind whatever else is queued there. A ``hold()`` that ends
+    Panel 1.9 counts a session as connected (``panel.io.state._connected[doc]``) only once it
+    has processed the page's ``document_ready`` (``state._on_load``). A ``hold()`` that ends
     before then drops the held model changes, on the premise that the whole document will be
-    serialized when the session connects. But the browser has already pulled it: a student's
-    first change, made while ``document_ready`` waits in a busy pool, is computed and drawn
-    and never sent, and a page that never says ``document_ready`` loses every change
-    (``tests/test_deploy_load.py`` checks both).
+    serialized when the session connects. But the browser has already pulled it: a first run
+    drawn between the pull and ``document_ready`` (a busy server, a slow browser) is never
+    sent, and a page that never says ``document_ready`` loses every change
+    (``tests/test_deploy_load.py`` checks both). Panel 1.10 keeps such changes itself
+    (``panel.io.document._client_has_document``): patch ``pull_connects`` is for Panel 1.9.
     Internal: re-wraps ``bokeh.server.session.ServerSession._handle_pull`` (its
     ``__wrapped__`` under Bokeh's ``_needs_document_lock``) so that, inside the document's lock
     and before the document is serialized, Panel's ``state._connected[doc]`` is set: from then
     on a change is sent as a patch (at worst one the page's pulled state already holds).
     Idempotent.
     """
+    apply_patch("pull_connects", _connected_from_the_pull)
+
+
+def _connected_from_the_pull() -> None:
     from bokeh.server import session as bokeh_session
     from panel.io.state import state
 
@@ -246,27 +222,43 @@ STRANDED_SENT = [0]
 def send_stranded_patches() -> None:
     """Never leave a page's patch unsent when two of Panel's socket writers overlap.
 
-    When a socket is busy, Panel queues a session's patch (``panel.io.document._WRITE_MSGS``),
-    marks the document blocked (``_WRITE_BLOCK``) and starts a writer task
-    (``_dispatch_msgs``), which returns at once if the document is not blocked. A writer that
-    finishes deletes the block. A patch queued while an earlier writer was still awaiting its
-    writes starts a second writer; if the first deletes the block before the second runs, the
-    second returns and the patch waits in the queue until the session's *next* change sends it:
-    the student sees the slider move and no new plot, for a few changes in a class's hundreds
-    under load.
+    When a socket is busy, Panel queues a session's patch (``panel.io.document._WRITE_MSGS``
+    in Panel 1.9, ``_WRITE_EVENTS`` in 1.10), marks the document blocked (``_WRITE_BLOCK``) and
+    starts a writer task (``_dispatch_msgs``), which returns at once if the document is not
+    blocked. A writer that finishes deletes the block. A patch queued while an earlier writer
+    was still awaiting its writes starts a second writer; if the first wakes up and deletes the
+    block before the second runs (both on the event loop: the first's flush completed in the
+    same loop turn), the second returns and the patch waits in the queue until the session's
+    *next* change sends it: the student sees the slider move and no new plot, for a few
+    changes in a class's hundreds under load.
     Internal: wraps ``panel.io.document._dispatch_msgs`` (looked up by name at each call) so
     that a writer finding queued patches and no block restores the block and writes them;
-    :data:`STRANDED_SENT` counts those. Idempotent.
+    :data:`STRANDED_SENT` counts those. Idempotent; patch ``stranded_writes``.
     """
+    apply_patch("stranded_writes", _send_stranded_patches)
+
+
+def _queued_writes():
+    """Panel's queue of patches waiting for a writer (``_WRITE_EVENTS``, or 1.9's ``_WRITE_MSGS``)."""
+    from panel.io import document as panel_document
+
+    for name in ("_WRITE_EVENTS", "_WRITE_MSGS"):
+        queued = getattr(panel_document, name, None)
+        if queued is not None:
+            return queued
+    raise InternalsChanged("panel.io.document._WRITE_EVENTS / _WRITE_MSGS are gone")
+
+
+def _send_stranded_patches() -> None:
     from panel.io import document as panel_document
 
     current = getattr(panel_document, "_dispatch_msgs", None)
     if getattr(current, "_inscore_stranded", False):
         return
     block = getattr(panel_document, "_WRITE_BLOCK", None)
-    queued = getattr(panel_document, "_WRITE_MSGS", None)
-    if not callable(current) or block is None or queued is None:
-        raise InternalsChanged("panel.io.document._dispatch_msgs / _WRITE_BLOCK / _WRITE_MSGS are gone")
+    queued = _queued_writes()
+    if not callable(current) or block is None:
+        raise InternalsChanged("panel.io.document._dispatch_msgs / _WRITE_BLOCK are gone")
 
     async def _dispatch_msgs(doc):
         if doc not in block and queued.get(doc):
@@ -303,9 +295,9 @@ def check() -> None:
         raise InternalsChanged("bokeh ServerSession._handle_pull.__wrapped__ / _needs_document_lock are gone")
     if not hasattr(type(state), "_connected"):
         raise InternalsChanged("panel.io.state._state._connected is gone")
-    for attr in ("_dispatch_msgs", "_WRITE_BLOCK", "_WRITE_MSGS", "schedule_write_events"):
+    for attr in ("_dispatch_msgs", "_WRITE_BLOCK", "schedule_write_events"):
         if not hasattr(panel_document, attr):
             raise InternalsChanged(f"panel.io.document.{attr} is gone")
-    _busy_state_class()
+    _queued_writes()
     _busy_ignore_attr()
     _debounce_attr()

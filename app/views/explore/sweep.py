@@ -269,10 +269,10 @@ class ExploreView(pn.viewable.Viewer):
     def _schedule(self, fn: Callable[[], None], from_worker: bool = False) -> None:
         """Run ``fn`` where it may change Bokeh models: under the session's document lock.
 
-        From the sweep thread (``from_worker``) it is always handed to the event loop with
-        ``Document.add_next_tick_callback``; from a Panel callback (which may run on one of
-        the server's callback threads) :meth:`pn.state.execute` runs it at once if this thread
-        holds the lock, else schedules it. Without a server session it runs at once.
+        From the sweep thread (``from_worker``) it is always handed to the event loop
+        (:func:`app.server.scheduler.on_loop`); from a Panel callback :meth:`pn.state.execute`
+        runs it at once if this thread holds the lock, else schedules it. Without a server
+        session it runs at once.
         """
         doc = self._doc if from_worker else (pn.state.curdoc or self._doc)
         if doc is None or doc.session_context is None:
@@ -288,7 +288,7 @@ class ExploreView(pn.viewable.Viewer):
                 fn()
 
         try:
-            doc.add_next_tick_callback(in_doc)
+            scheduler.on_loop(doc, in_doc)
         except Exception:  # the session is gone: nothing to draw
             self._cancel.set()
 
