@@ -12,7 +12,6 @@ import pytest
 
 from app.server import internals
 
-
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -1,8 +1,8 @@
 """The session's tabs: :class:`TabSet`, the page's half of the tab protocol (:mod:`app.views`).
 
 A tab is built when it first opens and prepared, both on a worker thread (the session's job,
-on the engine's pool: its objects are not in the document yet), and shown on the event loop. The TabSet does not run
-anything itself: opening a tab, or a view's ``ctx.rerun()``, calls ``refresh`` -- the
+on the engine's pool: its objects are not in the document yet), and shown on the event loop.
+The TabSet does not run anything itself: opening a tab, or a view's ``ctx.rerun()``, calls ``refresh`` -- the
 session's latest-wins request (:class:`app.server.scheduler.LatestWins`), which prepares the
 open tab (:meth:`TabSet.prepare`) and shows it (:meth:`TabSet.show`). Two rules keep the
 screen from going back in time: a tab shows a payload only if its request is newer than the
