@@ -4,6 +4,7 @@
     .venv/bin/python benchmarks/page_cost.py --both                # pages built in the request, then prepared
     git worktree add --detach /tmp/before REV                      # an older commit
     .venv/bin/python benchmarks/page_cost.py --repo /tmp/before --repo .   # before and after
+    .venv/bin/python benchmarks/page_cost.py --pages 30,60,100 --patches all --write-results
 
 For each checkout (``--repo DIR``, served as ``python -m app`` with DIR first on
 ``PYTHONPATH``; default: this one) it starts the serve command on a free loopback port with
@@ -21,6 +22,18 @@ its default settings plus ``ARGS`` (``--args``), then:
 4. prints the bytes of a first visit (the page and every JS/CSS file it and its document
    name) with and without ``Accept-Encoding: gzip``.
 
+``--pages`` may list several sizes (``30,60,100``): each burst on the same server, the
+prepared pages ready again before each.
+
+``--patches NAMES`` (comma-separated names of ``app.server.internals.CHECKED_AGAINST``, or
+``all`` for every server-side patch that changes the server's cost) measures what each patch
+buys, in the same run: after the checkout's own server, one server per patch with that patch
+switched off (``INSCORE_INTERNALS_OFF``), each measured as the first: server CPU per page opened
+alone, time-to-document p95 of a burst of the first ``--pages`` size, and the open sessions'
+change-to-data p95 at rest (before the burst) and during it. A patch that buys less than 10 %
+on every one of them is marked so. ``--write-results`` rewrites this benchmark's section of
+``benchmarks/RESULTS.md`` with the bursts and the patch table.
+
 The target (a 2-core server): p95 <= 5 s with 0 errors, ``/liveness`` <= 1 s,
 open sessions' change-to-data p95 <= 500 ms. ``--check`` makes the exit code 1 when the last
 checkout misses it. Every wait is bounded; each server is stopped by PID.
@@ -30,6 +43,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import datetime
 import json
 import random
 import sys
@@ -56,6 +70,14 @@ from benchmarks.load import (
 )
 
 TARGET_P95_S, TARGET_LIVENESS_S, TARGET_CHANGE_S = 5.0, 1.0, 0.5
+RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
+SECTION = "## Page cost, bursts and what each patch buys (benchmarks/page_cost.py)"
+#: The server-side patches whose effect is on the server's cost (the others fix a lost change or
+#: keep a traceback from the browser: kept for that, not for a figure).
+COST_PATCHES = ("prepared_pages", "json_ahead", "css_once", "set_values_only", "set_references_only",
+                "class_answers", "frozen_models", "no_debounce", "not_busy", "nodelay")
+#: A patch that buys less than this (relative, on every figure) is dropped.
+WORTH = 0.10
 
 
 def _prepared(server: ServerProcess) -> list[dict]:
@@ -84,7 +106,10 @@ async def _at_rest(server: ServerProcess, limit: float = 300.0) -> float:
     return time.perf_counter() - t0
 
 
-async def _measure(server: ServerProcess, pages: int, n_open: int, timeout: float) -> dict:
+async def _measure(server: ServerProcess, sizes: list[int], n_open: int, timeout: float,
+                   rest_s: float = 8.0) -> list[dict]:
+    """One result per burst size of ``sizes`` (each burst on this server, at rest before it);
+    the page alone and the changes at rest are measured once, before the first."""
     url, pid = server.url, server.proc.pid
     for _ in range(2):  # warm-up: the first pages pay for imports and caches
         async with BokehClient(url, timeout=60) as c:
@@ -105,35 +130,45 @@ async def _measure(server: ServerProcess, pages: int, n_open: int, timeout: floa
 
     await _at_rest(server)  # the teacher started the server before the class came in
     movers = [asyncio.create_task(keep_moving(c, random.Random(7 + i))) for i, c in enumerate(opened)]
-    await asyncio.sleep(1.0)
-    pool0 = await asyncio.to_thread(_prepared, server)
-    cpu0 = server_cpu_seconds(pid)
-    with LivenessProbe(url, interval=0.1, max_s=120) as probe:
-        burst = await open_burst(url, pages, timeout)
-    cpu1 = server_cpu_seconds(pid)
-    pool1 = await asyncio.to_thread(_prepared, server)
+    t_rest = time.perf_counter()
+    await asyncio.sleep(rest_s)  # the changes at rest: nothing else on the server
+    at_rest = [lat for t, lat in zip(open_log.started, open_log.latencies, strict=True)
+               if t >= t_rest and t + lat <= time.perf_counter()]
+    out = []
+    for i, pages in enumerate(sizes):
+        if i:
+            await _at_rest(server)
+        pool0 = await asyncio.to_thread(_prepared, server)
+        cpu0 = server_cpu_seconds(pid)
+        with LivenessProbe(url, interval=0.1, max_s=120) as probe:
+            burst = await open_burst(url, pages, timeout)
+        cpu1 = server_cpu_seconds(pid)
+        pool1 = await asyncio.to_thread(_prepared, server)
+        out.append({"pages": pages, "cpu_per_page": (cpu1 - cpu0) / pages, "cpu_alone": cpu_alone,
+                    "burst": burst, "change_at_rest": at_rest,
+                    "liveness": probe.between(burst.t0, burst.t1), "liveness_failures": probe.failures,
+                    "change": [lat for t, lat in zip(open_log.started, open_log.latencies, strict=True)
+                               if t < burst.t1 and t + lat > burst.t0],  # the changes under way during it
+                    "open_errors": list(open_log.errors),
+                    "prepared": {k: sum(p.get(k, 0) for p in pool1) - sum(p.get(k, 0) for p in pool0)
+                                 for k in ("taken", "missed", "json_reused")}
+                    if pool0 and pool1 and sum(p["size"] for p in pool1) else None})
     stop.set()
     await asyncio.gather(*movers)
     async with BokehClient(url, timeout=60) as c:
         doc = json.dumps(await c.pull())
     await asyncio.gather(*(c.close() for c in opened))
     plain, _ = await asyncio.to_thread(first_visit_bytes, url, False, doc)
-    gz, sizes = await asyncio.to_thread(first_visit_bytes, url, True, doc)
-    return {"cpu_per_page": (cpu1 - cpu0) / pages, "cpu_alone": cpu_alone, "burst": burst,
-            "liveness": probe.between(burst.t0, burst.t1), "liveness_failures": probe.failures,
-            "change": [lat for t, lat in zip(open_log.started, open_log.latencies, strict=True)
-                       if t < burst.t1 and t + lat > burst.t0],  # the changes under way during it
-            "open_errors": open_log.errors,
-            "bytes_plain": plain, "bytes_gzip": gz, "files": len(sizes), "doc_bytes": len(doc),
-            "prepared": {k: sum(p.get(k, 0) for p in pool1) - sum(p.get(k, 0) for p in pool0)
-                         for k in ("taken", "missed", "json_reused")}
-            if pool0 and pool1 and sum(p["size"] for p in pool1) else None}
+    gz, files = await asyncio.to_thread(first_visit_bytes, url, True, doc)
+    for r in out:
+        r.update(bytes_plain=plain, bytes_gzip=gz, files=len(files), doc_bytes=len(doc))
+    return out
 
 
 def _report(name: str, r: dict, pages: int) -> list[str]:
     b = r["burst"]
     return [
-        f"== {name}",
+        f"== {name}: a burst of {pages}",
         f"server CPU per new page: {1e3 * r['cpu_alone']:.0f} ms opened alone; "
         f"{1e3 * r['cpu_per_page']:.0f} ms in the burst (its total / {pages}, until the last page "
         f"is in or has timed out)",
@@ -144,6 +179,7 @@ def _report(name: str, r: dict, pages: int) -> list[str]:
         f"errors / time-outs: {len(b.errors)}" + "".join(f"\n    {e}" for e in b.errors[:5]),
         figures("/liveness during the burst", r["liveness"])
         + (f" ({len(r['liveness_failures'])} failed)" if r["liveness_failures"] else ""),
+        figures("open sessions' change-to-data at rest", r["change_at_rest"]),
         figures("open sessions' change-to-data during the burst", r["change"])
         + (f" ({len(r['open_errors'])} errors)" if r["open_errors"] else ""),
         f"first visit ({r['files']} files): {r['bytes_plain'] / 1e6:.2f} MB plain, "
@@ -159,41 +195,155 @@ def meets_target(r: dict, pages: int) -> bool:
             and (not r["change"] or percentile(r["change"], 95) <= TARGET_CHANGE_S))
 
 
+def _sizes(text: str) -> list[int]:
+    sizes = [int(x) for x in text.split(",") if x.strip()]
+    if not sizes or not all(1 <= n <= 200 for n in sizes):
+        raise argparse.ArgumentTypeError("pages: sizes 1..200, comma-separated")
+    return sizes
+
+
+def _patches(text: str) -> list[str]:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from app.server.internals.base import CHECKED_AGAINST
+
+    names = list(COST_PATCHES) if text == "all" else [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in CHECKED_AGAINST]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"not a patch of app.server.internals: {', '.join(unknown)}")
+    return names
+
+
+def _p95(xs) -> float:
+    return percentile(xs, 95) if xs else float("nan")
+
+
+#: The figures of a patch's with/without: (label, value of a result, unit scale, unit).
+FIGURES = (("page CPU alone", lambda r: r["cpu_alone"], 1e3, "ms"),
+           ("open p95", lambda r: _p95(r["burst"].times), 1.0, "s"),
+           ("change p95 at rest", lambda r: _p95(r["change_at_rest"]), 1e3, "ms"),
+           ("change p95 in the burst", lambda r: _p95(r["change"]), 1e3, "ms"))
+
+
+def patch_rows(base: dict, without: dict[str, dict]) -> list[list[str]]:
+    """A row per patch: each figure with / without it, what it buys (the largest relative gain
+    of the figures) and whether that is worth keeping (:data:`WORTH`)."""
+    rows = []
+    for name, r in without.items():
+        cells, gains = [name], []
+        for _label, get, scale, unit in FIGURES:
+            w, wo = get(base), get(r)
+            digits = 2 if unit == "s" else 0
+            cells.append(f"{w * scale:.{digits}f} / {wo * scale:.{digits}f} {unit}")
+            if wo == wo and w == w and wo > 0:  # (not NaN)
+                gains.append((wo - w) / wo)
+        errors = len(r["burst"].errors) + len(r["open_errors"])
+        best = max(gains) if gains else float("nan")
+        cells += [f"{100 * best:.0f} %", "keep" if best >= WORTH else "drop (< 10 %)",
+                  f"{errors}" if errors else "0"]
+        rows.append(cells)
+    return rows
+
+
+def patch_table(base: dict, without: dict[str, dict], pages: int) -> list[str]:
+    head = ["patch (with / without)", *(f"{label}" + (f" ({pages})" if "open" in label else "")
+                                        for label, *_ in FIGURES), "buys", "verdict", "errors without"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(r) + " |" for r in patch_rows(base, without)]
+    return lines
+
+
+def write_results(lines: list[str], path: Path = RESULTS) -> None:
+    """Replace this benchmark's section of ``path`` (from its heading to the next ``## ``);
+    keep the other sections; make the file if missing."""
+    import re
+
+    old = path.read_text() if path.exists() else "# Benchmark results\n\nOne section per benchmark.\n"
+    block = "\n".join([SECTION, "", *lines]).rstrip() + "\n\n"
+    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
+    new = pattern.sub(lambda _m: block, old) if pattern.search(old) else old.rstrip() + "\n\n" + block
+    path.write_text(new.rstrip() + "\n")
+
+
+def _serve(args: list[str], repo, env: dict | None, sizes: list[int], a) -> tuple[list[dict], str, float]:
+    with ServerProcess(*args, repo=repo, env=env, startup_timeout=240, prepared=None) as s:
+        t0 = time.perf_counter()
+        results = run(_measure(s, sizes, a.open, a.timeout), timeout=600 + 300 * len(sizes))
+        log = s.log()
+    return results, log, time.perf_counter() - t0
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Measure each checkout and print its figures (before/after side by side)."""
+    """Measure each checkout (and each patch switched off) and print the figures."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--repo", action="append", default=None, metavar="DIR",
                    help="a checkout to serve (repeat for before/after; default: this one)")
-    p.add_argument("--pages", type=int, default=30, help="pages opened at the same instant (default 30)")
+    p.add_argument("--pages", type=_sizes, default=[30], metavar="N[,N...]",
+                   help="pages opened at the same instant, one burst per size (default 30)")
     p.add_argument("--open", type=int, default=3, help="sessions already open, moving sliders (default 3)")
     p.add_argument("--timeout", type=float, default=30.0, help="a page's time limit, s (default 30)")
     p.add_argument("--args", default="", help="extra flags for the serve command of every checkout")
     p.add_argument("--both", action="store_true",
                    help="serve each checkout twice: pages built in their request (--prepared-pages 0), "
                         "then with its default prepared pages (before/after of app.server.pool)")
+    p.add_argument("--patches", type=_patches, default=[], metavar="NAMES|all",
+                   help="also serve this checkout once per patch, with it switched off "
+                        "(INSCORE_INTERNALS_OFF)")
+    p.add_argument("--write-results", action="store_true",
+                   help=f"rewrite this benchmark's section of {RESULTS}")
     p.add_argument("--check", action="store_true", help="exit 1 if the last checkout misses the target")
     a = p.parse_args(argv)
-    if not (1 <= a.pages <= 200 and 0 <= a.open <= 20 and 1 <= a.timeout <= 300):
-        p.error("pages 1..200, open 0..20, timeout 1..300")
+    if not (0 <= a.open <= 20 and 1 <= a.timeout <= 300):
+        p.error("open 0..20, timeout 1..300")
     runs = [(repo, extra) for repo in (a.repo or [None])
             for extra in ((["--prepared-pages", "0"], []) if a.both else ([],))]
-    print(speed_line(), flush=True)  # (machine.py: compare figures of the same hour)
+    speed = speed_line()
+    print(speed, flush=True)  # (machine.py: compare figures of the same hour)
+    t_all = time.perf_counter()
     lines: list[str] = []
-    last = None
+    last = base = None
     for repo, extra in runs:
         name = (str(Path(repo).resolve()) if repo else "this checkout") + "".join(f" {x}" for x in extra)
-        with ServerProcess(*a.args.split(), *extra, repo=repo, startup_timeout=240, prepared=None) as s:
-            t0 = time.perf_counter()
-            last = run(_measure(s, a.pages, a.open, a.timeout), timeout=1200)
-            log = s.log()
+        results, log, took = _serve([*a.args.split(), *extra], repo, None, a.pages, a)
         workers = log.count("inscore dashboard: worker")
-        block = _report(f"{name} ({workers or 1} server process{'es' if workers > 1 else ''}; "
-                        f"{time.perf_counter() - t0:.0f} s)", last, a.pages)
+        for r in results:
+            block = _report(f"{name} ({workers or 1} server process{'es' if workers > 1 else ''}; "
+                            f"{took:.0f} s)", r, r["pages"])
+            print("\n".join(block), flush=True)
+            lines += block
+        last = results[-1]
+        base = results[0]
+    without: dict[str, dict] = {}
+    for patch in a.patches:
+        results, log, took = _serve(a.args.split(), None, {"INSCORE_INTERNALS_OFF": patch}, a.pages[:1], a)
+        without[patch] = r = results[0]
+        block = _report(f"this checkout without patch {patch} ({took:.0f} s)", r, r["pages"])
         print("\n".join(block), flush=True)
-        lines += block
-    if len(runs) > 1:
+    table = patch_table(base, without, a.pages[0]) if without and base is not None else []
+    if len(runs) > 1 or table:
         print("\n" + "\n".join(lines))
-    if a.check and last is not None and not meets_target(last, a.pages):
+    if table:
+        print("\n" + "\n".join(table))
+    end = speed_line()
+    print(end)
+    if a.write_results:
+        import platform
+        from importlib.metadata import version
+
+        head = [f"{datetime.date.today().isoformat()}; Python {platform.python_version()}, bokeh "
+                f"{version('bokeh')}, panel {version('panel')}; {speed.removeprefix('machine: ')} at the "
+                f"start, {end.removeprefix('machine: ').split('; ')[-1]} at the end (a shared machine: "
+                f"compare only within this run); {time.perf_counter() - t_all:.0f} s in all. `python "
+                f"benchmarks/page_cost.py --pages {','.join(map(str, a.pages))}"
+                + (f" --patches {','.join(a.patches)}" if a.patches else "") + " --write-results`: the "
+                "server's default settings, "
+                f"{a.open} sessions moving sliders throughout.", "", "```", *lines, "```"]
+        if table:
+            head += ["", f"Each patch switched off alone (`INSCORE_INTERNALS_OFF`), a burst of {a.pages[0]}; "
+                     "\"buys\": the largest relative gain of its four figures; a patch is kept when it "
+                     "buys 10 % or more.", "", *table]
+        write_results(head)
+        print(f"wrote {RESULTS}")
+    if a.check and last is not None and not meets_target(last, last["pages"]):
         print("target missed: p95 <= 5 s, 0 errors, /liveness <= 1 s, change-to-data p95 <= 500 ms")
         return 1
     return 0

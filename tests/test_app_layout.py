@@ -6,10 +6,14 @@ one order, each importing only the ones below it:
 ``app/__init__.py``, ``app/__main__.py`` and ``app/dashboard.py`` (the composition root, which
 ties the server to the page) stand outside the order. Imports are read from the source
 (:mod:`support.imports`), at module level and inside functions alike.
+
+A library's private names (``x._name`` of Bokeh, Panel, Tornado, param or CPython) appear only
+in ``app/server/internals/``.
 """
 
 from __future__ import annotations
 
+import ast
 from pathlib import Path
 
 import pytest
@@ -67,3 +71,58 @@ def test_the_walker_finds_cycles_at_module_and_function_level(tmp_path):
     assert cycles(package_graph(g, "pkg")) == [["pkg.a", "pkg.b", "pkg.sub"]]
     (pkg / "sub" / "c.py").write_text("x = 1\n")
     assert cycles(import_graph(pkg, "pkg")) == []
+
+
+#: Underscored names of the standard library that are its public API.
+PUBLIC_UNDERSCORED = {"_exit", "_asdict", "_replace", "_fields", "_make"}
+
+
+def _private_uses(files: list[Path]) -> list[str]:
+    """``file:line: .name`` for each ``x._name`` (and ``from m import _name`` of another
+    package) in ``files`` whose name no module of ``files`` defines (a def, a class, an
+    assignment's target, a parameter): a private name that can only be a library's."""
+    trees = {f: ast.parse(f.read_text()) for f in files}
+    defined = set(PUBLIC_UNDERSCORED)
+    for tree in trees.values():
+        for n in ast.walk(tree):
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                defined.add(n.name)
+            elif isinstance(n, ast.arg):
+                defined.add(n.arg)
+            elif isinstance(n, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+                for target in (n.targets if isinstance(n, ast.Assign) else [n.target]):
+                    for x in ast.walk(target):
+                        if isinstance(x, ast.Name):
+                            defined.add(x.id)
+                        elif isinstance(x, ast.Attribute):
+                            defined.add(x.attr)
+            elif isinstance(n, ast.keyword) and n.arg:
+                defined.add(n.arg)
+            elif isinstance(n, ast.Constant) and isinstance(n.value, str) and n.value.isidentifier():
+                defined.add(n.value)  # a class made with type(): its attributes are dict keys
+    out = []
+    for f, tree in trees.items():
+        where = f.relative_to(ROOT.parent) if f.is_relative_to(ROOT.parent) else f.name
+        for n in ast.walk(tree):
+            if isinstance(n, ast.Attribute) and n.attr.startswith("_") and not n.attr.startswith("__") \
+                    and n.attr not in defined:
+                out.append(f"{where}:{n.lineno}: .{n.attr}")
+            if isinstance(n, ast.ImportFrom) and n.level == 0 and not (n.module or "").startswith("app"):
+                out += [f"{where}:{n.lineno}: from {n.module} import {a.name}"
+                        for a in n.names if a.name.startswith("_")]
+    return out
+
+
+def test_private_names_of_libraries_appear_only_in_the_internals_package():
+    outside = [f for f in ROOT.rglob("*.py") if "internals" not in f.relative_to(ROOT).parts]
+    assert len(outside) > 40
+    assert _private_uses(outside) == []
+
+
+def test_the_private_name_finder_finds_a_librarys_private_name(tmp_path):
+    f = tmp_path / "m.py"
+    f.write_text("import bokeh\nclass A:\n    _mine = 1\n\n    def f(self):\n        self._mine += 1\n"
+                 "        return bokeh.document._theirs, self._mine\n"
+                 "from panel.io.document import _WRITE_BLOCK\n")
+    found = sorted(x.split(": ", 1)[1] for x in _private_uses([f]))
+    assert found == ["._theirs", "from panel.io.document import _WRITE_BLOCK"]

@@ -149,20 +149,15 @@ _Base = type(pn.custom.JSComponent)("_SidebarBase", (pn.custom.JSComponent,), {
     "_stylesheets": [_CSS]})
 
 
+@not_busy  # no change counts as "busy": that bookkeeping is a large part of Panel's processing
+@no_debounce  # it already sends one value per release (controls.js): a wait only delays the drawing
 class Sidebar(_Base):
     """The sidebar's controls as one component; ``on_reset`` is called for "Lab values".
 
+    A change from the browser is applied at once, outside Panel's busy bookkeeping
+    (:func:`app.server.internals.no_debounce`, :func:`~app.server.internals.not_busy`).
     Test hook: :meth:`send` sets a control as the browser does.
     """
-
-    #: No wait before a change from the browser is applied: Panel would hold it to batch a
-    #: widget's bursts, and this component already sends one value per release
-    #: (``controls.js``), so the wait would only delay every move's drawing.
-    _debounce = no_debounce()
-    #: No change from the browser counts as "busy" (Panel's server-wide bookkeeping for its
-    #: loading indicators, which no page here shows): that bookkeeping is a large part of
-    #: Panel's own processing of a change, before the dashboard's watcher runs.
-    _busy__ignore = not_busy(_Base.param)
 
     def __init__(self, on_reset=None, **params):
         params.setdefault("spec", control_spec())

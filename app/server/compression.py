@@ -22,6 +22,8 @@ from tornado.web import GZipContentEncoding
 
 from inscore.caches import ByteLRU
 
+from .internals import gzip_accepted, gzip_compressible
+
 __all__ = ["CachedGzip", "STATIC_GZIP_LEVEL", "transforms"]
 
 #: gzip level of a static file (compressed once per process, so the smallest is worth it).
@@ -50,7 +52,7 @@ class CachedGzip(GZipContentEncoding):
     def transform_first_chunk(self, status_code, headers, chunk, finishing):
         """Serve a kept static file, start keeping a new one, or gzip as Tornado does."""
         ctype = str(headers.get("Content-Type", "")).split(";")[0]
-        if not (self._static and self._gzipping and status_code == 200 and self._compressible_type(ctype)
+        if not (self._static and gzip_accepted(self) and status_code == 200 and gzip_compressible(self, ctype)
                 and "Content-Encoding" not in headers):
             return super().transform_first_chunk(status_code, headers, chunk, finishing)
         self._key = (self._path, str(headers.get("Etag", "")))

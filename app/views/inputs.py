@@ -60,6 +60,7 @@ _CSS = """
 """
 
 
+@no_debounce  # the input sends once per release: no batching wait
 class _Native(JSComponent):
     value = param.Number(0)
     start = param.Number(0)
@@ -71,7 +72,6 @@ class _Native(JSComponent):
 
     _esm = _ESM
     _stylesheets = [_CSS]
-    _debounce = no_debounce()  # the input sends once per release: no batching wait
 
 
 class RangeInput(_Native):

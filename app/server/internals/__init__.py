@@ -17,6 +17,7 @@ that is gone. The parts, by what they touch:
 - :mod:`app.server.internals.properties`: Bokeh's property system (serializing, walking
   references) and a document's set of models;
 - :mod:`app.server.internals.process`: the interpreter's exit functions;
+- :mod:`app.server.internals.web`: Tornado's gzip transform (:mod:`app.server.compression`);
 - :mod:`app.server.internals.bokehjs`: the page's patches of BokehJS
   (``app/server/internals/bokehjs.js``, in every dashboard page; :func:`check` finds each name
   it uses in the installed ``bokeh.js``).
@@ -37,7 +38,7 @@ Where a public API exists it is used instead, and not listed here:
 
 from __future__ import annotations
 
-from . import bokehjs, pages, process, properties, sessions
+from . import bokehjs, pages, process, properties, sessions, web
 from .base import CHECKED_AGAINST, DISABLE_ENV, TESTED, InternalsChanged, patch_enabled, verified
 from .bokehjs import BOKEHJS_NAMES, BOKEHJS_PATCHES, bokehjs_patches
 from .pages import (
@@ -69,10 +70,12 @@ from .sessions import (
     session_websockets,
     set_nodelay,
 )
+from .web import gzip_accepted, gzip_compressible
 
 __all__ = ["BOKEHJS_NAMES", "BOKEHJS_PATCHES", "CHECKED_AGAINST", "DISABLE_ENV", "QUERY_NAMES",
            "REFUSED_TEXT", "STRANDED_SENT", "TESTED", "InternalsChanged", "bokehjs_patches", "check",
-           "connected_from_the_pull", "frozen_models", "hide_tracebacks_from_clients", "http_server",
+           "connected_from_the_pull", "frozen_models", "gzip_accepted", "gzip_compressible",
+           "hide_tracebacks_from_clients", "http_server",
            "install_document_factory", "no_debounce", "not_busy", "patch_css_as_the_page_will",
            "patch_enabled", "placeholder_session", "remember_class_answers", "run_exit_functions",
            "send_stranded_patches", "serialize_set_values_only", "serve_json_once", "session_websockets",
@@ -83,5 +86,5 @@ __all__ = ["BOKEHJS_NAMES", "BOKEHJS_PATCHES", "CHECKED_AGAINST", "DISABLE_ENV",
 def check() -> None:
     """Raise :class:`InternalsChanged` if an internal of any part is missing from the installed
     libraries (checked on their classes and sources, without starting a server)."""
-    for part in (sessions, pages, properties, process, bokehjs):
+    for part in (sessions, pages, properties, process, web, bokehjs):
         part.check()

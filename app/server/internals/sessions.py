@@ -110,27 +110,25 @@ def _hide_tracebacks() -> None:
     ServerConnection.error = error
 
 
-def not_busy(names) -> list[str]:
-    """The value of a Panel component's ``_busy__ignore`` that keeps changes of ``names`` out
-    of Panel's busy bookkeeping (for its loading indicators: a server-wide counter, a clean-up
-    timer and ``state.busy``'s watchers), which no page here shows.
+def not_busy(cls: type) -> type:
+    """Class decorator of a Panel component: no change of any of its parameters from the
+    browser counts in Panel's busy bookkeeping (for its loading indicators: a server-wide
+    counter, a clean-up timer and ``state.busy``'s watchers), which no page here shows.
 
     Internal: ``panel.reactive.Reactive._busy__ignore`` (a class attribute that
-    ``Reactive._process_events`` reads). Only the attribute is checked here, at the import of
-    a component that uses it; :func:`check` reads the method's source too (which is kept out of
-    every server's start). Patch ``not_busy``: where it does not apply, Panel's own value.
+    ``Reactive._process_events`` reads), set to every parameter of ``cls``. Only the attribute
+    is checked here, at the import of a component that uses it; :func:`check` reads the
+    method's source too (which is kept out of every server's start). Patch ``not_busy``: where
+    it does not apply, the class keeps Panel's own value.
     """
-    from panel.reactive import Reactive
-
-    if not patch_enabled("not_busy"):
-        return list(getattr(Reactive, "_busy__ignore", []))
-    _busy_ignore_attr(read_source=False)
-    return list(names)
+    if patch_enabled("not_busy"):
+        _busy_ignore_attr(read_source=False)
+        cls._busy__ignore = list(cls.param)
+    return cls
 
 
-def no_debounce() -> int:
-    """The value of a Panel component's ``_debounce`` that applies a change from the browser
-    at once.
+def no_debounce(cls: type) -> type:
+    """Class decorator of a Panel component: a change from the browser is applied at once.
 
     Panel holds each change from the browser ``_debounce`` ms (50 by default) on a timeout, to
     batch a widget's bursts of changes into one. A component whose browser side already sends
@@ -138,16 +136,14 @@ def no_debounce() -> int:
     :mod:`app.views.inputs`) gains only latency from that wait.
 
     Internal: ``panel.reactive.Syncable._debounce`` (a class attribute that
-    ``Syncable._server_change`` reads). Only the attribute is checked here, at the import of a
-    component that uses it; :func:`check` reads the method's source too. Patch ``no_debounce``:
-    where it does not apply, Panel's own value.
+    ``Syncable._server_change`` reads), set to 0 on ``cls``. Only the attribute is checked here,
+    at the import of a component that uses it; :func:`check` reads the method's source too.
+    Patch ``no_debounce``: where it does not apply, the class keeps Panel's wait.
     """
-    from panel.reactive import Syncable
-
-    if not patch_enabled("no_debounce"):
-        return getattr(Syncable, "_debounce", 50)
-    _debounce_attr(read_source=False)
-    return 0
+    if patch_enabled("no_debounce"):
+        _debounce_attr(read_source=False)
+        cls._debounce = 0
+    return cls
 
 
 def _debounce_attr(read_source: bool = True) -> None:
