@@ -27,7 +27,7 @@ prepared pages ready again before each.
 
 ``--patches NAMES`` (comma-separated names of ``app.server.internals.CHECKED_AGAINST``, or
 ``all`` for every server-side patch that changes the server's cost) measures what each patch
-buys, in the same run: after the checkout's own server, one server per patch with that patch
+buys, in the same run: after the (last) checkout's own server, one server of it per patch with that patch
 switched off (``INSCORE_INTERNALS_OFF``), each measured as the first: server CPU per page opened
 alone, time-to-document p95 of a burst of the first ``--pages`` size, and the open sessions'
 change-to-data p95 at rest (before the burst) and during it. A patch that buys less than 10 %
@@ -314,7 +314,8 @@ def main(argv: list[str] | None = None) -> int:
         base = results[0]
     without: dict[str, dict] = {}
     for patch in a.patches:
-        results, log, took = _serve(a.args.split(), None, {"INSCORE_INTERNALS_OFF": patch}, a.pages[:1], a)
+        results, log, took = _serve(a.args.split(), runs[-1][0], {"INSCORE_INTERNALS_OFF": patch},
+                                    a.pages[:1], a)
         without[patch] = r = results[0]
         block = _report(f"this checkout without patch {patch} ({took:.0f} s)", r, r["pages"])
         print("\n".join(block), flush=True)
