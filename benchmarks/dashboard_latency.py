@@ -21,7 +21,10 @@ figure models are made; then shown again in place) and off, until the page has p
 ``--each-tab``: the T1 move with each tab open in turn (Explore aside: a move draws nothing
 there), done when the move's patch is applied (a tab of equations is typeset then), with the
 targets of the mathematics and smoother views (the lab's p50 <= 150 ms, p95 <= 300 ms for the
-tab open).
+tab open). ``--bokehjs``: only what each patch of ``app/server/internals/bokehjs.js`` buys, in one
+run: the lab's moves (the page's main-thread CPU per move, change-to-painted p95) and a round of
+tabs opened again (``--tabs``, default 1), with every patch and with each switched off
+(``INSCORE_INTERNALS_OFF``), one server each.
 """
 
 from __future__ import annotations
@@ -150,7 +153,7 @@ TAB_JS = """async (i) => {
 }"""
 
 
-def tab_switches(browser, url: str, rounds: int) -> None:
+def tab_switches(browser, url: str, rounds: int) -> tuple[float, float]:
     """Print the latency of opening each tab of figures again (its content built before: what a
     student waits for going back and forth), p50 and p95 over ``rounds`` rounds of every tab."""
     page = browser.new_page(viewport={"width": 1500, "height": 1000})
@@ -171,6 +174,7 @@ def tab_switches(browser, url: str, rounds: int) -> None:
     paint = np.array([r[1] for r in rows])
     print(f"a tab of figures opened again ({len(figures)} tabs x {rounds}): painted p50 "
           f"{np.percentile(paint, 50):6.0f} ms p95 {np.percentile(paint, 95):6.0f} ms", flush=True)
+    return float(np.percentile(paint, 50)), float(np.percentile(paint, 95))
 
 
 #: Move slider ``name`` to ``value`` on whatever tab is open; resolve at the first patch applied that
@@ -249,20 +253,59 @@ def measure(browser, url: str, moves: int, label: str) -> dict:
     page.wait_for_timeout(500)
     values = np.linspace(0.3, 3.0, moves)
     data, paint = [], []
+    cdp = page.context.new_cdp_session(page)  # the page's main-thread task time: its CPU
+    cdp.send("Performance.enable")
+    task = lambda: next(m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]  # noqa: E731
+                        if m["name"] == "TaskDuration")
+    task0 = task()
     for v in values:
         d, p = page.evaluate(MOVE_JS, ["T1", round(float(v), 4)])
         data.append(d)
         paint.append(p)
         page.wait_for_timeout(100)
+    cpu_ms = 1e3 * (task() - task0) / max(1, moves)
     page.close()
     data, paint = np.array(data), np.array(paint)
-    out = {"label": label, "load_s": load,
+    out = {"label": label, "load_s": load, "cpu_ms": cpu_ms,
            "data_p50": np.percentile(data, 50), "data_p95": np.percentile(data, 95),
            "paint_p50": np.percentile(paint, 50), "paint_p95": np.percentile(paint, 95)}
     print(f"{label:<34} page load to idle {load:6.2f} s | change-to-new-data p50 {out['data_p50']:6.0f} ms "
           f"p95 {out['data_p95']:6.0f} ms | change-to-painted p50 {out['paint_p50']:6.0f} ms "
           f"p95 {out['paint_p95']:6.0f} ms", flush=True)
     return out
+
+
+def bokehjs_table(ns) -> int:
+    """Print, for every BokehJS patch, the page's CPU per move (main-thread task time),
+    change-to-painted p95 and a tab opened again (p95) with and without it, in one run."""
+    from playwright.sync_api import sync_playwright
+
+    sys.path.insert(0, str(ROOT))
+    from app.server.internals import BOKEHJS_PATCHES
+
+    print(speed_line(), flush=True)
+    got = {}
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
+        for off in (None, *BOKEHJS_PATCHES):
+            env = {"INSCORE_INTERNALS_OFF": off} if off else None
+            with ServerProcess(repo=ns.repo, env=env, metrics=False, prepared=None,
+                               startup_timeout=120) as server:
+                base = f"http://localhost:{server.port}/"
+                measure(browser, base, 2, "(warm-up)")
+                lab = measure(browser, base, ns.moves, f"lab, without {off}" if off else "lab, every patch")
+                got[off] = (lab["cpu_ms"], lab["paint_p95"], tab_switches(browser, base, max(1, ns.tabs))[1])
+        browser.close()
+    w = got[None]
+    print("\n| BokehJS patch (with / without) | page CPU per move | change-to-painted p95 "
+          "| tab opened again p95 | buys |\n|---|---|---|---|---|")
+    for off in BOKEHJS_PATCHES:
+        wo = got[off]
+        gain = max((b - a) / b for a, b in zip(w, wo, strict=True) if b > 0)
+        print(f"| {off} | {w[0]:.0f} / {wo[0]:.0f} ms | {w[1]:.0f} / {wo[1]:.0f} ms "
+              f"| {w[2]:.0f} / {wo[2]:.0f} ms | {100 * gain:.0f} % |")
+    print(speed_line())
+    return 0
 
 
 def main(argv=None) -> int:
@@ -276,8 +319,14 @@ def main(argv=None) -> int:
                     help="also the T1 move's latency with each tab open (the new views' targets)")
     ap.add_argument("--repo", type=Path, default=None,
                     help="serve another checkout (e.g. a git worktree of an older commit) for before/after")
+    ap.add_argument("--bokehjs", action="store_true",
+                    help="only what each BokehJS patch buys: the lab's moves and a tab round, with every "
+                         "patch and with each switched off (INSCORE_INTERNALS_OFF), one server each")
     ns = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
+
+    if ns.bokehjs:
+        return bokehjs_table(ns)
 
     print(speed_line(), flush=True)  # (the benchmarks' machine.py: compare figures of the same hour)
     with ServerProcess(repo=ns.repo, metrics=False, prepared=None, startup_timeout=60) as server, \

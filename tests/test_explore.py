@@ -202,10 +202,11 @@ CELL_JS = """() => {
 
 @pytest.mark.browser
 def test_browser_run_and_click_a_cell(monkeypatch):
-    """Served as `inscore dashboard` serves it: callbacks on a thread pool (no lock held)."""
+    """Served as `inscore dashboard` serves it: Panel's callbacks on the event loop (no thread
+    pool of Panel's), the sweep on its own thread."""
     from playwright.sync_api import sync_playwright
 
-    monkeypatch.setattr(pn.config, "nthreads", 2)
+    monkeypatch.setattr(pn.config, "nthreads", None)
 
     loaded = []
     port = _free_port()

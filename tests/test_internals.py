@@ -57,7 +57,7 @@ def test_a_patch_not_verified_on_the_installed_versions_is_skipped_with_one_log_
     assert ran == []
     lines = [r.getMessage() for r in caplog.records if r.name == "app.server.internals"]
     assert len(lines) == 1 and "'tracebacks' not applied" in lines[0] and "bokeh 0.0.1" in lines[0]
-    assert f"bokeh {version('bokeh')} is installed" in lines[0]
+    assert f"installed: bokeh {version('bokeh')}" in lines[0]
 
 
 def test_a_patch_whose_internal_is_gone_is_skipped_and_one_switched_off_is_not_applied(monkeypatch, caplog):

@@ -91,7 +91,7 @@ def patch_enabled(name: str) -> bool:
     if not verified(name):
         have = ", ".join(f"{lib} {installed(lib)}" for lib in CHECKED_AGAINST[name])
         checked = "; ".join(f"{lib} {' or '.join(v)}" for lib, v in CHECKED_AGAINST[name].items())
-        _skip(name, f"it was verified against {checked}, and {have} is installed")
+        _skip(name, f"it was verified against {checked}; installed: {have}")
         return False
     return True
 
