@@ -161,7 +161,26 @@ class Dashboard(pn.viewable.Viewer):
         if good:  # a grade and its values (or "custom" and the moved value): one change, one run
             self.state.change(good)
         if bad:
-            self._show_values(bad)
+            self._set_back(bad)
+
+    def _set_back(self, names) -> None:
+        """Put the state's values of ``names`` back on the controls after a refusal; served, on
+        the next turn of the event loop, after Panel has finished with the refused change: Panel
+        may echo that change to the page from a callback it schedules (before the page has said
+        ``document_ready``), and a value that is not equal to itself (NaN) is never recognised
+        as the page's own, so the set-back must come after it to be the page's last word."""
+        if self._doc is None:
+            self._show_values(names)
+            return
+
+        def later() -> None:
+            with self._held():
+                self._show_values(names, wait=False)
+
+        try:
+            on_loop(self._doc, later)
+        except Exception:  # the session has closed
+            log.debug("dashboard: the session is gone", exc_info=True)
 
     def _on_state(self, *events) -> None:
         """The state changed (inside its writer, under its lock): a job, then the controls."""
