@@ -88,7 +88,10 @@ def _prepared(server: ServerProcess) -> list[dict]:
     ports = [port for _, port in worker_processes(server)] or [server.port]
     out = []
     for port in ports:
-        status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics?documents=0")
+        try:
+            status, body = http_get(f"http://127.0.0.1:{port}/inscore-metrics?documents=0", timeout=30)
+        except OSError:  # a server too busy to answer in time: no figures from it this time
+            continue
         if status == 200 and "prepared" in (m := json.loads(body)):
             out.append(m["prepared"])
     return out
@@ -134,7 +137,8 @@ async def _measure(server: ServerProcess, sizes: list[int], n_open: int, timeout
     await asyncio.sleep(rest_s)  # the changes at rest: nothing else on the server
     at_rest = [lat for t, lat in zip(open_log.started, open_log.latencies, strict=True)
                if t >= t_rest and t + lat <= time.perf_counter()]
-    out = []
+    out = [] if sizes else [{"pages": 0, "cpu_alone": cpu_alone, "change_at_rest": at_rest, "burst": None,
+                            "change": [], "open_errors": list(open_log.errors)}]
     for i, pages in enumerate(sizes):
         if i:
             await _at_rest(server)
@@ -167,6 +171,11 @@ async def _measure(server: ServerProcess, sizes: list[int], n_open: int, timeout
 
 def _report(name: str, r: dict, pages: int) -> list[str]:
     b = r["burst"]
+    if b is None:
+        return [f"== {name}: no burst",
+                f"server CPU per new page: {1e3 * r['cpu_alone']:.0f} ms opened alone",
+                figures("open sessions' change-to-data at rest", r["change_at_rest"])
+                + (f" ({len(r['open_errors'])} errors)" if r["open_errors"] else "")]
     return [
         f"== {name}: a burst of {pages}",
         f"server CPU per new page: {1e3 * r['cpu_alone']:.0f} ms opened alone; "
@@ -219,7 +228,7 @@ def _p95(xs) -> float:
 
 #: The figures of a patch's with/without: (label, value of a result, unit scale, unit).
 FIGURES = (("page CPU alone", lambda r: r["cpu_alone"], 1e3, "ms"),
-           ("open p95", lambda r: _p95(r["burst"].times), 1.0, "s"),
+           ("open p95", lambda r: _p95(r["burst"].times) if r["burst"] else float("nan"), 1.0, "s"),
            ("change p95 at rest", lambda r: _p95(r["change_at_rest"]), 1e3, "ms"),
            ("change p95 in the burst", lambda r: _p95(r["change"]), 1e3, "ms"))
 
@@ -236,7 +245,7 @@ def patch_rows(base: dict, without: dict[str, dict]) -> list[list[str]]:
             cells.append(f"{w * scale:.{digits}f} / {wo * scale:.{digits}f} {unit}")
             if wo == wo and w == w and wo > 0:  # (not NaN)
                 gains.append((wo - w) / wo)
-        errors = len(r["burst"].errors) + len(r["open_errors"])
+        errors = (len(r["burst"].errors) if r["burst"] else 0) + len(r["open_errors"])
         best = max(gains) if gains else float("nan")
         cells += [f"{100 * best:.0f} %", "keep" if best >= WORTH else "drop (< 10 %)",
                   f"{errors}" if errors else "0"]
@@ -245,8 +254,8 @@ def patch_rows(base: dict, without: dict[str, dict]) -> list[list[str]]:
 
 
 def patch_table(base: dict, without: dict[str, dict], pages: int) -> list[str]:
-    head = ["patch (with / without)", *(f"{label}" + (f" ({pages})" if "open" in label else "")
-                                        for label, *_ in FIGURES), "buys", "verdict", "errors without"]
+    labels = [label + (f" ({pages})" if "open" in label or "burst" in label else "") for label, *_ in FIGURES]
+    head = ["patch (with / without)", *labels, "buys", "verdict", "errors without"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     lines += ["| " + " | ".join(r) + " |" for r in patch_rows(base, without)]
     return lines
@@ -285,6 +294,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--both", action="store_true",
                    help="serve each checkout twice: pages built in their request (--prepared-pages 0), "
                         "then with its default prepared pages (before/after of app.server.pool)")
+    p.add_argument("--patch-pages", type=int, default=None, metavar="N",
+                   help="the burst of each patch's server (default: the first --pages; 0: none, the page "
+                        "alone and the changes at rest only)")
     p.add_argument("--patches", type=_patches, default=[], metavar="NAMES|all",
                    help="also serve this checkout once per patch, with it switched off "
                         "(INSCORE_INTERNALS_OFF)")
@@ -313,13 +325,22 @@ def main(argv: list[str] | None = None) -> int:
         last = results[-1]
         base = results[0]
     without: dict[str, dict] = {}
+    patch_pages = a.pages[0] if a.patch_pages is None else a.patch_pages
+    if patch_pages and base is not None and base["pages"] != patch_pages:
+        base = None  # (the checkout's own figures are those of its first burst: same size needed)
+    if a.patches and base is None:
+        sizes = [patch_pages] if patch_pages else []
+        results, _log, _took = _serve(a.args.split(), runs[-1][0], None, sizes, a)
+        base = results[0]
+        print("\n".join(_report(f"this checkout, every patch, for the table ({_took:.0f} s)", base,
+                                 base["pages"])), flush=True)
     for patch in a.patches:
         results, log, took = _serve(a.args.split(), runs[-1][0], {"INSCORE_INTERNALS_OFF": patch},
-                                    a.pages[:1], a)
+                                    [patch_pages] if patch_pages else [], a)
         without[patch] = r = results[0]
         block = _report(f"this checkout without patch {patch} ({took:.0f} s)", r, r["pages"])
         print("\n".join(block), flush=True)
-    table = patch_table(base, without, a.pages[0]) if without and base is not None else []
+    table = patch_table(base, without, patch_pages) if without and base is not None else []
     if len(runs) > 1 or table:
         print("\n" + "\n".join(lines))
     if table:
@@ -335,11 +356,14 @@ def main(argv: list[str] | None = None) -> int:
                 f"start, {end.removeprefix('machine: ').split('; ')[-1]} at the end (a shared machine: "
                 f"compare only within this run); {time.perf_counter() - t_all:.0f} s in all. `python "
                 f"benchmarks/page_cost.py --pages {','.join(map(str, a.pages))}"
-                + (f" --patches {','.join(a.patches)}" if a.patches else "") + " --write-results`: the "
+                + (f" --patches {','.join(a.patches)}" if a.patches else "")
+                + (f" --patch-pages {a.patch_pages}" if a.patch_pages is not None else "")
+                + (f" --args '{a.args}'" if a.args else "") + " --write-results`: the "
                 "server's default settings, "
                 f"{a.open} sessions moving sliders throughout.", "", "```", *lines, "```"]
         if table:
-            head += ["", f"Each patch switched off alone (`INSCORE_INTERNALS_OFF`), a burst of {a.pages[0]}; "
+            head += ["", "Each patch switched off alone (`INSCORE_INTERNALS_OFF`, one server each)"
+                     + (f", a burst of {patch_pages}" if patch_pages else ", no burst") + "; "
                      "\"buys\": the largest relative gain of its four figures; a patch is kept when it "
                      "buys 10 % or more.", "", *table]
         write_results(head)
