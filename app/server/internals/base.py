@@ -30,7 +30,7 @@ CHECKED_AGAINST: dict[str, dict[str, tuple[str, ...]]] = {
     "stranded_writes": {"panel": TESTED["panel"]},
     "no_debounce": {"panel": TESTED["panel"]},
     "not_busy": {"panel": TESTED["panel"]},
-    "nodelay": {"bokeh": TESTED["bokeh"], "tornado": TESTED["tornado"]},
+    "nodelay": {"bokeh": TESTED["bokeh"]},  # (Tornado's set_nodelay is public)
     # pages.py
     "prepared_pages": dict(_BOTH),
     "json_ahead": {"bokeh": TESTED["bokeh"]},
