@@ -219,7 +219,10 @@ def worker_processes(server: ServerProcess) -> list[tuple[int, int]]:
 
     out = []
     for p in psutil.Process(server.proc.pid).children():
-        ports = [c.laddr.port for c in p.net_connections("tcp") if c.status == psutil.CONN_LISTEN]
+        try:
+            ports = [c.laddr.port for c in p.net_connections("tcp") if c.status == psutil.CONN_LISTEN]
+        except psutil.NoSuchProcess:  # a worker that has just died (the router starts it again)
+            continue
         if ports:
             out.append((p.pid, ports[0]))
     return sorted(out)
