@@ -63,7 +63,7 @@ def set_nodelay(doc) -> bool:
     with Nagle on, the last frames can wait for the browser's delayed ACK; Tornado
     documents ``WebSocketHandler.set_nodelay(True)`` as the cure. Returns whether a
     connection was found; a failure is logged and ignored (the page only loses those ms), and
-    so is a Bokeh or Tornado it was not verified on (patch ``nodelay``).
+    so is a Bokeh it was not verified on (patch ``nodelay``).
     """
     if not patch_enabled("nodelay"):
         return False
