@@ -37,7 +37,7 @@ async def _valid_change_works(c: BokehClient) -> str:
 
 # (field, raw value on the wire, words of the dashboard's alert)
 ALERT_CASES = [
-    ("duration", 5000.0, ["duration (s)", "not allowed", "1 to 1000"]),
+    ("duration", 5000.0, ["duration (s)", "not allowed", "between 1 and 1000"]),
     ("duration", 1e300, ["duration (s)", "not allowed"]),
     ("duration", json_number(float("inf")), ["duration (s)", "not allowed"]),
     ("duration", json_number(float("nan")), ["duration (s)", "not allowed"]),
