@@ -12,6 +12,7 @@ import time
 import panel as pn
 import pytest
 from panel.io.state import set_curdoc
+from support.loop import run_callback
 
 import inscore
 from app.server import scheduler
@@ -146,7 +147,7 @@ def test_thread_hands_updates_to_the_event_loop():
     assert from_worker and all(t.name.startswith("inscore-explore-") for t in from_worker)
     assert "ok" not in v.cells["state"] and v.running  # nothing drawn by the thread itself
     for _, cb in scheduled:  # what the event loop would do, in order
-        cb()
+        run_callback(cb)
     assert set(v.cells["state"]) == {"ok"} and not v.running and v.status.startswith("Done")
 
 
@@ -201,10 +202,11 @@ CELL_JS = """() => {
 
 @pytest.mark.browser
 def test_browser_run_and_click_a_cell(monkeypatch):
-    """Served as `inscore dashboard` serves it: callbacks on a thread pool (no lock held)."""
+    """Served as `inscore dashboard` serves it: Panel's callbacks on the event loop (no thread
+    pool of Panel's), the sweep on its own thread."""
     from playwright.sync_api import sync_playwright
 
-    monkeypatch.setattr(pn.config, "nthreads", 2)
+    monkeypatch.setattr(pn.config, "nthreads", None)
 
     loaded = []
     port = _free_port()

@@ -24,15 +24,13 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import panel as pn
 import param
 
-from inscore import InscoreValueError, snap_aid_interval, step_count
-from inscore.fields import FIELDS, GROUPS, MODE_CHOICES, PROFILE_USES, Field
+from inscore import snap_aid_interval, step_count
+from inscore.fields import FIELDS, GROUPS, MODE_CHOICES, PROFILE_USES, Field, check_value
 
 from ..server.internals import no_debounce, not_busy
-from ..views.messages import not_allowed
 
 __all__ = ["DASHBOARD_MODES", "GROUP_TITLES", "WIDGET_NAMES", "Sidebar", "choices", "coerce", "control_spec",
            "control_state", "from_field", "side_labels", "wire_values"]
@@ -80,24 +78,26 @@ def wire_values(values: dict[str, Any]) -> dict[str, Any]:
     return {n: list(v) if isinstance(v, tuple) else v for n, v in values.items() if n in FIELDS}
 
 
-def control_spec() -> list[dict]:
-    """The sidebar's sections and controls, from the parameter table (sent once per page)."""
-    out = []
-    for g in GROUPS:
-        fields = []
-        for f in (x for x in FIELDS.values() if x.group == g):
-            lo, hi = f.bounds if f.bounds is not None else (None, None)
-            if f.kind == "float" and f.scale == "log":
-                step = 0.01  # in log10
-            elif f.kind in ("float", "range"):
-                step = f.step if f.step is not None else (hi - lo) / 200
-            else:
-                step = 1
-            fields.append({"name": f.name, "kind": f.kind, "label": f.label, "unit": f.unit, "lo": lo,
-                           "hi": hi, "scale": f.scale, "slider_step": step, "help": f.help,
-                           "choices": list(choices(f.name))})
-        out.append({"name": g, "title": GROUP_TITLES[g], "fields": fields, "open_narrow": g == "imu"})
-    return out
+def _control(f: Field) -> dict:
+    lo, hi = f.bounds if f.bounds is not None else (None, None)
+    if f.kind == "float" and f.scale == "log":
+        step = 0.01  # in log10
+    elif f.kind in ("float", "range"):
+        step = f.step if f.step is not None else (hi - lo) / 200
+    else:
+        step = 1
+    return {"name": f.name, "kind": f.kind, "label": f.label, "unit": f.unit, "lo": lo, "hi": hi,
+            "scale": f.scale, "slider_step": step, "help": f.help, "choices": list(choices(f.name))}
+
+
+def control_spec(names: list[str] | tuple[str, ...] | None = None) -> list[dict]:
+    """The sidebar's sections and controls, from the parameter table (sent once per page);
+    ``names``: those fields only, in that order, as one section (a lab step's controls)."""
+    if names is not None:
+        return [{"name": "step", "title": "", "fields": [_control(FIELDS[n]) for n in names],
+                 "open_narrow": True}]
+    return [{"name": g, "title": GROUP_TITLES[g], "open_narrow": g == "imu",
+             "fields": [_control(f) for f in FIELDS.values() if f.group == g]} for g in GROUPS]
 
 
 _CSS = """
@@ -105,7 +105,11 @@ _CSS = """
 .ic { margin: 0; padding: 0 6px 6px 6px; }
 .ic-reset { width: 100%; min-height: 32px; margin: 6px 0; font: inherit; font-weight: 600; color: #fff;
   background: #0b5cad; border: 1px solid #0b5cad; border-radius: 4px; cursor: pointer; }
+.ic-all > summary { font-weight: 700; min-height: 36px; display: flex; align-items: center; padding: 2px 8px;
+  cursor: pointer; border-bottom: 1px solid #ccc; }
+@media (min-width: 901px) { .ic-all > summary { display: none; } }
 .ic-group { border-top: 1px solid #ccc; padding: 2px 0 4px 0; }
+.ic-compact .ic-group { border-top: 0; }
 .ic-group > summary { font-weight: 600; padding: 4px 0; cursor: pointer; }
 .ic-row { padding: 3px 2px 4px 2px; }
 .ic-head { display: flex; justify-content: space-between; align-items: baseline; gap: 8px; }
@@ -135,6 +139,9 @@ def _sidebar_params() -> dict[str, Any]:
     params: dict[str, Any] = {f.name: _wire(f) for f in FIELDS.values()}
     params.update(
         spec=param.List(default=[], doc="Sections and controls (control_spec()), sent once."),
+        compact=param.Boolean(default=False, constant=True, doc=(
+            "A lab step's few controls: no 'Lab values' button, no sections (control_spec(names)). "
+            "Else the sidebar, one closed section on a narrow screen until opened.")),
         state=param.Dict(default={}, doc=(
             "What follows the values, sent as one property (one patch, one redraw in the page): "
             "side (each control's side text), datasheet (q1..q4 in datasheet units), "
@@ -149,20 +156,15 @@ _Base = type(pn.custom.JSComponent)("_SidebarBase", (pn.custom.JSComponent,), {
     "_stylesheets": [_CSS]})
 
 
+@not_busy  # no change counts as "busy": that bookkeeping is a large part of Panel's processing
+@no_debounce  # it already sends one value per release (controls.js): a wait only delays the drawing
 class Sidebar(_Base):
     """The sidebar's controls as one component; ``on_reset`` is called for "Lab values".
 
+    A change from the browser is applied at once, outside Panel's busy bookkeeping
+    (:func:`app.server.internals.no_debounce`, :func:`~app.server.internals.not_busy`).
     Test hook: :meth:`send` sets a control as the browser does.
     """
-
-    #: No wait before a change from the browser is applied: Panel would hold it to batch a
-    #: widget's bursts, and this component already sends one value per release
-    #: (``controls.js``), so the wait would only delay every move's drawing.
-    _debounce = no_debounce()
-    #: No change from the browser counts as "busy" (Panel's server-wide bookkeeping for its
-    #: loading indicators, which no page here shows): that bookkeeping is a large part of
-    #: Panel's own processing of a change, before the dashboard's watcher runs.
-    _busy__ignore = not_busy(_Base.param)
 
     def __init__(self, on_reset=None, **params):
         params.setdefault("spec", control_spec())
@@ -190,55 +192,16 @@ class Sidebar(_Base):
 
 
 # ---------------------------------------------------------------------------- validation
-def coerce(name: str, value: Any, bounds: tuple | None = None) -> Any:
+def coerce(name: str, value: Any) -> Any:
     """``value`` for dashboard field ``name`` checked against its bounds or choices.
 
     Returns the value in the parameter's type; raises :class:`inscore.InscoreValueError` with one
-    sentence naming the control, the value (quoted short: :func:`app.views.messages.quote`) and
-    the allowed range otherwise.
+    sentence naming the control (its label), the value and the allowed range otherwise. It is
+    :func:`inscore.fields.check_value` taking the texts a browser or a link sends, with the
+    dashboard's choices (:func:`choices`).
     """
     f = FIELDS[name]
-    title = f.label
-    unit = f" {f.unit}" if f.unit else ""
-    if f.kind == "bool":
-        if isinstance(value, bool | np.bool_):
-            return bool(value)
-        if value in (0, 1, "0", "1", "true", "false", "True", "False") and not isinstance(value, float):
-            return value in (1, "1", "true", "True")  # a link may say ?smooth=1
-        raise InscoreValueError(not_allowed(title, value, "it is on (true) or off (false)."), name)
-    if f.kind == "str":
-        allowed = choices(name)
-        if isinstance(value, str) and value in allowed:
-            return value
-        rule = f"choose one of {', '.join(map(repr, allowed))}."
-        raise InscoreValueError(not_allowed(title, value, rule), name)
-    lo, hi = bounds or f.bounds
-    if f.kind == "range":
-        try:
-            a, b = (float(v) for v in value)
-        except (TypeError, ValueError):
-            raise InscoreValueError(not_allowed(title, value, "give (start, end) in s."), name) from None
-        if not (math.isfinite(a) and math.isfinite(b) and lo <= a < b <= hi):
-            raise InscoreValueError(f"{title} = ({a:g}, {b:g}) s is not allowed: it needs "
-                                    f"{lo:g} <= start < end <= {hi:g} s.", name)
-        return (a, b)
-    try:
-        v = float(value)
-    except (TypeError, ValueError, OverflowError):
-        v = math.nan
-    if f.kind == "int":
-        if not math.isfinite(v) or v != int(v) or isinstance(value, bool):
-            rule = f"it must be a whole number from {lo} to {hi}."
-            raise InscoreValueError(not_allowed(title, value, rule), name)
-        v = int(v)
-    elif isinstance(value, bool) or not math.isfinite(v):
-        raise InscoreValueError(not_allowed(title, value, f"it must be a finite number from {lo:g} to "
-                                            f"{hi:g}{unit}."), name)
-    if not lo <= v <= hi:
-        g = (lambda x: f"{x:,}") if f.kind == "int" else (lambda x: f"{x:g}")
-        raise InscoreValueError(f"{title} = {g(v)}{unit} is not allowed: the dashboard accepts "
-                                f"{g(lo)} to {g(hi)}{unit}.", name)
-    return v
+    return check_value(name, value, choices(name) if f.kind == "str" else None, text=True, title=f.label)
 
 
 # ---------------------------------------------------------------------------- side texts
