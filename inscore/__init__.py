@@ -84,9 +84,8 @@ from .sensors.grades import (
 )
 from .sensors.recording import parse_export, parse_recording, read_recording
 from .simulate import Simulation, simulate
+from .version import __version__
 from .warmup import warm_up
-
-__version__ = "0.1.0"
 
 __all__ = [
     "AIDING_GRADES",

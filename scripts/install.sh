@@ -2,7 +2,7 @@
 # Set up ./.venv with inscore and its pinned dependencies (constraints/py3.X.txt, one file per
 # Python minor version, written by scripts/lock.sh).
 #   bash scripts/install.sh          the engine and the dashboard
-#   bash scripts/install.sh --test   also the test tools, Debian's chromium and axe-core (browser tests)
+#   bash scripts/install.sh --test   also the test and documentation tools, Debian's chromium and axe-core (browser tests)
 #   PYTHON=python3.12 bash scripts/install.sh   that Python (3.11, 3.12 or 3.13); by default the
 #                                    existing .venv's, else the newest found (on PATH, or pyenv's)
 #   VENV=.venv313 bash scripts/install.sh       another environment directory than .venv
@@ -12,7 +12,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 . scripts/pythons.sh
 extras=""
-if [ "${1:-}" = "--test" ]; then extras="[test,sweep]"; fi
+if [ "${1:-}" = "--test" ]; then extras="[test,sweep,docs]"; fi
 venv="${VENV:-.venv}"
 
 py="${PYTHON:-}"

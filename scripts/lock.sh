@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Write constraints/py3.X.txt, the pins scripts/install.sh installs from: for each Python, a
-# clean `pip install -e .[test,sweep]` in a throwaway environment (so pip picks the newest
+# clean `pip install -e .[test,sweep,docs]` in a throwaway environment (so pip picks the newest
 # release of everything that Python gets within pyproject.toml's ranges), then `pip freeze`.
 #   bash scripts/lock.sh             every supported Python (3.11, 3.12, 3.13)
 #   bash scripts/lock.sh 3.12        only that one
@@ -17,13 +17,13 @@ for v in "${versions[@]}"; do
   if ! py="$(find_python "$v")"; then echo "lock.sh: no Python $v found (on PATH or pyenv's)" >&2; exit 1; fi
   tmp="$(mktemp -d)"
   trap 'rm -rf "$tmp"' EXIT
-  echo "lock.sh: Python $v ($py): installing .[test,sweep] into a new environment" >&2
+  echo "lock.sh: Python $v ($py): installing .[test,sweep,docs] into a new environment" >&2
   "$py" -m venv "$tmp/venv"
-  "$tmp/venv/bin/python" -m pip install --quiet --disable-pip-version-check -e ".[test,sweep]"
+  "$tmp/venv/bin/python" -m pip install --quiet --disable-pip-version-check -e ".[test,sweep,docs]"
   out="constraints/py$v.txt"
   {
     echo "# Written by scripts/lock.sh (do not edit): pip freeze of a clean install of"
-    echo "# .[test,sweep] on Python $("$tmp/venv/bin/python" -c 'import platform; print(platform.python_version())')."
+    echo "# .[test,sweep,docs] on Python $("$tmp/venv/bin/python" -c 'import platform; print(platform.python_version())')."
     "$tmp/venv/bin/python" -m pip freeze --exclude-editable --disable-pip-version-check | grep -v '^-e '
   } >"$out.new"
   mv "$out.new" "$out"

@@ -75,17 +75,22 @@ class Dashboard(pn.viewable.Viewer):
         shows the state after every run; default: ``pn.state.location`` when served, else none.
     state : SessionState, optional
         The values to start from (default: the lab's, then the link's).
+    **values
+        Fields to start from instead of the lab's (the URL's keys, e.g. ``Dashboard(T1=5.0)``
+        in a notebook); not with ``state``.
 
     ``load(scenario, tuning)`` sets the state from an engine scenario (the Explore tab). Test
     hooks: :meth:`set` (a value as the page sends it), :meth:`open_tab`, :meth:`download`.
     """
 
-    def __init__(self, tabs=None, *, location=None, state: SessionState | None = None):
+    def __init__(self, tabs=None, *, location=None, state: SessionState | None = None, **values):
+        if values and state is not None:
+            raise TypeError("Dashboard: give either state or field values, not both")
         super().__init__()
         doc = pn.state.curdoc
         served = doc is not None and doc.session_context is not None
         self._doc = doc if served else None
-        self.state = SessionState() if state is None else state
+        self.state = SessionState(**values) if state is None else state
         self.link = Link(self.state, pn.state.location if served and location is None else location,
                          ready=not served)  # served: the URL is written once the page has loaded
         self.last: RunResult | None = None    # the run on screen

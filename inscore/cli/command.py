@@ -15,6 +15,7 @@ import sys
 import warnings
 
 from ..model.errors import InscoreValueError, InscoreWarning
+from ..version import __version__
 from . import lab, run, sensors
 from .sweep import main as sweep_main
 
@@ -29,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argparse parser of the ``inscore`` command."""
     p = argparse.ArgumentParser(
         prog="inscore", description="INS + Kalman filter engine of the TTK5 lab 2.")
+    p.add_argument("--version", action="version", version=f"inscore {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     run.add_parser(sub)

@@ -14,8 +14,10 @@ from .errors import InscoreValueError
 
 __all__ = ["STATE_NAMES", "STATE_UNITS", "fail", "finite", "nonneg", "positive", "vector"]
 
-#: Names and units of the five filter states, in order.
+#: The filter's states, in the order of every state vector and covariance: position, velocity,
+#: accelerometer bias, angle, gyro bias.
 STATE_NAMES = ("x", "v", "b1", "theta", "b2")
+#: The SI unit of each state of :data:`STATE_NAMES`.
 STATE_UNITS = ("m", "m/s", "m/s^2", "rad", "rad/s")
 
 

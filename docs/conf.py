@@ -1,0 +1,58 @@
+"""Sphinx configuration of inscore's documentation (``docs/``).
+
+Built by ``.ci/run`` (and by hand) with warnings as errors, offline::
+
+    .venv/bin/sphinx-build -W --keep-going -b html docs docs/_build/html
+
+Pages are Markdown (MyST); the API reference (``api.rst``) is autodoc + numpydoc over
+``inscore.__all__``; the command-line and settings pages are made from the parsers themselves
+by the directives of ``docs/_ext/inscore_docs.py``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE / "_ext"))
+
+import inscore  # noqa: E402
+
+project = "inscore"
+author = "The inscore authors"
+copyright = "2026, the inscore authors"
+release = version = inscore.__version__
+
+extensions = [
+    "myst_parser",
+    "numpydoc",
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "inscore_docs",
+]
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
+myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
+myst_heading_anchors = 3
+
+# The API reference: docstrings in numpydoc style, members in source order, no stub pages.
+autodoc_member_order = "bysource"
+autodoc_typehints = "none"          # numpydoc's Parameters sections say the types
+autosummary_generate = False
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+
+# Offline: MathJax is Sphinx's own copy only if present; the theme fetches nothing at build time.
+html_theme = "pydata_sphinx_theme"
+html_title = f"inscore {release}"
+html_static_path = ["_static"]
+html_theme_options = {
+    "navigation_with_keys": True,
+    "show_toc_level": 2,
+    "footer_start": ["copyright"],
+    "footer_end": [],
+}
+html_show_sourcelink = False
