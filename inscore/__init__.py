@@ -84,7 +84,7 @@ from .sensors.grades import (
 )
 from .sensors.recording import parse_export, parse_recording, read_recording
 from .simulate import Simulation, simulate
-from .version import __version__
+from .version import __version__ as __version__
 from .warmup import warm_up
 
 __all__ = [

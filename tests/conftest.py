@@ -30,17 +30,28 @@ def _engine_warnings_are_errors():
         yield
 
 
+#: Test modules that start servers (beside the ``test_deploy_*`` ones): marked ``deploy``.
+DEPLOY_MODULES = frozenset({"test_pool"})
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m selects by these markers
 def pytest_collection_modifyitems(config, items):
     """One pytest-xdist group per test module, and one for all browser tests: a module's tests
     share its server (a module-scoped fixture), and the browser tests share one dashboard and
     chromium per worker, so splitting them would start those again on the other worker.
     xdist's own order of the groups (most tests first) is kept: running the longest first does
     not finish sooner on two cores, where the heavy groups then overlap and slow each other
-    down."""
+    down. Every test under ``tests/browser/`` is marked ``browser``, and every test of a module
+    that starts servers (``test_deploy_*``, :data:`DEPLOY_MODULES`) ``deploy``."""
     for item in items:
         path = Path(str(item.path))
-        group = "browser" if "browser" in path.parent.parts else path.stem
+        in_browser = "browser" in path.parent.parts
+        group = "browser" if in_browser else path.stem
         item.add_marker(pytest.mark.xdist_group(group))
+        if in_browser:
+            item.add_marker(pytest.mark.browser)
+        if path.stem.startswith("test_deploy_") or path.stem in DEPLOY_MODULES:
+            item.add_marker(pytest.mark.deploy)
 
 
 def pytest_configure(config):

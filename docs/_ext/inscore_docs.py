@@ -141,7 +141,6 @@ class ApiDirective(_Markdown):
             if name == "__version__":
                 continue
             if inspect.ismodule(obj):
-                where = obj.__name__.rsplit(".", 1)[0] if obj.__name__.count(".") > 1 else obj.__name__
                 groups.setdefault("modules", []).append(name)
                 continue
             mod = getattr(obj, "__module__", None) if (inspect.isclass(obj) or callable(obj)) else None
@@ -161,7 +160,8 @@ class ApiDirective(_Markdown):
             for name in groups[where]:
                 obj = getattr(inscore, name)
                 if inspect.isclass(obj) or callable(obj):
-                    out += [f".. {'autoclass' if inspect.isclass(obj) else 'autofunction'}:: inscore.{name}", ""]
+                    kind = "autoclass" if inspect.isclass(obj) else "autofunction"
+                    out += [f".. {kind}:: inscore.{name}", ""]
                 else:
                     out += [f".. py:data:: inscore.{name}", ""]
                     out += ["   " + line for line in _constant_doc(name)] + [""]
