@@ -84,8 +84,11 @@ from .sensors.grades import (
 )
 from .sensors.recording import parse_export, parse_recording, read_recording
 from .simulate import Simulation, simulate
-from .version import __version__ as __version__
 from .warmup import warm_up
+
+#: The version, written only here: pyproject.toml reads it (``[tool.setuptools.dynamic]``) and
+#: ``inscore --version`` prints the installed package's.
+__version__ = "0.1.0"
 
 __all__ = [
     "AIDING_GRADES",

@@ -15,7 +15,6 @@ import sys
 import warnings
 
 from ..model.errors import InscoreValueError, InscoreWarning
-from ..version import __version__
 from . import lab, run, sensors
 from .sweep import main as sweep_main
 
@@ -30,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argparse parser of the ``inscore`` command."""
     p = argparse.ArgumentParser(
         prog="inscore", description="INS + Kalman filter engine of the TTK5 lab 2.")
-    p.add_argument("--version", action="version", version=f"inscore {__version__}")
+    p.add_argument("--version", action="version", version=f"inscore {_version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     run.add_parser(sub)
@@ -42,6 +41,16 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("sweep", help="Monte Carlo sweeps over a parameter grid", add_help=False)
     s.set_defaults(func=_cmd_sweep)
     return p
+
+
+def _version() -> str:
+    """The installed package's version (its metadata, made from ``inscore.__version__``)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("inscore")
+    except PackageNotFoundError:  # run from a checkout that was never installed
+        return "(not installed)"
 
 
 def plugin_command(name: str):
