@@ -25,9 +25,6 @@ Exits 1 if a p95 is over twice the target (a generous margin for a busy machine)
 from __future__ import annotations
 
 import argparse
-import datetime
-import os
-import platform
 import sys
 import tempfile
 import time
@@ -148,25 +145,6 @@ def recording_lines(r: dict) -> list[str]:
     ]
 
 
-def write_results(section: str, lines: list[str], path: Path = RESULTS) -> None:
-    """Rewrite ``section`` (a ``## `` heading and its lines) of ``path``, keeping the other
-    sections as they are; create the file when it is missing."""
-    text = path.read_text() if path.exists() else (
-        "# Benchmark results\n\nOne section per benchmark, each rewritten by its script's "
-        "`--write-results`: the machine, the date and the figures of its last run.\n")
-    head, _, rest = text.partition("\n## ")
-    sections = [] if not rest else ("## " + rest).split("\n## ")
-    sections = [s if s.startswith("## ") else "## " + s for s in sections]
-    body = "\n".join([f"## {section}", "", *lines]) + "\n"
-    for i, s in enumerate(sections):
-        if s.splitlines()[0] == f"## {section}":
-            sections[i] = body
-            break
-    else:
-        sections.append(body)
-    path.write_text(head.rstrip("\n") + "\n\n" + "\n".join(s.rstrip("\n") + "\n" for s in sections))
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="5 repetitions of the view (default 20)")
@@ -187,10 +165,9 @@ def main(argv=None) -> int:
         print("\n".join(lines))
         ok &= r["total_s"] <= 2 * TARGET_RECORDING_S
         if ns.write_results:
-            machine = (f"- machine: {platform.node() or 'this machine'}, {os.cpu_count()} cores, "
-                       f"Python {platform.python_version()}, numpy {np.__version__}; "
-                       f"{speed_line().removeprefix('machine: ')}")
-            write_results(SECTION, [f"- date: {datetime.date.today().isoformat()}", machine, *lines])
+            from results import machine_lines, write_section  # benchmarks/results.py
+
+            write_section(SECTION, [*machine_lines(), f"- numpy {np.__version__}", *lines])
             print(f"wrote its section of {RESULTS}")
     return 0 if ok else 1
 

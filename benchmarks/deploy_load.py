@@ -70,4 +70,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from results import main_writing_results  # benchmarks/results.py: --write-results
+
+    sys.exit(main_writing_results(main, 'A class on one server (benchmarks/deploy_load.py)'))

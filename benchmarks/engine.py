@@ -302,4 +302,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from results import main_writing_results  # benchmarks/results.py: --write-results
+
+    sys.exit(main_writing_results(main, 'Engine speed (benchmarks/engine.py)'))

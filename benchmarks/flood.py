@@ -41,7 +41,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import datetime
-import re
 import subprocess
 import sys
 import time
@@ -147,16 +146,6 @@ def table(rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def write_results(text: str) -> None:
-    """Replace this benchmark's section of :data:`RESULTS` (from its heading to the next ``## ``
-    heading) with ``text``; make the file if missing, keep the other sections."""
-    old = RESULTS.read_text() if RESULTS.exists() else "# Benchmark results\n\nOne section per benchmark.\n"
-    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
-    block = text.rstrip() + "\n\n"
-    new = pattern.sub(lambda _m: block, old) if pattern.search(old) else old.rstrip() + "\n\n" + block
-    RESULTS.write_text(new.rstrip() + "\n")
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--repo", type=Path, default=None, help="another checkout to flood in the same run")
@@ -212,7 +201,9 @@ def main(argv: list[str] | None = None) -> int:
         table(rows)])
     print("\n" + text)
     if a.write_results:
-        write_results(text)
+        from results import write_section  # benchmarks/results.py
+
+        write_section(SECTION.removeprefix("## "), text.split("\n", 2)[2].splitlines(), RESULTS)
         print(f"\nwrote {RESULTS}")
     return 0
 

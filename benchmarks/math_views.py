@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import sys
 import time
 
 import numpy as np
@@ -29,10 +30,10 @@ def make(seed: int, r1: float) -> Run:
     return Run(sc, inscore.Tuning(), "direct", sim, inscore.run_filter(sim), {"seed": seed})
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=15)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     fresh = itertools.count(1)
     views = [ModelView(), StepView(), GainView(), InnovationsView(), ConsistencyView(), SmootherView()]
     for v in views:
@@ -61,4 +62,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results import main_writing_results  # benchmarks/results.py: --write-results
+
+    sys.exit(main_writing_results(main, "The mathematics tabs' worker thread (benchmarks/math_views.py)"))

@@ -200,4 +200,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from results import main_writing_results  # benchmarks/results.py: --write-results
+
+    sys.exit(main_writing_results(main, 'Page cost under a burst of students (benchmarks/page_cost.py)'))

@@ -24,6 +24,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import itertools  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -67,10 +68,10 @@ def bench(n_steps: int, reps: int) -> tuple[float, float, float, float]:
     return N / f_warm, N / s_warm, N / f_cold, N / max(fs_cold - f_cold, 1e-12)
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller sizes (1e4, 1e5 steps)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     sizes = (10_001, 100_001) if args.quick else (100_001, 1_000_001)
     print(f"{'steps':>10} {'filter warm':>14} {'smoother warm':>14} {'ratio':>6}   "
           f"{'filter cold':>14} {'smoother cold':>14} {'ratio':>6}")
@@ -88,4 +89,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from results import main_writing_results  # benchmarks/results.py: --write-results
+
+    sys.exit(main_writing_results(main, 'RTS smoother speed (benchmarks/smoother.py)'))

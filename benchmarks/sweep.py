@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 import numpy as np
@@ -372,4 +373,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    from results import main_writing_results  # benchmarks/results.py: --write-results
+
+    sys.exit(main_writing_results(main, 'Sweeps and Monte Carlo (benchmarks/sweep.py)'))
