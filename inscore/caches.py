@@ -28,6 +28,7 @@ import threading
 import time
 import weakref
 from collections import OrderedDict
+from collections.abc import Iterable
 from typing import Any
 
 __all__ = ["MEMORY", "BudgetExceeded", "ByteLRU", "MemoryBudget", "Reservation", "nbytes_of", "parse_bytes",
@@ -161,7 +162,7 @@ class MemoryBudget:
             if not retry:
                 break
             gc.collect()  # runs whose owners are unreachable but not yet collected give theirs back
-        raise BudgetExceeded(nbytes, max(0, free))
+        raise BudgetExceeded(nbytes, max(0, free or 0))  # free is set: a limit refused it
 
     def _release(self, rid: int) -> None:
         with self._lock:
@@ -338,6 +339,7 @@ def nbytes_of(obj, _depth: int = 0) -> int:
         return len(obj)
     if _depth > 4 or isinstance(obj, (str, int, float, complex, bool, type(None))):
         return 0
+    items: Iterable[Any]
     if isinstance(obj, dict):
         items = obj.values()
     elif isinstance(obj, (tuple, list, set, frozenset)):

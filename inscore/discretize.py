@@ -89,9 +89,9 @@ def euler(A, B, E, Q, h):
 def _sensor_states(A, B) -> np.ndarray:
     """The sensor states of ``x' = A x + B u + E w``: the largest set of states that neither
     an input nor a state outside the set drives (the lab's biases ``b1, b2``), as a mask."""
-    sensor = ~np.asarray(B, dtype=bool).any(axis=1)
+    sensor = np.asarray(~np.asarray(B, dtype=bool).any(axis=1))
     while True:
-        driven = (A[:, ~sensor] != 0).any(axis=1)
+        driven = np.asarray((A[:, ~sensor] != 0).any(axis=1))
         if not (sensor & driven).any():
             return sensor
         sensor &= ~driven

@@ -41,7 +41,7 @@ def save_npz(path, simulation, estimate, smoothed=None) -> Path:
     arrays = run_arrays(simulation, estimate)
     if smoothed is not None:
         arrays.update(smoothed.arrays())
-    np.savez_compressed(path, **arrays)
+    np.savez_compressed(path, **arrays)  # type: ignore[arg-type]  # numpy's stub types **kwds as bool
     return path
 
 

@@ -53,6 +53,7 @@ def main(ns: argparse.Namespace) -> int:
             before, target = None, run
             if q.kind == "prediction":
                 before, target = run, run_values(step_values(s.scenario, q.change))
+            assert q.answer is not None  # a numeric or prediction question has one (parse_lab)
             try:
                 value = evaluate(q.answer, target, before=before)
             except InscoreValueError as exc:

@@ -53,9 +53,15 @@ def _flag_help(f: Field) -> str:
     return f"{f.help} ({unit}default {default})".replace("%", "%%")
 
 
+def _dest(f: Field) -> str:
+    """The argparse destination of field ``f``'s flag (every field of ``RUN_FLAGS`` has one)."""
+    assert f.flag is not None
+    return f.flag.replace("-", "_")
+
+
 def _add_field_flag(group, f: Field) -> None:
     """One flag of the table: its type, choices and default (``None`` = the engine's default)."""
-    kw: dict = {"help": _flag_help(f), "dest": f.flag.replace("-", "_")}
+    kw: dict = {"help": _flag_help(f), "dest": _dest(f)}
     if f.kind == "float":
         kw.update(type=float, default=None, metavar="X")
     elif f.kind == "int":
@@ -108,7 +114,7 @@ def add_parser(subparsers) -> None:
 
 def scenario_from_args(ns: argparse.Namespace) -> tuple[Scenario, Tuning]:
     """The :class:`Scenario` and :class:`Tuning` the parsed flags describe."""
-    kw = {f.name: getattr(ns, f.flag.replace("-", "_")) for f in RUN_FLAGS.values()
+    kw = {f.name: getattr(ns, _dest(f)) for f in RUN_FLAGS.values()
           if f.target == "scenario"}
     kw = {k: v for k, v in kw.items() if v is not None}
     base = _scenario_file(ns.scenario) if getattr(ns, "scenario", None) is not None else {}
@@ -118,7 +124,7 @@ def scenario_from_args(ns: argparse.Namespace) -> tuple[Scenario, Tuning]:
     if ns.outage or "outages" not in kw:
         kw["outages"] = tuple(ns.outage)
     sc = Scenario.from_dict(kw)
-    tkw = {f.name: getattr(ns, f.flag.replace("-", "_")) for f in RUN_FLAGS.values()
+    tkw = {f.name: getattr(ns, _dest(f)) for f in RUN_FLAGS.values()
            if f.target == "tuning"}
     tu = Tuning(**{k: v for k, v in tkw.items() if v is not None})
     return sc, tu
@@ -178,7 +184,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
             cols.update({f"sigma_{n}": mc.sigma_t[:, i] for i, n in enumerate(STATE_NAMES)})
             cols.update(per_sample)
             if ns.out.suffix.lower() == ".npz":
-                np.savez_compressed(ns.out, **cols, nis=mc.nis, t_aid=mc.t_aid,
+                np.savez_compressed(ns.out, **cols, nis=mc.nis, t_aid=mc.t_aid,  # type: ignore[arg-type]
                                     nis_lo=per_epoch["nis_lo"], nis_hi=per_epoch["nis_hi"])
                 print(f"wrote {ns.out}")
             else:

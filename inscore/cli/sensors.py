@@ -65,10 +65,10 @@ def _cmd_sensors(ns: argparse.Namespace) -> int:
         for a in g.assumptions:
             print(f"  assumed: {a}")
     print("\naiding grades (--aiding NAME); r = sigma^2 * aid_interval")
-    for a in AIDING_GRADES.values():
-        f = a.fields()
-        print(f"\n{a.name}: {a.label}\n  -> aid_interval {f['aid_interval']:g} s  r1 {f['r1']:.4g}"
-              f"  r2 {f['r2']:.4g}\n  source: {a.source}")
+    for ag in AIDING_GRADES.values():
+        f = ag.fields()
+        print(f"\n{ag.name}: {ag.label}\n  -> aid_interval {f['aid_interval']:g} s  r1 {f['r1']:.4g}"
+              f"  r2 {f['r2']:.4g}\n  source: {ag.source}")
     return 0
 
 
@@ -156,8 +156,8 @@ def _cmd_fit(ns: argparse.Namespace) -> int:
     show = ns.progress or getattr(sys.stderr, "isatty", lambda: False)()
     bar = FitProgress() if show else None
     try:
-        rec = read_recording(ns.recording, axis=ns.axis, progress=bar and bar.reading)
-        fits = fit_recording(rec, ns.tau_max, progress=bar and bar.fitting)
+        rec = read_recording(ns.recording, axis=ns.axis, progress=bar.reading if bar else None)
+        fits = fit_recording(rec, ns.tau_max, progress=bar.fitting if bar else None)
     finally:
         if bar is not None:
             bar.close()

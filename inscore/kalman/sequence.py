@@ -216,7 +216,7 @@ def compute_sequence(model, N: int, aid_index, shortcut: bool = True) -> Covaria
 class _Flight:
     """One computation of a key in progress: later callers wait on ``done``."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.done = threading.Event()
         self.result: CovarianceSequence | None = None
         self.error: BaseException | None = None
@@ -246,15 +246,15 @@ def covariance_sequence(model, N: int, aid_index) -> CovarianceSequence:
         hit = _CACHE.get(key)
         if hit is not None:
             return hit
-        flight = _INFLIGHT.get(key)
-        leader = flight is None
-        if leader:
+        waiting = _INFLIGHT.get(key)
+        if waiting is None:
             flight = _INFLIGHT[key] = _Flight()
-    if not leader:
-        flight.done.wait()
-        if flight.error is not None:
-            raise flight.error
-        return flight.result
+    if waiting is not None:
+        waiting.done.wait()
+        if waiting.error is not None:
+            raise waiting.error
+        assert waiting.result is not None  # the leader sets a result or an error
+        return waiting.result
     try:
         seq = compute_sequence(model, N, aid_index)
         seq.freeze()

@@ -47,6 +47,7 @@ import hashlib
 import threading
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -254,7 +255,7 @@ def _backward_cached(model, estimate, aid_index: np.ndarray) -> _Backward:
     hit = _CACHE.get(key)
     if hit is not None:
         return hit
-    seq = getattr(estimate, "covariance", None)
+    seq: Any = getattr(estimate, "covariance", None)
     if hasattr(seq, "stored"):  # the filter's rows as stored: its repeats are not written out
         P, src = seq.stored()
     else:

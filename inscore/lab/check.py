@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 from ..model.errors import InscoreValueError
 from .format import Question
@@ -141,10 +141,10 @@ def check(question: Question, answer: Any, run: Any, before: Any = None) -> Verd
         expected = evaluate(question.answer or "", run, before=before)
     except InscoreValueError as exc:
         return Verdict(False, None, f"This question cannot be checked on this run: {exc}")
-    if question.kind == "numeric":
-        return _numeric(question, answer, expected, "")
+    if question.kind == "numeric":  # parse_lab made sure its answer is a number
+        return _numeric(question, answer, cast(float, expected), "")
     if not question.options:  # a prediction of a number
-        return _numeric(question, answer, expected, " prediction")
+        return _numeric(question, answer, cast(float, expected), " prediction")
     texts = [o.text for o in question.options]
     if not isinstance(expected, str) or expected not in texts:
         return Verdict(False, None, f"This prediction cannot be checked: its answer gives "

@@ -726,8 +726,8 @@ def _validate(tree: ast.Expression, allow_before: bool) -> None:
                 raise ExpressionError(f"the operator in {_describe(node)!r} is not allowed.", "operator")
             visit(node.operand, d, in_before)
         elif isinstance(node, ast.BoolOp):
-            for v in node.values:
-                visit(v, d, in_before)
+            for operand in node.values:
+                visit(operand, d, in_before)
         elif isinstance(node, ast.Compare):
             for op in node.ops:
                 if type(op) not in _CMPOPS:
@@ -905,7 +905,7 @@ class _Evaluator:
         raise ExpressionError(f"{_describe(node)!r} is not allowed.", "expression")  # pragma: no cover
 
     def call(self, node: ast.Call, r: _Run) -> Any:
-        name = node.func.id  # type: ignore[attr-defined]  (checked: a Name)
+        name = node.func.id  # type: ignore[attr-defined]  # checked to be a Name (_validate_call)
         if name == BEFORE:
             if self.before is None:
                 raise ExpressionError("before(...) needs the run before the change: it is a prediction's "
@@ -917,7 +917,7 @@ class _Evaluator:
         q = QUANTITIES[name]
         given = dict(zip([p.name for p in q.params], args, strict=False))
         for k in node.keywords:
-            given[k.arg] = self.eval(k.value, r)
+            given[str(k.arg)] = self.eval(k.value, r)  # no **kwargs: _validate_call refuses them
         values = []
         for p in q.params:
             v = given.get(p.name, p.default)

@@ -121,7 +121,8 @@ def still_errors(scenario: Scenario | None = None, seed=0, duration: float | Non
     (numpy.ndarray, numpy.ndarray)
         Two ``(N,)`` series, ``N = floor(duration / h) + 1``, in m/s^2 and rad/s.
     """
-    return _still(scenario, seed, duration, ("accel", "gyro"))
+    accel, gyro = _still(scenario, seed, duration, ("accel", "gyro"))
+    return accel, gyro
 
 
 def still_error(scenario: Scenario | None = None, sensor: str = "accel", seed=0,
@@ -317,8 +318,8 @@ class AllanCurve:
                 self.adev * np.sqrt(self.edf / chi2.ppf(a, self.edf)))
 
 
-def allan_of_series(y: np.ndarray, h: float, max_samples: int = 400_000, per_octave: int = 1,
-                    longest: float = 0.1, decimate: int | None = None) -> AllanCurve:
+def allan_of_series(y: np.ndarray | list[np.ndarray], h: float, max_samples: int = 400_000,
+                    per_octave: int = 1, longest: float = 0.1, decimate: int | None = None) -> AllanCurve:
     """Overlapping ADEV (:func:`oadev_of_rates`) of a rate series ``y`` sampled every ``h`` s.
 
     ``y`` may also be a sequence of equally long recordings: their Allan variances are

@@ -313,6 +313,7 @@ def readings_text(r: IEEEReadings, sensor: str) -> list[str]:
         lines.append("  noise density: the curve has no -1/2 slope at its short taus (no white-noise "
                      "region to read)")
     else:
+        assert r.white_taus is not None  # read with the noise density
         lo, hi = r.white_taus
         lines.append(f"  noise density {nd_units(r.noise_density)} (the -1/2 line fitted over tau "
                      f"{lo:.3g} .. {hi:.3g} s, read at 1 s)")
@@ -329,6 +330,7 @@ def readings_text(r: IEEEReadings, sensor: str) -> list[str]:
     if r.rate_random_walk is None:
         lines.append("  rate random walk: no +1/2 slope up to the longest tau")
     else:
+        assert r.rrw_taus is not None  # read with the rate random walk
         lo, hi = r.rrw_taus
         lines.append(f"  rate random walk {k_units(r.rate_random_walk)} (the +1/2 line over tau "
                      f"{lo:.3g} .. {hi:.3g} s, read at {RRW_READ_TAU:g} s)")

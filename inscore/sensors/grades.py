@@ -92,12 +92,18 @@ class SensorGrade:
     @property
     def accel_nd_si(self) -> float:
         """Accelerometer white-noise density (m/s^2/sqrt(Hz)) = its ADEV at tau = 1 s."""
-        return self.accel_vrw / 60.0 if self.accel_vrw is not None else self.accel_nd * 1e-6 * G0
+        if self.accel_vrw is not None:
+            return self.accel_vrw / 60.0
+        assert self.accel_nd is not None  # exactly one of the two (__post_init__)
+        return self.accel_nd * 1e-6 * G0
 
     @property
     def gyro_nd_si(self) -> float:
         """Gyro white-noise density (rad/s/sqrt(Hz)) = its ADEV at tau = 1 s."""
-        return self.gyro_arw * _DEG / 60.0 if self.gyro_arw is not None else self.gyro_nd * _DEG
+        if self.gyro_arw is not None:
+            return self.gyro_arw * _DEG / 60.0
+        assert self.gyro_nd is not None  # exactly one of the two (__post_init__)
+        return self.gyro_nd * _DEG
 
     @property
     def accel_bias_si(self) -> float:

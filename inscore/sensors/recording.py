@@ -194,7 +194,7 @@ def _numbers_numpy(body: str, delim: str, cols: list[int], name: str, first_line
             data = np.loadtxt(io.StringIO(body), delimiter=delim, dtype=float, ndmin=2,
                               comments=None, usecols=cols)
         except ValueError:
-            data = np.genfromtxt(io.StringIO(body), delimiter=delim, dtype=float, ndmin=2,
+            data = np.genfromtxt(io.StringIO(body), delimiter=delim, dtype=float, ndmin=2,  # type: ignore[call-overload]
                                  invalid_raise=True, comments=None, usecols=cols)
     except (ValueError, IndexError) as e:
         raise _bad(name, f"a row has the wrong number of values ({str(e).splitlines()[-1].strip()})."

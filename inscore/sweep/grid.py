@@ -100,10 +100,10 @@ def parse_grid(spec: str) -> tuple[str, tuple[float | str, ...]]:
             vals = np.logspace(math.log10(start), math.log10(stop), count) if count > 1 else [start]
         else:
             vals = np.linspace(start, stop, count) if count > 1 else [start]
-        values = [clean_number(float(v)) for v in vals]
-        values[0] = start
-        values[-1] = stop if count > 1 else start
-        return name, tuple(values)
+        numbers = [clean_number(float(v)) for v in vals]
+        numbers[0] = start
+        numbers[-1] = stop if count > 1 else start
+        return name, tuple(numbers)
     items = [p.strip() for p in rhs.split(",")]
     if any(not p for p in items):
         raise InscoreValueError(f"{where}: the list has an empty entry.", name)

@@ -123,7 +123,8 @@ def plan_sweep(grids: Sequence[tuple[str, Sequence]] | Mapping[str, Sequence],
     built and its discrete model made, so a point the engine refuses raises
     :class:`~inscore.InscoreValueError` naming the point and the reason.
     """
-    items = list(grids.items()) if isinstance(grids, Mapping) else [tuple(g) for g in grids]
+    items: list[tuple[Any, Any]] = (list(grids.items()) if isinstance(grids, Mapping)
+                                    else [tuple(g) for g in grids])
     if not items:
         raise InscoreValueError("a sweep needs at least one --grid NAME=START:STOP:COUNT[:log|lin] "
                                 "or NAME=a,b,c.", "grid")
@@ -168,7 +169,7 @@ def plan_sweep(grids: Sequence[tuple[str, Sequence]] | Mapping[str, Sequence],
     if seed_i < 0 or seed_i != seed:
         raise InscoreValueError(f"--seed = {seed!r} is not allowed: it must be a whole number >= 0.",
                                 "seed")
-    settle_f = coerce_value(FieldInfo("settle", "run", float, "s"), settle, "--settle")
+    settle_f = float(coerce_value(FieldInfo("settle", "run", float, "s"), settle, "--settle"))
     if settle_f < 0:
         raise InscoreValueError(f"--settle = {settle!r} is not allowed: it must be >= 0 s.", "settle")
     n_points = math.prod(len(v) for _, v in clean_grids)

@@ -181,6 +181,7 @@ class SqliteJournal:
     def write(self, row: Mapping[str, Any]) -> None:
         """Commit ``row`` (replacing an earlier row of the same point)."""
         key = "\x1f".join(row_key(row, self._names))
+        assert self.columns is not None, "a journal opened without columns takes no rows"
         text = json.dumps({c: _jsonable(row[c]) for c in self.columns})
         self.con.execute("INSERT OR REPLACE INTO rows VALUES (?, ?)", (key, text))
 
