@@ -11,6 +11,7 @@ by the directives of ``docs/_ext/inscore_docs.py``.
 
 from __future__ import annotations
 
+import shutil
 import sys
 from pathlib import Path
 
@@ -45,12 +46,25 @@ numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 
-# Offline: MathJax is Sphinx's own copy only if present; the theme fetches nothing at build time.
+# Offline: MathJax from the copy scripts/install.sh --test puts in .venv/node, copied into the
+# build beside the pages, so a page fetches nothing from outside (without that copy, Sphinx's
+# default: MathJax from its CDN).
+_MATHJAX = HERE.parent / ".venv" / "node" / "node_modules" / "mathjax" / "es5"
+html_static_path = ["_static"]
+if (_MATHJAX / "tex-chtml.js").exists():
+    _copy = HERE / "_build" / "mathjax-static"
+    shutil.rmtree(_copy, ignore_errors=True)
+    (_copy / "mathjax" / "output" / "chtml").mkdir(parents=True)
+    shutil.copy2(_MATHJAX / "tex-chtml.js", _copy / "mathjax" / "tex-chtml.js")
+    shutil.copytree(_MATHJAX / "output" / "chtml" / "fonts", _copy / "mathjax" / "output" / "chtml" / "fonts")
+    html_static_path.append(str(_copy))
+    mathjax_path = "mathjax/tex-chtml.js"
+
 html_theme = "pydata_sphinx_theme"
 html_title = f"inscore {release}"
-html_static_path = ["_static"]
 html_theme_options = {
     "navigation_with_keys": True,
+    "header_links_before_dropdown": 4,
     "show_toc_level": 2,
     "footer_start": ["copyright"],
     "footer_end": [],

@@ -88,6 +88,11 @@ if [ -n "$extras" ] && [ ! -f .venv/node/node_modules/axe-core/axe.min.js ]; the
   fi
   npm install --silent --no-save --no-audit --no-fund --prefix .venv/node axe-core@4.10.3
 fi
+if [ -n "$extras" ] && [ ! -f .venv/node/node_modules/mathjax/es5/tex-chtml.js ]; then
+  # MathJax for the documentation's equations (docs/conf.py copies it into the build), so a
+  # page of docs/_build read offline fetches nothing either.
+  npm install --silent --no-save --no-audit --no-fund --prefix .venv/node mathjax@3.2.2 axe-core@4.10.3
+fi
 echo "install.sh: $venv is Python $ver with $constraints${extras:+ and the test tools}" >&2
 # Compile the numba kernels once, so the first request does not pay for it.
 "$vpy" -c "import inscore; inscore.warm_up()"
