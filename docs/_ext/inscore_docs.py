@@ -15,9 +15,10 @@
 
 from __future__ import annotations
 
-import argparse
+import contextlib
 import importlib
 import inspect
+import io
 import re
 
 from docutils import nodes
@@ -40,10 +41,12 @@ def _help_text(command: str) -> str:
     parser = build_parser()
     if not command:
         return parser.format_help()
-    for action in parser._actions:  # argparse offers no public way to reach a subparser
-        if isinstance(action, argparse._SubParsersAction) and command in action.choices:
-            return action.choices[command].format_help()
-    raise ValueError(f"inscore has no command {command!r}")
+    out = io.StringIO()  # a command's --help, as the terminal shows it
+    with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
+        parser.parse_args([command, "--help"])
+    if not out.getvalue():
+        raise ValueError(f"inscore has no command {command!r}")
+    return out.getvalue()
 
 
 def _tab_file(title: str) -> str:
