@@ -50,6 +50,7 @@ from inscore.fields import FIELDS
 from inscore.lab import Lab, Step, check, format_value, reproduce_snippet, step_values
 
 from ..figures.common import ROW_CSS, figure_pane
+from ..server.internals import send_to_browser
 from . import RunLike, TabContext, TabView
 from .allan import AllanView
 from .compare import CompareView
@@ -222,7 +223,7 @@ class LabPanel(pn.custom.JSComponent):
 
     def send(self, data: dict) -> None:
         """A message to the browser (``model.on("msg:custom")``; document thread)."""
-        self._send_msg(data)
+        send_to_browser(self, data)
 
 
 # ---------------------------------------------------------------------------- the tab
