@@ -16,9 +16,11 @@
 
 A change of the state (from the page, the URL, :meth:`Dashboard.load`, "Lab values") asks for
 one job, and so do a tab that opens and a view's own control (``ctx.rerun()``): the job runs
-the engine on a worker thread for a snapshot of the state (a filter-only change reuses the
-simulation; unchanged values reuse the run), prepares the open tab there, and draws it on the
-document's thread inside one ``hold`` (one message), with the side texts and the URL. Only the
+the engine on a worker thread of the engine's pool for a snapshot of the state (a filter-only
+change reuses the simulation; unchanged values reuse the run), builds the open tab there the
+first time and prepares it, and draws it on the event loop inside one ``hold`` (one message),
+with the side texts and the URL. Panel's own callbacks (a change from the page) run on the
+event loop too: the server runs Panel without a thread pool. Only the
 newest job is drawn. A bad value or combination shows one sentence in the alert and keeps the
 last good plots. Every message (the alert, the note and status lines) is a
 :class:`app.views.messages.MessagePane`: what came from outside is shown as escaped text,
@@ -43,11 +45,11 @@ from inscore import InscoreValueError
 from inscore.fields import FIELDS
 
 from ..figures import plots
-from ..server.scheduler import LatestWins
+from ..server.scheduler import LatestWins, on_loop
 from ..server.session import register, set_nodelay
 from ..views import messages
 from ..views.registry import make_tabs
-from .controls import WIDGET_NAMES, Sidebar, coerce, control_state, side_labels, wire_values
+from .controls import WIDGET_NAMES, Sidebar, coerce, control_spec, control_state, side_labels, wire_values
 from .grades import datasheet_texts, grade_texts
 from .layout import make_layout
 from .links import Link
@@ -100,8 +102,10 @@ class Dashboard(pn.viewable.Viewer):
         self.runs_drawn = 0                    # runs drawn (a new serial on screen)
         self.figs = plots.Figures(nees_bounds=inscore.chi2_bounds(5), nis_bounds=inscore.chi2_bounds(2))
         self.views = list(make_tabs() if tabs is None else tabs)
+        self._step_controls: list[Sidebar] = []  # a lab step's controls (controls_of), kept in line
         self.tabset = TabSet(self.views, self.figs, refresh=self._request, load=self.load,
-                             current=self.current, served=served)
+                             current=self.current, change=self.change, controls=self.controls_of,
+                             served=served)
         self.tabs = self.tabset.widget
         _, url_errors = self.link.apply()  # no watcher yet: the first run below is the one
         self.controls = Sidebar(on_reset=self.reset, **wire_values(self.state.values()))
@@ -143,6 +147,10 @@ class Dashboard(pn.viewable.Viewer):
         :meth:`SessionState.snapshot`)."""
         values = self.state.values(wait)
         self.controls.show_values({n: values[n] for n in names})
+        for c in self._step_controls:
+            mine = [n for n in names if n in c.fields]
+            if mine:
+                c.show_values({n: values[n] for n in mine})
 
     def _on_control(self, *events) -> None:
         """Values from the page: validate each, write the good ones into the state (one change),
@@ -164,7 +172,26 @@ class Dashboard(pn.viewable.Viewer):
         if good:  # a grade and its values (or "custom" and the moved value): one change, one run
             self.state.change(good)
         if bad:
-            self._show_values(bad)
+            self._set_back(bad)
+
+    def _set_back(self, names) -> None:
+        """Put the state's values of ``names`` back on the controls after a refusal; served, on
+        the next turn of the event loop, after Panel has finished with the refused change: Panel
+        may echo that change to the page from a callback it schedules (before the page has said
+        ``document_ready``), and a value that is not equal to itself (NaN) is never recognised
+        as the page's own, so the set-back must come after it to be the page's last word."""
+        if self._doc is None:
+            self._show_values(names)
+            return
+
+        def later() -> None:
+            with self._held():
+                self._show_values(names, wait=False)
+
+        try:
+            on_loop(self._doc, later)
+        except Exception:  # the session has closed
+            log.debug("dashboard: the session is gone", exc_info=True)
 
     def _on_state(self, *events) -> None:
         """The state changed (inside its writer, under its lock): a job, then the controls."""
@@ -185,8 +212,9 @@ class Dashboard(pn.viewable.Viewer):
                 texts[key] = (f"filter {key[0].upper()} = {f:.3g} x its own "
                               f"({', '.join(f'{x:.3g}' for x in own)}), not the truth's")
         state = {"side": texts, "datasheet": datasheet_texts(v), **control_state(v)}
-        if state != self.controls.state:
-            self.controls.state = state
+        for c in (self.controls, *self._step_controls):
+            if state != c.state:
+                c.state = state
 
     # ------------------------------------------------------------------ runs
     def current(self) -> tuple[inscore.Scenario, inscore.Tuning]:
@@ -316,7 +344,7 @@ class Dashboard(pn.viewable.Viewer):
         if self._doc is None:
             on_doc()
         else:
-            self._doc.add_next_tick_callback(on_doc)
+            on_loop(self._doc, on_doc)
 
     def _show_error(self, message: str) -> None:
         """Show sentence ``message`` (plain text: escaped) in the alert; :attr:`error` keeps it."""
@@ -328,6 +356,40 @@ class Dashboard(pn.viewable.Viewer):
     def reset(self) -> None:
         """Set every value back to the lab's ("Lab values")."""
         self.state.reset()
+
+    def change(self, values: dict[str, Any], reset: bool = False) -> list[str]:
+        """Set field ``values`` as the sidebar would (each validated with :func:`coerce`, the
+        grade rule applied) in one change, one run; ``reset``: every other field at the lab's
+        value and the extras emptied, in the same change (the Lab tab's "Set up this step").
+        Returns one sentence per value refused (the others are set)."""
+        good, errors = {}, []
+        for k, v in values.items():
+            if k not in FIELDS:
+                errors.append(f"{k} is not a setting of the dashboard.")
+                continue
+            try:
+                good[k] = coerce(k, v)
+            except InscoreValueError as exc:
+                errors.append(str(exc))
+        if reset:
+            defaults = {k: self.state.param[k].default for k in URL_PARAMS}
+            self.state.change({**defaults, **good}, base=inscore.Scenario(), tuning_base=inscore.Tuning(),
+                              more_outages=())
+        elif good:
+            self.state.change(good)
+        return errors
+
+    def controls_of(self, names) -> Sidebar:
+        """The session's controls of fields ``names`` only, beside a lab step: the sidebar's
+        inputs, validation and side texts, kept in line with the state as the sidebar is."""
+        names = [n for n in dict.fromkeys(names) if n in FIELDS]
+        values = self.state.values()
+        c = Sidebar(spec=control_spec(names), compact=True, **wire_values({n: values[n] for n in names}))
+        c.fields = frozenset(names)
+        c.state = self.controls.state
+        c.param.watch(self._on_control, names)
+        self._step_controls.append(c)
+        return c
 
     def load(self, scenario: inscore.Scenario, tuning: inscore.Tuning | None = None) -> None:
         """Set the state from an engine ``scenario`` and ``tuning`` (the Explore tab).

@@ -1,8 +1,8 @@
 """The session's tabs: :class:`TabSet`, the page's half of the tab protocol (:mod:`app.views`).
 
-A tab is built when it first opens (any thread: its objects are not in the document yet),
-prepared on a worker thread and shown on the document's thread. The TabSet does not run
-anything itself: opening a tab, or a view's ``ctx.rerun()``, calls ``refresh`` -- the
+A tab is built when it first opens and prepared, both on a worker thread (the session's job,
+on the engine's pool: its objects are not in the document yet), and shown on the event loop.
+The TabSet does not run anything itself: opening a tab, or a view's ``ctx.rerun()``, calls ``refresh`` -- the
 session's latest-wins request (:class:`app.server.scheduler.LatestWins`), which prepares the
 open tab (:meth:`TabSet.prepare`) and shows it (:meth:`TabSet.show`). Two rules keep the
 screen from going back in time: a tab shows a payload only if its request is newer than the
@@ -10,7 +10,8 @@ one it shows, and a figure source takes a run's series only if that run is newer
 it shows (:meth:`TabSet.push`; run serials grow with every run).
 
 Each view gets a :class:`Context` (:class:`app.views.TabContext`): the session's figures,
-``push``, ``rerun``, and the session's ``load`` and ``current`` (the Explore tab).
+``push``, ``rerun``, the session's ``load`` and ``current`` (the Explore tab), and ``change``,
+``controls`` and ``open`` (the Lab tab).
 """
 
 from __future__ import annotations
@@ -36,10 +37,14 @@ class Context:
     """What the session offers one view (it meets :class:`app.views.TabContext`)."""
 
     def __init__(self, tabs: TabSet, load: Callable[..., None],
-                 current: Callable[[], tuple[inscore.Scenario, inscore.Tuning]]):
+                 current: Callable[[], tuple[inscore.Scenario, inscore.Tuning]],
+                 change: Callable[..., list[str]] | None = None,
+                 controls: Callable[[Sequence[str]], Any] | None = None):
         self._tabs = tabs
         self._load = load
         self._current = current
+        self._change = change
+        self._controls = controls
         self.figs: Figures = tabs.figs
 
     def rerun(self) -> None:
@@ -58,6 +63,25 @@ class Context:
         """The scenario and tuning on screen."""
         return self._current()
 
+    def change(self, values: dict[str, Any], reset: bool = False) -> list[str]:
+        """Set the session's field ``values`` (each validated as the sidebar's; ``reset``: every
+        other value back to the lab's first) in one change, one run; returns a sentence for each
+        value refused (the Lab tab's "Set up this step")."""
+        if self._change is None:
+            raise NotImplementedError("this session offers no change()")
+        return self._change(values, reset=reset)
+
+    def controls(self, names: Sequence[str]) -> Any:
+        """The session's own controls of fields ``names`` (values, validation and side texts as
+        the sidebar's), for a view to show beside its content (a lab step's)."""
+        if self._controls is None:
+            raise NotImplementedError("this session offers no controls()")
+        return self._controls(names)
+
+    def open(self, title: str) -> None:
+        """Open the tab of ``title``, as a click on its header does."""
+        self._tabs.open(title)
+
 
 class TabSet:
     """The views of one session as the page's tabs.
@@ -74,6 +98,9 @@ class TabSet:
     load, current : callable
         The session's ``load(scenario, tuning)`` and ``current() -> (scenario, tuning)``,
         offered to the views.
+    change, controls : callable, optional
+        The session's ``change(values, reset=False) -> [sentence, ...]`` and ``controls(names)``
+        (:meth:`Context.change`, :meth:`Context.controls`: the Lab tab's).
     served : bool
         A server's session: a tab whose build or prepare raises is logged (its build shows one
         sentence instead) and never takes the page down; outside a server (a test) it raises.
@@ -89,14 +116,15 @@ class TabSet:
 
     def __init__(self, views: Sequence[TabView], figs: Figures, *, refresh: Callable[[], None],
                  load: Callable[..., None], current: Callable[[], tuple[inscore.Scenario, inscore.Tuning]],
-                 served: bool = False):
+                 change: Callable[..., list[str]] | None = None,
+                 controls: Callable[[Sequence[str]], Any] | None = None, served: bool = False):
         self.views = list(views)
         self.figs = figs
         self.refresh = refresh
         self.served = served
         self.widget = tab_widget(self.views)
         self.active = 0
-        self.contexts = [Context(self, load, current) for _ in self.views]
+        self.contexts = [Context(self, load, current, change, controls) for _ in self.views]
         self._built: set[int] = set()
         self._build_lock = threading.Lock()
         self._pending: dict[int, Any] = {}  # tab -> its content, appended with its first payload
@@ -127,12 +155,10 @@ class TabSet:
             self.widget[0].append(content)
 
     def _on_tab(self, event) -> None:
-        """Another tab opens: build it the first time (a Panel callback thread when served) and
-        ask for its payload; its content follows with that payload, never empty."""
-        i = self.active = int(event.new)
-        content = self._build(i)
-        if content is not None:
-            self._pending[i] = content
+        """Another tab opens (on the event loop when served): ask for its job, which builds it
+        the first time and prepares its payload; its content follows with that payload, never
+        empty."""
+        self.active = int(event.new)
         self.refresh()
 
     def open(self, title_or_index: str | int) -> None:
@@ -143,10 +169,14 @@ class TabSet:
 
     # ------------------------------------------------------------------ drawing
     def prepare(self, run: RunLike | None) -> tuple[int, Any]:
-        """Worker thread: ``(open tab, its payload for run)``; the payload is None when the tab
-        is not built or there is no run (see ``served`` for an error)."""
+        """Worker thread: ``(open tab, its payload for run)``, the tab built first if it never
+        was (its content shown with the payload); the payload is None when there is no run
+        (see ``served`` for an error)."""
         i = self.active
-        if run is None or i not in self._built:
+        content = self._build(i)
+        if content is not None:
+            self._pending[i] = content
+        if run is None:
             return i, None
         try:
             return i, self.views[i].prepare(run)
