@@ -27,7 +27,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # support (tests/support)
-sys.path.insert(0, str(ROOT))  # benchmarks.allan's write_results
+sys.path.insert(0, str(ROOT))  # benchmarks.results (RESULTS.md's one writer)
 
 import numpy as np  # noqa: E402
 from machine import speed_line  # noqa: E402
@@ -162,9 +162,9 @@ def main(argv: list[str] | None = None) -> int:
                          f"(targets p50 <= {TARGET_P50_MS:g}, p95 <= {TARGET_P95_MS:g} ms)")
     print("\n".join(lines[2:]), flush=True)
     if a.write_results:
-        from benchmarks.allan import write_results
+        from benchmarks.results import write_section
 
-        write_results(SECTION, [f"- date: {datetime.date.today().isoformat()}", f"- {machine}",
+        write_section(SECTION, [f"- date: {datetime.date.today().isoformat()}", f"- {machine}",
                                 "- chromium and the server (one process) on the same machine", *lines])
         print("wrote its section of benchmarks/RESULTS.md")
     return 0

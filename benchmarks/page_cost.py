@@ -262,15 +262,11 @@ def patch_table(base: dict, without: dict[str, dict], pages: int) -> list[str]:
 
 
 def write_results(lines: list[str], path: Path = RESULTS) -> None:
-    """Replace this benchmark's section of ``path`` (from its heading to the next ``## ``);
-    keep the other sections; make the file if missing."""
-    import re
+    """Replace this benchmark's section of ``path`` (:func:`benchmarks.results.write_section`:
+    the other sections are kept; the file is made if missing)."""
+    from benchmarks.results import write_section
 
-    old = path.read_text() if path.exists() else "# Benchmark results\n\nOne section per benchmark.\n"
-    block = "\n".join([SECTION, "", *lines]).rstrip() + "\n\n"
-    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
-    new = pattern.sub(lambda _m: block, old) if pattern.search(old) else old.rstrip() + "\n\n" + block
-    path.write_text(new.rstrip() + "\n")
+    write_section(SECTION.removeprefix("## "), lines, path)
 
 
 def _serve(args: list[str], repo, env: dict | None, sizes: list[int], a) -> tuple[list[dict], str, float]:
