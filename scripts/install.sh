@@ -2,8 +2,8 @@
 # Set up ./.venv with inscore and its pinned dependencies (constraints/py3.X.txt, one file per
 # Python minor version, written by scripts/lock.sh).
 #   bash scripts/install.sh          the engine and the dashboard
-#   bash scripts/install.sh --test   also the test tools, Debian's chromium and axe-core (browser
-#                                    tests) and Debian's nginx (the reverse-proxy test)
+#   bash scripts/install.sh --test   also the test and documentation tools, Debian's chromium and
+#                                    axe-core (browser tests) and Debian's nginx (the reverse-proxy test)
 #   PYTHON=python3.12 bash scripts/install.sh   that Python (3.11, 3.12 or 3.13); by default the
 #                                    existing .venv's, else the newest found (on PATH, or pyenv's)
 #   VENV=.venv313 bash scripts/install.sh       another environment directory than .venv
@@ -13,7 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 . scripts/pythons.sh
 extras=""
-if [ "${1:-}" = "--test" ]; then extras="[test,sweep]"; fi
+if [ "${1:-}" = "--test" ]; then extras="[test,sweep,docs]"; fi
 venv="${VENV:-.venv}"
 
 py="${PYTHON:-}"
@@ -95,6 +95,11 @@ if [ -n "$extras" ] && [ ! -f .venv/node/node_modules/axe-core/axe.min.js ]; the
     apt-get update -qq && apt-get install -y -qq npm >/dev/null
   fi
   npm install --silent --no-save --no-audit --no-fund --prefix .venv/node axe-core@4.10.3
+fi
+if [ -n "$extras" ] && [ ! -f .venv/node/node_modules/mathjax/es5/tex-chtml.js ]; then
+  # MathJax for the documentation's equations (docs/conf.py copies it into the build), so a
+  # page of docs/_build read offline fetches nothing either.
+  npm install --silent --no-save --no-audit --no-fund --prefix .venv/node mathjax@3.2.2 axe-core@4.10.3
 fi
 echo "install.sh: $venv is Python $ver with $constraints${extras:+ and the test tools}" >&2
 # Compile the numba kernels once, so the first request does not pay for it.
