@@ -215,3 +215,13 @@ def test_the_snippet_under_a_step_recreates_the_sessions_run(session):
     assert np.array_equal(ns["sim"].y, d.last.sim.y)
     assert np.array_equal(ns["est"].x_hat, d.last.est.x_hat)
     assert np.array_equal(ns["smoothed"].x_s, d.last.smoothed.x_s)  # the step's smoother overlay
+
+
+def test_the_sessions_messages_reach_the_page_numbered_in_its_inbox():
+    from app.views.lab import INBOX, LabPanel
+
+    panel = LabPanel(lab=lab_model(SHIPPED))
+    for k in range(INBOX + 3):
+        panel.send({"type": "notice", "step": "task1", "question": "", "message": f"m{k}"})
+    assert [m["n"] for m in panel.inbox] == list(range(4, INBOX + 4))  # the newest, in order
+    assert panel.inbox[-1]["message"] == f"m{INBOX + 2}"

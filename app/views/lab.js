@@ -440,7 +440,16 @@ export function render({ model }) {
   }
 
   // ---- the session's messages
-  model.on("msg:custom", (m) => {
+  // the session's messages: model.inbox, each numbered; the newer than the last handled
+  let handled = Math.max(0, ...(model.inbox || []).map((m) => (Number.isInteger(m && m.n) ? m.n : 0)));
+  model.on("inbox", () => {
+    for (const m of model.inbox || []) {
+      if (!m || !Number.isInteger(m.n) || m.n <= handled) continue;
+      handled = m.n;
+      onMessage(m);
+    }
+  });
+  function onMessage(m) {
     if (!m || typeof m !== "object" || !byId.has(m.step)) return;
     if (m.type === "notice") {
       const v = m.step === current && qViews.get(m.question);
@@ -473,7 +482,7 @@ export function render({ model }) {
     if (!v) say(`${a.correct ? "Right." : "Not yet."} ${a.message}${hintNow}`);  // else: its feedback (live)
     else if (hintNow) say(hintNow.trim());
     if (m.step === current) void capture(m.step);
-  });
+  }
 
   model.on("run", drawRun);
   model.on("step", () => { if (model.step && model.step !== current && byId.has(model.step)) go(model.step, false); });

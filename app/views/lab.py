@@ -26,7 +26,7 @@ click), so going back to a step shows its figures at once, without a message to 
 The questions are checked here against the run on screen (:func:`inscore.lab.check`): the
 browser sends an answer (``model.send_msg``), the view asks for a rerun (``ctx.rerun()``),
 :meth:`LabView.prepare` computes the verdict on the worker thread with the figures' data, and
-:meth:`LabView.show` sends it back (``_send_msg``). A prediction locks the student's choice,
+:meth:`LabView.show` sends it back (:meth:`LabPanel.send`). A prediction locks the student's choice,
 keeps the run on screen as ``before``, applies the question's ``change`` to the session's
 values, and is checked on the first run that has them. Answers go nowhere but this page's
 session, which keeps none of them: the browser keeps the progress (local storage), exports
@@ -105,6 +105,8 @@ def _copy(step: Step) -> str:
 ANSWER_LIMIT = 200
 #: Checks waiting for their verdict at once (a page that floods is cut to the newest).
 PENDING_LIMIT = 16
+#: Messages kept in the page's inbox (:attr:`LabPanel.inbox`): more than one show sends.
+INBOX = PENDING_LIMIT + 4
 
 
 # ---------------------------------------------------------------------------- Markdown
@@ -206,6 +208,10 @@ class LabPanel(pn.custom.JSComponent):
         "The run on screen: serial, the step it was prepared for, changed (the fields that differ from "
         "the step's values, as labels), params (the step's parameter table), snippet (reproduce in "
         "Python), figures (the step's figures: name, model id, title)."))
+    inbox = param.List(default=[], doc=(
+        "The session's last messages to the page (verdicts, notices), each numbered 'n' in the order "
+        "sent: the page handles those newer than the last it handled (several sent in one hold arrive "
+        "as one change)."))
     figures = Child(doc="The step's figures (a wrapping row).")
     controls = Child(doc="The step's controls (the session's).")
 
@@ -215,14 +221,16 @@ class LabPanel(pn.custom.JSComponent):
     def __init__(self, receiver=None, **params):
         super().__init__(**params)
         self.receiver = receiver
+        self._sent = 0
 
     def _handle_msg(self, data: Any) -> None:
         if self.receiver is not None:
             self.receiver(data)
 
     def send(self, data: dict) -> None:
-        """A message to the browser (``model.on("msg:custom")``; document thread)."""
-        self._send_msg(data)
+        """A message to the browser: the newest of :attr:`inbox` (document thread)."""
+        self._sent += 1
+        self.inbox = [*self.inbox[-(INBOX - 1):], {**data, "n": self._sent}]
 
 
 # ---------------------------------------------------------------------------- the tab
