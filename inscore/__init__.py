@@ -86,6 +86,8 @@ from .sensors.recording import parse_export, parse_recording, read_recording
 from .simulate import Simulation, simulate
 from .warmup import warm_up
 
+#: The version, written only here: pyproject.toml reads it (``[tool.setuptools.dynamic]``) and
+#: ``inscore --version`` prints the installed package's.
 __version__ = "0.1.0"
 
 __all__ = [
