@@ -67,7 +67,6 @@ from .sessions import (
     no_debounce,
     not_busy,
     send_stranded_patches,
-    send_to_browser,
     session_websockets,
     set_nodelay,
 )
@@ -79,7 +78,7 @@ __all__ = ["BOKEHJS_NAMES", "BOKEHJS_PATCHES", "CHECKED_AGAINST", "DISABLE_ENV",
            "hide_tracebacks_from_clients", "http_server",
            "install_document_factory", "no_debounce", "not_busy", "patch_css_as_the_page_will",
            "patch_enabled", "placeholder_session", "remember_class_answers", "run_exit_functions",
-           "send_stranded_patches", "send_to_browser", "serialize_set_values_only", "serve_json_once",
+           "send_stranded_patches", "serialize_set_values_only", "serve_json_once",
            "session_websockets", "set_nodelay", "set_session_prefix", "skip_repeated_css_patch",
            "take_request_location", "verified", "visit_set_references_only"]
 

@@ -298,13 +298,3 @@ def check() -> None:
     _busy_ignore_attr()
     _debounce_attr()
 
-
-def send_to_browser(component, data: dict) -> None:
-    """Send ``data`` to a :class:`panel.custom.JSComponent`'s browser side, where its ESM module
-    receives it with ``model.on("msg:custom", ...)``.
-
-    Internal: ``ReactiveESM._send_msg``, the method Panel's own custom-component guide uses for
-    messages from Python (Panel has no public name for it). Not a patch: nothing of Panel's is
-    changed; a Panel without it raises ``AttributeError`` at the first message.
-    """
-    component._send_msg(data)
