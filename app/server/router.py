@@ -34,7 +34,11 @@ How this works instead (Linux, no bytes are copied):
   which would let the next build run ahead of that page's pull), or was answered with
   something else than the page (``p``: a redirect to the login, an error), or was sent (``g``)
   :data:`ANSWERED_GRACE` s ago without being shown, or :data:`PAGE_SLOT_TIMEOUT` passed: the
-  first students get their page in a second or two, and no one waits longer than before.
+  first students get their page in a second or two, and no one waits longer than before. A
+  worker that has a prepared page (:mod:`app.server.pool`) ready for each page it is answering
+  (it reports ``k <count>`` as its count changes) has :data:`PREPARED_PLACES` places instead: such
+  a page costs its event loop a few tens of ms, so with two places the worker would wait idle
+  for most of each page's round trip through the browser.
 - Pages are admitted per client address (the workers' reports name it): of the held requests,
   the address with the fewest pages being built goes first (oldest first among equals), so
   one address cannot keep the others waiting. A page sent and not shown yet is in flight for
@@ -44,9 +48,11 @@ How this works instead (Linux, no bytes are copied):
   only one once more of its pages were never shown than shown lately (:data:`BAD_STANDING`);
   after :data:`UNSHOWN_LIMIT` such pages within :data:`UNSHOWN_WINDOW` s its page requests are
   answered ``429``. A classroom behind
-  one address (a NAT, or the reverse proxy: the router then sees only the proxy, whose own
-  limits must tell clients apart) opens its pages as before; a script that fetches pages and
-  never opens them gets a few.
+  one address (a NAT) opens its pages as before; a script that fetches pages and never opens
+  them gets a few. Behind a reverse proxy every connection comes from the proxy: with the proxy
+  named by ``--trusted-proxy``, the client address is the one it forwards (``X-Forwarded-For``,
+  ``X-Real-IP``: :func:`app.server.proxy.client_address`, the same that the workers report), and
+  a header from any other peer is ignored; the limits on connections (below) stay per peer.
 - Limits, so that a flood does not stop the class (``tests/test_deploy_floods.py``,
   ``benchmarks/flood.py``): the serve command raises ``RLIMIT_NOFILE`` to its hard limit; an
   accept error (EMFILE, ENFILE, ENOBUFS, ...) never ends the router: out of descriptors it
@@ -91,9 +97,10 @@ import time
 from collections.abc import Sequence
 
 from .activity import ACTIVITY_FILE_ENV, create_shared_file
+from .proxy import TrustedProxies, client_address, head_headers
 from .upload import session_of_upload
 
-__all__ = ["DEFAULT_PEEK_TIMEOUT", "Router", "run"]
+__all__ = ["DEFAULT_PEEK_TIMEOUT", "PAGES_PER_WORKER", "PREPARED_PLACES", "Router", "run"]
 
 #: s a new connection may take to send its first request's headers before it is closed.
 DEFAULT_PEEK_TIMEOUT = 10.0
@@ -104,6 +111,9 @@ MAX_RESTARTS_PER_MINUTE = 5
 #: Pages a worker builds at once (the next waits in the router): 2 keeps the worker busy while a
 #: finished page's websocket is on its way.
 PAGES_PER_WORKER = 2
+#: Pages a worker may have in flight while it has a prepared page ready for each one it has not
+#: answered yet: a prepared page's GET and pull take a few tens of ms of its loop.
+PREPARED_PLACES = 8
 #: s after its page was sent within which a page is expected to be shown; then its place is free
 #: (a browser that is slower only has its pull overlap the next page's build).
 ANSWERED_GRACE = 2.0
@@ -210,15 +220,19 @@ class _Worker:
         self.chan.setblocking(False)
         self.ready = False
         self.building: list[_Slot] = []  # its pages, oldest first
+        self.prepared = 0  # its prepared pages ready, as it last reported ("k")
 
 
 class Router:
     """The parent process of ``--num-procs N`` (see the module docstring); ``worker_command``
-    is a worker's whole command line but its ``--worker-fd``."""
+    is a worker's whole command line but its ``--worker-fd``; ``trusted``: the proxies whose
+    forwarded client address is believed (``--trusted-proxy``)."""
 
     def __init__(self, address: str, port: int, n: int, worker_command: Sequence[str],
-                 peek_timeout: float = DEFAULT_PEEK_TIMEOUT, prefix: str = ""):
+                 peek_timeout: float = DEFAULT_PEEK_TIMEOUT, prefix: str = "",
+                 trusted: TrustedProxies | None = None):
         self.n, self.worker_command, self.peek_timeout = n, list(worker_command), peek_timeout
+        self.trusted = trusted if trusted is not None else TrustedProxies()
         self.page_paths = {prefix.encode() + b"/"}
         family = socket.AF_INET6 if ":" in (address or "") else socket.AF_INET
         self.listener = socket.create_server((address or "0.0.0.0", port), family=family, backlog=1024)
@@ -302,6 +316,11 @@ class Router:
             elif kind in (b"g", b"p", b"d"):
                 addr, _, sid = rest.decode("ascii", "replace").partition(" ")
                 self._page_report(w, kind, addr, sid)
+            elif kind == b"k":
+                try:
+                    w.prepared = max(0, int(rest))
+                except ValueError:
+                    w.prepared = 0
 
     def _not_in_flight(self, addr: str) -> None:
         """One of ``addr``'s pages is no longer in flight (its websocket came, or it was shown)."""
@@ -534,7 +553,7 @@ class Router:
             return
         if b"\r\n\r\n" in head or len(head) >= MAX_HEADER_BYTES:
             self._forget(conn)
-            self._admit(conn, head, p.addr)
+            self._admit(conn, head, self._client(p.addr, head))
         elif time.monotonic() > p.deadline:
             self._close_pending(conn, "header deadline")
         else:  # headers not complete: look again later (the data stays readable meanwhile)
@@ -556,6 +575,13 @@ class Router:
                 self._peek(conn)
 
     # -- admission ----------------------------------------------------------------------------
+    def _client(self, peer: str, head: bytes) -> str:
+        """The client address of a request from ``peer`` with ``head``: ``peer``, or the client a
+        trusted proxy forwards (:func:`app.server.proxy.client_address`, as the workers report)."""
+        if not self.trusted:
+            return peer
+        return client_address(peer, head_headers(head), self.trusted)
+
     def _is_page(self, head: bytes) -> bool:
         method, _, rest = head.partition(b" ")
         path = rest.split(b" ", 1)[0].split(b"?", 1)[0]
@@ -592,6 +618,13 @@ class Router:
             self._hand_over(conn, head, turn)
             return
         self._hand_over(conn, head, self._in_turn())
+
+    @staticmethod
+    def _places(w: _Worker) -> int:
+        """Pages worker ``w`` may have in flight now: :data:`PREPARED_PLACES` while it has a
+        prepared page ready for each page it has not answered yet, else :data:`PAGES_PER_WORKER`."""
+        unanswered = sum(1 for slot in w.building if slot.answered is None)
+        return PREPARED_PLACES if w.prepared > unanswered else PAGES_PER_WORKER
 
     def _in_turn(self) -> list[_Worker]:
         """Live workers in turn, those not building a page first (a build holds a worker's event
@@ -748,10 +781,10 @@ class Router:
                 self._refuse_unshown(self._pop_held(addr)[0], addr)
         while self.n_held:
             live = self._live()
-            room = [w for w in live if len(w.building) < PAGES_PER_WORKER]
+            room = [w for w in live if len(w.building) < self._places(w)]
             if not room:
                 return
-            addr = self._next_address(now, PAGES_PER_WORKER * len(live))
+            addr = self._next_address(now, sum(self._places(w) for w in live))
             if addr is None:
                 return
             conn, head, _ = self._pop_held(addr)
@@ -856,12 +889,13 @@ class Router:
 
 
 def run(address: str, port: int, n: int, worker_command: Sequence[str], announce, prefix: str = "",
-        header_timeout: float = DEFAULT_PEEK_TIMEOUT) -> int:
+        header_timeout: float = DEFAULT_PEEK_TIMEOUT, trusted: TrustedProxies | None = None) -> int:
     """Serve with ``n`` worker processes, each started as ``worker_command`` (a whole
     ``inscore dashboard`` command line, e.g. ``python -m app --num-procs 1 ...``), until
     SIGTERM/SIGINT; ``announce(port)`` prints the URL. ``header_timeout``: s a new connection
-    may take to send its first request's headers."""
-    router = Router(address, port, n, worker_command, peek_timeout=header_timeout, prefix=prefix)
+    may take to send its first request's headers; ``trusted``: ``--trusted-proxy``."""
+    router = Router(address, port, n, worker_command, peek_timeout=header_timeout, prefix=prefix,
+                    trusted=trusted)
 
     def stop(*_):
         router.stopping = True

@@ -35,6 +35,16 @@ what is free. Its default is the container's memory limit (cgroup v2 ``memory.ma
 :data:`MEMORY_HEADROOM` per process for the interpreter, Panel, the prepared pages and the
 sessions' documents (:func:`default_memory_budget`): a container's ``mem_limit`` sizes it.
 
+``--prepared-pages`` (:mod:`app.server.pool`) is how many pages each process keeps built ahead
+for a class that opens the link at once. Its default, ``auto``, sizes it from the memory budget
+(:func:`auto_prepared_pages`): :data:`PREPARED_PAGE_BYTES` a page, at most an eighth of the
+budget, between :data:`AUTO_PREPARED_MIN` and :data:`AUTO_PREPARED_MAX` pages. The headroom
+already counts :data:`AUTO_PREPARED_MIN` of them; the memory of the pages above that is taken
+from the budget (so a process still holds at most its share of the memory limit): with a
+2 GiB share (a 4 GiB container on 2 cores) that is 38 pages and a budget of 1.41 GiB instead of
+1.5; with a 3 GiB share or more, 64 pages. A number (0: none, every page built in its request)
+leaves the budget as it is.
+
 Each process raises its limit of open files (``RLIMIT_NOFILE``) to the hard limit when it starts:
 a class's connections, and a flood of them, are bounded by the router's own limits
 (:mod:`app.server.router`), not by the soft default of 1024. ``--header-timeout`` is how long
@@ -50,6 +60,16 @@ runs (:meth:`inscore.caches.MemoryBudget.snapshot`). ``/inscore-metrics?document
 out the count of documents, whose garbage collection holds the event loop for most of a second
 with the prepared pages: the snapshot to poll. With several processes each request is answered
 by one worker.
+
+``--trusted-proxy`` (comma-separated addresses or networks, e.g. ``172.16.0.0/12``) names the
+reverse proxies whose ``X-Forwarded-For``/``X-Real-IP`` and ``X-Forwarded-Proto`` headers are
+believed (:mod:`app.server.proxy`): the router admits pages per client address as the proxy
+forwards it, and a request the proxy received over HTTPS counts as encrypted. Anyone else's such
+headers are ignored. With ``INSCORE_PASSWORD`` set, the login page is shown only over an
+encrypted connection (:mod:`app.server.login`); over plain HTTP ``--plain-http-password`` says
+what happens: ``loopback`` (default) shows it to a browser on this machine only, ``refuse`` to
+nobody, ``allow`` to anyone (every other request gets one sentence saying to open the
+``https://`` address).
 
 The server never runs in development (autoreload) mode.
 """
@@ -68,17 +88,28 @@ from typing import NoReturn
 
 from .banner import DISCONNECT_MESSAGE, session_app
 from .hooks import install_fault_hook, metrics_handler, metrics_snapshot
+from .proxy import PLAIN_HTTP_PASSWORD_MODES, TrustedProxies
 
-__all__ = ["MEMORY_HEADROOM", "Settings", "SettingsError", "build_parser", "current_lab",
-           "default_memory_budget", "flag_table", "healthcheck", "install_fault_hook", "load_lab", "main",
-           "memory_limit", "metrics_snapshot", "prepare_panel", "raise_open_files_limit", "resolve_settings",
-           "server_kwargs", "session_app", "DISCONNECT_MESSAGE"]
+__all__ = ["MEMORY_HEADROOM", "PREPARED_PAGE_BYTES", "Settings", "SettingsError", "auto_prepared_pages",
+           "build_parser", "current_lab", "default_memory_budget", "flag_table", "healthcheck",
+           "install_fault_hook", "load_lab", "main", "memory_limit", "metrics_snapshot", "prepare_panel",
+           "raise_open_files_limit", "resolve_settings", "server_kwargs", "session_app", "DISCONNECT_MESSAGE"]
 
 DEFAULT_PORT = 5006
 DEFAULT_ADDRESS = "127.0.0.1"
 DEFAULT_NUM_THREADS = 0  # one engine thread per core
 DEFAULT_NUM_PROCS = 0  # one per core
-DEFAULT_PREPARED_PAGES = 20  # app.server.pool.DEFAULT_SIZE (not imported: it loads Panel)
+DEFAULT_PREPARED_PAGES = "auto"  # from the memory budget (auto_prepared_pages)
+#: Memory a prepared page holds (its document, models and JSON): measured ~4.2 MiB each (the
+#: resident memory of a process with 0 and with 60 pages, ``benchmarks/class_size.py``), rounded up.
+PREPARED_PAGE_BYTES = 5 * 2**20
+#: ``--prepared-pages auto``: at least this many (the headroom counts them; app.server.pool.DEFAULT_SIZE) ...
+AUTO_PREPARED_MIN = 20
+#: ... and at most this many per process: two processes then open a class of 100 at once with room
+#: for an uneven split, and the builder refills a process in about half a minute of one core.
+AUTO_PREPARED_MAX = 64
+#: ... using at most this share of the memory budget.
+AUTO_PREPARED_SHARE = 1 / 8
 #: permessage-deflate level of websocket messages: level 1 keeps most of level 6's saving on
 #: the JSON of a tab's figures for about a quarter of the server's CPU.
 WEBSOCKET_COMPRESSION_LEVEL = 1
@@ -88,8 +119,8 @@ DEFAULT_MAX_MESSAGE_BYTES = 256 * 1024
 DEFAULT_HEADER_TIMEOUT_S = 10  # app.server.router.DEFAULT_PEEK_TIMEOUT (not imported: a POSIX-only module)
 METRICS_PATH = "/inscore-metrics"
 #: Memory per server process that the budget leaves for the interpreter, Panel, Bokeh and numba,
-#: the prepared pages and the sessions' documents (an idle worker with 20 prepared pages holds
-#: about 350 MiB).
+#: :data:`AUTO_PREPARED_MIN` prepared pages and the sessions' documents (an idle worker with 20
+#: prepared pages holds about 250 MiB, with 60 about 400 MiB).
 MEMORY_HEADROOM = 512 * 2**20
 #: The smallest budget a process is given (a smaller one would refuse the lab's own run).
 MIN_MEMORY_BUDGET = 64 * 2**20
@@ -114,8 +145,16 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
     "websocket-max-message-size": ("INSCORE_WEBSOCKET_MAX_MESSAGE_SIZE", int, DEFAULT_MAX_MESSAGE_BYTES,
                                    "largest websocket message a browser may send, bytes"),
     "prefix": ("INSCORE_PREFIX", str, "", "URL prefix when served under a sub-path, e.g. /ins"),
-    "prepared-pages": ("INSCORE_PREPARED_PAGES", int, DEFAULT_PREPARED_PAGES,
-                       "pages built ahead while idle, per process, for a class opening the link at once "
+    "trusted-proxy": ("INSCORE_TRUSTED_PROXY", str, None,
+                      "comma-separated addresses or networks of the reverse proxies whose X-Forwarded-For, "
+                      "X-Real-IP and X-Forwarded-Proto are believed, e.g. 172.16.0.0/12 (default: none)"),
+    "plain-http-password": ("INSCORE_PLAIN_HTTP_PASSWORD", str, "loopback",
+                            "with INSCORE_PASSWORD, whether the login page is shown over plain HTTP: "
+                            "loopback (a browser on this machine only), refuse, or allow"),
+    "prepared-pages": ("INSCORE_PREPARED_PAGES", str, DEFAULT_PREPARED_PAGES,
+                       "pages built ahead while idle, per process, for a class opening the link at once: "
+                       f"auto (from the memory budget: {PREPARED_PAGE_BYTES >> 20} MiB a page, at most "
+                       f"an eighth of it, {AUTO_PREPARED_MIN} to {AUTO_PREPARED_MAX}) or a number "
                        "(0: build each page in its request)"),
     "lab": ("INSCORE_LAB", str, "",
             "a lab file (Markdown steps with TOML front matter) for the Lab tab, checked at start "
@@ -162,6 +201,8 @@ class Settings(argparse.Namespace):
     unused_session_lifetime: int
     websocket_max_message_size: int
     prefix: str
+    trusted_proxy: TrustedProxies
+    plain_http_password: str
     prepared_pages: int
     lab: str
     header_timeout: int
@@ -267,7 +308,7 @@ def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> 
     _check_range("port", ns.port, 1, 65535)
     _check_range("num-threads", ns.num_threads, 0, 64)
     _check_range("num-procs", ns.num_procs, 0, 64)
-    _check_range("prepared-pages", ns.prepared_pages, 0, 200)
+    ns.prepared_pages = _prepared_pages_value(ns.prepared_pages)
     _check_range("header-timeout", ns.header_timeout, 1, 300)
     if ns.num_procs == 0:
         ns.num_procs = core_count()
@@ -283,6 +324,10 @@ def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> 
         if ns.memory_budget < MIN_MEMORY_BUDGET:
             raise SettingsError(f"memory-budget = {ns.memory_budget} bytes is not allowed: it must be at "
                                 f"least {MIN_MEMORY_BUDGET // 2**20}M.")
+    if ns.prepared_pages is None:  # auto: the pages above the headroom's come out of the budget
+        ns.prepared_pages = auto_prepared_pages(ns.memory_budget)
+        ns.memory_budget = max(MIN_MEMORY_BUDGET, ns.memory_budget - PREPARED_PAGE_BYTES * max(
+            0, ns.prepared_pages - AUTO_PREPARED_MIN))
     _check_range("check-unused-sessions", ns.check_unused_sessions, 100, 3_600_000)
     _check_range("unused-session-lifetime", ns.unused_session_lifetime, 100, 86_400_000)
     _check_range("websocket-max-message-size", ns.websocket_max_message_size, 4096, 100 * 2**20)
@@ -295,6 +340,14 @@ def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> 
     if "*" in ns.allow_websocket_origin:
         print("inscore dashboard: warning: allow-websocket-origin '*' lets any web site open "
               "sessions on this server; give the public HOST[:PORT] instead.", file=sys.stderr)
+    try:
+        ns.trusted_proxy = TrustedProxies(ns.trusted_proxy or "")
+    except ValueError as exc:
+        raise SettingsError(f"trusted-proxy: {exc}.") from None
+    ns.plain_http_password = ns.plain_http_password.strip().lower()
+    if ns.plain_http_password not in PLAIN_HTTP_PASSWORD_MODES:
+        raise SettingsError(f"plain-http-password = {ns.plain_http_password!r} is not allowed: it must be "
+                            f"one of {', '.join(PLAIN_HTTP_PASSWORD_MODES)}.")
     if ns.prefix and not ns.prefix.startswith("/"):
         ns.prefix = "/" + ns.prefix
     ns.prefix = ns.prefix.rstrip("/")
@@ -361,6 +414,28 @@ def default_memory_budget(processes: int, limit: int | None = None) -> int:
     server processes, less :data:`MEMORY_HEADROOM` each (at least :data:`MIN_MEMORY_BUDGET`)."""
     limit = memory_limit() if limit is None else int(limit)
     return max(MIN_MEMORY_BUDGET, limit // max(1, processes) - MEMORY_HEADROOM)
+
+
+def auto_prepared_pages(budget: int) -> int:
+    """``--prepared-pages auto`` for a process with memory budget ``budget`` (bytes): as many pages
+    of :data:`PREPARED_PAGE_BYTES` as :data:`AUTO_PREPARED_SHARE` of the budget holds, between
+    :data:`AUTO_PREPARED_MIN` and :data:`AUTO_PREPARED_MAX`."""
+    fits = int(budget * AUTO_PREPARED_SHARE) // PREPARED_PAGE_BYTES
+    return max(AUTO_PREPARED_MIN, min(AUTO_PREPARED_MAX, fits))
+
+
+def _prepared_pages_value(raw) -> int | None:
+    """``--prepared-pages``: ``None`` for ``auto``, else its whole number (0..200)."""
+    text = str(raw).strip().lower()
+    if text == "auto":
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        raise SettingsError(f"prepared-pages = {raw!r} is not allowed: give auto or a whole number "
+                            "between 0 and 200.") from None
+    _check_range("prepared-pages", value, 0, 200)
+    return value
 
 
 def raise_open_files_limit() -> int:
@@ -543,10 +618,13 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
         from . import router
 
         # each worker gets this budget (it would derive its own as if it were alone)
-        worker = [*worker_command, *argv, "--num-procs", "1", "--memory-budget", str(s.memory_budget)]
+        # (and this many prepared pages: an auto count has taken its pages' memory from the budget)
+        worker = [*worker_command, *argv, "--num-procs", "1", "--memory-budget", str(s.memory_budget),
+                  "--prepared-pages", str(s.prepared_pages)]
         _exit_without_teardown(router.run(s.address, s.port, s.num_procs, worker,
                                           lambda port: _announce(s, port), prefix=s.prefix,
-                                          header_timeout=float(s.header_timeout)))
+                                          header_timeout=float(s.header_timeout),
+                                          trusted=s.trusted_proxy))
 
     import panel as pn
 
@@ -573,14 +651,18 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
     from .upload import UPLOAD_PATH, upload_handler  # the recordings' streamed upload
 
     kw["extra_patterns"] = [(UPLOAD_PATH, upload_handler(several_processes=s.worker_fd is not None))]
+    if s.password:  # before Panel's own login route, which Bokeh's server appends after these
+        from .login import login_pattern
+
+        kw["extra_patterns"].insert(0, login_pattern(s.plain_http_password, s.trusted_proxy, s.prefix))
     if s.metrics:
         kw["extra_patterns"].append((METRICS_PATH, metrics_handler(server_ref)))
     kw["start"] = False
     if s.worker_fd is not None:
         from .worker import page_log_function, report_sessions, serve_handed_connections
 
-        chan = report_sessions(s.worker_fd)
-        kw["log_function"] = page_log_function(chan, s.prefix)
+        chan = report_sessions(s.worker_fd, s.trusted_proxy)
+        kw["log_function"] = page_log_function(chan, s.prefix, s.trusted_proxy)
     else:
         chan = None
     from .pool import dashboard_applications
@@ -633,8 +715,8 @@ def _announce(s: Settings, port: int) -> None:
     procs = f"{s.num_procs} processes x " if s.num_procs > 1 else ""
     print(f"inscore dashboard: open http://{host}:{port}{s.prefix}/ "
           f"(websocket origins allowed: {', '.join(s.allow_websocket_origin)}; "
-          f"{procs}{compute_threads(s.num_threads)} engine threads; "
-          f"memory budget {s.memory_budget / 2**30:.2f} GiB per process"
+          f"{procs}{compute_threads(s.num_threads)} engine threads; {s.prepared_pages} prepared pages "
+          f"and a memory budget of {s.memory_budget / 2**30:.2f} GiB per process"
           f"{'; signed sessions' if s.secret_key else ''}"
           f"{'; password required' if s.password else ''}"
           f"{'; uncompressed' if not s.compression else ''})", flush=True)
