@@ -97,7 +97,7 @@ def _prepared(server: ServerProcess) -> list[dict]:
     return out
 
 
-async def _at_rest(server: ServerProcess, limit: float = 300.0) -> float:
+async def _at_rest_of(server: ServerProcess, limit: float = 300.0) -> float:
     """Wait (bounded) until every process has its prepared pages ready, as a server started
     before the class has; returns the seconds waited."""
     t0 = time.perf_counter()
@@ -110,19 +110,25 @@ async def _at_rest(server: ServerProcess, limit: float = 300.0) -> float:
 
 
 async def _measure(server: ServerProcess, sizes: list[int], n_open: int, timeout: float,
-                   rest_s: float = 8.0) -> list[dict]:
+                   rest_s: float = 8.0, pool: bool = True) -> list[dict]:
     """One result per burst size of ``sizes`` (each burst on this server, at rest before it);
-    the page alone and the changes at rest are measured once, before the first."""
+    the page alone and the changes at rest are measured once, before the first. ``pool``:
+    whether the server prepares pages (waited for before each measure)."""
     url, pid = server.url, server.proc.pid
+
+    async def _at_rest(server):
+        if pool:
+            await _at_rest_of(server)
     for _ in range(2):  # warm-up: the first pages pay for imports and caches
         async with BokehClient(url, timeout=60) as c:
             await c.pull()
-    await _at_rest(server)
-    cpu0 = server_cpu_seconds(pid)
-    for _ in range(3):  # one page at a time: what a page costs the server when alone
+    cpu_alone = 0.0
+    for _ in range(3):  # one page at a time: what a page costs the server when alone, from its
+        await _at_rest(server)  # GET to its pull (not the page prepared again afterwards)
+        cpu0 = server_cpu_seconds(pid)
         async with BokehClient(url, timeout=60) as c:
             await c.pull()
-    cpu_alone = (server_cpu_seconds(pid) - cpu0) / 3
+        cpu_alone += (server_cpu_seconds(pid) - cpu0) / 3
     open_log = StudentLog()
     opened = [await open_student(url, open_log) for _ in range(n_open)]
     stop = asyncio.Event()
@@ -206,8 +212,10 @@ def meets_target(r: dict, pages: int) -> bool:
 
 def _sizes(text: str) -> list[int]:
     sizes = [int(x) for x in text.split(",") if x.strip()]
+    if sizes == [0]:
+        return []  # no burst (with --patches: the patch table only)
     if not sizes or not all(1 <= n <= 200 for n in sizes):
-        raise argparse.ArgumentTypeError("pages: sizes 1..200, comma-separated")
+        raise argparse.ArgumentTypeError("pages: sizes 1..200, comma-separated (0: none)")
     return sizes
 
 
@@ -233,13 +241,18 @@ FIGURES = (("page CPU alone", lambda r: r["cpu_alone"], 1e3, "ms"),
            ("change p95 in the burst", lambda r: _p95(r["change"]), 1e3, "ms"))
 
 
+def _figures(base: dict) -> tuple:
+    """The :data:`FIGURES` that ``base`` has (no burst: no burst figures)."""
+    return tuple(f for f in FIGURES if f[1](base) == f[1](base))  # (not NaN)
+
+
 def patch_rows(base: dict, without: dict[str, dict]) -> list[list[str]]:
     """A row per patch: each figure with / without it, what it buys (the largest relative gain
     of the figures) and whether that is worth keeping (:data:`WORTH`)."""
     rows = []
     for name, r in without.items():
         cells, gains = [name], []
-        for _label, get, scale, unit in FIGURES:
+        for _label, get, scale, unit in _figures(base):
             w, wo = get(base), get(r)
             digits = 2 if unit == "s" else 0
             cells.append(f"{w * scale:.{digits}f} / {wo * scale:.{digits}f} {unit}")
@@ -254,7 +267,8 @@ def patch_rows(base: dict, without: dict[str, dict]) -> list[list[str]]:
 
 
 def patch_table(base: dict, without: dict[str, dict], pages: int) -> list[str]:
-    labels = [label + (f" ({pages})" if "open" in label or "burst" in label else "") for label, *_ in FIGURES]
+    labels = [label + (f" ({pages})" if "open" in label or "burst" in label else "")
+              for label, *_ in _figures(base)]
     head = ["patch (with / without)", *labels, "buys", "verdict", "errors without"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     lines += ["| " + " | ".join(r) + " |" for r in patch_rows(base, without)]
@@ -276,7 +290,8 @@ def write_results(lines: list[str], path: Path = RESULTS) -> None:
 def _serve(args: list[str], repo, env: dict | None, sizes: list[int], a) -> tuple[list[dict], str, float]:
     with ServerProcess(*args, repo=repo, env=env, startup_timeout=240, prepared=None) as s:
         t0 = time.perf_counter()
-        results = run(_measure(s, sizes, a.open, a.timeout), timeout=600 + 300 * len(sizes))
+        pool = "prepared_pages" not in (env or {}).get("INSCORE_INTERNALS_OFF", "")
+        results = run(_measure(s, sizes, a.open, a.timeout, pool=pool), timeout=600 + 300 * len(sizes))
         log = s.log()
     return results, log, time.perf_counter() - t0
 
@@ -313,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     t_all = time.perf_counter()
     lines: list[str] = []
     last = base = None
-    for repo, extra in runs:
+    for repo, extra in runs if a.pages else ():
         name = (str(Path(repo).resolve()) if repo else "this checkout") + "".join(f" {x}" for x in extra)
         results, log, took = _serve([*a.args.split(), *extra], repo, None, a.pages, a)
         workers = log.count("inscore dashboard: worker")
@@ -325,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
         last = results[-1]
         base = results[0]
     without: dict[str, dict] = {}
-    patch_pages = a.pages[0] if a.patch_pages is None else a.patch_pages
+    patch_pages = (a.pages[0] if a.pages else 0) if a.patch_pages is None else a.patch_pages
     if patch_pages and base is not None and base["pages"] != patch_pages:
         base = None  # (the checkout's own figures are those of its first burst: same size needed)
     if a.patches and base is None:
@@ -355,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{version('bokeh')}, panel {version('panel')}; {speed.removeprefix('machine: ')} at the "
                 f"start, {end.removeprefix('machine: ').split('; ')[-1]} at the end (a shared machine: "
                 f"compare only within this run); {time.perf_counter() - t_all:.0f} s in all. `python "
-                f"benchmarks/page_cost.py --pages {','.join(map(str, a.pages))}"
+                f"benchmarks/page_cost.py --pages {','.join(map(str, a.pages)) or 0}"
                 + (f" --patches {','.join(a.patches)}" if a.patches else "")
                 + (f" --patch-pages {a.patch_pages}" if a.patch_pages is not None else "")
                 + (f" --args '{a.args}'" if a.args else "") + " --write-results`: the "
