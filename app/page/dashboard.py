@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 import panel as pn
+from panel.io.state import set_curdoc
 
 import inscore
 from inscore import InscoreValueError
@@ -244,7 +245,9 @@ class Dashboard(pn.viewable.Viewer):
         except Exception as exc:  # a bug: one sentence for the user, the traceback in the log
             log.exception("dashboard: run failed")
             error = f"The run failed ({type(exc).__name__}); the last good plots stay."
-        active, payload = self.tabset.prepare(r if r is not None else self.last)
+        # the session's document is Panel's current one here too: a tab built here finds it
+        with set_curdoc(self._doc) if self._doc is not None else contextlib.nullcontext():
+            active, payload = self.tabset.prepare(r if r is not None else self.last)
         return r, active, payload, error, number, (values, base, tuning_base)
 
     def _held(self):
