@@ -75,7 +75,7 @@ SECTION = "## Page cost, bursts and what each patch buys (benchmarks/page_cost.p
 #: The server-side patches whose effect is on the server's cost (the others fix a lost change or
 #: keep a traceback from the browser: kept for that, not for a figure).
 COST_PATCHES = ("prepared_pages", "json_ahead", "css_once", "set_values_only", "set_references_only",
-                "class_answers", "frozen_models", "no_debounce", "not_busy", "nodelay")
+                "class_answers", "frozen_models", "not_busy", "nodelay")
 #: A patch that buys less than this (relative, on every figure) is dropped.
 WORTH = 0.10
 
@@ -374,12 +374,14 @@ def main(argv: list[str] | None = None) -> int:
                 + (f" --patches {','.join(a.patches)}" if a.patches else "")
                 + (f" --patch-pages {a.patch_pages}" if a.patch_pages is not None else "")
                 + (f" --args '{a.args}'" if a.args else "") + " --write-results`: the "
-                "server's default settings, "
-                f"{a.open} sessions moving sliders throughout.", "", "```", *lines, "```"]
+                "server's default settings"
+                + (" and those flags" if a.args else "") + f", {a.open} sessions moving sliders throughout."]
+        if lines:
+            head += ["", "```", *lines, "```"]
         if table:
             head += ["", "Each patch switched off alone (`INSCORE_INTERNALS_OFF`, one server each)"
                      + (f", a burst of {patch_pages}" if patch_pages else ", no burst") + "; "
-                     "\"buys\": the largest relative gain of its four figures; a patch is kept when it "
+                     "\"buys\": the largest relative gain of its figures; a patch is kept when it "
                      "buys 10 % or more.", "", *table]
         write_results(head)
         print(f"wrote {RESULTS}")

@@ -320,37 +320,6 @@ def test_the_sidebars_changes_stay_out_of_panels_busy_bookkeeping(monkeypatch):
     assert len(added) == 1
 
 
-def test_the_sidebar_and_the_tabs_inputs_apply_a_change_without_panels_wait():
-    """``no_debounce``: a change from the browser to the sidebar or a tab's native input is
-    scheduled at once, while another Panel component still waits its debounce (so the wait
-    this skips is real on the installed Panel)."""
-    import panel as pn
-    from panel.io.state import state
-
-    from app.page.controls import Sidebar
-    from app.views.inputs import RangeInput
-
-    class Doc:  # what Syncable._server_change uses of a served document
-        session_context = True
-
-        def __init__(self):
-            self.waits = []
-
-        def add_timeout_callback(self, callback, ms):
-            self.waits.append(ms)
-
-    waits = {}
-    for component in (Sidebar(), RangeInput(), pn.widgets.TextInput()):
-        doc = Doc()
-        try:
-            component._server_change(doc, "ref", None, "value", 0, 1)
-        finally:
-            state._change_callbacks.pop(doc, None)
-        waits[type(component).__name__] = doc.waits
-    assert waits["Sidebar"] == [0] and waits["RangeInput"] == [0]
-    assert len(waits["TextInput"]) == 1 and waits["TextInput"][0] > 0
-
-
 def test_frozen_models_find_the_models_added_inside_once_at_the_end():
     """``frozen_models``: a model added to a frozen document is not in its set of models
     until the freeze ends, then it is (one recompute for many additions)."""

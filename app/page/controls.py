@@ -7,7 +7,7 @@ value and unit beside each label and the field's side text and help as the input
 description. One model instead of a Bokeh widget and label models per control (some fifty
 per page) makes a new page cheaper to build (``benchmarks/dashboard_build.py`` prints the
 figures). The browser debounces (a slider sends on release, or after 150 ms still while
-dragging), so the server needs no timer thread.
+dragging).
 
 The component's parameters hold whatever the browser sends (typed only as loosely as the
 Bokeh wire needs): the dashboard validates every value with :func:`coerce`, which names the
@@ -30,7 +30,7 @@ import param
 from inscore import snap_aid_interval, step_count
 from inscore.fields import FIELDS, GROUPS, MODE_CHOICES, PROFILE_USES, Field, check_value
 
-from ..server.internals import no_debounce, not_busy
+from ..server.internals import not_busy
 
 __all__ = ["DASHBOARD_MODES", "GROUP_TITLES", "WIDGET_NAMES", "Sidebar", "choices", "coerce", "control_spec",
            "control_state", "from_field", "side_labels", "wire_values"]
@@ -148,12 +148,11 @@ _Base = type(pn.custom.JSComponent)("_SidebarBase", (pn.custom.JSComponent,), {
 
 
 @not_busy  # no change counts as "busy": that bookkeeping is a large part of Panel's processing
-@no_debounce  # it already sends one value per release (controls.js): a wait only delays the drawing
 class Sidebar(_Base):
     """The sidebar's controls as one component; ``on_reset`` is called for "Lab values".
 
-    A change from the browser is applied at once, outside Panel's busy bookkeeping
-    (:func:`app.server.internals.no_debounce`, :func:`~app.server.internals.not_busy`).
+    A change from the browser is kept out of Panel's busy bookkeeping
+    (:func:`app.server.internals.not_busy`).
     Test hook: :meth:`send` sets a control as the browser does.
     """
 

@@ -12,8 +12,6 @@ from __future__ import annotations
 import param
 from panel.custom import JSComponent
 
-from ..server.internals import no_debounce
-
 __all__ = ["CheckBox", "NumberBox", "RangeInput", "bind"]
 
 _ESM = """
@@ -60,7 +58,6 @@ _CSS = """
 """
 
 
-@no_debounce  # the input sends once per release: no batching wait
 class _Native(JSComponent):
     value = param.Number(0)
     start = param.Number(0)

@@ -28,7 +28,6 @@ CHECKED_AGAINST: dict[str, dict[str, tuple[str, ...]]] = {
     "tracebacks": {"bokeh": TESTED["bokeh"]},
     "pull_connects": {"bokeh": ("3.9.2",), "panel": ("1.9.6",)},  # Panel 1.10 does it itself
     "stranded_writes": {"panel": TESTED["panel"]},
-    "no_debounce": {"panel": TESTED["panel"]},
     "not_busy": {"panel": TESTED["panel"]},
     "nodelay": {"bokeh": TESTED["bokeh"]},  # (Tornado's set_nodelay is public)
     # pages.py

@@ -1,7 +1,7 @@
 """Bokeh's server sessions and Panel's patch path: the HTTP server, a session's websockets,
 tracebacks kept from clients, two fixes of changes a page could lose (a change before
-``document_ready``, a patch left queued), and the sidebar's changes applied at once and kept
-out of Panel's busy bookkeeping. Part of :mod:`app.server.internals`.
+``document_ready``, a patch left queued), and the sidebar's changes kept out of Panel's busy
+bookkeeping. Part of :mod:`app.server.internals`.
 
 Each patch is applied only where :func:`app.server.internals.base.patch_enabled` says so (the
 versions it was verified against, :data:`~app.server.internals.base.CHECKED_AGAINST`)."""
@@ -14,7 +14,7 @@ from typing import Any
 from .base import InternalsChanged, apply_patch, patch_enabled
 
 __all__ = ["REFUSED_TEXT", "STRANDED_SENT", "check", "connected_from_the_pull",
-           "hide_tracebacks_from_clients", "http_server", "no_debounce", "not_busy", "send_stranded_patches",
+           "hide_tracebacks_from_clients", "http_server", "not_busy", "send_stranded_patches",
            "session_websockets", "set_nodelay"]
 
 log = logging.getLogger(__name__)
@@ -125,35 +125,6 @@ def not_busy(cls: type) -> type:
         _busy_ignore_attr(read_source=False)
         cls._busy__ignore = list(cls.param)
     return cls
-
-
-def no_debounce(cls: type) -> type:
-    """Class decorator of a Panel component: a change from the browser is applied at once.
-
-    Panel holds each change from the browser ``_debounce`` ms (50 by default) on a timeout, to
-    batch a widget's bursts of changes into one. A component whose browser side already sends
-    one value per release (the sidebar, ``app/page/controls.js``; the tabs' native inputs,
-    :mod:`app.views.inputs`) gains only latency from that wait.
-
-    Internal: ``panel.reactive.Syncable._debounce`` (a class attribute that
-    ``Syncable._server_change`` reads), set to 0 on ``cls``. Only the attribute is checked here,
-    at the import of a component that uses it; :func:`check` reads the method's source too.
-    Patch ``no_debounce``: where it does not apply, the class keeps Panel's wait.
-    """
-    if patch_enabled("no_debounce"):
-        _debounce_attr(read_source=False)
-        cls._debounce = 0
-    return cls
-
-
-def _debounce_attr(read_source: bool = True) -> None:
-    import inspect
-
-    from panel.reactive import Syncable
-
-    if not isinstance(getattr(Syncable, "_debounce", None), int) or (
-            read_source and "self._debounce" not in inspect.getsource(Syncable._server_change)):
-        raise InternalsChanged("panel.reactive.Syncable._debounce is gone")
 
 
 def _busy_ignore_attr(read_source: bool = True) -> None:
@@ -296,4 +267,3 @@ def check() -> None:
             raise InternalsChanged(f"panel.io.document.{attr} is gone")
     _queued_writes()
     _busy_ignore_attr()
-    _debounce_attr()
