@@ -17,7 +17,7 @@ services:
       # The host:port the students' browsers show in the address bar; nothing else may
       # open a session. (":80" is assumed when no port is given, and https on 443 passes too.)
       INSCORE_ALLOW_WEBSOCKET_ORIGIN: "${INSCORE_PUBLIC_HOST:?set INSCORE_PUBLIC_HOST}"
-      INSCORE_NUM_THREADS: "${INSCORE_NUM_THREADS:-4}"
+      INSCORE_NUM_THREADS: "${INSCORE_NUM_THREADS:-0}"
       # Server processes per replica: 0 = one per core the container may use.
       INSCORE_NUM_PROCS: "${INSCORE_NUM_PROCS:-0}"
       # Signed session ids (at least 32 random characters) and an optional class password. Every
