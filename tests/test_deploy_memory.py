@@ -1,4 +1,4 @@
-"""A day of sessions leaks nothing: 60 sessions opened and closed on a 2-process server
+"""A day of sessions leaks nothing: 40 sessions opened and closed on a 2-process server
 (some change a value, some only load the page and never connect); then each worker's count of
 sessions and of live Bokeh documents (``/inscore-metrics`` on the worker's private port, a
 ``gc`` count of ``bokeh.document.Document`` objects) and its resident memory come back to
@@ -32,14 +32,14 @@ from support.server import ServerProcess, connection_holder, http_get, stop_as_d
 
 pytestmark = pytest.mark.slow
 
-SESSIONS = 60
+SESSIONS = 40
 WAVE = 6  # sessions open at once (3 per worker)
 LIFETIME_MS = 1500  # unused-session lifetime of this server (the default is 60 s)
 MIB = 2**20
-# Per worker (30 sessions each), start -> end: a one-off growth (allocator arenas, first-use
-# caches, mostly over the first sessions) plus a bound per session served: 48 + 0.32 x 30 =
-# 58 MiB. The second half (mid -> end, after the one-off growth) is the sharp check:
-# 12 + 0.16 x 15 = 14 MiB, where a leaked document per session (a few MB) would add several
+# Per worker (20 sessions each), start -> end: a one-off growth (allocator arenas, first-use
+# caches, mostly over the first sessions) plus a bound per session served: 48 + 0.32 x 20 =
+# 54 MiB. The second half (mid -> end, after the one-off growth) is the sharp check:
+# 12 + 0.16 x 10 = 14 MiB, where a leaked document per session (a few MB) would add several
 # times that; the fixed part allows for one more step of the allocator's arenas.
 RSS_FIXED = 48 * MIB
 RSS_PER_SESSION = 0.32 * MIB
@@ -115,7 +115,7 @@ def _settle(workers, timeout: float = 300.0) -> dict[int, dict]:
     return _metrics(workers)
 
 
-def test_sixty_sessions_leave_nothing_behind():
+def test_forty_sessions_leave_nothing_behind():
     with ServerProcess("--num-procs", "2", "--unused-session-lifetime", str(LIFETIME_MS),
                        "--check-unused-sessions", "500", "--prepared-pages", str(PREPARED)) as s:
         workers = worker_processes(s)

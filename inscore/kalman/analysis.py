@@ -191,7 +191,7 @@ def gain_history(estimate, tol: float = 0.01) -> GainHistory:
         if aid[0] == 0:
             P_prior[0] = m.P0  # (14b)
     gaps = np.diff(aid)
-    period = int(np.bincount(gaps).argmax()) if gaps.size else 1
+    period = int(np.argmax(np.bincount(gaps))) if gaps.size else 1
     ss = steady_state(m, period)
     settle = None
     if ss is not None and M:

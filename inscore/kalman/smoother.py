@@ -217,7 +217,7 @@ def _backward(model, P: np.ndarray, src: np.ndarray, aid_index: np.ndarray) -> _
         return _Backward(index=np.zeros(0, np.int32), gains=np.zeros((0, n, n)), P_s=P_s,
                          src=np.arange(N), starts=np.zeros(1, np.int64), sizes=np.full(1, n, np.int64))
     gaps = np.diff(aid_index)
-    period = int(np.bincount(gaps).argmax()) if gaps.size else 0
+    period = int(np.argmax(np.bincount(gaps))) if gaps.size else 0
     index, roots = _distinct_rows(P, src, period)
     if period and roots.shape[0] > N // 4:  # the Riccati recursion may end in a 2-cycle of last bits
         index2, roots2 = _distinct_rows(P, src, 2 * period)
