@@ -8,6 +8,7 @@ import html
 import socket
 
 import pytest
+from support.workers import FakeWorker
 
 from app.server import proxy as P
 from app.server import router as R
@@ -129,28 +130,10 @@ def test_bad_proxy_settings_name_the_setting(argv, words):
 
 # -- the router's admission per forwarded client address ------------------------------------------
 
-class _Proc:
-    pid = 0
-
-    def poll(self):
-        return None
-
-
-class _FakeWorker:
-    def __init__(self, index: int):
-        self.index = index
-        self.chan, self.peer = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-        self.chan.setblocking(False)
-        self.proc = _Proc()
-        self.ready = True
-        self.building: list = []
-        self.prepared = 0
-
-
 @pytest.fixture
 def router():
     r = R.Router("127.0.0.1", 0, 2, ["true"], trusted=P.TrustedProxies("127.0.0.1"))
-    r.workers = [_FakeWorker(0), _FakeWorker(1)]
+    r.workers = [FakeWorker(0), FakeWorker(1)]
     yield r
     r.listener.close()
 

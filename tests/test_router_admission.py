@@ -10,47 +10,17 @@ import socket
 import time
 
 import pytest
+from support.workers import FakeWorker
 
 from app.server import router as R
 
 PAGE = b"GET / HTTP/1.1\r\nHost: x\r\n\r\n"
 
 
-class _Proc:
-    pid = 0
-
-    def poll(self):
-        return None
-
-
-class _FakeWorker:
-    def __init__(self, index: int):
-        self.index = index
-        self.chan, self.peer = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-        self.chan.setblocking(False)
-        self.proc = _Proc()
-        self.ready = True
-        self.building: list = []
-        self.prepared = 0
-
-    def handed(self) -> int:
-        """Connections handed to this worker so far (read and closed)."""
-        n = 0
-        self.peer.setblocking(False)
-        while True:
-            try:
-                _, fds, _, _ = socket.recv_fds(self.peer, 4096, 8)
-            except BlockingIOError:
-                return n
-            for fd in fds:
-                socket.socket(fileno=fd).close()
-                n += 1
-
-
 @pytest.fixture
 def router():
     r = R.Router("127.0.0.1", 0, 2, ["true"])
-    r.workers = [_FakeWorker(0), _FakeWorker(1)]
+    r.workers = [FakeWorker(0), FakeWorker(1)]
     yield r
     r.listener.close()
 
