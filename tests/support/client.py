@@ -33,7 +33,7 @@ from inscore.fields import FIELDS
 from .server import http_get
 
 __all__ = ["ALERT_WORDS", "DATA_KINDS", "BokehClient", "Message", "Model", "ProtocolError", "json_number",
-           "run"]
+           "page_token", "run"]
 
 TOKEN_RE = re.compile(r'"token"\s*:\s*"([^"]+)"')
 DATA_KINDS = {"ColumnDataChanged", "ColumnsStreamed", "ColumnsPatched"}
@@ -91,6 +91,14 @@ class ProtocolError(AssertionError):
     """The server broke the protocol, refused the connection or sent a traceback."""
 
 
+def page_token(body: bytes) -> str:
+    """The session token a served page carries; :class:`ProtocolError` if it has none."""
+    m = TOKEN_RE.search(body.decode("utf-8", "replace"))
+    if not m:
+        raise ProtocolError("no session token in the page")
+    return m.group(1)
+
+
 class BokehClient:
     """A browser tab without a browser (see the module docstring); use ``async with``."""
 
@@ -119,10 +127,7 @@ class BokehClient:
         status, body = await asyncio.to_thread(http_get, page, headers, self.timeout)
         if status != 200:
             raise ProtocolError(f"GET {page} -> {status}")
-        m = TOKEN_RE.search(body.decode("utf-8", "replace"))
-        if not m:
-            raise ProtocolError("no session token in the page")
-        return m.group(1)
+        return page_token(body)
 
     async def connect(self) -> BokehClient:
         """Fetch the token (unless given), open the websocket and wait for the ACK."""

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import websockets
 
-from support.client import TOKEN_RE, BokehClient, ProtocolError
+from support.client import BokehClient, ProtocolError, page_token
 from support.server import ROOT
 
 __all__ = ["NGINX_HINT", "AccessLine", "NginxProcess", "TlsClient", "find_nginx", "https_request",
@@ -235,10 +235,7 @@ class TlsClient(BokehClient):
                                                    self.cookies, timeout=self.timeout)
         if status != 200:
             raise ProtocolError(f"GET {self.base_url} -> {status} {location}")
-        m = TOKEN_RE.search(body.decode("utf-8", "replace"))
-        if not m:
-            raise ProtocolError("no session token in the page")
-        return m.group(1)
+        return page_token(body)
 
     async def fetch_token(self) -> str:
         """Log in if asked to, GET the page and read its token."""
