@@ -23,7 +23,8 @@ its default settings plus ``ARGS`` (``--args``), then:
    name) with and without ``Accept-Encoding: gzip``.
 
 ``--pages`` may list several sizes (``30,60,100``): each burst on the same server, the
-prepared pages ready again before each.
+prepared pages ready again before each (the open sessions pause meanwhile: a server whose
+sessions never stop moving sliders is never idle, so it prepares no page).
 
 ``--patches NAMES`` (comma-separated names of ``app.server.internals.CHECKED_AGAINST``, or
 ``all`` for every server-side patch that changes the server's cost) measures what each patch
@@ -131,10 +132,12 @@ async def _measure(server: ServerProcess, sizes: list[int], n_open: int, timeout
         cpu_alone += (server_cpu_seconds(pid) - cpu0) / 3
     open_log = StudentLog()
     opened = [await open_student(url, open_log) for _ in range(n_open)]
-    stop = asyncio.Event()
+    stop, moving = asyncio.Event(), asyncio.Event()
+    moving.set()
 
     async def keep_moving(c: BokehClient, rng: random.Random) -> None:
         while not stop.is_set():
+            await moving.wait()
             await move_sliders(c, rng, 1, (0.3, 0.8), open_log, timeout=timeout)
 
     await _at_rest(server)  # the teacher started the server before the class came in
@@ -146,8 +149,11 @@ async def _measure(server: ServerProcess, sizes: list[int], n_open: int, timeout
     out = [] if sizes else [{"pages": 0, "cpu_alone": cpu_alone, "change_at_rest": at_rest, "burst": None,
                             "change": [], "open_errors": list(open_log.errors)}]
     for i, pages in enumerate(sizes):
-        if i:
+        if i and pool:  # the next class: the open sessions pause while the pages are prepared
+            moving.clear()  # again (a server moving sliders without a break is never idle)
             await _at_rest(server)
+            moving.set()
+            await asyncio.sleep(2.0)
         pool0 = await asyncio.to_thread(_prepared, server)
         cpu0 = server_cpu_seconds(pid)
         with LivenessProbe(url, interval=0.1, max_s=120) as probe:
@@ -164,6 +170,7 @@ async def _measure(server: ServerProcess, sizes: list[int], n_open: int, timeout
                                  for k in ("taken", "missed", "json_reused")}
                     if pool0 and pool1 and sum(p["size"] for p in pool1) else None})
     stop.set()
+    moving.set()
     await asyncio.gather(*movers)
     async with BokehClient(url, timeout=60) as c:
         doc = json.dumps(await c.pull())
@@ -371,7 +378,8 @@ def main(argv: list[str] | None = None) -> int:
                 + (f" --patch-pages {a.patch_pages}" if a.patch_pages is not None else "")
                 + (f" --args '{a.args}'" if a.args else "") + " --write-results`: the "
                 "server's default settings"
-                + (" and those flags" if a.args else "") + f", {a.open} sessions moving sliders throughout."]
+                + (" and those flags" if a.args else "") + f", {a.open} sessions moving sliders "
+                "throughout (paused while the pages are prepared again between bursts)."]
         if lines:
             head += ["", "```", *lines, "```"]
         if table:
