@@ -247,3 +247,49 @@ def test_a_prepared_page_is_the_page_built_in_its_request():
     assert any("not all usable" in t for t in got[2]["texts"]), got[2]["texts"]  # the link's alert
     assert not any("not all usable" in t for t in got[0]["texts"])
     assert all(g["moved"] for g in got)
+
+
+FREEZE_SCRIPT = r"""
+import gc, sys, time, weakref
+sys.path.insert(0, sys.argv[1])
+import app.server.pool as P
+
+P.COLLECT_EVERY_S = 0.2
+
+class Page:  # a prepared document: objects in cycles, as Bokeh's models are
+    def __init__(self):
+        self.me = self
+        self.models = [{"owner": self} for _ in range(100)]
+
+pool = P.PagePool(lambda: (Page(), None), size=3, quiet_s=0.05, freeze=True)
+pool.start()
+deadline = time.monotonic() + 30
+while (len(pool) < 3 or not gc.get_freeze_count()) and time.monotonic() < deadline:
+    time.sleep(0.05)
+assert len(pool) == 3, "the pool did not fill"
+assert gc.get_freeze_count() > 0, "the full pool was not frozen"
+page = pool.take()
+gone = weakref.ref(page)
+del page  # the session ended: its document is garbage, in cycles, and was frozen
+gc.collect()
+assert gone() is not None, "a frozen cycle was collected by an ordinary collection"
+while gone() is not None and time.monotonic() < deadline:  # the builder's idle collection
+    time.sleep(0.05)
+assert gone() is None, "the ended session's document was never collected"
+pool.stop()
+print("ok")
+"""
+
+
+def test_the_builder_freezes_what_lives_and_collects_ended_sessions_when_idle():
+    """A server's pool (``freeze=True``) takes the full collections off the event loop: the
+    prepared pages are frozen out of the collector's sight, and a session's document that was
+    frozen and then ended is still collected, by the builder in idle time. In a child process:
+    ``gc.freeze`` is process-wide."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    r = subprocess.run([sys.executable, "-c", FREEZE_SCRIPT, str(Path(__file__).resolve().parents[1])],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]

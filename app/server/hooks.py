@@ -34,7 +34,10 @@ def metrics_snapshot(server=None, documents: bool = True) -> dict:
     pool = sys.modules.get("app.server.pool")
     if documents:
         with pool.no_building() if pool is not None else contextlib.nullcontext():
-            gc.collect()
+            if gc.get_freeze_count():
+                pool.collect_all()  # (the frozen objects too: pool.collect_all)
+            else:
+                gc.collect()
             prepared = pool.stats() if pool is not None else {}
             # type(), not isinstance(): a dead weakref proxy among the objects raises on isinstance
             live = sum(1 for o in gc.get_objects() if issubclass(type(o), Document))

@@ -31,6 +31,12 @@ ready, each with its pull's JSON serialized too, and hands one to the next new s
    since (:func:`app.server.internals.serve_json_once`): a link with its own query changes it, and
    is then serialized in the pull as before.
 
+5. The builder also makes the process's full garbage collections, in idle time: once the pool
+   is full (and every :data:`COLLECT_EVERY_S` seconds of quiet) it collects everything and
+   moves what is alive out of the collector's sight (:func:`collect_all`, ``gc.freeze``), so
+   Python's own full collections no longer scan the prepared pages and sessions on the event
+   loop while a class opens the link.
+
 A prepared page is the same page: same objects, same callbacks, same data; only the time of
 its construction differs. ``--prepared-pages 0`` turns this off.
 """
@@ -39,6 +45,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import gc
 import logging
 import os
 import threading
@@ -54,8 +61,9 @@ from . import internals
 from .activity import last_activity, note_activity
 from .session import dashboard_of
 
-__all__ = ["DEFAULT_SIZE", "IDLE_CPU", "IDLE_PROBE_S", "QUIET_S", "PagePool", "PreparedApplication",
-           "dashboard_applications", "no_building", "on_ready_change", "stats"]
+__all__ = ["COLLECT_EVERY_S", "DEFAULT_SIZE", "IDLE_CPU", "IDLE_PROBE_S", "QUIET_S", "PagePool",
+           "PreparedApplication", "collect_all", "dashboard_applications", "no_building",
+           "on_ready_change", "stats"]
 
 log = logging.getLogger(__name__)
 
@@ -73,6 +81,8 @@ QUIET_S = 5.0
 #: the last :data:`IDLE_PROBE_S` seconds.
 IDLE_CPU = 0.3
 IDLE_PROBE_S = 0.5
+#: Least seconds between two of the builder's full collections (:func:`collect_all`).
+COLLECT_EVERY_S = 20.0
 
 
 #: The pools of this process (one per served application).
@@ -94,6 +104,19 @@ def _ready_changed() -> None:
             fn(ready)
         except Exception:  # a listener's failure never stops a page
             log.exception("dashboard: a prepared-pages listener failed")
+
+
+def collect_all() -> None:
+    """A full garbage collection of every object, then every object still alive moved out of
+    the collector's sight (``gc.freeze``). Why: prepared pages and open sessions are millions of
+    long-lived objects, and Python's full collections, which scan all of them and find almost
+    nothing, grew to a second on the event loop (a class opening the link then waited for it);
+    frozen, they are not scanned. The builder calls this when the process is idle (after each
+    page it prepares, and every :data:`COLLECT_EVERY_S` seconds of quiet), so the cycles of
+    sessions that ended meanwhile are collected then. New objects are collected as usual."""
+    gc.unfreeze()
+    gc.collect()
+    gc.freeze()
 
 
 @contextlib.contextmanager
@@ -141,13 +164,16 @@ class PagePool:
     """Documents built ahead by one thread, taken by new sessions (oldest first).
 
     ``build()`` returns a ready document (any thread); ``size`` documents are kept ready.
-    :meth:`take` never blocks: it returns ``None`` when none is ready.
+    :meth:`take` never blocks: it returns ``None`` when none is ready. ``freeze``: the builder
+    makes the process's full collections in idle time (:func:`collect_all`; a server's pool,
+    not a test's).
     """
 
-    def __init__(self, build, size: int, quiet_s: float = QUIET_S):
+    def __init__(self, build, size: int, quiet_s: float = QUIET_S, freeze: bool = False):
         self._build = build
         self.size = max(0, int(size))
         self.quiet_s = quiet_s
+        self.freeze = freeze
         self._ready: collections.deque = collections.deque()
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -209,25 +235,40 @@ class PagePool:
         used = d1 - d0 if d0 is not None and d1 is not None else time.process_time() - c0
         return used < IDLE_CPU * wall
 
+    def _quiet(self) -> bool:
+        """Whether no new page and no student's change came for ``quiet_s`` and the process is
+        idle (waits up to ``quiet_s`` + :data:`IDLE_PROBE_S`)."""
+        wait = last_activity() + self.quiet_s - time.monotonic()
+        if wait > 0:
+            self._stop.wait(wait)
+            return False
+        return self._process_idle()
+
     def _run(self) -> None:
         # Not niced: a low-priority thread that holds the GIL when the OS parks it would stall
         # the event loop (priority inversion).
+        collected = time.monotonic()
         while not self._stop.is_set():
             if len(self._ready) >= self.size:
                 self._wake.wait(5.0)
                 self._wake.clear()
+                if (self.freeze and gc.get_freeze_count() and time.monotonic() - collected > COLLECT_EVERY_S
+                        and self._quiet()):
+                    with self.building:  # (the sessions that ended meanwhile)
+                        collect_all()
+                    collected = time.monotonic()
                 continue
             # quiet: no new page and no student's change for quiet_s (a build holds the GIL
             # much of the time, and would slow down the runs of a class moving sliders)
-            wait = last_activity() + self.quiet_s - time.monotonic()
-            if wait > 0:
-                self._stop.wait(wait)
-                continue
-            if not self._process_idle():
+            if not self._quiet():
                 continue
             try:
                 with self.building:
                     self._ready.append(self._build())
+                    if self.freeze and (len(self._ready) >= self.size
+                                        or time.monotonic() - collected > COLLECT_EVERY_S):
+                        collect_all()  # the pages built, and what the sessions left: out of sight
+                        collected = time.monotonic()
                 self.built += 1
                 _ready_changed()
             except Exception:  # the next page is then built in its request, as without the pool
@@ -244,7 +285,7 @@ class PreparedApplication(Application):
 
     def __init__(self, *handlers, size: int = DEFAULT_SIZE, quiet_s: float = QUIET_S, **kwargs):
         super().__init__(*handlers, **kwargs)
-        self.pool = PagePool(self._prepare, size, quiet_s)
+        self.pool = PagePool(self._prepare, size, quiet_s, freeze=True)
         self._server_context = None
         self._prepared: dict[int, tuple] = {}  # id(doc) -> (doc, placeholder context)
 
