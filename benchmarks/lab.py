@@ -11,9 +11,11 @@
    (its build, the first step's figures and their data).
 3. **A step's figures** in Debian's chromium against ``inscore dashboard`` (one process, on a
    free port, stopped by its PID): a click on a step's button until every figure of that step
-   is on screen with data, two animation frames later (painted); each step of the shipped lab
-   first (its figures made), then ``--rounds`` rounds of every step again. Targets: p50 <= 150
-   ms, p95 <= 300 ms.
+   is on screen with data, two animation frames later (painted): each step of the shipped lab in
+   order, each after reading the one before for ``--read`` seconds (its figures were made ahead
+   meanwhile), then ``--rounds`` rounds of every step again, then on a new page every second
+   step after reading, and on three new pages the last step at once (its figures made on the
+   click). Targets: p50 <= 150 ms, p95 <= 300 ms.
 """
 
 from __future__ import annotations
@@ -90,34 +92,47 @@ def page_cpu(pages: int) -> dict:
     return {k: statistics.median(v) for k, v in cost.items()}
 
 
-def step_latency(url: str, rounds: int) -> tuple[list[float], list[float], list[float]]:
-    """ms from a step's click to its figures painted: (first visits, visits again), and for
-    comparison in the same run, a tab of figures opened again (Truth, Estimates: built before)."""
+def _open_lab(browser, url: str, settle_ms: int = 2000):
+    pg = browser.new_page(viewport={"width": 1440, "height": 900})
+    pg.set_default_timeout(30000)
+    pg.goto(url)
+    pg.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0")
+    pg.get_by_text("Lab", exact=True).click()
+    pg.locator(".lab-steps button").first.wait_for()
+    pg.wait_for_timeout(settle_ms)
+    return pg
+
+
+def _visit(pg, steps, i: int, read_s: float, into: list[float]) -> None:
+    pg.wait_for_timeout(1000 * read_s)  # the student reads the step shown before going on
+    ms = pg.evaluate(STEP_JS, [i, len(steps[i].figures)])
+    if ms is None:
+        print(f"step {i + 1}: its figures did not appear within 15 s", flush=True)
+    else:
+        into.append(ms)
+
+
+def step_latency(url: str, rounds: int, read_s: float) -> dict[str, list[float]]:
+    """ms from a step's click to its figures painted: going on to the next step after reading
+    the one shown for ``read_s`` (made ahead meanwhile), each step again (``rounds`` rounds, a
+    click every 150 ms), a step jumped to (two on, after reading), the last step at once on a
+    new page (nothing made ahead yet), and for comparison in the same run, a tab of figures
+    opened again (Truth, Estimates: built before)."""
     from dashboard_latency import TAB_JS
     from playwright.sync_api import sync_playwright
 
     import inscore.lab as L
 
     steps = L.default_lab().steps
-    first, again, tabs = [], [], []
+    out: dict[str, list[float]] = {"next": [], "again": [], "jump": [], "cold": [], "tabs": []}
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        pg = browser.new_page(viewport={"width": 1440, "height": 900})
-        pg.set_default_timeout(30000)
-        pg.goto(url)
-        pg.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0")
-        pg.get_by_text("Lab", exact=True).click()
-        pg.locator(".lab-steps button").first.wait_for()
-        pg.wait_for_timeout(2000)
-        order = [*range(1, len(steps)), 0]
-        for r in range(rounds + 1):
-            for i in order:
-                pg.wait_for_timeout(150)
-                ms = pg.evaluate(STEP_JS, [i, len(steps[i].figures)])
-                if ms is None:
-                    print(f"step {i + 1}: its figures did not appear within 15 s", flush=True)
-                    continue
-                (first if r == 0 else again).append(ms)
+        pg = _open_lab(browser, url)
+        for i in range(1, len(steps)):  # each step's first visit, in order
+            _visit(pg, steps, i, read_s, out["next"])
+        for _ in range(rounds):
+            for i in [*range(len(steps) - 1), len(steps) - 1]:
+                _visit(pg, steps, i, 0.15, out["again"])
         titles = pg.evaluate("() => [...Bokeh.documents[0]._all_models.values()].find(m => m.tabs "
                              "!== undefined && m.active !== undefined).tabs.map(t => t.title)")
         index = {t: i for i, t in enumerate(titles)}
@@ -128,15 +143,26 @@ def step_latency(url: str, rounds: int) -> tuple[list[float], list[float], list[
                 pg.wait_for_timeout(150)
                 r = pg.evaluate(TAB_JS, index[title])
                 if r is not None:
-                    tabs.append(r[1])
+                    out["tabs"].append(r[1])
+        pg.close()
+        pg = _open_lab(browser, url)  # a new page: jumps two steps on, after reading
+        for i in range(2, len(steps), 2):
+            _visit(pg, steps, i, read_s, out["jump"])
+        pg.close()
+        for _ in range(3):  # a new page each: the last step at once (nothing made ahead yet)
+            pg = _open_lab(browser, url, settle_ms=0)
+            _visit(pg, steps, len(steps) - 1, 0.0, out["cold"])
+            pg.close()
         browser.close()
-    return first, again, tabs
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pages", type=int, default=15, help="pages of each kind (default 15)")
     ap.add_argument("--rounds", type=int, default=3, help="rounds of every step again (default 3)")
+    ap.add_argument("--read", type=float, default=2.0,
+                    help="seconds a student reads a step before going on (default 2)")
     ap.add_argument("--write-results", action="store_true", help="rewrite its section of RESULTS.md")
     a = ap.parse_args(argv)
     machine = speed_line()
@@ -152,9 +178,12 @@ def main(argv: list[str] | None = None) -> int:
     from support.server import ONE_PROCESS, ServerProcess
 
     with ServerProcess(*ONE_PROCESS, metrics=False, prepared=None, startup_timeout=120) as s:
-        first, again, tabs = step_latency(f"http://127.0.0.1:{s.port}/", a.rounds)
-    for name, xs in (("first visit of each step", first), (f"each step again ({a.rounds} rounds)", again),
-                     ("for comparison, a tab of figures opened again (Truth, Estimates)", tabs)):
+        got = step_latency(f"http://127.0.0.1:{s.port}/", a.rounds, a.read)
+    for name, xs in ((f"going on to the next step's first visit after reading {a.read:g} s", got["next"]),
+                     (f"each step again ({a.rounds} rounds)", got["again"]),
+                     (f"a step jumped to, two on, after reading {a.read:g} s", got["jump"]),
+                     ("the last step at once on opening the Lab (made on the click)", got["cold"]),
+                     ("for comparison, a tab of figures opened again (Truth, Estimates)", got["tabs"])):
         if xs:
             lines.append(f"- a step's figures painted, {name} (n={len(xs)}): "
                          f"p50 {np.percentile(xs, 50):.0f} ms, p95 {np.percentile(xs, 95):.0f} ms, "

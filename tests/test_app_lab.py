@@ -98,7 +98,12 @@ def test_the_pages_copy_of_the_lab_renders_every_text_and_hides_which_option_is_
 # --------------------------------------------------------------------------- the tab in a session
 @pytest.fixture(scope="module")
 def session():
-    """A dashboard (no server) with its Lab tab open; the messages it sends to the page."""
+    """A dashboard (no server) with its Lab tab open; the messages it sends to the page (one for
+    the module's tests: each sets up the step it needs)."""
+    return _new_session()
+
+
+def _new_session():
     from app.page.dashboard import Dashboard
 
     d = Dashboard()
@@ -225,3 +230,30 @@ def test_the_sessions_messages_reach_the_page_numbered_in_its_inbox():
         panel.send({"type": "notice", "step": "task1", "question": "", "message": f"m{k}"})
     assert [m["n"] for m in panel.inbox] == list(range(4, INBOX + 4))  # the newest, in order
     assert panel.inbox[-1]["message"] == f"m{INBOX + 2}"
+
+
+def test_the_next_step_is_made_ahead_with_the_runs_data_and_a_revisit_asks_for_none(monkeypatch):
+    from app.views.figures import FigureView
+
+    d, view, _ = _new_session()  # its own: the steps made so far are what it checks
+    first, second, third = (s.id for s in SHIPPED.steps[:3])
+    assert view.step_id == first
+    assert second in view._rows and third not in view._rows  # made ahead, hidden by the CSS rule
+    assert view._rows[second].css_classes == [f"lab-step-{second}"]
+    assert view._data_serial == {first: d.last.serial, second: d.last.serial}
+    made = [id(p) for p in view._rows[second].objects]
+    assert len(made) == len(SHIPPED.steps[1].figures)
+    prepared: list[FigureView] = []
+    real = FigureView.prepare
+    monkeypatch.setattr(FigureView, "prepare", lambda self, run: prepared.append(self) or real(self, run))
+    view.panel.step = second  # going on: its figures are those made ahead; the next is made
+    assert [id(p) for p in view._rows[second].objects] == made
+    assert third in view._rows and view._data_serial[third] == d.last.serial
+    assert prepared and all(f.endswith(f"@lab-{third}") for v in prepared for f in v.rows[0])  # only its
+    prepared.clear()
+    view.panel.step = first  # going back: nothing to prepare, nothing made
+    view.panel.step = second
+    assert prepared == [] and set(view._rows) == {first, second, third}
+    d.set("seed", 3)  # a new run: the step shown and the one ahead get it
+    assert view._data_serial[second] == view._data_serial[third] == d.last.serial
+    assert view._data_serial[first] != d.last.serial

@@ -22,6 +22,11 @@ What a step shows, in one component (:class:`LabPanel`, ``lab.js``) with two chi
 A visited step's row and controls stay in the page; the page shows those of the step it
 shows by a CSS rule (:func:`_shown_css`, the ``data-step`` attribute ``lab.js`` sets on the
 click), so going back to a step shows its figures at once, without a message to the server.
+The other steps' rows and controls are made too, hidden, one at a time from the next one on,
+each :data:`AHEAD_MS` after the step shown got its data, and filled with the run once all are
+made and the run stays on screen that long: a student going on, or jumping to a step, finds
+its figures drawn. The next step gets each run's data with the step shown; a step's figures
+are filled once per run (a revisit asks for nothing).
 
 The questions are checked here against the run on screen (:func:`inscore.lab.check`): the
 browser sends an answer (``model.send_msg``), the view asks for a rerun (``ctx.rerun()``),
@@ -45,6 +50,7 @@ from typing import Any
 import panel as pn
 import param
 from panel.custom import Child
+from panel.io.state import set_curdoc
 
 from inscore.fields import FIELDS
 from inscore.lab import Lab, Step, check, format_value, reproduce_snippet, step_values
@@ -77,6 +83,9 @@ TEXT = (
 FIGURE_VIEWS: dict[str, type[TabView]] = {
     "estimates": EstimatesView, "truth": TruthView, "errors": ErrorsView, "ins": InsView,
     "compare": CompareView, "smoother": SmootherView, "consistency": ConsistencyView, "allan": AllanView}
+
+#: ms after a step's data went out before the next step's figures are made, hidden.
+AHEAD_MS = 400
 
 #: The copy name of the lab's figures (:meth:`app.figures.plots.Figures.figure`), one copy per step.
 COPY = "lab"
@@ -268,6 +277,9 @@ class LabView(TabView):
         self._ids = itertools.count(1)
         self._pending: dict[int, dict] = {}  # check id -> {step, question, answer[, before, target]}
         self._run = None                     # the run last shown (a prediction's "before")
+        self._data_serial: dict[str, int] = {}  # step id -> the run serial its figures show
+        self._doc = None                     # the session's document (None: a page in a script)
+        self._fill_all = False               # the next prepare fills every step made (_ahead_later)
 
     @property
     def lab(self) -> Lab:
@@ -281,6 +293,8 @@ class LabView(TabView):
     # ------------------------------------------------------------------ build (document thread)
     def build(self, ctx: TabContext):
         self.ctx = ctx
+        doc = pn.state.curdoc
+        self._doc = doc if getattr(doc, "session_context", None) is not None else None
         lab = self.lab
         self._subs: dict[str, TabView] = {}          # tab key -> its private instance (own figures)
         self._figviews: dict[tuple[str, str], FigureView] = {}  # (step, tab key) -> filler of its copies
@@ -314,31 +328,70 @@ class LabView(TabView):
         self.ctx.rerun()
 
     def _show_step(self, step_id: str) -> None:
-        """Show step ``step_id``'s figures and controls, made on its first visit; the other
-        steps' stay in the page, hidden, so going back to a step draws nothing anew."""
+        """Show step ``step_id``'s figures and controls, made on its first visit (or ahead of it:
+        :meth:`_build_ahead`); the other steps' stay in the page, hidden, so going back to a step
+        draws nothing anew."""
         step = self._step(step_id)
         self.step_id = step_id
-        if step is None:
-            return
+        if step is not None:
+            self._build_step(step, take=True)
+
+    def _build_step(self, step: Step, take: bool) -> None:
+        """Make step ``step``'s row of figures and its controls if missing. ``take``: a tab's own
+        figure shown by another step moves here (the step is shown); otherwise it stays where it
+        is (the step is made ahead, hidden) and moves on the visit."""
+        step_id = step.id
         row = self._rows.get(step_id)
         panes = [p for p in (self._pane(step, name) for name in step.figures) if p is not None]
         moved = [p for p in panes if self._owner.get(id(p), step_id) != step_id]
-        for p in moved:  # a tab's own figure shown by another step before: it comes here
-            other = self._rows[self._owner[id(p)]]
-            other.objects = [q for q in other.objects if q is not p]
-        for p in panes:
-            if id(p) in self._owner:
-                self._owner[id(p)] = step_id
+        if take:
+            for p in moved:  # a tab's own figure shown by another step before: it comes here
+                other = self._rows[self._owner[id(p)]]
+                other.objects = [q for q in other.objects if q is not p]
+            for p in panes:
+                if id(p) in self._owner:
+                    self._owner[id(p)] = step_id
+        else:
+            panes = [p for p in panes if p not in moved]
         if row is None:
             row = self._rows[step_id] = pn.Row(*panes, sizing_mode="stretch_width", margin=0,
                                               stylesheets=[ROW_CSS], css_classes=[_step_class(step_id)])
             self.figure_row.append(row)
-        elif moved:
+        elif moved and take:
             row.objects = panes
         if step_id not in self._control_panes and step.controls:
             controls = self._control_panes[step_id] = self.ctx.controls(list(step.controls))
             controls.css_classes = [_step_class(step_id)]
             self.control_box.append(controls)
+
+    def _next_step(self, step_id: str) -> Step | None:
+        """The step after ``step_id`` in the lab (None after the last)."""
+        ids = [s.id for s in self.lab.steps]
+        i = ids.index(step_id) + 1 if step_id in ids else len(ids)
+        return self.lab.steps[i] if i < len(ids) else None
+
+    def _unmade_step(self) -> Step | None:
+        """The first step after the one shown (going round) whose figures are not made yet."""
+        steps = self.lab.steps
+        ids = [s.id for s in steps]
+        i = ids.index(self.step_id) if self.step_id in ids else -1
+        for s in steps[i + 1:] + steps[:max(i, 0)]:
+            if s.id not in self._rows:
+                return s
+        return None
+
+    def _build_ahead(self) -> bool:
+        """Make the figures and controls of the next step not made yet (:meth:`_unmade_step`),
+        hidden, while the student reads this one (document thread, after this step's data is
+        shown): a student going on, or jumping to a step, finds them drawn. The next step's data
+        comes with each run (:meth:`prepare`); another step's when it is shown. True when
+        something was made."""
+        ahead = self._unmade_step()
+        if ahead is None:
+            return False
+        with pn.io.hold():
+            self._build_step(ahead, take=False)
+        return True
 
     def _pane(self, step: Step, name: str):
         """The pane of figure ``name`` (``"<tab key>.<figure>"``) in step ``step``, made on first
@@ -468,9 +521,25 @@ class LabView(TabView):
     # ------------------------------------------------------------------ prepare (worker thread)
     def prepare(self, run: RunLike) -> dict:
         step = self._step(self.step_id)
-        fillers = self._fillers(step) if step is not None else []
-        subs = [(v, v.prepare(run)) for v in fillers]
-        return {"step": self.step_id, "run": run, "subs": subs,
+        subs: list = []
+        done: set[int] = set()
+        shown = [step] if step is not None else []
+        ahead = self._next_step(self.step_id) if step is not None else None
+        if ahead is not None and ahead.id in self._rows:
+            shown.append(ahead)
+        if self._fill_all:  # (the last rerun of a quiet moment: every step made)
+            self._fill_all = False
+            shown += [s for s in self.lab.steps if s.id in self._rows and s not in shown]
+        steps = []
+        for s in shown:  # each step's figures once per run: a revisit (or a step made ahead) has them
+            if self._data_serial.get(s.id) == run.serial:
+                continue
+            steps.append(s.id)
+            for v in self._fillers(s):
+                if id(v) not in done:
+                    done.add(id(v))
+                    subs.append((v, v.prepare(run)))
+        return {"step": self.step_id, "steps": steps, "run": run, "subs": subs,
                 "info": self._run_info(run, step) if step is not None else {},
                 "verdicts": self._verdicts(run)}
 
@@ -523,17 +592,59 @@ class LabView(TabView):
 
     # ------------------------------------------------------------------ show (document thread)
     def show(self, payload: dict) -> None:
-        if payload["step"] == self.step_id:
-            for view, p in payload["subs"]:
-                view.show(p)
-            if payload["info"]:
-                self.panel.run = payload["info"]
-        self._run = payload["run"]
+        run = payload["run"]
+        for view, p in payload["subs"]:  # the run on screen: right for any step, shown or not
+            view.show(p)
+        for sid in payload["steps"]:
+            self._data_serial[sid] = run.serial
+        if payload["step"] == self.step_id and payload["info"]:
+            self.panel.run = payload["info"]
+        self._run = run
         for v in payload["verdicts"]:
             with self._lock:
                 if self._pending.pop(v["id"], None) is None:
                     continue  # delivered already
             self.panel.send(v)
+        if payload["step"] == self.step_id:
+            self._ahead_later()
+
+    def _ahead_later(self) -> None:
+        """:data:`AHEAD_MS` after this step's data went out (so the browser paints this step
+        first), and only if the run and the step shown are still the same: make a step ahead
+        (:meth:`_build_ahead`) and rerun; the next step gets the run's data with it (this step's
+        is there already), and the rerun's show makes the following one, until every step is
+        made. Then once more: the steps made but not filled for this run get its data (a step
+        jumped to shows it at once). Without a served document (a page in a script), only the
+        next step, at once."""
+        unmade = self._unmade_step() is not None
+        serial = getattr(self._run, "serial", None)
+        if not unmade and all(self._data_serial.get(sid) == serial for sid in self._rows):
+            return
+        step_id = self.step_id
+
+        def make() -> None:
+            if self.step_id != step_id or getattr(self._run, "serial", None) != serial:
+                return  # the student moved on, or a new run came: its show schedules again
+            if self._build_ahead():
+                self.ctx.rerun()
+            elif not unmade:
+                self._fill_all = True  # read by the rerun's prepare
+                self.ctx.rerun()
+
+        if self._doc is None:  # (a page in a script or a notebook: only the next step, at once)
+            nxt = self._next_step(step_id)
+            if nxt is not None and nxt.id not in self._rows:
+                make()
+            return
+
+        async def later() -> None:  # a coroutine: Bokeh 3.10 runs a plain function off the loop
+            with set_curdoc(self._doc):
+                make()
+
+        try:
+            self._doc.add_timeout_callback(later, AHEAD_MS)
+        except Exception:  # the session closed meanwhile: nothing to make
+            log.debug("lab: the step ahead was not made (session closed)", exc_info=True)
 
 
 def _default(name: str) -> Any:
