@@ -70,11 +70,10 @@ def test_a_patch_whose_internal_is_gone_is_skipped_and_one_switched_off_is_not_a
 
     with caplog.at_level("WARNING", logger="app.server.internals"):
         assert base.apply_patch("css_once", gone) is False
-        monkeypatch.setenv(internals.DISABLE_ENV, "nodelay, json_ahead")
+        monkeypatch.setenv(internals.DISABLE_ENV, "css_once, json_ahead")
         ran = []
         assert base.apply_patch("json_ahead", lambda: ran.append(1)) is False and ran == []
         assert base.apply_patch("tracebacks", lambda: ran.append(1)) is True and ran == [1]
-        assert internals.set_nodelay(SimpleNamespace(session_context=None)) is False
     text = "\n".join(r.getMessage() for r in caplog.records)
     assert "panel.something is gone" in text and f"switched off by {internals.DISABLE_ENV}" in text
     with pytest.raises(KeyError):
@@ -104,11 +103,7 @@ def test_http_server_of_a_bokeh_server():
 
 
 class _FakeSocket:
-    def __init__(self):
-        self.nodelay = None
-
-    def set_nodelay(self, value):
-        self.nodelay = value
+    """A websocket handler as Bokeh's ``ServerConnection`` holds one (never written to here)."""
 
 
 def _connection():
@@ -121,15 +116,6 @@ def _connection():
     sock = _FakeSocket()
     conn = ServerConnection(Protocol(), sock, application_context=None, session=session)
     return session, sock, conn
-
-
-def test_session_websockets_and_nodelay():
-    session, sock, _conn = _connection()
-    assert internals.session_websockets(session) == [sock]
-    doc = SimpleNamespace(session_context=SimpleNamespace(session=session))
-    assert internals.set_nodelay(doc) is True
-    assert sock.nodelay is True
-    assert internals.set_nodelay(SimpleNamespace(session_context=None)) is False  # never raises
 
 
 def test_no_traceback_reaches_a_client():
@@ -298,45 +284,6 @@ def test_set_session_prefix_uses_panels_own():
         internals.set_session_prefix(object(), doc)
 
 
-def test_the_sidebars_changes_stay_out_of_panels_busy_bookkeeping(monkeypatch):
-    """``not_busy``: a change of any sidebar control is processed without a busy event (the
-    dashboard's watcher still gets it), while a component without it still makes one (so
-    the bookkeeping this skips is real on the installed Panel)."""
-    import panel as pn
-    from panel.io.state import state
-
-    from app.page.controls import Sidebar
-
-    added = []
-    monkeypatch.setattr(type(state), "_add_busy_event", lambda self, eid: added.append(eid))
-    monkeypatch.setattr(type(state), "_remove_busy_event", lambda self, eid: None)
-    side = Sidebar()
-    assert set(Sidebar._busy__ignore) == set(Sidebar.param) and "T1" in Sidebar._busy__ignore
-    seen = []
-    side.param.watch(lambda e: seen.append(e.new), "T1")
-    side._process_events({"T1": 0.7})
-    assert seen == [0.7] and added == []
-    pn.widgets.FloatSlider(start=0, end=2)._process_events({"value": 1.0})
-    assert len(added) == 1
-
-
-def test_frozen_models_find_the_models_added_inside_once_at_the_end():
-    """``frozen_models``: a model added to a frozen document is not in its set of models
-    until the freeze ends, then it is (one recompute for many additions)."""
-    from bokeh.document import Document
-    from bokeh.models import ColumnDataSource, Div
-
-    docs = [Document(), Document()]
-    for doc in docs:
-        doc.add_root(Div())
-    sources = [ColumnDataSource(), ColumnDataSource()]
-    with internals.frozen_models(docs):
-        for doc, src in zip(docs, sources, strict=True):
-            doc.add_root(src)
-            assert doc.get_model_by_id(src.id) is None
-    assert [doc.get_model_by_id(src.id) for doc, src in zip(docs, sources, strict=True)] == sources
-
-
 def test_run_exit_functions_runs_them_once_before_an_os_exit():
     """``run_exit_functions``: the ``atexit`` functions run when asked, and not again at the
     exit (a server leaves by ``os._exit``, which skips them). In a child process: running
@@ -481,23 +428,6 @@ def test_serializing_set_values_only_gives_bokehs_result_for_every_model_of_a_pa
         with pytest.raises(UnsetValueError):
             query(slider, serialized, include_defaults=False)
     assert "value" not in patched(slider, serialized, include_defaults=False, include_undefined=True)
-
-
-def test_the_reference_walk_finds_bokehs_models_in_bokehs_order(monkeypatch, page_models):
-    """``visit_set_references_only``: from every model of a dashboard page, Bokeh's walk of the
-    references (``collect_models``) finds the same models in the same order as with Bokeh's
-    own visit of each property."""
-    from bokeh.model import util
-
-    internals.visit_set_references_only()
-    internals.visit_set_references_only()  # idempotent: one wrapper
-    patched = util.visit_immediate_value_references
-    assert patched.inscore_set_references_only
-    models = page_models
-    fast = [[x.id for x in util.collect_models(m)] for m in models]
-    monkeypatch.setattr(util, "visit_immediate_value_references", patched.__wrapped__)
-    assert fast == [[x.id for x in util.collect_models(m)] for m in models]
-    assert max(len(ids) for ids in fast) > 100  # (a walk through a whole tab)
 
 
 def test_no_stylesheet_of_the_page_sets_a_bokeh_visual_css_variable():

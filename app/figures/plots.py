@@ -40,7 +40,6 @@ CPU to build and serialize and a smaller JSON for the page than ``bokeh.plotting
 
 from __future__ import annotations
 
-import contextlib
 import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -80,7 +79,6 @@ from bokeh.models import (
     VArea,
 )
 
-from ..server.internals import frozen_models
 from .download import download_callback, download_tool
 from .downsample import BAND_BINS, LINE_POINTS, band, empty_columns, line, line_indices
 from .specs import GUIDE, OKABE_ITO, OUTAGE, TEXT, Spec, specs
@@ -164,12 +162,6 @@ def set_data(src, cols: Mapping) -> bool:
     else:
         return False
     return True
-
-
-def _frozen(figures):
-    """The documents of ``figures`` with their model set frozen: models added meanwhile are
-    found in one recompute at the end, not one per change (each recompute walks the page)."""
-    return frozen_models({id(f.document): f.document for f in figures if f.document}.values())
 
 
 def _legend_columns(items) -> int | str:
@@ -307,9 +299,7 @@ class Figures:
         first time it is shown: a session that never switches it on makes no model for it. The
         band goes after the figure's own bands (under every line), the line on top; the
         figures' text alternatives follow."""
-        new = [self.figures[k] for k in figure_keys if on and k in self.figures and k not in self._overlays
-               and self._spec(k).overlay]
-        with self._lock, _frozen(new):  # new models: one recompute of the document's, not one per change
+        with self._lock:
             for key in figure_keys:
                 sp, fig = self._spec(key), self.figures.get(key)
                 if fig is None or not sp.overlay or (key in self.overlay_on) == on:
@@ -376,13 +366,9 @@ class Figures:
         """
         changed = {key for key, cols in data.items()
                    if (src := self.sources.get(key)) is not None and set_data(src, cols)}
-        with self._lock, contextlib.ExitStack() as frozen:  # a figure made meanwhile gets these windows
+        with self._lock:  # a figure made meanwhile gets these windows
             if outages is not None:
                 self._windows = tuple((float(a), float(b)) for a, b in outages)
-                # new boxes: one recompute of the document's models, not one per box; no new
-                # box, no freeze (leaving a freeze recomputes every model, which every run would pay)
-                short = [f for k, f in self.figures.items() if len(self._boxes[k]) < len(self._windows)]
-                frozen.enter_context(_frozen(short))
                 for key, fig in self.figures.items():
                     self._place_boxes(key, fig)
             for key, fig in self.figures.items():

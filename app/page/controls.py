@@ -30,8 +30,6 @@ import param
 from inscore import snap_aid_interval, step_count
 from inscore.fields import FIELDS, GROUPS, MODE_CHOICES, PROFILE_USES, Field, check_value
 
-from ..server.internals import not_busy
-
 __all__ = ["DASHBOARD_MODES", "GROUP_TITLES", "WIDGET_NAMES", "Sidebar", "choices", "coerce", "control_spec",
            "control_state", "from_field", "side_labels", "wire_values"]
 
@@ -156,12 +154,9 @@ _Base = type(pn.custom.JSComponent)("_SidebarBase", (pn.custom.JSComponent,), {
     "_stylesheets": [_CSS]})
 
 
-@not_busy  # no change counts as "busy": that bookkeeping is a large part of Panel's processing
 class Sidebar(_Base):
     """The sidebar's controls as one component; ``on_reset`` is called for "Lab values".
 
-    A change from the browser is kept out of Panel's busy bookkeeping
-    (:func:`app.server.internals.not_busy`).
     Test hook: :meth:`send` sets a control as the browser does.
     """
 

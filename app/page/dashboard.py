@@ -47,7 +47,7 @@ from inscore.fields import FIELDS
 
 from ..figures import plots
 from ..server.scheduler import LatestWins, on_loop
-from ..server.session import register, set_nodelay
+from ..server.session import register
 from ..views import messages
 from ..views.registry import make_tabs
 from .controls import WIDGET_NAMES, Sidebar, coerce, control_spec, control_state, side_labels, wire_values
@@ -61,7 +61,7 @@ from .urlstate import URL_EXTRAS, URL_PARAMS, parse_extras, parse_pair, url_quer
 
 __all__ = ["DASHBOARD_MAX_STEPS", "DOWNLOAD_MAX_STEPS", "URL_EXTRAS", "URL_PARAMS", "WIDGET_NAMES",
            "Dashboard", "RunResult", "build", "compute", "create_app", "parse_extras", "parse_pair",
-           "set_nodelay", "url_query"]
+           "url_query"]
 
 log = logging.getLogger(__name__)
 
@@ -136,11 +136,9 @@ class Dashboard(pn.viewable.Viewer):
             register(self._doc, self)  # Panel's refusals of a value reach this alert
 
     def _on_load(self) -> None:
-        """The page has loaded: write the URL (the browser applies location changes only now)
-        and send this session's small messages without Nagle's delay."""
+        """The page has loaded: write the URL (the browser applies location changes only now)."""
         self.link.ready = True
         self.write_url()
-        set_nodelay(self._doc)
 
     # ------------------------------------------------------------------ the state
     def _show_values(self, names, wait: bool = True) -> None:

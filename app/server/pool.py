@@ -264,11 +264,13 @@ class PagePool:
                 continue
             try:
                 with self.building:
-                    self._ready.append(self._build())
-                    if self.freeze and (len(self._ready) >= self.size
+                    page = self._build()
+                    if self.freeze and (len(self._ready) + 1 >= self.size
                                         or time.monotonic() - collected > COLLECT_EVERY_S):
-                        collect_all()  # the pages built, and what the sessions left: out of sight
-                        collected = time.monotonic()
+                        collect_all()  # the pages built, and what the sessions left: out of sight,
+                        collected = time.monotonic()  # before the pool is seen full
+                    self._ready.append(page)
+                    del page
                 self.built += 1
                 _ready_changed()
             except Exception:  # the next page is then built in its request, as without the pool

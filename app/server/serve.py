@@ -523,7 +523,6 @@ def prepare_panel() -> None:
         send_stranded_patches,
         serialize_set_values_only,
         skip_repeated_css_patch,
-        visit_set_references_only,
     )
 
     # Each is applied only on the versions it was verified against (one log line otherwise).
@@ -532,7 +531,6 @@ def prepare_panel() -> None:
     send_stranded_patches()  # a patch queued while another of Panel's writers ends is sent
     skip_repeated_css_patch()  # a page prepared ahead has its stylesheets patched already
     serialize_set_values_only()  # a model's left-out defaults are not made to be dropped
-    visit_set_references_only()  # nor its unset scalar ones to find no model in them
     remember_class_answers()  # a new model's per-class bookkeeping is worked out once per class
     pn.config.notifications = False
     pn.config.disconnect_notification = ""

@@ -1,5 +1,5 @@
-"""Per-session hooks of the dashboard on the server: TCP_NODELAY on the session's websocket and
-Panel's exception handler turning a refused browser value into that session's alert."""
+"""Per-session hooks of the dashboard on the server: Panel's exception handler turning a refused
+browser value into that session's alert."""
 
 from __future__ import annotations
 
@@ -8,9 +8,7 @@ import weakref
 
 import panel as pn
 
-from .internals import set_nodelay  # the one module that touches Bokeh's internals
-
-__all__ = ["dashboard_of", "register", "set_nodelay"]
+__all__ = ["dashboard_of", "register"]
 
 log = logging.getLogger(__name__)
 

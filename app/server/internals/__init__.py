@@ -11,11 +11,10 @@ reproducer and a report to file. ``tests/test_internals.py`` exercises every one
 installed versions, and :func:`check` raises :class:`InternalsChanged` naming an internal
 that is gone. The parts, by what they touch:
 
-- :mod:`app.server.internals.sessions`: Bokeh's server sessions and Panel's patch path (its
-  busy bookkeeping and its debounce of a change from the browser);
+- :mod:`app.server.internals.sessions`: Bokeh's server sessions and Panel's patch path;
 - :mod:`app.server.internals.pages`: pages prepared ahead (:mod:`app.server.pool`);
-- :mod:`app.server.internals.properties`: Bokeh's property system (serializing, walking
-  references) and a document's set of models;
+- :mod:`app.server.internals.properties`: Bokeh's property system (serializing, per-class
+  answers);
 - :mod:`app.server.internals.process`: the interpreter's exit functions;
 - :mod:`app.server.internals.web`: Tornado's gzip transform (:mod:`app.server.compression`);
 - :mod:`app.server.internals.bokehjs`: the page's patches of BokehJS
@@ -32,8 +31,7 @@ Where a public API exists it is used instead, and not listed here:
 - stopping on SIGTERM: asyncio's ``loop.add_signal_handler`` on ``IOLoop.asyncio_loop`` (was
   Tornado's ``add_callback_from_signal``, deprecated in Tornado 6.4);
 - a session's server object: ``BokehSessionContext.session`` (was ``session_context._session``);
-- TCP_NODELAY: ``WebSocketHandler.set_nodelay`` once the handler is found, and
-  ``socket.setsockopt`` on every connection the multi-process router hands over.
+- TCP_NODELAY: ``socket.setsockopt`` on every connection the multi-process router hands over.
 """
 
 from __future__ import annotations
@@ -51,35 +49,24 @@ from .pages import (
     take_request_location,
 )
 from .process import run_exit_functions
-from .properties import (
-    QUERY_NAMES,
-    frozen_models,
-    remember_class_answers,
-    serialize_set_values_only,
-    visit_set_references_only,
-)
+from .properties import QUERY_NAMES, remember_class_answers, serialize_set_values_only
 from .sessions import (
     REFUSED_TEXT,
     STRANDED_SENT,
     connected_from_the_pull,
     hide_tracebacks_from_clients,
     http_server,
-    not_busy,
     send_stranded_patches,
-    session_websockets,
-    set_nodelay,
 )
 from .web import gzip_accepted, gzip_compressible
 
 __all__ = ["BOKEHJS_NAMES", "BOKEHJS_PATCHES", "CHECKED_AGAINST", "DISABLE_ENV", "QUERY_NAMES",
            "REFUSED_TEXT", "STRANDED_SENT", "TESTED", "InternalsChanged", "bokehjs_patches", "check",
-           "connected_from_the_pull", "frozen_models", "gzip_accepted", "gzip_compressible",
-           "hide_tracebacks_from_clients", "http_server",
-           "install_document_factory", "not_busy", "patch_css_as_the_page_will",
-           "patch_enabled", "placeholder_session", "remember_class_answers", "run_exit_functions",
-           "send_stranded_patches", "serialize_set_values_only", "serve_json_once",
-           "session_websockets", "set_nodelay", "set_session_prefix", "skip_repeated_css_patch",
-           "take_request_location", "verified", "visit_set_references_only"]
+           "connected_from_the_pull", "gzip_accepted", "gzip_compressible",
+           "hide_tracebacks_from_clients", "http_server", "install_document_factory",
+           "patch_css_as_the_page_will", "patch_enabled", "placeholder_session", "remember_class_answers",
+           "run_exit_functions", "send_stranded_patches", "serialize_set_values_only", "serve_json_once",
+           "set_session_prefix", "skip_repeated_css_patch", "take_request_location", "verified"]
 
 
 def check() -> None:

@@ -28,17 +28,13 @@ CHECKED_AGAINST: dict[str, dict[str, tuple[str, ...]]] = {
     "tracebacks": {"bokeh": TESTED["bokeh"]},
     "pull_connects": {"bokeh": ("3.9.2",), "panel": ("1.9.6",)},  # Panel 1.10 does it itself
     "stranded_writes": {"panel": TESTED["panel"]},
-    "not_busy": {"panel": TESTED["panel"]},
-    "nodelay": {"bokeh": TESTED["bokeh"]},  # (Tornado's set_nodelay is public)
     # pages.py
     "prepared_pages": dict(_BOTH),
     "json_ahead": {"bokeh": TESTED["bokeh"]},
     "css_once": {"panel": TESTED["panel"]},
     # properties.py
     "set_values_only": {"bokeh": TESTED["bokeh"]},
-    "set_references_only": {"bokeh": TESTED["bokeh"]},
     "class_answers": {"bokeh": ("3.9.2",)},  # Bokeh 3.10 keeps two of its three answers per class
-    "frozen_models": {"bokeh": TESTED["bokeh"]},
     # bokehjs.js (in the browser)
     "bokehjs.stylesheet": {"bokeh": TESTED["bokeh"]},
     "bokehjs.legend": {"bokeh": TESTED["bokeh"]},

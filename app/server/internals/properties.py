@@ -1,38 +1,15 @@
-"""Bokeh's property system and a document's set of models: serializing a model and walking its
-references without making the default of every property left unset, three per-class answers it
-works out again for every new model, and one recompute of a document's models for many
-additions. Part of :mod:`app.server.internals`.
+"""Bokeh's property system: serializing a model without making the default of every property
+left unset, and three per-class answers it works out again for every new model. Part of
+:mod:`app.server.internals`.
 
-Patches ``set_values_only``, ``set_references_only``, ``class_answers`` and ``frozen_models``:
-each only makes Bokeh cheaper, with the same results; where one does not apply, Bokeh's own
-code runs."""
+Patches ``set_values_only`` and ``class_answers``: each only makes Bokeh cheaper, with the same
+results; where one does not apply, Bokeh's own code runs."""
 
 from __future__ import annotations
 
-import contextlib
+from .base import InternalsChanged, apply_patch
 
-from .base import InternalsChanged, apply_patch, patch_enabled
-
-__all__ = ["QUERY_NAMES", "check", "frozen_models", "remember_class_answers", "serialize_set_values_only",
-           "visit_set_references_only"]
-
-
-@contextlib.contextmanager
-def frozen_models(docs):
-    """Inside, the documents ``docs`` find the models added to them in one recompute at the
-    end instead of one per addition (a recompute walks every model of the page).
-
-    Internal: ``bokeh.document.models.DocumentModelManager.freeze`` (``Document.models`` is
-    public, its ``freeze`` context manager is not in Bokeh's reference documentation). Patch
-    ``frozen_models``: where it does not apply, one recompute per addition, as Bokeh does.
-    """
-    if not patch_enabled("frozen_models"):
-        yield
-        return
-    with contextlib.ExitStack() as stack:
-        for doc in docs:
-            stack.enter_context(doc.models.freeze())
-        yield
+__all__ = ["QUERY_NAMES", "check", "remember_class_answers", "serialize_set_values_only"]
 
 
 def serialize_set_values_only() -> None:
@@ -94,63 +71,6 @@ def _serialize_set_values_only() -> None:
     query_properties_with_values.__wrapped__ = original
     query_properties_with_values.__doc__ = original.__doc__
     HasProps.query_properties_with_values = query_properties_with_values
-
-
-def visit_set_references_only() -> None:
-    """Make Bokeh's walk of a model's references skip the properties that are unset and whose
-    default is a scalar (``None``, a number, a string): a value that refers to no model.
-
-    ``bokeh.model.util.visit_immediate_value_references`` reads every property that may hold a
-    model (``getattr``), and an unset one has its default made afresh, copied and validated,
-    only to be found to be ``None``. Bokeh walks the references at every ``Model.references()``:
-    each document recompute, Panel's search for models with callbacks on every layout change
-    (``Model.select``), a new page's build. With serialization it was most of what was left of
-    a tab switch's server time. The replacement visits the same models in the same order
-    (``tests/test_internals.py`` compares ``references()`` and ``collect_models`` on every
-    model of a page with Bokeh's walk). Internal: replaces that module global, which
-    ``collect_filtered_models`` and ``visit_value_and_its_immediate_references`` call; reads
-    ``_property_values``, ``properties_with_refs()``, ``_overridden_defaults()`` and
-    ``Property._default``. Idempotent; patch ``set_references_only``.
-    """
-    apply_patch("set_references_only", _visit_set_references_only)
-
-
-def _visit_set_references_only() -> None:
-    import functools
-
-    from bokeh.core.has_props import HasProps
-    from bokeh.model import util
-
-    original = getattr(util, "visit_immediate_value_references", None)
-    visit_value = getattr(util, "visit_value_and_its_immediate_references", None)
-    if not callable(original) or not callable(visit_value):
-        raise InternalsChanged("bokeh.model.util.visit_immediate_value_references is gone")
-    if getattr(original, "inscore_set_references_only", False):
-        return
-    scalars = (type(None), bool, int, float, str)
-
-    @functools.cache
-    def plan(cls) -> tuple:
-        """(name, whether unset means a scalar default) of each property of ``cls`` that may
-        refer to a model, in Bokeh's order."""
-        overridden = cls._overridden_defaults()
-        return tuple((name, type(prop._default) in scalars and name not in overridden)
-                     for name, prop in cls.properties_with_refs().items())
-
-    def visit_immediate_value_references(value, visitor) -> None:
-        if not isinstance(value, HasProps):
-            visit_value(value, visitor)
-            return
-        set_values, themed = value._property_values, value.themed_values()
-        for name, scalar in plan(type(value)):
-            if scalar and name not in set_values and (themed is None or name not in themed):
-                continue  # the class's scalar default: no model there
-            visit_value(getattr(value, name), visitor)
-
-    visit_immediate_value_references.inscore_set_references_only = True
-    visit_immediate_value_references.__wrapped__ = original
-    visit_immediate_value_references.__doc__ = original.__doc__
-    util.visit_immediate_value_references = visit_immediate_value_references
 
 
 def remember_class_answers() -> None:
@@ -233,22 +153,12 @@ def check() -> None:
     import inspect
 
     from bokeh.core.has_props import HasProps
-    from bokeh.document.models import DocumentModelManager
-    from bokeh.model import util
-
-    if not callable(getattr(DocumentModelManager, "freeze", None)):
-        raise InternalsChanged("bokeh.document.models.DocumentModelManager.freeze is gone")
 
     query = HasProps.query_properties_with_values
     query = getattr(query, "__wrapped__", query)  # (Bokeh's own, once serialize_set_values_only ran)
     for text in QUERY_NAMES:
         if text not in inspect.getsource(query):
             raise InternalsChanged(f"HasProps.query_properties_with_values no longer has {text!r}")
-    visit = util.visit_immediate_value_references
-    visit = getattr(visit, "__wrapped__", visit)
-    if "for attr in value.properties_with_refs():" not in inspect.getsource(visit):
-        raise InternalsChanged("bokeh.model.util.visit_immediate_value_references no longer reads "
-                               "properties_with_refs()")
     from bokeh.core.property.descriptors import PropertyDescriptor
 
     from .base import verified

@@ -1,7 +1,6 @@
-"""Bokeh's server sessions and Panel's patch path: the HTTP server, a session's websockets,
-tracebacks kept from clients, two fixes of changes a page could lose (a change before
-``document_ready``, a patch left queued), and the sidebar's changes kept out of Panel's busy
-bookkeeping. Part of :mod:`app.server.internals`.
+"""Bokeh's server sessions and Panel's patch path: the HTTP server, tracebacks kept from clients,
+and two fixes of changes a page could lose (a change before ``document_ready``, a patch left
+queued). Part of :mod:`app.server.internals`.
 
 Each patch is applied only where :func:`app.server.internals.base.patch_enabled` says so (the
 versions it was verified against, :data:`~app.server.internals.base.CHECKED_AGAINST`)."""
@@ -11,11 +10,10 @@ from __future__ import annotations
 import logging
 from typing import Any
 
-from .base import InternalsChanged, apply_patch, patch_enabled
+from .base import InternalsChanged, apply_patch
 
 __all__ = ["REFUSED_TEXT", "STRANDED_SENT", "check", "connected_from_the_pull",
-           "hide_tracebacks_from_clients", "http_server", "not_busy", "send_stranded_patches",
-           "session_websockets", "set_nodelay"]
+           "hide_tracebacks_from_clients", "http_server", "send_stranded_patches"]
 
 log = logging.getLogger(__name__)
 
@@ -36,46 +34,6 @@ def http_server(server) -> Any:
     if not isinstance(http, HTTPServer):
         raise InternalsChanged("bokeh.server.server.BaseServer._http is no longer the HTTPServer")
     return http
-
-
-def session_websockets(session) -> list:
-    """The Tornado ``WebSocketHandler`` of each connection subscribed to a Bokeh ``ServerSession``.
-
-    Internals: ``ServerSession._subscribed_connections`` (a set of ``ServerConnection``) and
-    ``ServerConnection._socket`` (its ``bokeh.server.views.ws.WSHandler``).
-    """
-    conns = getattr(session, "_subscribed_connections", None)
-    if conns is None:
-        raise InternalsChanged("bokeh.server.session.ServerSession._subscribed_connections is gone")
-    out = []
-    for conn in list(conns):
-        sock = getattr(conn, "_socket", None)
-        if sock is None:
-            raise InternalsChanged("bokeh.server.connection.ServerConnection._socket is gone")
-        out.append(sock)
-    return out
-
-
-def set_nodelay(doc) -> bool:
-    """Switch off Nagle's algorithm on the websocket(s) of ``doc``'s session.
-
-    Bokeh sends a patch as many small frames (header, metadata, content, one per buffer);
-    with Nagle on, the last frames can wait for the browser's delayed ACK; Tornado
-    documents ``WebSocketHandler.set_nodelay(True)`` as the cure. Returns whether a
-    connection was found; a failure is logged and ignored (the page only loses those ms), and
-    so is a Bokeh it was not verified on (patch ``nodelay``).
-    """
-    if not patch_enabled("nodelay"):
-        return False
-    try:
-        session = doc.session_context.session  # public: BokehSessionContext.session
-        sockets = session_websockets(session)
-        for ws in sockets:
-            ws.set_nodelay(True)
-        return bool(sockets)
-    except Exception:
-        log.debug("internals: could not set TCP_NODELAY", exc_info=True)
-        return False
 
 
 def hide_tracebacks_from_clients() -> None:
@@ -108,33 +66,6 @@ def _hide_tracebacks() -> None:
     error._inscore_safe = True
     error.__wrapped__ = original
     ServerConnection.error = error
-
-
-def not_busy(cls: type) -> type:
-    """Class decorator of a Panel component: no change of any of its parameters from the
-    browser counts in Panel's busy bookkeeping (for its loading indicators: a server-wide
-    counter, a clean-up timer and ``state.busy``'s watchers), which no page here shows.
-
-    Internal: ``panel.reactive.Reactive._busy__ignore`` (a class attribute that
-    ``Reactive._process_events`` reads), set to every parameter of ``cls``. Only the attribute
-    is checked here, at the import of a component that uses it; :func:`check` reads the
-    method's source too (which is kept out of every server's start). Patch ``not_busy``: where
-    it does not apply, the class keeps Panel's own value.
-    """
-    if patch_enabled("not_busy"):
-        _busy_ignore_attr(read_source=False)
-        cls._busy__ignore = list(cls.param)
-    return cls
-
-
-def _busy_ignore_attr(read_source: bool = True) -> None:
-    import inspect
-
-    from panel.reactive import Reactive
-
-    if not isinstance(getattr(Reactive, "_busy__ignore", None), list) or (
-            read_source and "self._busy__ignore" not in inspect.getsource(Reactive._process_events)):
-        raise InternalsChanged("panel.reactive.Reactive._busy__ignore is gone")
 
 
 def connected_from_the_pull() -> None:
@@ -250,8 +181,7 @@ def check() -> None:
     from panel.io import document as panel_document
     from panel.io.state import state
 
-    for cls, attr in ((BaseServer, "_http"), (ServerSession, "_subscribed_connections"),
-                      (ServerConnection, "_socket")):
+    for cls, attr in ((BaseServer, "_http"),):
         if f"self.{attr} =" not in inspect.getsource(cls.__init__):
             raise InternalsChanged(f"{cls.__module__}.{cls.__name__}.__init__ no longer sets {attr}")
     if not callable(getattr(ServerConnection, "error", None)):
@@ -266,4 +196,3 @@ def check() -> None:
         if not hasattr(panel_document, attr):
             raise InternalsChanged(f"panel.io.document.{attr} is gone")
     _queued_writes()
-    _busy_ignore_attr()
