@@ -275,9 +275,17 @@ def measure(browser, url: str, moves: int, label: str) -> dict:
     return out
 
 
+#: A patch is kept when it buys this much (and more than the control differs by chance).
+WORTH = 0.10
+#: The control row: the same server again, every patch on (the run's noise).
+CONTROL = "(none: the same server again)"
+
+
 def bokehjs_table(ns) -> int:
     """Print, for every BokehJS patch, the page's CPU per move (main-thread task time),
-    change-to-painted p95 and a tab opened again (p95) with and without it, in one run."""
+    change-to-painted p95 and a tab opened again (p95) with and without it, in one run, and a
+    control row (the same server again) whose differences are the run's noise: a patch is kept
+    when it buys at least :data:`WORTH` and more than that noise."""
     from playwright.sync_api import sync_playwright
 
     sys.path.insert(0, str(ROOT))
@@ -287,23 +295,32 @@ def bokehjs_table(ns) -> int:
     got = {}
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
-        for off in (None, *BOKEHJS_PATCHES):
-            env = {"INSCORE_INTERNALS_OFF": off} if off else None
+        for off in (None, CONTROL, *BOKEHJS_PATCHES):
+            env = {"INSCORE_INTERNALS_OFF": off} if off and off != CONTROL else None
             with ServerProcess(repo=ns.repo, env=env, metrics=False, prepared=None,
                                startup_timeout=120) as server:
                 base = f"http://localhost:{server.port}/"
                 measure(browser, base, 2, "(warm-up)")
-                lab = measure(browser, base, ns.moves, f"lab, without {off}" if off else "lab, every patch")
+                label = ("lab, every patch" if off is None else "lab, every patch again" if off == CONTROL
+                         else f"lab, without {off}")
+                lab = measure(browser, base, ns.moves, label)
                 got[off] = (lab["cpu_ms"], lab["paint_p95"], tab_switches(browser, base, max(1, ns.tabs))[1])
         browser.close()
     w = got[None]
+
+    def gain(wo):
+        return max((b - a) / b for a, b in zip(w, wo, strict=True) if b > 0)
+
+    noise = max(abs((b - a) / b) for a, b in zip(w, got[CONTROL], strict=True) if b > 0)
+    bar = max(WORTH, noise)
     print("\n| BokehJS patch (with / without) | page CPU per move | change-to-painted p95 "
-          "| tab opened again p95 | buys |\n|---|---|---|---|---|")
-    for off in BOKEHJS_PATCHES:
+          "| tab opened again p95 | buys | verdict |\n|---|---|---|---|---|---|")
+    for off in (CONTROL, *BOKEHJS_PATCHES):
         wo = got[off]
-        gain = max((b - a) / b for a, b in zip(w, wo, strict=True) if b > 0)
+        verdict = ("the noise of this run" if off == CONTROL else "keep" if gain(wo) >= bar
+                   else f"drop (< {100 * bar:.0f} %)")
         print(f"| {off} | {w[0]:.0f} / {wo[0]:.0f} ms | {w[1]:.0f} / {wo[1]:.0f} ms "
-              f"| {w[2]:.0f} / {wo[2]:.0f} ms | {100 * gain:.0f} % |")
+              f"| {w[2]:.0f} / {wo[2]:.0f} ms | {100 * gain(wo):.0f} % | {verdict} |")
     print(speed_line())
     return 0
 

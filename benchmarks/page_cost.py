@@ -30,10 +30,13 @@ sessions never stop moving sliders is never idle, so it prepares no page).
 ``all`` for every server-side patch that changes the server's cost) measures what each patch
 buys, in the same run: after the (last) checkout's own server, one server of it per patch with that patch
 switched off (``INSCORE_INTERNALS_OFF``), each measured as the first: server CPU per page opened
-alone, time-to-document p95 of a burst of the first ``--pages`` size, and the open sessions'
-change-to-data p95 at rest (before the burst) and during it. A patch that buys less than 10 %
-on every one of them is marked so. ``--write-results`` rewrites this benchmark's section of
-``benchmarks/RESULTS.md`` with the bursts and the patch table.
+alone (the median of 15 pages opened one after the other), time-to-document p95 of a burst of
+the first ``--pages`` size, and the open sessions' change-to-data p95 at rest (before the burst)
+and during it (a handful of changes: shown, not counted). A control server, the checkout again
+with nothing switched off, gives the run's noise: a patch that buys less than 10 %, or less
+than the control differs by chance, on every counted figure is marked so. ``--write-results``
+rewrites this benchmark's section of ``benchmarks/RESULTS.md`` with the bursts and the patch
+table.
 
 The target (a 2-core server): p95 <= 5 s with 0 errors, ``/liveness`` <= 1 s,
 open sessions' change-to-data p95 <= 500 ms. ``--check`` makes the exit code 1 when the last
@@ -47,6 +50,7 @@ import asyncio
 import datetime
 import json
 import random
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -59,6 +63,7 @@ from support.client import BokehClient, run
 from support.server import ServerProcess, http_get, worker_processes
 
 from benchmarks.load import (
+    MOVES,
     LivenessProbe,
     StudentLog,
     figures,
@@ -75,10 +80,14 @@ RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 SECTION = "## Page cost, bursts and what each patch buys (benchmarks/page_cost.py)"
 #: The server-side patches whose effect is on the server's cost (the others fix a lost change or
 #: keep a traceback from the browser: kept for that, not for a figure).
-COST_PATCHES = ("prepared_pages", "json_ahead", "css_once", "set_values_only", "set_references_only",
-                "class_answers", "frozen_models", "not_busy", "nodelay")
+COST_PATCHES = ("prepared_pages", "json_ahead", "css_once", "set_values_only", "class_answers")
 #: A patch that buys less than this (relative, on every figure) is dropped.
 WORTH = 0.10
+#: Pages opened one at a time for the page CPU alone (its median).
+ALONE_PAGES = 15
+#: The name of the control row: the checkout's server again, nothing switched off. Its
+#: differences from the first are the run's noise; a patch must buy more than that too.
+CONTROL = "(none: the same server again)"
 
 
 def _prepared(server: ServerProcess) -> list[dict]:
@@ -123,13 +132,14 @@ async def _measure(server: ServerProcess, sizes: list[int], n_open: int, timeout
     for _ in range(2):  # warm-up: the first pages pay for imports and caches
         async with BokehClient(url, timeout=60) as c:
             await c.pull()
-    cpu_alone = 0.0
-    for _ in range(3):  # one page at a time: what a page costs the server when alone, from its
-        await _at_rest(server)  # GET to its pull (not the page prepared again afterwards)
-        cpu0 = server_cpu_seconds(pid)
-        async with BokehClient(url, timeout=60) as c:
-            await c.pull()
-        cpu_alone += (server_cpu_seconds(pid) - cpu0) / 3
+    await _at_rest(server)
+    alone = []
+    for _ in range(ALONE_PAGES):  # one page at a time: what a page costs the server when alone,
+        cpu0 = server_cpu_seconds(pid)  # from its GET to its pull (one after the other, well
+        async with BokehClient(url, timeout=60) as c:  # within the pool's quiet time: no page is
+            await c.pull()  # prepared again meanwhile)
+        alone.append(server_cpu_seconds(pid) - cpu0)
+    cpu_alone = statistics.median(alone)
     open_log = StudentLog()
     opened = [await open_student(url, open_log) for _ in range(n_open)]
     stop, moving = asyncio.Event(), asyncio.Event()
@@ -241,11 +251,13 @@ def _p95(xs) -> float:
     return percentile(xs, 95) if xs else float("nan")
 
 
-#: The figures of a patch's with/without: (label, value of a result, unit scale, unit).
-FIGURES = (("page CPU alone", lambda r: r["cpu_alone"], 1e3, "ms"),
-           ("open p95", lambda r: _p95(r["burst"].times) if r["burst"] else float("nan"), 1.0, "s"),
-           ("change p95 at rest", lambda r: _p95(r["change_at_rest"]), 1e3, "ms"),
-           ("change p95 in the burst", lambda r: _p95(r["change"]), 1e3, "ms"))
+#: The figures of a patch's with/without: (label, value of a result, unit scale, unit, whether
+#: it counts in the verdict). The changes under way during a burst are a handful: shown, not
+#: counted.
+FIGURES = (("page CPU alone", lambda r: r["cpu_alone"], 1e3, "ms", True),
+           ("open p95", lambda r: _p95(r["burst"].times) if r["burst"] else float("nan"), 1.0, "s", True),
+           ("change p95 at rest", lambda r: _p95(r["change_at_rest"]), 1e3, "ms", True),
+           ("change p95 in the burst", lambda r: _p95(r["change"]), 1e3, "ms", False))
 
 
 def _figures(base: dict) -> tuple:
@@ -253,32 +265,120 @@ def _figures(base: dict) -> tuple:
     return tuple(f for f in FIGURES if f[1](base) == f[1](base))  # (not NaN)
 
 
+def _gains(base: dict, r: dict) -> list[float]:
+    """The relative gain of each counted figure of ``base`` over ``r`` (positive: base is less)."""
+    out = []
+    for _label, get, _scale, _unit, counted in _figures(base):
+        w, wo = get(base), get(r)
+        if counted and wo == wo and w == w and wo > 0:  # (not NaN)
+            out.append((wo - w) / wo)
+    return out
+
+
 def patch_rows(base: dict, without: dict[str, dict]) -> list[list[str]]:
     """A row per patch: each figure with / without it, what it buys (the largest relative gain
-    of the figures) and whether that is worth keeping (:data:`WORTH`)."""
+    of the counted figures) and whether that is worth keeping: at least :data:`WORTH`, and more
+    than the control row (:data:`CONTROL`, when measured) differs from the same server by chance
+    on any counted figure."""
+    control = without.get(CONTROL)
+    noise = max((abs(g) for g in _gains(base, control)), default=0.0) if control is not None else 0.0
+    bar = max(WORTH, noise)
     rows = []
     for name, r in without.items():
-        cells, gains = [name], []
-        for _label, get, scale, unit in _figures(base):
+        cells, gains = [name], _gains(base, r)
+        for _label, get, scale, unit, _counted in _figures(base):
             w, wo = get(base), get(r)
             digits = 2 if unit == "s" else 0
             cells.append(f"{w * scale:.{digits}f} / {wo * scale:.{digits}f} {unit}")
-            if wo == wo and w == w and wo > 0:  # (not NaN)
-                gains.append((wo - w) / wo)
         errors = (len(r["burst"].errors) if r["burst"] else 0) + len(r["open_errors"])
         best = max(gains) if gains else float("nan")
-        cells += [f"{100 * best:.0f} %", "keep" if best >= WORTH else "drop (< 10 %)",
-                  f"{errors}" if errors else "0"]
+        verdict = ("the noise of this run" if name == CONTROL else
+                   "keep" if best >= bar else f"drop (< {100 * bar:.0f} %)")
+        cells += [f"{100 * best:.0f} %", verdict, f"{errors}" if errors else "0"]
         rows.append(cells)
     return rows
 
 
 def patch_table(base: dict, without: dict[str, dict], pages: int) -> list[str]:
     labels = [label + (f" ({pages})" if "open" in label or "burst" in label else "")
-              for label, *_ in _figures(base)]
+              + ("" if counted else " (not counted)") for label, *_, counted in _figures(base)]
     head = ["patch (with / without)", *labels, "buys", "verdict", "errors without"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     lines += ["| " + " | ".join(r) + " |" for r in patch_rows(base, without)]
+    return lines
+
+
+async def _pairs_measure(servers: dict[str, ServerProcess], pairs: int, timeout: float) -> dict[str, dict]:
+    """Interleaved: ``pairs`` rounds of one page on every server in turn (its server CPU), then
+    ``2 * pairs`` rounds of one slider change on every server in turn (change-to-data), the
+    order rotated each round, so the machine's drift is shared by all. Per server: the median
+    page CPU and the change-to-data p50/p95."""
+    names = list(servers)
+    for s in servers.values():  # warm-up: imports, caches, the first run's kernels
+        for _ in range(2):
+            async with BokehClient(s.url, timeout=120) as c:
+                await c.pull()
+    cpu: dict[str, list[float]] = {n: [] for n in names}
+    for k in range(pairs):
+        for n in names[k % len(names):] + names[:k % len(names)]:
+            s = servers[n]
+            cpu0 = server_cpu_seconds(s.proc.pid)
+            async with BokehClient(s.url, timeout=120) as c:
+                await c.pull()
+            cpu[n].append(server_cpu_seconds(s.proc.pid) - cpu0)
+    clients = {n: await BokehClient(s.url, timeout=120).connect() for n, s in servers.items()}
+    for c in clients.values():
+        await c.pull()
+    change: dict[str, list[float]] = {n: [] for n in names}
+    rng = random.Random(5)
+    for k in range(2 * pairs):
+        name = sorted(MOVES)[k % len(MOVES)]
+        lo, hi = MOVES[name]
+        value = 10.0 ** round(rng.uniform(lo, hi), 3)
+        for n in names[k % len(names):] + names[:k % len(names)]:
+            await asyncio.sleep(0.3)
+            change[n].append(await clients[n].change_and_wait_data(name, value, timeout=timeout))
+    for c in clients.values():
+        await c.close()
+    return {n: {"cpu": statistics.median(cpu[n]), "change_p50": percentile(change[n], 50),
+                "change_p95": percentile(change[n], 95)} for n in names}
+
+
+def pairs_table(patches: list[str], pairs: int, args: list[str], repo, timeout: float) -> list[str]:
+    """Serve this checkout with every patch, again (the control) and once per patch switched
+    off, all at once and pages built in their request (``--prepared-pages 0``); measure them
+    interleaved (:func:`_pairs_measure`) and return the table."""
+    import contextlib
+
+    names = ["every patch", CONTROL, *patches]
+    with contextlib.ExitStack() as stack:
+        servers = {}
+        for n in names:
+            env = {"INSCORE_INTERNALS_OFF": n} if n in patches else None
+            servers[n] = stack.enter_context(ServerProcess(*args, "--num-procs", "1", "--prepared-pages", "0",
+                                                           repo=repo, env=env, startup_timeout=300,
+                                                           prepared=None))
+        got = run(_pairs_measure(servers, pairs, timeout), timeout=600 + 60 * pairs * len(names))
+    base = got["every patch"]
+    figs = (("page CPU (median)", "cpu", 1e3, "ms"), ("change p50", "change_p50", 1e3, "ms"),
+            ("change p95", "change_p95", 1e3, "ms"))
+
+    def gains(r):
+        return [(r[k] - base[k]) / r[k] for _l, k, _s, _u in figs[:2] if r[k] > 0]  # (p95: shown)
+
+    noise = max(abs(g) for g in gains(got[CONTROL]))
+    bar = max(WORTH, noise)
+    head = ["patch (with / without)", *(f[0] for f in figs[:2]), "change p95 (not counted)", "buys",
+            "verdict"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for n in names[1:]:
+        r = got[n]
+        best = max(gains(r))
+        verdict = ("the noise of this run" if n == CONTROL else "keep" if best >= bar
+                   else f"drop (< {100 * bar:.0f} %)")
+        cells = [n, *(f"{base[k] * sc:.0f} / {r[k] * sc:.0f} {u}" for _l, k, sc, u in figs),
+                 f"{100 * best:.0f} %", verdict]
+        lines.append("| " + " | ".join(cells) + " |")
     return lines
 
 
@@ -318,6 +418,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--patches", type=_patches, default=[], metavar="NAMES|all",
                    help="also serve this checkout once per patch, with it switched off "
                         "(INSCORE_INTERNALS_OFF)")
+    p.add_argument("--pair-patches", type=_patches, default=[], metavar="NAMES|all",
+                   help="also measure these patches interleaved: one server each with it switched off, "
+                        "the checkout twice, all at once, pages built in their request")
+    p.add_argument("--pairs", type=int, default=12, metavar="N",
+                   help="rounds of the interleaved measure (default 12: 12 pages and 24 changes a server)")
     p.add_argument("--write-results", action="store_true",
                    help=f"rewrite this benchmark's section of {RESULTS}")
     p.add_argument("--check", action="store_true", help="exit 1 if the last checkout misses the target")
@@ -352,17 +457,22 @@ def main(argv: list[str] | None = None) -> int:
         base = results[0]
         print("\n".join(_report(f"this checkout, every patch, for the table ({_took:.0f} s)", base,
                                  base["pages"])), flush=True)
-    for patch in a.patches:
-        results, log, took = _serve(a.args.split(), runs[-1][0], {"INSCORE_INTERNALS_OFF": patch},
-                                    [patch_pages] if patch_pages else [], a)
+    for patch in [CONTROL, *a.patches] if a.patches else ():
+        env = None if patch == CONTROL else {"INSCORE_INTERNALS_OFF": patch}
+        results, log, took = _serve(a.args.split(), runs[-1][0], env, [patch_pages] if patch_pages else [], a)
         without[patch] = r = results[0]
-        block = _report(f"this checkout without patch {patch} ({took:.0f} s)", r, r["pages"])
+        what = "again, every patch (the control)" if patch == CONTROL else f"without patch {patch}"
+        block = _report(f"this checkout {what} ({took:.0f} s)", r, r["pages"])
         print("\n".join(block), flush=True)
     table = patch_table(base, without, patch_pages) if without and base is not None else []
     if len(runs) > 1 or table:
         print("\n" + "\n".join(lines))
     if table:
         print("\n" + "\n".join(table))
+    pair_table = (pairs_table(a.pair_patches, a.pairs, a.args.split(), runs[-1][0], a.timeout)
+                  if a.pair_patches else [])
+    if pair_table:
+        print("\n" + "\n".join(pair_table))
     end = speed_line()
     print(end)
     if a.write_results:
@@ -385,8 +495,18 @@ def main(argv: list[str] | None = None) -> int:
         if table:
             head += ["", "Each patch switched off alone (`INSCORE_INTERNALS_OFF`, one server each)"
                      + (f", a burst of {patch_pages}" if patch_pages else ", no burst") + "; "
-                     "\"buys\": the largest relative gain of its figures; a patch is kept when it "
-                     "buys 10 % or more.", "", *table]
+                     "\"buys\": the largest relative gain of its counted figures; a patch is kept "
+                     "when it buys 10 % or more and more than the control row (the same server "
+                     "again) differs by chance.", "", *table]
+        if pair_table:
+            head += ["", f"Interleaved, pages built in their request (`--pair-patches "
+                     f"{','.join(a.pair_patches)} --pairs {a.pairs}`): the checkout with every patch, "
+                     "again (the control) and once per patch switched off, all served at once with "
+                     "`--num-procs 1 --prepared-pages 0`; round after round one page on each in turn "
+                     f"({a.pairs} each, its server CPU), then one slider change on each in turn "
+                     f"({2 * a.pairs} each), so the machine's drift is shared. \"buys\": the larger "
+                     "relative gain of page CPU and change p50; kept at 10 % or more and more than the "
+                     "control differs.", "", *pair_table]
         write_results(head)
         print(f"wrote {RESULTS}")
     if a.check and last is not None and not meets_target(last, last["pages"]):
