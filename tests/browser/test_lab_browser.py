@@ -64,6 +64,20 @@ def _answer(q_box, q: L.Question, answer) -> None:
         q_box.locator("button.primary").click()
 
 
+#: The page tops of the figures drawn (px from the top of the page).
+FIGURE_TOPS_JS = """() => { const out = [];
+  const walk = (v) => {
+    const m = v.model;
+    if (m && Array.isArray(m.renderers) && m.x_range !== undefined && v.el.isConnected) {
+      const b = v.el.getBoundingClientRect();
+      if (b.width > 0) out.push(b.top + window.scrollY);
+    }
+    if (typeof v.children === 'function') for (const c of v.children()) walk(c);
+  };
+  for (const r of Bokeh.index.roots) walk(r);
+  return out; }"""
+
+
 def _wrong_number(q: L.Question, expected: float) -> float:
     return expected * (1 + 5 * q.tolerance) + (5 * q.tolerance if q.tolerance_kind == "absolute" else 1.0)
 
@@ -168,5 +182,38 @@ def test_a_student_walks_the_whole_lab(browser, server_url, artifacts, tmp_path)
         assert axe_problems(page, "Lab", shown) == []  # every figure has its text alternative too
         assert net.blocked == [] and page.errors == []
         assert view.evaluate("() => performance.getEntriesByType('resource').length") == 0
+    finally:
+        net.close()
+
+
+def test_on_a_phone_the_lab_step_comes_first_and_axe_finds_nothing_serious(browser, server_url):
+    """At 390 x 844: the step's title, text and figures come before its controls, the sidebar's
+    controls are one closed section, the figures are full width, and axe-core finds no serious or
+    critical violation on the tab (every figure with its text alternative)."""
+    net = Offline(browser, viewport={"width": 390, "height": 844})
+    try:
+        page = net.open(server_url)
+        pg = page.pg
+        page.tab("Lab")
+        step = LAB.step("task3")  # figures and controls of its own
+        pg.locator(".lab-steps button").nth(LAB.steps.index(step)).click()
+        title = pg.get_by_text(f"Step 3 of {len(LAB.steps)}: {step.title}")
+        title.wait_for()
+        for _ in range(50):
+            shown = [p for p in pg.evaluate(PLOTS_JS) if p["width"] > 0]
+            if len(shown) == len(step.figures):
+                break
+            pg.wait_for_timeout(200)
+        assert len(shown) == len(step.figures), shown
+        tops = pg.evaluate(FIGURE_TOPS_JS)
+        controls = pg.get_by_role("heading", name="This step's controls")
+        top = lambda loc: loc.evaluate("e => e.getBoundingClientRect().top + window.scrollY")  # noqa: E731
+        assert top(title) < min(tops) < top(controls), (top(title), tops, top(controls))
+        assert all(p["width"] >= 0.85 * 390 - 40 for p in shown), shown  # full width
+        sidebar = pg.locator("details", has_text="All controls").first
+        assert sidebar.count() == 1 and sidebar.get_attribute("open") is None
+        pg.add_script_tag(content=axe_source())
+        assert axe_problems(page, "Lab (390 px)", shown) == []
+        assert net.blocked == [] and page.errors == []
     finally:
         net.close()
