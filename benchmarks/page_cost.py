@@ -265,6 +265,18 @@ def _figures(base: dict) -> tuple:
     return tuple(f for f in FIGURES if f[1](base) == f[1](base))  # (not NaN)
 
 
+def _not_applied(patch: str) -> str:
+    """"not applied on ..." for a patch not verified on the installed versions (its server and
+    the checkout's run the same code: its row is one more control), else ""."""
+    from importlib.metadata import version
+
+    from app.server.internals import CHECKED_AGAINST, verified
+
+    if patch == CONTROL or verified(patch):
+        return ""
+    return "not applied on " + ", ".join(f"{lib} {version(lib)}" for lib in CHECKED_AGAINST[patch])
+
+
 def _gains(base: dict, r: dict) -> list[float]:
     """The relative gain of each counted figure of ``base`` over ``r`` (positive: base is less)."""
     out = []
@@ -292,8 +304,8 @@ def patch_rows(base: dict, without: dict[str, dict]) -> list[list[str]]:
             cells.append(f"{w * scale:.{digits}f} / {wo * scale:.{digits}f} {unit}")
         errors = (len(r["burst"].errors) if r["burst"] else 0) + len(r["open_errors"])
         best = max(gains) if gains else float("nan")
-        verdict = ("the noise of this run" if name == CONTROL else
-                   "keep" if best >= bar else f"drop (< {100 * bar:.0f} %)")
+        verdict = ("the noise of this run" if name == CONTROL else _not_applied(name) or
+                   ("keep" if best >= bar else f"drop (< {100 * bar:.0f} %)"))
         cells += [f"{100 * best:.0f} %", verdict, f"{errors}" if errors else "0"]
         rows.append(cells)
     return rows
@@ -374,8 +386,8 @@ def pairs_table(patches: list[str], pairs: int, args: list[str], repo, timeout: 
     for n in names[1:]:
         r = got[n]
         best = max(gains(r))
-        verdict = ("the noise of this run" if n == CONTROL else "keep" if best >= bar
-                   else f"drop (< {100 * bar:.0f} %)")
+        verdict = ("the noise of this run" if n == CONTROL else _not_applied(n) or "keep" if best >= bar
+                   else _not_applied(n) or f"drop (< {100 * bar:.0f} %)")
         cells = [n, *(f"{base[k] * sc:.0f} / {r[k] * sc:.0f} {u}" for _l, k, sc, u in figs),
                  f"{100 * best:.0f} %", verdict]
         lines.append("| " + " | ".join(cells) + " |")

@@ -3,7 +3,8 @@
 At every size: no horizontal scrolling, every tab header inside the screen's width (they wrap
 into rows, no sideways strip; on a touch screen each at least 24 px high), every tab draws its
 figures with data, and each figure is readable (on a tablet or phone: full width, one per row).
-Screenshots of every tab at every size go to ``artifacts/`` (look at them). The page may reach
+A screenshot of the first tab at every size, and of any tab found wrong, goes to
+``artifacts/`` (look at them; ``scripts/screenshots.py`` takes every tab). The page may reach
 nothing but the server. On the laptop (1440x900), every tab is also checked by axe-core
 (WCAG 2.1 AA: no serious or critical violation, and every figure has its text alternative;
 :func:`offline.axe_problems`): one walk through the tabs serves both checks.
@@ -109,13 +110,16 @@ def test_every_tab_fits_the_screen_and_is_filled(browser, server_url, artifacts,
         for i, title in enumerate(titles):
             plots = open_tab(page, title)  # (a tab of equations: once they are typeset)
             math = typeset(page) if title in MATH_TABS else 0
-            page.pg.screenshot(path=str(artifacts / f"viewport_{device}_{w}x{h}_tab{i}.png"), full_page=True)
+            found = len(problems)
             scroll = page.pg.evaluate("() => document.documentElement.scrollWidth")
             if scroll > inner:
                 problems.append(f"{title}: the page is {scroll} px wide on a {inner} px viewport")
             problems += _problems(title, plots, w, wide=not mobile, math=math)
             if axe:
                 problems += axe_problems(page, title, plots)
+            if i == 0 or len(problems) > found:  # the first tab to look at, and any tab found wrong
+                page.pg.screenshot(path=str(artifacts / f"viewport_{device}_{w}x{h}_tab{i}.png"),
+                                   full_page=True)
         print("\n".join([f"{device} {w}x{h}:", *problems]))
         assert net.blocked == [], f"requests to other hosts: {net.blocked}"
         assert problems == []
