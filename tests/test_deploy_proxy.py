@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import http.client
 import urllib.parse
-from http.cookies import SimpleCookie
 
 import pytest
 from support.client import BokehClient, run
-from support.server import ONE_PROCESS, ServerProcess
+from support.server import ONE_PROCESS, ServerProcess, form_request
 
 PASSWORD = "lab2-class"
 SECRET = "s3cret-for-tests-only-0123456789abcdef"
@@ -32,16 +31,8 @@ def request(server: ServerProcess, method: str, path: str, headers: dict | None 
     """One request from ``source`` (a loopback address): (status, headers, body); no redirect followed."""
     conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=30, source_address=(source, 0))
     try:
-        data = urllib.parse.urlencode(body).encode() if body is not None else None
-        hdrs = dict(headers or {})
-        if data is not None:
-            hdrs["Content-Type"] = "application/x-www-form-urlencoded"
-        conn.request(method, path, body=data, headers=hdrs)
-        r = conn.getresponse()
-        cookies = SimpleCookie()
-        for value in r.headers.get_all("Set-Cookie") or []:
-            cookies.load(value)
-        return r.status, {"location": r.headers.get("Location", ""), "cookies": cookies}, r.read()
+        status, location, cookies, data = form_request(conn, method, path, headers, body)
+        return status, {"location": location, "cookies": cookies}, data
     finally:
         conn.close()
 

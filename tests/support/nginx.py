@@ -28,13 +28,12 @@ import subprocess
 import time
 import urllib.parse
 from dataclasses import dataclass
-from http.cookies import SimpleCookie
 from pathlib import Path
 
 import websockets
 
 from support.client import BokehClient, ProtocolError, page_token
-from support.server import ROOT
+from support.server import ROOT, form_request
 
 __all__ = ["NGINX_HINT", "AccessLine", "NginxProcess", "TlsClient", "find_nginx", "https_request",
            "render_config", "self_signed"]
@@ -193,21 +192,13 @@ def https_request(base_url: str, context: ssl.SSLContext, method: str, path: str
     conn = http.client.HTTPSConnection(u.hostname, u.port, context=context, timeout=timeout)
     try:
         headers = {"Cookie": "; ".join(f"{k}={v}" for k, v in cookies.items())} if cookies else {}
-        body = None
-        if form is not None:
-            body = urllib.parse.urlencode(form).encode()
-            headers["Content-Type"] = "application/x-www-form-urlencoded"
-        conn.request(method, path, body=body, headers=headers)
-        r = conn.getresponse()
-        jar = SimpleCookie()
-        for value in r.headers.get_all("Set-Cookie") or []:
-            jar.load(value)
+        status, location, jar, body = form_request(conn, method, path, headers, form)
         for name, morsel in jar.items():
             if morsel.value:
                 cookies[name] = morsel.value
             else:
                 cookies.pop(name, None)
-        return r.status, r.headers.get("Location", ""), r.read()
+        return status, location, body
     finally:
         conn.close()
 

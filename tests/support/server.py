@@ -23,6 +23,7 @@ import urllib.parse
 import urllib.request
 import uuid
 from collections.abc import Sequence
+from http.cookies import SimpleCookie
 from pathlib import Path
 
 __all__ = ["INSCORE", "NO_PAGES_AHEAD", "ONE_PROCESS", "ROOT", "ServerProcess", "connection_holder",
@@ -52,6 +53,23 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def form_request(conn, method: str, path: str, headers: dict | None = None,
+                 form: dict | None = None) -> tuple[int, str, SimpleCookie, bytes]:
+    """One request on ``conn`` (an ``http.client`` connection), ``form`` sent url-encoded; no
+    redirect followed: (status, Location, the answer's Set-Cookie, body)."""
+    hdrs = dict(headers or {})
+    body = None
+    if form is not None:
+        body = urllib.parse.urlencode(form).encode()
+        hdrs["Content-Type"] = "application/x-www-form-urlencoded"
+    conn.request(method, path, body=body, headers=hdrs)
+    r = conn.getresponse()
+    jar = SimpleCookie()
+    for value in r.headers.get_all("Set-Cookie") or []:
+        jar.load(value)
+    return r.status, r.headers.get("Location", ""), jar, r.read()
 
 
 def http_get(url: str, headers: dict | None = None, timeout: float = 10.0,
