@@ -22,14 +22,16 @@ figure models are made; then shown again in place) and off, until the page has p
 there), done when the move's patch is applied (a tab of equations is typeset then), with the
 targets of the mathematics and smoother views (the lab's p50 <= 150 ms, p95 <= 300 ms for the
 tab open). ``--bokehjs``: only what each patch of ``app/server/internals/bokehjs.js`` buys, in one
-run: the lab's moves (the page's main-thread CPU per move, change-to-painted p95) and a round of
-tabs opened again (``--tabs``, default 1), with every patch and with each switched off
-(``INSCORE_INTERNALS_OFF``), one server each.
+run, one server and one browser: pages with every patch, with every patch again (the control)
+and without each patch (the page's ``window.inscoreApply`` rewritten in the browser) take turns
+for ``--rounds`` rounds; each page's main-thread CPU is timed in the lab's moves, each tab
+opened the first time and again, the smoother overlay switched on, and moves on the Model tab.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -277,50 +279,147 @@ def measure(browser, url: str, moves: int, label: str) -> dict:
 
 #: A patch is kept when it buys this much (and more than the control differs by chance).
 WORTH = 0.10
-#: The control row: the same server again, every patch on (the run's noise).
-CONTROL = "(none: the same server again)"
+#: The control row: every patch again, on pages of its own (the run's noise).
+CONTROL = "(none: every patch again)"
+
+#: What each page of ``--bokehjs`` does, each timed as the page's main-thread CPU (CDP
+#: ``TaskDuration``): the lab's T1 moves on the first tab (per move), each tab of figures opened
+#: the first time (per tab: its views built and laid out), then again twice (per tab), the
+#: smoother overlay switched on the first time (its renderers added to every figure of the tab),
+#: and T1 moves with the Model tab open (per move: its equations sent again).
+SCENES = ("T1 move", "tab opened first", "tab opened again", "overlay on", "T1 move, Model tab")
+
+
+def _task_clock(page):
+    """A function answering the page's main-thread task time so far, in ms."""
+    cdp = page.context.new_cdp_session(page)
+    cdp.send("Performance.enable")
+    return lambda: 1e3 * next(m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]
+                              if m["name"] == "TaskDuration")
+
+
+def _without(page, patch: str | None) -> None:
+    """Leave ``patch`` (``bokehjs.<name>``) out of the list the page's script sets
+    (``window.inscoreApply``): the same server and HTML, the patch not made."""
+    if patch is None:
+        return
+    name = json.dumps(patch.removeprefix("bokehjs."))
+    page.add_init_script(f"""{{
+  let names;
+  Object.defineProperty(window, "inscoreApply", {{configurable: true, get: () => names,
+                        set: (v) => {{ names = v.filter((n) => n !== {name}); }}}});
+}}""")
+
+
+def _one_page(browser, base: str, patch: str | None, moves: int, figures: list | None) -> dict:
+    """Open a dashboard page without ``patch`` (None: with every patch), do :data:`SCENES` with
+    the tabs of figures ``figures`` (indices; None: find them, a warm-up) and answer each scene's
+    CPU (ms, median per move or per tab), the T1 moves' painted p95 and the tabs."""
+    page = browser.new_page(viewport={"width": 1500, "height": 1000})
+    _without(page, patch)
+    page.goto(base)
+    page.evaluate(READY_JS)
+    made = page.evaluate("() => window.inscorePatched.length")
+    page.wait_for_timeout(500)
+    clock = _task_clock(page)
+    out: dict = {s: [] for s in SCENES}
+    paint = []
+    for v in np.linspace(0.3, 3.0, moves):
+        t = clock()
+        paint.append(page.evaluate(MOVE_JS, ["T1", round(float(v), 4)])[1])
+        out["T1 move"].append(clock() - t)
+        page.wait_for_timeout(100)
+    titles = page.evaluate(f"() => {TABS_MODEL}.tabs.map(t => t.title)")
+    if figures is None:  # (the warm-up page: find the tabs that show figures with data)
+        figures = []
+        for i in [*range(1, len(titles)), 0]:
+            if page.evaluate(TAB_JS, i) is not None:
+                figures.append(i)
+    else:
+        for i in figures:
+            t = clock()
+            if page.evaluate(TAB_JS, i) is None:
+                raise RuntimeError(f"the tab {titles[i]!r} showed no figure with data in 15 s")
+            out["tab opened first"].append(clock() - t)
+            page.wait_for_timeout(100)
+    for i in figures * 2:
+        t = clock()
+        page.evaluate(TAB_JS, i)
+        out["tab opened again"].append(clock() - t)
+        page.wait_for_timeout(100)
+    t = clock()
+    page.evaluate(TOGGLE_JS, True)
+    out["overlay on"].append(clock() - t)
+    page.evaluate(f"(i) => {{ {TABS_MODEL}.active = i; }}", titles.index("Model"))
+    page.wait_for_timeout(3000)  # the Model tab built and typeset (MathJax loaded)
+    page.evaluate(PATCH_MOVE_JS, ["T1", 0.35])
+    for v in np.linspace(0.3, 3.0, max(3, moves // 2)):
+        page.wait_for_timeout(100)
+        t = clock()
+        page.evaluate(PATCH_MOVE_JS, ["T1", round(float(v), 4)])
+        out["T1 move, Model tab"].append(clock() - t)
+    page.close()
+    got = {s: float(np.median(v)) if v else float("nan") for s, v in out.items()}
+    got["painted p95"] = float(np.percentile(paint, 95))
+    got["patches made"] = made
+    got["figures"] = figures
+    return got
 
 
 def bokehjs_table(ns) -> int:
-    """Print, for every BokehJS patch, the page's CPU per move (main-thread task time),
-    change-to-painted p95 and a tab opened again (p95) with and without it, in one run, and a
-    control row (the same server again) whose differences are the run's noise: a patch is kept
-    when it buys at least :data:`WORTH` and more than that noise."""
+    """Print, for every BokehJS patch, the page's main-thread CPU in each of :data:`SCENES` with
+    and without it, and the T1 moves' change-to-painted p95. One server and one browser: pages
+    with every patch, with every patch again (the control) and without each patch (the page's
+    ``window.inscoreApply`` rewritten in the browser) take turns, ``--rounds`` rounds, and the
+    figures are medians over the rounds. A patch is kept when it buys at least :data:`WORTH` of
+    one scene's CPU and more than the control differs from every patch in any scene (a patch's
+    share is its largest over the scenes, so the bar is the control's largest too)."""
     from playwright.sync_api import sync_playwright
 
     sys.path.insert(0, str(ROOT))
     from app.server.internals import BOKEHJS_PATCHES
 
     print(speed_line(), flush=True)
-    got = {}
-    with sync_playwright() as p:
+    variants = (None, CONTROL, *BOKEHJS_PATCHES)
+    rows: dict = {v: [] for v in variants}
+    with ServerProcess(repo=ns.repo, metrics=False, prepared=None, startup_timeout=120) as server, \
+            sync_playwright() as p:
+        base = f"http://localhost:{server.port}/"
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
-        for off in (None, CONTROL, *BOKEHJS_PATCHES):
-            env = {"INSCORE_INTERNALS_OFF": off} if off and off != CONTROL else None
-            with ServerProcess(repo=ns.repo, env=env, metrics=False, prepared=None,
-                               startup_timeout=120) as server:
-                base = f"http://localhost:{server.port}/"
-                measure(browser, base, 2, "(warm-up)")
-                label = ("lab, every patch" if off is None else "lab, every patch again" if off == CONTROL
-                         else f"lab, without {off}")
-                lab = measure(browser, base, ns.moves, label)
-                got[off] = (lab["cpu_ms"], lab["paint_p95"], tab_switches(browser, base, max(1, ns.tabs))[1])
+        figures = _one_page(browser, base, None, 2, None)["figures"]  # (warm-up: caches, tabs)
+        for r in range(ns.rounds):
+            order = variants[r % len(variants):] + variants[:r % len(variants)]
+            for v in order:
+                got = _one_page(browser, base, v if v in BOKEHJS_PATCHES else None, ns.moves, figures)
+                rows[v].append(got)
+                print(f"round {r + 1}: {v or 'every patch'}: " + ", ".join(
+                    f"{k} {got[k]:.0f} ms" for k in (*SCENES, "painted p95")), flush=True)
         browser.close()
-    w = got[None]
+    keys = (*SCENES, "painted p95")
+    med = {v: {k: float(np.median([g[k] for g in rows[v]])) for k in keys} for v in variants}
+    w = med[None]
+    made = {v: rows[v][0]["patches made"] for v in variants}
+    noise = {k: abs(w[k] - med[CONTROL][k]) / max(w[k], med[CONTROL][k]) for k in SCENES}
 
-    def gain(wo):
-        return max((b - a) / b for a, b in zip(w, wo, strict=True) if b > 0)
+    def buys(v):  # the scene where leaving the patch out costs most CPU, and that share
+        return max(((med[v][k] - w[k]) / med[v][k], k) for k in SCENES)
 
-    noise = max(abs((b - a) / b) for a, b in zip(w, got[CONTROL], strict=True) if b > 0)
-    bar = max(WORTH, noise)
-    print("\n| BokehJS patch (with / without) | page CPU per move | change-to-painted p95 "
-          "| tab opened again p95 | buys | verdict |\n|---|---|---|---|---|---|")
-    for off in (CONTROL, *BOKEHJS_PATCHES):
-        wo = got[off]
-        verdict = ("the noise of this run" if off == CONTROL else "keep" if gain(wo) >= bar
-                   else f"drop (< {100 * bar:.0f} %)")
-        print(f"| {off} | {w[0]:.0f} / {wo[0]:.0f} ms | {w[1]:.0f} / {wo[1]:.0f} ms "
-              f"| {w[2]:.0f} / {wo[2]:.0f} ms | {100 * gain(wo):.0f} % | {verdict} |")
+    print(f"\nmedians of {ns.rounds} rounds; each cell: main-thread CPU with every patch / without "
+          f"this one (ms); patches made on the pages: every patch {made[None]}, without one "
+          f"{min(made[v] for v in BOKEHJS_PATCHES)}")
+    print("\n| BokehJS patch (with / without) | " + " | ".join(
+        f"{k} (ms)" if k in SCENES else "T1 move painted p95 (ms)" for k in keys)
+        + " | buys | verdict |\n|---|" + "---|" * (len(keys) + 2))
+    for v in (CONTROL, *BOKEHJS_PATCHES):
+        cells = " | ".join(f"{w[k]:.0f} / {med[v][k]:.0f}" for k in keys)
+        if v == CONTROL:
+            worst = max(SCENES, key=noise.get)
+            print(f"| {v} | {cells} | {100 * noise[worst]:.0f} % ({worst}) | the noise of this run |")
+            continue
+        share, scene = buys(v)
+        bar = max(WORTH, *noise.values())
+        verdict = "keep" if share >= bar else f"drop (< {100 * bar:.0f} %)"
+        print(f"| {v} | {cells} | {100 * share:.0f} % ({scene}) | {verdict} |")
     print(speed_line())
     return 0
 
@@ -337,8 +436,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repo", type=Path, default=None,
                     help="serve another checkout (e.g. a git worktree of an older commit) for before/after")
     ap.add_argument("--bokehjs", action="store_true",
-                    help="only what each BokehJS patch buys: the lab's moves and a tab round, with every "
-                         "patch and with each switched off (INSCORE_INTERNALS_OFF), one server each")
+                    help="only what each BokehJS patch buys: pages with every patch, again (control), and "
+                         "without each one take turns in one browser; main-thread CPU per scene")
+    ap.add_argument("--rounds", type=int, default=4, help="--bokehjs: rounds of pages (default 4)")
     ns = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
@@ -383,4 +483,6 @@ def main(argv=None) -> int:
 if __name__ == "__main__":
     from results import main_writing_results  # benchmarks/results.py: --write-results
 
-    sys.exit(main_writing_results(main, 'Slider to screen latency (benchmarks/dashboard_latency.py)'))
+    section = ("What each BokehJS patch buys (benchmarks/dashboard_latency.py --bokehjs)"
+               if "--bokehjs" in sys.argv else "Slider to screen latency (benchmarks/dashboard_latency.py)")
+    sys.exit(main_writing_results(main, section))

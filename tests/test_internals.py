@@ -305,7 +305,7 @@ def test_the_page_template_carries_the_bokehjs_patches_after_bokeh():
     from app.page.layout import PAGE_TEMPLATE
 
     script = internals.bokehjs_patches()
-    assert script.startswith("<script>") and "LegendView" in script and "InlineStyleSheet" in script
+    assert script.startswith("<script>") and "PlotView" in script and "InlineStyleSheet" in script
     assert script in PAGE_TEMPLATE
     assert PAGE_TEMPLATE.index("{% block postamble %}") < PAGE_TEMPLATE.index(script)
 
@@ -431,7 +431,7 @@ def test_serializing_set_values_only_gives_bokehs_result_for_every_model_of_a_pa
 
 
 def test_no_stylesheet_of_the_page_sets_a_bokeh_visual_css_variable():
-    """``app/server/internals/bokehjs.js`` (4) answers every visual's CSS variable
+    """``app/server/internals/bokehjs.js`` (3) answers every visual's CSS variable
     (``--bk-<prefix><name>``, e.g. ``--bk-major-label-text-color``) with "not set" without
     asking the browser: that is right only while no stylesheet the page can load defines a
     ``--bk-`` variable: Bokeh's and Panel's static files and everything in ``app/``."""

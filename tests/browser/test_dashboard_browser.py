@@ -149,7 +149,7 @@ def test_layout_fits_the_screen(open_page, artifacts, size):
 
 
 #: The legend of the figure with the ``src_est_x`` source: its entries' elements and state.
-LEGEND_JS = """(act) => {
+LEGEND_JS = """() => {
   const css = Bokeh.require("styles/legend.css");
   const find = (view) => {
     if (view.model.type === "Legend" && view.model.items.some(
@@ -163,10 +163,8 @@ LEGEND_JS = """(act) => {
   let legend = null;
   for (const root of Bokeh.index.roots) if ((legend = find(root))) break;
   if (legend === null || legend.entries.length === 0) return null;  // views come after the data
-  if (act === "keep") window.inscoreLegendEls = legend.entries.map((e) => e.el);
   const box = legend.entries[2].el.getBoundingClientRect();
   return {labels: legend.entries.map((e) => e.label),
-          same: (window.inscoreLegendEls || []).map((el, i) => el === legend.entries[i].el && el.isConnected),
           inactive: legend.entries.map((e) => e.el.classList.contains(css.inactive)),
           visible: legend.entries.map((e) => e.item.renderers.every((r) => r.visible)),
           click: [box.x + box.width / 2, box.y + box.height / 2]};
@@ -174,33 +172,31 @@ LEGEND_JS = """(act) => {
 
 
 def test_the_page_patches_of_bokehjs_keep_the_legends_working(page):
-    """``app/server/internals/bokehjs.js``: every patch is made; a new run's data leaves a legend's entries in
-    place (Bokeh 3.9 rebuilt them all at every data change) and click-to-hide still works, across
-    new data too."""
+    """``app/server/internals/bokehjs.js``: every patch is made; a legend's click-to-hide works, and
+    keeps working across new data (a repaint and a figure's own layout with the patches)."""
     assert page.pg.evaluate("() => window.inscorePatched") == ["InlineStyleSheet._update",
-                                                               "LegendView._render_items",
                                                                "PlotView.invalidate_layout",
                                                                "VisualProperties._get_css_value",
                                                                "WidgetView.process_tex"]
-    before = page.pg.wait_for_function(f"() => ({LEGEND_JS})('keep')").json_value()
+    before = page.pg.wait_for_function(f"() => ({LEGEND_JS})()").json_value()
     assert before["labels"] == ["estimate +-2 sigma", "true", "estimate"]
     assert before["inactive"] == [False] * 3 and before["visible"] == [True] * 3
     s = page.sources()
     page.press("T1 (s)", "ArrowRight")
     s = page.wait_change("est_x", s)
-    after = page.pg.evaluate(LEGEND_JS, "check")
-    assert after["same"] == [True] * 3, "new data rebuilt the legend's entries"
+    after = page.pg.evaluate(LEGEND_JS)
+    assert after["labels"] == before["labels"] and after["inactive"] == [False] * 3
     page.pg.mouse.click(*after["click"])  # hide "estimate"
-    page.pg.wait_for_function(f"() => ({LEGEND_JS})('check').inactive[2]")
-    hidden = page.pg.evaluate(LEGEND_JS, "check")
+    page.pg.wait_for_function(f"() => ({LEGEND_JS})().inactive[2]")
+    hidden = page.pg.evaluate(LEGEND_JS)
     assert hidden["visible"] == [True, True, False] and hidden["inactive"] == [False, False, True]
     page.press("T1 (s)", "ArrowRight")
     s = page.wait_change("est_x", s)
-    still = page.pg.evaluate(LEGEND_JS, "check")
+    still = page.pg.evaluate(LEGEND_JS)
     assert still["inactive"] == [False, False, True] and still["visible"] == [True, True, False]
     page.pg.mouse.click(*still["click"])  # show it again
-    page.pg.wait_for_function(f"() => !({LEGEND_JS})('check').inactive[2]")
-    assert page.pg.evaluate(LEGEND_JS, "check")["visible"] == [True] * 3
+    page.pg.wait_for_function(f"() => !({LEGEND_JS})().inactive[2]")
+    assert page.pg.evaluate(LEGEND_JS)["visible"] == [True] * 3
     assert page.errors == []
 
 

@@ -37,7 +37,6 @@ CHECKED_AGAINST: dict[str, dict[str, tuple[str, ...]]] = {
     "class_answers": {"bokeh": ("3.9.2",)},  # Bokeh 3.10 keeps two of its three answers per class
     # bokehjs.js (in the browser)
     "bokehjs.stylesheet": {"bokeh": TESTED["bokeh"]},
-    "bokehjs.legend": {"bokeh": TESTED["bokeh"]},
     "bokehjs.layout": {"bokeh": TESTED["bokeh"]},
     "bokehjs.css_values": {"bokeh": TESTED["bokeh"]},
     "bokehjs.tex": {"bokeh": TESTED["bokeh"]},

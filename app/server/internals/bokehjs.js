@@ -12,13 +12,11 @@
   // the else belongs to the inner if.
   const missing = (what) => console.error(`inscore: BokehJS internal ${what} is gone; ` +
                                           "update app/server/internals/bokehjs.js for this Bokeh version");
-  let dom, legend, legend_css, plot, layout_dom, visual, widget;
+  let dom, plot, layout_dom, visual, widget;
   try {
     dom = Bokeh.require("core/dom");
     widget = Bokeh.require("models/widgets/widget");
     visual = Bokeh.require("core/visuals/visual");
-    legend = Bokeh.require("models/annotations/legend");
-    legend_css = Bokeh.require("styles/legend.css");
     plot = Bokeh.require("models/plots/plot_canvas");
     layout_dom = Bokeh.require("models/layouts/layout_dom");
   } catch (e) {
@@ -38,36 +36,7 @@
     };
     window.inscorePatched.push("InlineStyleSheet._update");
   } else missing("core/dom InlineStyleSheet._update");
-  // 2. LegendView listens to every model its items reach (recursively: renderers, their data
-  //    sources) and rebuilds all its entries' DOM at each change, so every new column of data makes
-  //    each legend new glyph canvases and a forced layout. A change that leaves the entries as
-  //    they are (the same items and labels: _should_rerender_items is false) only updates what
-  //    such a change can alter: an item hidden (``visible``) or its renderers hidden
-  //    (click_policy "hide"). A render() of the legend (any change of the Legend model itself)
-  //    still rebuilds, and paint() still rebuilds when the labels changed, as Bokeh does.
-  const View = legend.LegendView;
-  const proto = View && View.prototype;
-  const has = (name) => proto && name in proto;
-  if (apply.has("legend")) if (has("_render_items") && has("render") && has("_should_rerender_items") && has("_toggle_inactive")
-      && typeof legend_css.hidden === "string") {
-    const render_items = proto._render_items, render = proto.render;
-    proto.render = function () {
-      this.inscoreFull = true;
-      try { return render.apply(this, arguments); } finally { this.inscoreFull = false; }
-    };
-    proto._render_items = function () {
-      if (!this.inscoreFull && this.entries != null && this.entries.length > 0 && !this._should_rerender_items) {
-        for (const entry of this.entries) {
-          entry.el.classList.toggle(legend_css.hidden, !entry.item.visible);
-          this._toggle_inactive(entry);
-        }
-        return;
-      }
-      render_items.call(this);
-    };
-    window.inscorePatched.push("LegendView._render_items");
-  } else missing("models/annotations/legend LegendView._render_items / _should_rerender_items");
-  // 3. A plot lays out the whole page when only its inside changed. LayoutDOMView.compute_layout
+  // 2. A plot lays out the whole page when only its inside changed. LayoutDOMView.compute_layout
   //    and invalidate_layout go up to the root and measure and lay out every view of the page:
   //    PlotView calls them when its renderers or side panels change (the smoother overlay or an
   //    outage box switched on: renderers added to every figure of the tab; a legend or an axis
@@ -108,7 +77,7 @@
     };
     window.inscorePatched.push("PlotView.invalidate_layout");
   } else missing("models/plots/plot_canvas PlotView._invalidate_layout_if_needed / LayoutDOMView layout steps");
-  // 4. Every visual (a line's, a fill's, a text's colour, alpha, width, font...) reads the CSS
+  // 3. Every visual (a line's, a fill's, a text's colour, alpha, width, font...) reads the CSS
   //    variable --bk-<prefix><name> (getComputedStyle(el).getPropertyValue) each time it is drawn
   //    or measured, so that a stylesheet could set it; "" means not set, and the model's value is
   //    used. No stylesheet of these pages sets one (Bokeh, Panel and app/ define no --bk- variable:
@@ -121,7 +90,7 @@
     Visuals.prototype._get_css_value = function () { return ""; };
     window.inscorePatched.push("VisualProperties._get_css_value");
   } else missing("core/visuals/visual VisualProperties._get_css_value");
-  // 5. A Div (or another widget) whose text holds TeX converts every $$...$$ of it to SVG again
+  // 4. A Div (or another widget) whose text holds TeX converts every $$...$$ of it to SVG again
   //    each time the text changes (MathJax's tex2svg, which also builds a new TeX parser with all
   //    its packages each call: costly for every equation), though a slider move changes only some
   //    equations of a tab: a T1 move on the Model tab would re-typeset every equation of its four

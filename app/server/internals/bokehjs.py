@@ -14,9 +14,6 @@ BOKEHJS_PATCHES = tuple(name for name in CHECKED_AGAINST if name.startswith("bok
 #: What ``app/server/internals/bokehjs.js`` uses of BokehJS, as written in the installed ``bokeh.js`` (and
 #: ``bokeh-widgets.js``, for the widgets' TeX).
 BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet", "_update(css) {",
-                 "/* models/annotations/legend.js */", "class LegendView ", "_render_items() {",
-                 "get _should_rerender_items() {", "_toggle_inactive({ el, item }) {",
-                 "/* styles/legend.css.js */", "exports.hidden = ",
                  "/* models/plots/plot_canvas.js */", "class PlotView ", "_invalidate_layout_if_needed() {",
                  "/* models/layouts/layout_dom.js */", "class LayoutDOMView ", "_compute_layout() {",
                  "measure_layout() {", "update_bbox() {", "after_layout() {", "invalidate_layout() {",
@@ -30,9 +27,9 @@ BOKEHJS_NAMES = ("/* core/dom.js */", "class InlineStyleSheet extends StyleSheet
 
 def bokehjs_patches() -> str:
     """A ``<script>`` of ``app/server/internals/bokehjs.js``: the page's patches of BokehJS (a repaint
-    that forces no style recalculation per annotation, a legend not rebuilt for new data, a
-    figure whose inside changed laid out alone instead of the whole page, visuals that do not
-    ask the browser for CSS variables nothing sets, an equation's SVG kept for its TeX). It must
+    that forces no style recalculation per annotation, a figure whose inside changed laid out
+    alone instead of the whole page, visuals that do not ask the browser for CSS variables
+    nothing sets, an equation's SVG kept for its TeX). It must
     come after ``bokeh.min.js`` and before a document is drawn (the page template's postamble).
     Only the patches that apply to the installed Bokeh (:func:`app.server.internals.base.patch_enabled`)
     are made: the script reads their names from ``window.inscoreApply``; none, no script."""
