@@ -48,6 +48,7 @@ RSS_PER_SESSION_HALF = 0.16 * MIB
 CACHE_MODELS = 20  # distinct r1 values per worker in the warm-up (the cache keeps 16)
 DOC_BOUND = 2  # live documents above the start, per worker
 PREPARED = 2  # pages built ahead per worker (app.server.pool): taken by the sessions, built again
+QUIET_S = 1.0  # --prepare-after: the pages are built again after 1 s of quiet (the default is 5 s)
 
 
 async def _session(url: str, k: int) -> None:
@@ -117,10 +118,12 @@ def _settle(workers, timeout: float = 300.0) -> dict[int, dict]:
 
 def test_forty_sessions_leave_nothing_behind():
     with ServerProcess("--num-procs", "2", "--unused-session-lifetime", str(LIFETIME_MS),
-                       "--check-unused-sessions", "500", "--prepared-pages", str(PREPARED)) as s:
+                       "--check-unused-sessions", "500", "--prepared-pages", str(PREPARED),
+                       "--prepare-after", str(QUIET_S)) as s:
         workers = worker_processes(s)
         pids = {pid for pid, _ in workers}
         assert len(pids) == 2
+        assert all(m["prepared"]["quiet_s"] == QUIET_S for m in _metrics(workers, documents=False).values())
         run(_warm_up(s, pids), timeout=600)
         start = _settle(workers)
         t0 = time.perf_counter()

@@ -96,7 +96,8 @@ async def _class(url: str) -> tuple[list[str], list[str], list[str]]:
 
 
 def test_thirty_largest_runs_at_once_stay_in_the_budget():
-    with ServerProcess("--num-procs", "2", "--memory-budget", BUDGET, prepared=PREPARED) as s:
+    with ServerProcess("--num-procs", "2", "--memory-budget", BUDGET, "--prepare-after", "1",
+                       prepared=PREPARED) as s:
         workers = [pid for pid, _ in worker_processes(s)]
         assert len(workers) == 2
         wait_for_prepared_pages(s, PREPARED, timeout=120)

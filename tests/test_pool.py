@@ -233,7 +233,7 @@ def test_a_prepared_page_is_the_page_built_in_its_request():
     links = ["", "h=0.02&T1=5&outage=true&outage_window=10,20", "h=abc&mode=compare"]
     with ServerProcess("--num-procs", "1", "--prepared-pages", "0") as plain:
         want = [_page(plain.url, q) for q in links]
-    with ServerProcess("--num-procs", "1", "--prepared-pages", "3") as srv:
+    with ServerProcess("--num-procs", "1", "--prepared-pages", "3", "--prepare-after", "1") as srv:
         _wait(lambda: srv.read_metrics(documents=False)["prepared"]["ready"] == 3, 240,
               "three prepared pages")
         got = [_page(srv.url, q) for q in links]

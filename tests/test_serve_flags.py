@@ -31,3 +31,21 @@ def test_every_row_names_its_environment_variable_and_default_as_the_settings_us
     secrets = {r[1].strip("`") for r in rows() if not r[0]}
     assert {"BOKEH_SECRET_KEY", "INSCORE_PASSWORD", "INSCORE_COOKIE_SECRET"} <= secrets
     assert all(len(r) == 4 and r[3] for r in rows())  # every row says what it does
+
+
+def test_prepare_after_is_read_from_its_flag_or_variable_and_checked():
+    """``--prepare-after`` (``INSCORE_PREPARE_AFTER``): seconds of quiet before the pool builds
+    pages again; its default is the pool's own, and a bad value is one sentence naming it."""
+    import pytest
+
+    from app.server import pool
+
+    assert serve.resolve_settings([], {}).prepare_after == serve.DEFAULT_PREPARE_AFTER_S == pool.QUIET_S
+    assert serve.resolve_settings([], {"INSCORE_PREPARE_AFTER": "1.5"}).prepare_after == 1.5
+    flag_wins = serve.resolve_settings(["--prepare-after", "0.5"], {"INSCORE_PREPARE_AFTER": "9"})
+    assert flag_wins.prepare_after == 0.5
+    for env in ({"INSCORE_PREPARE_AFTER": "0"}, {"INSCORE_PREPARE_AFTER": "1e4"}):
+        with pytest.raises(serve.SettingsError, match=r"prepare-after = .* between 0.2 and 600"):
+            serve.resolve_settings([], env)
+    with pytest.raises(serve.SettingsError, match=r"INSCORE_PREPARE_AFTER = 'soon' is not allowed"):
+        serve.resolve_settings([], {"INSCORE_PREPARE_AFTER": "soon"})

@@ -131,11 +131,13 @@ def no_building():
 def stats() -> dict:
     """This process's prepared pages: ``size`` kept, ``ready`` now, ``built``, ``taken`` by new sessions and
     ``missed`` (new sessions that found none ready and were built in their request), and of the
-    prepared pages' first pulls, ``json_reused`` (the JSON taken ahead) and ``json_fresh``."""
+    prepared pages' first pulls, ``json_reused`` (the JSON taken ahead) and ``json_fresh``; and
+    ``quiet_s``, the seconds of quiet its builder waits for (``--prepare-after``; 0 with no pool)."""
     out = {"size": 0, "ready": 0, "built": 0, "taken": 0, "missed": 0, "json_reused": 0, "json_fresh": 0}
     for p in _POOLS:
         for k in out:
             out[k] += len(p) if k == "ready" else getattr(p, k)
+    out["quiet_s"] = max((p.quiet_s for p in _POOLS), default=0.0)
     return out
 
 
@@ -335,9 +337,11 @@ class PreparedApplication(Application):
             dash.adopt(doc.session_context.request)
 
 
-def dashboard_applications(app, serve_kwargs: dict, size: int = DEFAULT_SIZE) -> dict:
+def dashboard_applications(app, serve_kwargs: dict, size: int = DEFAULT_SIZE,
+                           quiet_s: float = QUIET_S) -> dict:
     """``{"/": application}`` for :func:`panel.serve`: the function ``app`` as Panel's own
-    ``serve`` builds it, keeping ``size`` prepared pages.
+    ``serve`` builds it, keeping ``size`` prepared pages, built after ``quiet_s`` seconds of
+    quiet (``--prepare-after``).
 
     Like ``panel.serve`` (``get_server``), no ``server_id`` is given to Panel's handler: with
     one, Panel appends every session's document to a per-server list it never shortens (each
@@ -346,4 +350,4 @@ def dashboard_applications(app, serve_kwargs: dict, size: int = DEFAULT_SIZE) ->
     from panel.io.application import build_applications
 
     base = build_applications({"/": app}, title=serve_kwargs.get("title"))["/"]
-    return {"/": PreparedApplication(*base.handlers, size=size)}
+    return {"/": PreparedApplication(*base.handlers, size=size, quiet_s=quiet_s)}

@@ -100,6 +100,7 @@ DEFAULT_ADDRESS = "127.0.0.1"
 DEFAULT_NUM_THREADS = 0  # one engine thread per core
 DEFAULT_NUM_PROCS = 0  # one per core
 DEFAULT_PREPARED_PAGES = "auto"  # from the memory budget (auto_prepared_pages)
+DEFAULT_PREPARE_AFTER_S = 5.0  # app.server.pool.QUIET_S, the pool's own default (a test keeps them equal)
 #: Memory a prepared page holds (its document, models and JSON): measured ~4.2 MiB each (the
 #: resident memory of a process with 0 and with 60 pages, ``benchmarks/class_size.py``), rounded up.
 PREPARED_PAGE_BYTES = 5 * 2**20
@@ -156,6 +157,10 @@ _OPTIONS: dict[str, tuple[str, type, object, str]] = {
                        f"auto (from the memory budget: {PREPARED_PAGE_BYTES >> 20} MiB a page, at most "
                        f"an eighth of it, {AUTO_PREPARED_MIN} to {AUTO_PREPARED_MAX}) or a number "
                        "(0: build each page in its request)"),
+    "prepare-after": ("INSCORE_PREPARE_AFTER", float, DEFAULT_PREPARE_AFTER_S,
+                      "s with no new page and no run asked for before the prepared pages are built "
+                      "again (between 0.2 and 600): shorter refills them sooner, longer keeps the "
+                      "builds further from a class at work"),
     "lab": ("INSCORE_LAB", str, "",
             "a lab file (Markdown steps with TOML front matter) for the Lab tab, checked at start "
             "(default: the shipped TTK5 lab 2)"),
@@ -204,6 +209,7 @@ class Settings(argparse.Namespace):
     trusted_proxy: TrustedProxies
     plain_http_password: str
     prepared_pages: int
+    prepare_after: float
     lab: str
     header_timeout: int
     memory_budget: int
@@ -226,7 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "Each flag overrides its environment variable; secrets (BOKEH_SECRET_KEY, "
                     "INSCORE_PASSWORD, INSCORE_COOKIE_SECRET) come from the environment only.")
     for flag, (env, typ, default, help_) in _OPTIONS.items():
-        p.add_argument(f"--{flag}", type=typ if typ is not int else _int_flag(flag), default=None,
+        conv = _int_flag(flag) if typ is int else _seconds_flag(flag) if typ is float else typ
+        p.add_argument(f"--{flag}", type=conv, default=None,
                        metavar="X", help=f"{help_} [env {env}; default {default}]")
     for flag, (env, default, help_) in _SWITCHES.items():
         where = f" [env {env}; default {default}]" if env else ""
@@ -271,6 +278,15 @@ def _int_flag(flag: str) -> Callable[[str], int]:
     return conv
 
 
+def _seconds_flag(flag: str) -> Callable[[str], float]:
+    def conv(text: str) -> float:
+        try:
+            return float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--{flag} = {text!r}: give a number of seconds") from None
+    return conv
+
+
 def _env_value(flag: str, env: dict[str, str]):
     name, typ, default, _ = _OPTIONS[flag]
     raw = env.get(name)
@@ -281,6 +297,11 @@ def _env_value(flag: str, env: dict[str, str]):
             return int(raw)
         except ValueError:
             raise SettingsError(f"{name} = {raw!r} is not allowed: give a whole number.") from None
+    if typ is float:
+        try:
+            return float(raw)
+        except ValueError:
+            raise SettingsError(f"{name} = {raw!r} is not allowed: give a number of seconds.") from None
     return raw.strip()
 
 
@@ -310,6 +331,7 @@ def resolve_settings(argv: Sequence[str], env: dict[str, str] | None = None) -> 
     _check_range("num-procs", ns.num_procs, 0, 64)
     ns.prepared_pages = _prepared_pages_value(ns.prepared_pages)
     _check_range("header-timeout", ns.header_timeout, 1, 300)
+    _check_range("prepare-after", ns.prepare_after, 0.2, 600)
     if ns.num_procs == 0:
         ns.num_procs = core_count()
     if ns.memory_budget is None:
@@ -665,7 +687,7 @@ def main(argv: list[str] | None, load_app: Callable[[], Callable[[], object]],
         chan = None
     from .pool import dashboard_applications
 
-    server = pn.serve(dashboard_applications(app, kw, s.prepared_pages), **kw)
+    server = pn.serve(dashboard_applications(app, kw, s.prepared_pages, s.prepare_after), **kw)
     server_ref.append(server)
     # SIGTERM (docker stop) and SIGINT (Ctrl-C): stop the loop, exit 0 (asyncio's own signal
     # handling; Tornado's add_callback_from_signal is deprecated since 6.4).
