@@ -232,7 +232,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "Each flag overrides its environment variable; secrets (BOKEH_SECRET_KEY, "
                     "INSCORE_PASSWORD, INSCORE_COOKIE_SECRET) come from the environment only.")
     for flag, (env, typ, default, help_) in _OPTIONS.items():
-        conv = _int_flag(flag) if typ is int else _seconds_flag(flag) if typ is float else typ
+        conv = _number_flag(flag, typ) if typ in (int, float) else typ
         p.add_argument(f"--{flag}", type=conv, default=None,
                        metavar="X", help=f"{help_} [env {env}; default {default}]")
     for flag, (env, default, help_) in _SWITCHES.items():
@@ -269,21 +269,15 @@ def flag_table() -> str:
     return "\n".join(rows) + "\n"
 
 
-def _int_flag(flag: str) -> Callable[[str], int]:
-    def conv(text: str) -> int:
-        try:
-            return int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"--{flag} = {text!r}: give a whole number") from None
-    return conv
+def _number_flag(flag: str, typ: type) -> Callable[[str], int | float]:
+    """The argparse type of a number flag: ``int`` (a whole number) or ``float`` (seconds)."""
+    what = "a whole number" if typ is int else "a number of seconds"
 
-
-def _seconds_flag(flag: str) -> Callable[[str], float]:
-    def conv(text: str) -> float:
+    def conv(text: str):
         try:
-            return float(text)
+            return typ(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"--{flag} = {text!r}: give a number of seconds") from None
+            raise argparse.ArgumentTypeError(f"--{flag} = {text!r}: give {what}") from None
     return conv
 
 

@@ -29,8 +29,8 @@ def bokehjs_patches() -> str:
     """A ``<script>`` of ``app/server/internals/bokehjs.js``: the page's patches of BokehJS (a repaint
     that forces no style recalculation per annotation, a figure whose inside changed laid out
     alone instead of the whole page, visuals that do not ask the browser for CSS variables
-    nothing sets, an equation's SVG kept for its TeX). It must
-    come after ``bokeh.min.js`` and before a document is drawn (the page template's postamble).
+    nothing sets, an equation's SVG kept for its TeX). It must come after ``bokeh.min.js`` and
+    before a document is drawn (the page template's postamble).
     Only the patches that apply to the installed Bokeh (:func:`app.server.internals.base.patch_enabled`)
     are made: the script reads their names from ``window.inscoreApply``; none, no script."""
     import json
