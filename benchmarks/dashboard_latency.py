@@ -23,8 +23,8 @@ there), done when the move's patch is applied (a tab of equations is typeset the
 targets of the mathematics and smoother views (the lab's p50 <= 150 ms, p95 <= 300 ms for the
 tab open). ``--bokehjs``: only what each patch of ``app/server/internals/bokehjs.js`` buys, in one
 run, one server and one browser: pages with every patch, with every patch again (the control)
-and without each patch (the page's ``window.inscoreApply`` rewritten in the browser) take turns
-for ``--rounds`` rounds; each page's main-thread CPU is timed in the lab's moves, each tab
+and without each patch (the page's ``window.inscoreApply`` list filtered by an init script) take
+turns for ``--rounds`` rounds (default 6); each page's main-thread CPU is timed in the lab's moves, each tab
 opened the first time and again, the smoother overlay switched on, and moves on the Model tab.
 """
 
@@ -245,6 +245,14 @@ def each_tab(browser, url: str, moves: int) -> dict:
     return out
 
 
+def _task_clock(page):
+    """A function answering the page's main-thread task time so far, in ms."""
+    cdp = page.context.new_cdp_session(page)
+    cdp.send("Performance.enable")
+    return lambda: 1e3 * next(m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]
+                              if m["name"] == "TaskDuration")
+
+
 def measure(browser, url: str, moves: int, label: str) -> dict:
     """Load time and the latencies of ``moves`` slider releases for one scenario."""
     page = browser.new_page(viewport={"width": 1500, "height": 1000})
@@ -255,17 +263,14 @@ def measure(browser, url: str, moves: int, label: str) -> dict:
     page.wait_for_timeout(500)
     values = np.linspace(0.3, 3.0, moves)
     data, paint = [], []
-    cdp = page.context.new_cdp_session(page)  # the page's main-thread task time: its CPU
-    cdp.send("Performance.enable")
-    task = lambda: next(m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]  # noqa: E731
-                        if m["name"] == "TaskDuration")
-    task0 = task()
+    clock = _task_clock(page)  # the page's main-thread task time: its CPU
+    task0 = clock()
     for v in values:
         d, p = page.evaluate(MOVE_JS, ["T1", round(float(v), 4)])
         data.append(d)
         paint.append(p)
         page.wait_for_timeout(100)
-    cpu_ms = 1e3 * (task() - task0) / max(1, moves)
+    cpu_ms = (clock() - task0) / max(1, moves)
     page.close()
     data, paint = np.array(data), np.array(paint)
     out = {"label": label, "load_s": load, "cpu_ms": cpu_ms,
@@ -288,14 +293,6 @@ CONTROL = "(none: every patch again)"
 #: smoother overlay switched on the first time (its renderers added to every figure of the tab),
 #: and T1 moves with the Model tab open (per move: its equations sent again).
 SCENES = ("T1 move", "tab opened first", "tab opened again", "overlay on", "T1 move, Model tab")
-
-
-def _task_clock(page):
-    """A function answering the page's main-thread task time so far, in ms."""
-    cdp = page.context.new_cdp_session(page)
-    cdp.send("Performance.enable")
-    return lambda: 1e3 * next(m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]
-                              if m["name"] == "TaskDuration")
 
 
 def _without(page, patch: str | None) -> None:
@@ -369,8 +366,8 @@ def _one_page(browser, base: str, patch: str | None, moves: int, figures: list |
 def bokehjs_table(ns) -> int:
     """Print, for every BokehJS patch, the page's main-thread CPU in each of :data:`SCENES` with
     and without it, and the T1 moves' change-to-painted p95. One server and one browser: pages
-    with every patch, with every patch again (the control) and without each patch (the page's
-    ``window.inscoreApply`` rewritten in the browser) take turns, ``--rounds`` rounds, and the
+    with every patch, with every patch again (the control) and without each patch (:func:`_without`)
+    take turns, ``--rounds`` rounds, and the
     figures are medians over the rounds. A patch is kept when it buys at least :data:`WORTH` of
     one scene's CPU and more than the control differs from every patch in any scene (a patch's
     share is its largest over the scenes, so the bar is the control's largest too)."""
@@ -398,15 +395,18 @@ def bokehjs_table(ns) -> int:
     keys = (*SCENES, "painted p95")
     med = {v: {k: float(np.median([g[k] for g in rows[v]])) for k in keys} for v in variants}
     w = med[None]
-    made = {v: rows[v][0]["patches made"] for v in variants}
+    made = {v: {g["patches made"] for g in rows[v]} for v in variants}
+    every = made[None]
+    if len(every) != 1 or any(made[v] != {min(every) - 1} for v in BOKEHJS_PATCHES):
+        raise RuntimeError(f"patches made per page: {made}; each page without one must make one fewer")
     noise = {k: abs(w[k] - med[CONTROL][k]) / max(w[k], med[CONTROL][k]) for k in SCENES}
+    bar = max(WORTH, *noise.values())
 
     def buys(v):  # the scene where leaving the patch out costs most CPU, and that share
         return max(((med[v][k] - w[k]) / med[v][k], k) for k in SCENES)
 
     print(f"\nmedians of {ns.rounds} rounds; each cell: main-thread CPU with every patch / without "
-          f"this one (ms); patches made on the pages: every patch {made[None]}, without one "
-          f"{min(made[v] for v in BOKEHJS_PATCHES)}")
+          f"this one (ms); patches made on a page: {min(every)}, without one {min(every) - 1}")
     print("\n| BokehJS patch (with / without) | " + " | ".join(
         f"{k} (ms)" if k in SCENES else "T1 move painted p95 (ms)" for k in keys)
         + " | buys | verdict |\n|---|" + "---|" * (len(keys) + 2))
@@ -417,7 +417,6 @@ def bokehjs_table(ns) -> int:
             print(f"| {v} | {cells} | {100 * noise[worst]:.0f} % ({worst}) | the noise of this run |")
             continue
         share, scene = buys(v)
-        bar = max(WORTH, *noise.values())
         verdict = "keep" if share >= bar else f"drop (< {100 * bar:.0f} %)"
         print(f"| {v} | {cells} | {100 * share:.0f} % ({scene}) | {verdict} |")
     print(speed_line())
@@ -438,7 +437,7 @@ def main(argv=None) -> int:
     ap.add_argument("--bokehjs", action="store_true",
                     help="only what each BokehJS patch buys: pages with every patch, again (control), and "
                          "without each one take turns in one browser; main-thread CPU per scene")
-    ap.add_argument("--rounds", type=int, default=4, help="--bokehjs: rounds of pages (default 4)")
+    ap.add_argument("--rounds", type=int, default=6, help="--bokehjs: rounds of pages (default 6)")
     ns = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
